@@ -1,1 +1,10 @@
-//! Core library.
+//! The core of the Indoor-Training Effect engine: games turned into explicit MDPs, noise
+//! injection, dynamic programming, tabular agents, the experiment protocol, the messages
+//! between coordinator and workers, and statistics. No I/O: the binaries do that.
+
+pub mod dp;
+pub mod games;
+pub mod layout;
+pub mod mdp;
+pub mod noise;
+pub mod seed;

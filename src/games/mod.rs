@@ -1,0 +1,309 @@
+//! The three grid games as exact rules: from a state and an action, the distribution of next
+//! states (SPEC 2). Each game encodes its whole state in one `StateCode` (a u128), which
+//! doubles as the state's identity: two variants of one layout (other ghost, other noise)
+//! give the same code to the same positions and contents, so agents can be matched across
+//! them (SPEC 5.3).
+
+pub mod breakout;
+pub mod pacman;
+pub mod pong;
+
+use std::fmt;
+use std::str::FromStr;
+
+use thiserror::Error;
+
+use crate::layout::{GameKind, Layout, LayoutError};
+
+pub use breakout::Breakout;
+pub use pacman::Pacman;
+pub use pong::Pong;
+
+/// A whole game state packed into 128 bits; also its canonical identity.
+pub type StateCode = u128;
+
+/// Live states have actions; win and lose states are terminal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StateKind {
+    Live,
+    Win,
+    Lose,
+}
+
+impl StateKind {
+    pub fn is_terminal(self) -> bool {
+        self != StateKind::Live
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            StateKind::Live => "live",
+            StateKind::Win => "win",
+            StateKind::Lose => "lose",
+        }
+    }
+}
+
+/// How the game's own stochastic element (ghost, computer paddle) behaves.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub enum Dynamics {
+    /// Uniform over the legal moves (ghost or computer paddle).
+    Random,
+    /// PacMan ghost: probability `p` shared by the moves that get closest to PacMan.
+    Directional(f64),
+    /// PacMan ghost: with probability `p` a jump to another open cell, else `Random`.
+    Teleporting(f64),
+    /// Pong computer paddle: like `Directional`, chasing the ball.
+    Following(f64),
+    /// Breakout has no stochastic element.
+    Deterministic,
+}
+
+/// A dynamics string that does not parse, or does not fit the game.
+#[derive(Debug, Clone, Error, PartialEq)]
+pub enum DynamicsError {
+    #[error(
+        "unknown dynamics {0:?}: expected random, directional:P, teleporting:P (PacMan), following:P (Pong) or deterministic (Breakout)"
+    )]
+    Unknown(String),
+    #[error("dynamics {text:?}: the probability must be a number in [0, 1], got {value:?}")]
+    BadProbability { text: String, value: String },
+    #[error("dynamics {dynamics} does not fit {game}: {game} allows {allowed}")]
+    WrongGame {
+        dynamics: String,
+        game: GameKind,
+        allowed: &'static str,
+    },
+}
+
+impl FromStr for Dynamics {
+    type Err = DynamicsError;
+    fn from_str(text: &str) -> Result<Self, DynamicsError> {
+        let (name, arg) = match text.split_once(':') {
+            Some((n, a)) => (n, Some(a)),
+            None => (text, None),
+        };
+        let prob = |arg: Option<&str>| -> Result<f64, DynamicsError> {
+            let a = arg.unwrap_or("");
+            match a.trim().parse::<f64>() {
+                Ok(p) if (0.0..=1.0).contains(&p) => Ok(p),
+                _ => Err(DynamicsError::BadProbability {
+                    text: text.into(),
+                    value: a.into(),
+                }),
+            }
+        };
+        match (name, arg) {
+            ("random", None) => Ok(Dynamics::Random),
+            ("deterministic", None) => Ok(Dynamics::Deterministic),
+            ("directional", _) => Ok(Dynamics::Directional(prob(arg)?)),
+            ("teleporting", _) => Ok(Dynamics::Teleporting(prob(arg)?)),
+            ("following", _) => Ok(Dynamics::Following(prob(arg)?)),
+            _ => Err(DynamicsError::Unknown(text.into())),
+        }
+    }
+}
+
+impl fmt::Display for Dynamics {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Dynamics::Random => write!(f, "random"),
+            Dynamics::Deterministic => write!(f, "deterministic"),
+            Dynamics::Directional(p) => write!(f, "directional:{p}"),
+            Dynamics::Teleporting(p) => write!(f, "teleporting:{p}"),
+            Dynamics::Following(p) => write!(f, "following:{p}"),
+        }
+    }
+}
+
+impl Dynamics {
+    /// The dynamics a game gets when none is named.
+    pub fn default_for(game: GameKind) -> Dynamics {
+        match game {
+            GameKind::Pacman | GameKind::Pong => Dynamics::Random,
+            GameKind::Breakout => Dynamics::Deterministic,
+        }
+    }
+
+    fn check_fits(self, game: GameKind) -> Result<(), DynamicsError> {
+        let (fits, allowed) = match game {
+            GameKind::Pacman => (
+                matches!(
+                    self,
+                    Dynamics::Random | Dynamics::Directional(_) | Dynamics::Teleporting(_)
+                ),
+                "random, directional:P, teleporting:P",
+            ),
+            GameKind::Pong => (
+                matches!(self, Dynamics::Random | Dynamics::Following(_)),
+                "random, following:P",
+            ),
+            GameKind::Breakout => (self == Dynamics::Deterministic, "deterministic"),
+        };
+        if fits {
+            Ok(())
+        } else {
+            Err(DynamicsError::WrongGame {
+                dynamics: self.to_string(),
+                game,
+                allowed,
+            })
+        }
+    }
+}
+
+/// Why a game could not be built from a layout and a dynamics.
+#[derive(Debug, Clone, Error, PartialEq)]
+pub enum GameError {
+    #[error(transparent)]
+    Layout(#[from] LayoutError),
+    #[error(transparent)]
+    Dynamics(#[from] DynamicsError),
+}
+
+/// One game variant: a layout with its rules and dynamics.
+#[derive(Debug, Clone)]
+pub enum Game {
+    Pacman(Pacman),
+    Pong(Pong),
+    Breakout(Breakout),
+}
+
+/// Calls the same method on whichever game this is.
+macro_rules! each_game {
+    ($self:expr, $g:ident => $body:expr) => {
+        match $self {
+            Game::Pacman($g) => $body,
+            Game::Pong($g) => $body,
+            Game::Breakout($g) => $body,
+        }
+    };
+}
+
+impl Game {
+    pub fn new(layout: &Layout, dynamics: Dynamics) -> Result<Game, GameError> {
+        dynamics.check_fits(layout.game)?;
+        Ok(match layout.game {
+            GameKind::Pacman => Game::Pacman(Pacman::from_layout(layout, dynamics)?),
+            GameKind::Pong => Game::Pong(Pong::from_layout(layout, dynamics)?),
+            GameKind::Breakout => Game::Breakout(Breakout::from_layout(layout)?),
+        })
+    }
+
+    pub fn kind(&self) -> GameKind {
+        match self {
+            Game::Pacman(_) => GameKind::Pacman,
+            Game::Pong(_) => GameKind::Pong,
+            Game::Breakout(_) => GameKind::Breakout,
+        }
+    }
+
+    /// Names of all actions of the game; an action is an index into this list.
+    pub fn action_names(&self) -> &'static [&'static str] {
+        match self {
+            Game::Pacman(_) => pacman::ACTIONS,
+            Game::Pong(_) => pong::ACTIONS,
+            Game::Breakout(_) => breakout::ACTIONS,
+        }
+    }
+
+    pub fn start(&self) -> StateCode {
+        each_game!(self, g => g.start())
+    }
+
+    pub fn state_kind(&self, s: StateCode) -> StateKind {
+        each_game!(self, g => g.state_kind(s))
+    }
+
+    /// Food left (PacMan) or bricks left (Breakout); 0 for Pong.
+    pub fn items(&self, s: StateCode) -> u32 {
+        each_game!(self, g => g.items(s))
+    }
+
+    /// The legal actions of a live state, in increasing action order.
+    pub fn legal_actions(&self, s: StateCode, out: &mut Vec<u8>) {
+        out.clear();
+        each_game!(self, g => g.legal_actions(s, out))
+    }
+
+    /// The successor distribution of a live state under a legal action. Entries may repeat a
+    /// state; the MDP builder merges them.
+    pub fn successors(&self, s: StateCode, action: u8, out: &mut Vec<(StateCode, f64)>) {
+        out.clear();
+        each_game!(self, g => g.successors(s, action, out))
+    }
+
+    /// The state in readable form: positions as col,row of the layout text, remaining items.
+    pub fn describe(&self, s: StateCode) -> String {
+        each_game!(self, g => g.describe(s))
+    }
+}
+
+/// The move distribution of a chasing opponent (directional ghost, following paddle):
+/// each legal move gets (1-p)/|legal|, and the moves that minimise `distance` share p.
+pub(crate) fn chase_distribution<M: Copy>(
+    legal: &[M],
+    p: f64,
+    distance: impl Fn(M) -> u32,
+) -> Vec<(M, f64)> {
+    let best = legal.iter().map(|&m| distance(m)).min().unwrap_or(0);
+    let n_best = legal.iter().filter(|&&m| distance(m) == best).count() as f64;
+    let n = legal.len() as f64;
+    legal
+        .iter()
+        .map(|&m| {
+            let chase = if distance(m) == best { p / n_best } else { 0.0 };
+            (m, chase + (1.0 - p) / n)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dynamics_round_trip_and_errors() {
+        for s in [
+            "random",
+            "directional:0.3",
+            "teleporting:0.5",
+            "following:0.6",
+            "deterministic",
+        ] {
+            assert_eq!(s.parse::<Dynamics>().unwrap().to_string(), s);
+        }
+        assert!(matches!(
+            "directional:1.5".parse::<Dynamics>(),
+            Err(DynamicsError::BadProbability { .. })
+        ));
+        assert!(matches!(
+            "directional".parse::<Dynamics>(),
+            Err(DynamicsError::BadProbability { .. })
+        ));
+        assert!(matches!(
+            "ghostly".parse::<Dynamics>(),
+            Err(DynamicsError::Unknown(_))
+        ));
+        assert!(
+            Dynamics::Teleporting(0.5)
+                .check_fits(GameKind::Pong)
+                .is_err()
+        );
+        assert!(
+            Dynamics::Following(0.5)
+                .check_fits(GameKind::Pacman)
+                .is_err()
+        );
+        assert!(Dynamics::Random.check_fits(GameKind::Breakout).is_err());
+    }
+
+    #[test]
+    fn chase_distribution_sums_to_one() {
+        let d = chase_distribution(&[0u8, 1, 2, 3], 0.3, |m| [2, 1, 1, 3][m as usize]);
+        let total: f64 = d.iter().map(|x| x.1).sum();
+        assert!((total - 1.0).abs() < 1e-12);
+        assert!((d[1].1 - (0.15 + 0.175)).abs() < 1e-12);
+        assert!((d[0].1 - 0.175).abs() < 1e-12);
+    }
+}
