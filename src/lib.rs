@@ -1,1 +1,3 @@
 //! Core library.
+
+pub mod stats;
