@@ -8,3 +8,4 @@ pub mod layout;
 pub mod mdp;
 pub mod noise;
 pub mod seed;
+pub mod stats;
