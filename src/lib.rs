@@ -2,10 +2,13 @@
 //! injection, dynamic programming, tabular agents, the experiment protocol, the messages
 //! between coordinator and workers, and statistics. No I/O: the binaries do that.
 
+pub mod agents;
 pub mod dp;
+pub mod explore;
 pub mod games;
 pub mod layout;
 pub mod mdp;
 pub mod noise;
+pub mod run;
 pub mod seed;
 pub mod stats;
