@@ -9,6 +9,7 @@ pub mod games;
 pub mod layout;
 pub mod mdp;
 pub mod noise;
+pub mod plan;
 pub mod run;
 pub mod seed;
 pub mod stats;

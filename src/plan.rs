@@ -1,0 +1,626 @@
+//! Sweeps: a sweep file (TOML) → comparisons → runs → jobs.
+//!
+//! A *comparison* is (target, L training world, G training world) × every agent type. A
+//! *run* is one training (world, agent type, seed) tested on every target that needs it: G
+//! trained once on the noise-free MDP serves all its targets. A *job* is a batch of runs
+//! of one layout and one block of seeds, so that a worker builds each δ-environment once
+//! and L and G of a seed share it. Everything here is pure: the binary reads files and
+//! hands this module their text.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use crate::agents::AgentSpec;
+use crate::explore::{Boltzmann, EpsilonGreedy, Exploration};
+use crate::games::Dynamics;
+use crate::run::{Protocol, RunResult, RunSpec, WorldSpec};
+
+/// The sweep file as written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepFile {
+    /// Where the results live (an SQLite file path).
+    pub store: String,
+    #[serde(default = "default_sweep_seed")]
+    pub sweep_seed: u64,
+    /// Seeds per (comparison, agent type): 0 .. seeds.
+    pub seeds: u64,
+    /// Seeds per job.
+    #[serde(default = "default_seeds_per_job")]
+    pub seeds_per_job: u64,
+    pub agents: Vec<String>,
+    #[serde(default)]
+    pub protocol: ProtocolFile,
+    #[serde(default)]
+    pub hyper: HyperFile,
+    /// SPEC 5.2 noise comparisons: target = dynamics at σ, L on it, G on σ = 0.
+    #[serde(default)]
+    pub noise: Vec<NoiseGroup>,
+    /// SPEC 5.2 semantic comparisons: target = one dynamics, G on another.
+    #[serde(default)]
+    pub semantic: Vec<SemanticGroup>,
+    /// Single comparisons written out.
+    #[serde(default)]
+    pub comparison: Vec<ComparisonFile>,
+}
+
+fn default_sweep_seed() -> u64 {
+    1
+}
+fn default_seeds_per_job() -> u64 {
+    5
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ProtocolFile {
+    pub blocks: usize,
+    pub train_episodes_per_block: usize,
+    pub test_episodes: usize,
+    pub max_steps: usize,
+}
+
+impl Default for ProtocolFile {
+    fn default() -> Self {
+        let p = Protocol::default();
+        ProtocolFile {
+            blocks: p.blocks,
+            train_episodes_per_block: p.train_episodes_per_block,
+            test_episodes: p.test_episodes,
+            max_steps: p.max_steps,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HyperFile {
+    pub alpha: f64,
+    pub gamma: f64,
+    pub temperature: f64,
+    pub epsilon_first: f64,
+    pub epsilon_later: f64,
+}
+
+impl Default for HyperFile {
+    fn default() -> Self {
+        use crate::agents::*;
+        HyperFile {
+            alpha: DEFAULT_ALPHA,
+            gamma: DEFAULT_GAMMA,
+            temperature: DEFAULT_TEMPERATURE,
+            epsilon_first: DEFAULT_EPSILON_FIRST,
+            epsilon_later: DEFAULT_EPSILON_LATER,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseGroup {
+    pub layouts: Vec<String>,
+    /// Default: the game's default dynamics.
+    #[serde(default)]
+    pub dynamics: Vec<String>,
+    pub sigmas: Vec<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SemanticGroup {
+    pub layouts: Vec<String>,
+    /// The target's dynamics (L trains on it).
+    pub target: String,
+    /// The dynamics G trains on.
+    pub g_train: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ComparisonFile {
+    /// `layout/dynamics/sigma`, e.g. `v2/random/0.5`.
+    pub target: String,
+    pub g_train: String,
+    /// Default: the target itself.
+    #[serde(default)]
+    pub l_train: Option<String>,
+}
+
+/// What is wrong with a sweep file: the message names the key (and line, when known).
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
+pub enum PlanError {
+    #[error("{file}: {message}")]
+    Toml { file: String, message: String },
+    #[error("{file}: key `{key}`: {message}")]
+    Value {
+        file: String,
+        key: String,
+        message: String,
+    },
+    #[error("{file}: --set {assignment:?}: {message}")]
+    Override {
+        file: String,
+        assignment: String,
+        message: String,
+    },
+}
+
+/// One L-versus-G question, for every agent type.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Comparison {
+    /// `target vs G-train`, stable and readable.
+    pub name: String,
+    pub kind: ComparisonKind,
+    pub target: WorldSpec,
+    pub l_train: WorldSpec,
+    pub g_train: WorldSpec,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ComparisonKind {
+    Noise,
+    Semantic,
+    Explicit,
+}
+
+/// A sweep with every name resolved.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Sweep {
+    pub store: String,
+    pub sweep_seed: u64,
+    pub seeds: u64,
+    pub seeds_per_job: u64,
+    pub agents: Vec<AgentSpec>,
+    pub protocol: Protocol,
+    pub comparisons: Vec<Comparison>,
+}
+
+/// A batch of runs that one worker does in one go.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Job {
+    /// Stable hash of the job's content (hex).
+    pub id: String,
+    pub runs: Vec<RunSpec>,
+}
+
+/// What a worker sends back for a job.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JobOutcome {
+    pub job_id: String,
+    /// One result per run, in the job's order; or why the job failed.
+    pub results: Result<Vec<RunResult>, String>,
+    pub seconds: f64,
+}
+
+/// Parses a sweep file. `file` names it in errors; `layout_text` resolves a layout name or
+/// path to its text (the binary reads files); `overrides` are `key=value` assignments.
+pub fn parse_sweep(
+    file: &str,
+    text: &str,
+    overrides: &[String],
+    layout_text: &dyn Fn(&str) -> Result<String, String>,
+) -> Result<Sweep, PlanError> {
+    // Deserialise the file as written first, so that errors carry its line numbers.
+    let toml_err = |e: toml::de::Error| PlanError::Toml {
+        file: file.into(),
+        message: e.to_string().trim_end().into(),
+    };
+    let mut sweep: SweepFile = toml::from_str(text).map_err(toml_err)?;
+    if !overrides.is_empty() {
+        let mut table: toml::Table = toml::from_str(text).map_err(toml_err)?;
+        for assignment in overrides {
+            apply_override(&mut table, assignment).map_err(|message| PlanError::Override {
+                file: file.into(),
+                assignment: assignment.clone(),
+                message,
+            })?;
+        }
+        sweep = SweepFile::deserialize(table).map_err(|e| PlanError::Override {
+            file: file.into(),
+            assignment: overrides.join(" "),
+            message: e.to_string().trim_end().into(),
+        })?;
+    }
+    resolve(file, &sweep, layout_text)
+}
+
+/// `a.b=value`: the value is read as TOML (`50`, `0.1`, `[1, 2]`, `"x"`), else as a string.
+fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), String> {
+    let (key, raw) = assignment.split_once('=').ok_or("expected key=value")?;
+    let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
+        Ok(mut t) => t.remove("v").expect("just parsed"),
+        Err(_) => toml::Value::String(raw.to_string()),
+    };
+    let parts: Vec<&str> = key.trim().split('.').collect();
+    let mut node = table;
+    for part in &parts[..parts.len() - 1] {
+        node = node
+            .entry(part.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            .as_table_mut()
+            .ok_or_else(|| format!("`{part}` is not a table"))?;
+    }
+    node.insert(parts[parts.len() - 1].to_string(), value);
+    Ok(())
+}
+
+fn resolve(
+    file: &str,
+    f: &SweepFile,
+    layout_text: &dyn Fn(&str) -> Result<String, String>,
+) -> Result<Sweep, PlanError> {
+    let bad = |key: &str, message: String| PlanError::Value {
+        file: file.into(),
+        key: key.into(),
+        message,
+    };
+    if f.seeds == 0 {
+        return Err(bad("seeds", "must be at least 1".into()));
+    }
+    if f.seeds_per_job == 0 {
+        return Err(bad("seeds_per_job", "must be at least 1".into()));
+    }
+    if f.store.trim().is_empty() {
+        return Err(bad("store", "must name a file".into()));
+    }
+    let p = &f.protocol;
+    for (v, k) in [
+        (p.blocks, "protocol.blocks"),
+        (
+            p.train_episodes_per_block,
+            "protocol.train_episodes_per_block",
+        ),
+        (p.test_episodes, "protocol.test_episodes"),
+        (p.max_steps, "protocol.max_steps"),
+    ] {
+        if v == 0 {
+            return Err(bad(k, "must be at least 1".into()));
+        }
+    }
+    let h = &f.hyper;
+    for (v, k, lo, hi) in [
+        (h.alpha, "hyper.alpha", 0.0, 1.0),
+        (h.gamma, "hyper.gamma", 0.0, 1.0),
+        (h.epsilon_first, "hyper.epsilon_first", 0.0, 1.0),
+        (h.epsilon_later, "hyper.epsilon_later", 0.0, 1.0),
+    ] {
+        if !(lo..=hi).contains(&v) {
+            return Err(bad(k, format!("must be in [{lo}, {hi}], got {v}")));
+        }
+    }
+    if !(h.alpha > 0.0) {
+        return Err(bad("hyper.alpha", "must be > 0".into()));
+    }
+    if !(h.temperature > 0.0 && h.temperature.is_finite()) {
+        return Err(bad(
+            "hyper.temperature",
+            format!("must be a positive number, got {}", h.temperature),
+        ));
+    }
+    if f.agents.is_empty() {
+        return Err(bad("agents", "name at least one agent type".into()));
+    }
+    let mut agents = Vec::new();
+    for name in &f.agents {
+        let mut a: AgentSpec = name
+            .parse()
+            .map_err(|e: crate::agents::UnknownAgent| bad("agents", e.to_string()))?;
+        a.alpha = h.alpha;
+        a.gamma = h.gamma;
+        a.exploration = match a.exploration {
+            Exploration::Boltzmann(_) => Exploration::Boltzmann(Boltzmann {
+                temperature: h.temperature,
+            }),
+            Exploration::EpsilonGreedy(_) => Exploration::EpsilonGreedy(EpsilonGreedy {
+                first_episode: h.epsilon_first,
+                later: h.epsilon_later,
+            }),
+        };
+        if agents.contains(&a) {
+            return Err(bad("agents", format!("{name} is listed twice")));
+        }
+        agents.push(a);
+    }
+    let mut texts: BTreeMap<String, String> = BTreeMap::new();
+    let mut world = |key: &str,
+                     layout: &str,
+                     dynamics: Option<&str>,
+                     sigma: f64|
+     -> Result<WorldSpec, PlanError> {
+        if !texts.contains_key(layout) {
+            let t = layout_text(layout).map_err(|m| bad(key, m))?;
+            texts.insert(layout.to_string(), t);
+        }
+        let text = texts[layout].clone();
+        let parsed =
+            crate::layout::Layout::parse(layout, &text).map_err(|e| bad(key, e.to_string()))?;
+        let dynamics = match dynamics {
+            None | Some("") | Some("default") => Dynamics::default_for(parsed.game),
+            Some(d) => d.parse::<Dynamics>().map_err(|e| bad(key, e.to_string()))?,
+        };
+        // Check the dynamics fits the game now, not in a worker.
+        crate::games::Game::new(&parsed, dynamics).map_err(|e| bad(key, e.to_string()))?;
+        if !(sigma.is_finite() && sigma >= 0.0) {
+            return Err(bad(
+                key,
+                format!("sigma must be a number >= 0, got {sigma}"),
+            ));
+        }
+        Ok(WorldSpec {
+            layout: layout.to_string(),
+            layout_text: text,
+            dynamics,
+            sigma,
+        })
+    };
+    let mut comparisons = Vec::new();
+    for (i, g) in f.noise.iter().enumerate() {
+        let key = format!("noise[{i}]");
+        let dynamics: Vec<Option<&str>> = if g.dynamics.is_empty() {
+            vec![None]
+        } else {
+            g.dynamics.iter().map(|d| Some(d.as_str())).collect()
+        };
+        for layout in &g.layouts {
+            for d in &dynamics {
+                for &sigma in &g.sigmas {
+                    let target = world(&key, layout, *d, sigma)?;
+                    let g_train = world(&key, layout, *d, 0.0)?;
+                    comparisons.push(comparison(
+                        ComparisonKind::Noise,
+                        target.clone(),
+                        target,
+                        g_train,
+                    ));
+                }
+            }
+        }
+    }
+    for (i, g) in f.semantic.iter().enumerate() {
+        let key = format!("semantic[{i}]");
+        for layout in &g.layouts {
+            let target = world(&key, layout, Some(&g.target), 0.0)?;
+            let g_train = world(&key, layout, Some(&g.g_train), 0.0)?;
+            comparisons.push(comparison(
+                ComparisonKind::Semantic,
+                target.clone(),
+                target,
+                g_train,
+            ));
+        }
+    }
+    for (i, c) in f.comparison.iter().enumerate() {
+        let key = format!("comparison[{i}]");
+        let mut parse = |s: &str| -> Result<WorldSpec, PlanError> {
+            let parts: Vec<&str> = s.split('/').collect();
+            let (layout, dynamics, sigma) = match parts.as_slice() {
+                [l] => (*l, None, "0"),
+                [l, d] => (*l, Some(*d), "0"),
+                [l, d, s] => (*l, Some(*d), *s),
+                _ => return Err(bad(&key, format!("{s:?}: expected layout/dynamics/sigma"))),
+            };
+            let sigma: f64 = sigma
+                .parse()
+                .map_err(|_| bad(&key, format!("{s:?}: sigma {sigma:?} is not a number")))?;
+            world(&key, layout, dynamics, sigma)
+        };
+        let target = parse(&c.target)?;
+        let g_train = parse(&c.g_train)?;
+        let l_train = match &c.l_train {
+            Some(l) => parse(l)?,
+            None => target.clone(),
+        };
+        for (w, what) in [(&g_train, "g_train"), (&l_train, "l_train")] {
+            if w.layout_text != target.layout_text {
+                return Err(bad(
+                    &key,
+                    format!(
+                        "{what} is on layout {} but the target on {}",
+                        w.layout, target.layout
+                    ),
+                ));
+            }
+        }
+        comparisons.push(comparison(
+            ComparisonKind::Explicit,
+            target,
+            l_train,
+            g_train,
+        ));
+    }
+    if comparisons.is_empty() {
+        return Err(bad(
+            "noise/semantic/comparison",
+            "the sweep has no comparisons".into(),
+        ));
+    }
+    let mut seen = std::collections::HashSet::new();
+    comparisons.retain(|c| seen.insert(c.name.clone()));
+    Ok(Sweep {
+        store: f.store.clone(),
+        sweep_seed: f.sweep_seed,
+        seeds: f.seeds,
+        seeds_per_job: f.seeds_per_job,
+        agents,
+        protocol: Protocol {
+            blocks: p.blocks,
+            train_episodes_per_block: p.train_episodes_per_block,
+            test_episodes: p.test_episodes,
+            max_steps: p.max_steps,
+        },
+        comparisons,
+    })
+}
+
+fn comparison(
+    kind: ComparisonKind,
+    target: WorldSpec,
+    l_train: WorldSpec,
+    g_train: WorldSpec,
+) -> Comparison {
+    let name = if l_train == target {
+        format!("{} vs G:{}", target.name(), g_train.name())
+    } else {
+        format!(
+            "{} vs L:{} G:{}",
+            target.name(),
+            l_train.name(),
+            g_train.name()
+        )
+    };
+    Comparison {
+        name,
+        kind,
+        target,
+        l_train,
+        g_train,
+    }
+}
+
+/// The jobs of a sweep, in a deterministic order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    pub jobs: Vec<Job>,
+}
+
+impl Sweep {
+    /// Every distinct training (world, agent type), with the targets it must be tested on,
+    /// in a deterministic order.
+    pub fn trainings(&self) -> Vec<(WorldSpec, AgentSpec, Vec<WorldSpec>)> {
+        let mut out: Vec<(WorldSpec, AgentSpec, Vec<WorldSpec>)> = Vec::new();
+        for agent in &self.agents {
+            for c in &self.comparisons {
+                for train in [&c.l_train, &c.g_train] {
+                    let entry = match out
+                        .iter_mut()
+                        .position(|(w, a, _)| w == train && a == agent)
+                    {
+                        Some(i) => &mut out[i],
+                        None => {
+                            out.push((train.clone(), *agent, Vec::new()));
+                            out.last_mut().expect("just pushed")
+                        }
+                    };
+                    if !entry.2.contains(&c.target) {
+                        entry.2.push(c.target.clone());
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// The jobs: per layout and block of seeds, every training of that layout.
+    pub fn plan(&self) -> Plan {
+        let trainings = self.trainings();
+        let mut layouts: Vec<&str> = Vec::new();
+        for (w, _, _) in &trainings {
+            if !layouts.contains(&w.layout.as_str()) {
+                layouts.push(&w.layout);
+            }
+        }
+        let mut jobs = Vec::new();
+        for layout in layouts {
+            let mut first = 0;
+            while first < self.seeds {
+                let last = (first + self.seeds_per_job).min(self.seeds);
+                let mut runs = Vec::new();
+                for (train, agent, targets) in
+                    trainings.iter().filter(|(w, _, _)| w.layout == layout)
+                {
+                    for seed in first..last {
+                        runs.push(RunSpec {
+                            train: train.clone(),
+                            targets: targets.clone(),
+                            agent: *agent,
+                            protocol: self.protocol,
+                            sweep_seed: self.sweep_seed,
+                            seed,
+                        });
+                    }
+                }
+                jobs.push(Job {
+                    id: job_id(&runs),
+                    runs,
+                });
+                first = last;
+            }
+        }
+        Plan { jobs }
+    }
+
+    /// A hash of everything that determines the results (not where they are stored).
+    pub fn fingerprint(&self) -> String {
+        let mut copy = self.clone();
+        copy.store.clear();
+        let bytes =
+            bincode::serde::encode_to_vec(&copy, bincode::config::standard()).expect("plain data");
+        blake3::hash(&bytes).to_hex()[..32].to_string()
+    }
+
+    /// The sweep as flat `key = value` pairs, to name what differs between two configs.
+    pub fn flat(&self) -> BTreeMap<String, String> {
+        let mut out = BTreeMap::new();
+        let mut copy = self.clone();
+        copy.store.clear();
+        let value = serde_json::to_value(&copy).expect("plain data");
+        flatten("", &value, &mut out);
+        out
+    }
+}
+
+fn flatten(prefix: &str, v: &serde_json::Value, out: &mut BTreeMap<String, String>) {
+    match v {
+        serde_json::Value::Object(map) => {
+            for (k, x) in map {
+                flatten(
+                    &if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    },
+                    x,
+                    out,
+                );
+            }
+        }
+        serde_json::Value::Array(items) => {
+            for (i, x) in items.iter().enumerate() {
+                flatten(&format!("{prefix}[{i}]"), x, out);
+            }
+            if items.is_empty() {
+                out.insert(prefix.to_string(), "[]".into());
+            }
+        }
+        other => {
+            out.insert(prefix.to_string(), other.to_string());
+        }
+    }
+}
+
+/// A job's identity: blake3 of its runs' canonical encoding (first 128 bits, hex).
+pub fn job_id(runs: &[RunSpec]) -> String {
+    let bytes =
+        bincode::serde::encode_to_vec(runs, bincode::config::standard()).expect("plain data");
+    blake3::hash(&bytes).to_hex()[..32].to_string()
+}
+
+impl Plan {
+    pub fn runs(&self) -> usize {
+        self.jobs.iter().map(|j| j.runs.len()).sum()
+    }
+
+    /// Training and test episodes of the whole plan.
+    pub fn episodes(&self) -> u64 {
+        self.jobs
+            .iter()
+            .flat_map(|j| &j.runs)
+            .map(|r| {
+                let p = r.protocol;
+                (p.blocks * (p.train_episodes_per_block + p.test_episodes * r.targets.len())) as u64
+            })
+            .sum()
+    }
+}
