@@ -173,6 +173,16 @@ impl Layout {
         })
     }
 
+    /// The grid as text, one line a row (TABs as spaces): a canonical form of the layout.
+    pub fn text(&self) -> String {
+        let mut out = String::with_capacity((self.width + 1) * self.height);
+        for row in self.cells.chunks(self.width) {
+            out.extend(row.iter().map(|&c| c as char));
+            out.push('\n');
+        }
+        out
+    }
+
     /// The character at a cell.
     pub fn at(&self, p: Pos) -> u8 {
         self.cells[p.row as usize * self.width + p.col as usize]

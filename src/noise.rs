@@ -10,7 +10,10 @@
 //! build time we keep only, per row, the running sum of |δ| at the end of each block. A
 //! sample then is exact: draw u uniform on [0, n + Σ|δ|); below n it picks a standard
 //! successor by p; above, binary search finds the block and one regenerated block finds the
-//! state. Everything is a pure function of (MDP identity, σ, seed).
+//! state. Everything is a pure function of (MDP identity, σ, seed); δ = σ·z with one unit
+//! draw z per (MDP, seed).
+
+use std::sync::Arc;
 
 use rand::RngExt;
 use rand_distr::{Distribution, StandardNormal};
@@ -21,18 +24,82 @@ use crate::seed::{self, stream};
 /// Number of states whose noise values are regenerated together.
 pub const BLOCK: usize = 32;
 
-/// The noise of one δ-environment: one draw of δ for every (row, state) of an MDP.
+/// One draw of |z|, z ~ Normal(0, 1), for every (row, state) of an MDP, kept as sums only.
+/// δ = σ·z, so one unit draw serves every σ of the same (MDP, seed): the σ levels of a
+/// target are common-random-number variants of each other.
 #[derive(Debug, Clone)]
-pub struct DeltaEnv {
-    pub sigma: f64,
+pub struct UnitNoise {
     pub seed: u64,
     key: u64,
     n_states: usize,
     n_blocks: usize,
-    /// Σ_j |δ(r, j)| per row.
-    row_noise: Vec<f64>,
-    /// Per row, the sum of |δ| up to the end of each block (`n_blocks` values a row).
+    /// Σ_j |z(r, j)| per row.
+    row_sum: Vec<f64>,
+    /// Per row, the sum of |z| up to the end of each block (`n_blocks` values a row).
     block_cum: Vec<f64>,
+}
+
+impl UnitNoise {
+    /// Draws the unit noise of `mdp` for `seed`: one normal variate per (row, state).
+    pub fn new(mdp: &Mdp, seed: u64) -> UnitNoise {
+        let n_states = mdp.n_states();
+        let n_blocks = n_states.div_ceil(BLOCK);
+        let mut unit = UnitNoise {
+            seed,
+            key: seed::derive(&[stream::NOISE, mdp.identity, seed]),
+            n_states,
+            n_blocks,
+            row_sum: Vec::with_capacity(mdp.n_rows()),
+            block_cum: Vec::with_capacity(mdp.n_rows() * n_blocks),
+        };
+        let mut values = [0.0; BLOCK];
+        for r in 0..mdp.n_rows() {
+            let mut total = 0.0;
+            for b in 0..n_blocks {
+                let len = unit.block_values(r, b, &mut values);
+                total += values[..len].iter().sum::<f64>();
+                unit.block_cum.push(total);
+            }
+            unit.row_sum.push(total);
+        }
+        unit
+    }
+
+    /// Fills `out` with |z(r, j)| for the states j of block `b`; returns how many.
+    fn block_values(&self, r: usize, b: usize, out: &mut [f64; BLOCK]) -> usize {
+        let len = BLOCK.min(self.n_states - b * BLOCK);
+        let mut rng = seed::rng(&[self.key, r as u64, b as u64]);
+        for v in out[..len].iter_mut() {
+            let z: f64 = StandardNormal.sample(&mut rng);
+            *v = z.abs();
+        }
+        len
+    }
+
+    /// The state j with Σ_{i<j} |z_i| ≤ v < Σ_{i≤j} |z_i| in row r, for v in [0, row sum).
+    fn locate(&self, r: usize, v: f64) -> usize {
+        let cum = &self.block_cum[r * self.n_blocks..(r + 1) * self.n_blocks];
+        let b = cum.partition_point(|&c| c <= v).min(self.n_blocks - 1);
+        let mut rest = v - if b == 0 { 0.0 } else { cum[b - 1] };
+        let mut values = [0.0; BLOCK];
+        let len = self.block_values(r, b, &mut values);
+        for (j, &x) in values[..len].iter().enumerate() {
+            if rest < x {
+                return b * BLOCK + j;
+            }
+            rest -= x;
+        }
+        // Rounding put v at the very end of the block: the last state with noise mass.
+        let last = values[..len].iter().rposition(|&x| x > 0.0).unwrap_or(len - 1);
+        b * BLOCK + last
+    }
+}
+
+/// The noise of one δ-environment: δ = σ·z for the unit draw z of (MDP, seed).
+#[derive(Debug, Clone)]
+pub struct DeltaEnv {
+    pub sigma: f64,
+    unit: Arc<UnitNoise>,
 }
 
 /// Why a δ-environment cannot be made.
@@ -46,56 +113,33 @@ impl DeltaEnv {
     /// Draws the δ-environment of `mdp` for `(sigma, seed)`. Cost: one normal variate per
     /// (row, state).
     pub fn new(mdp: &Mdp, sigma: f64, seed: u64) -> Result<DeltaEnv, NoiseError> {
+        DeltaEnv::scaled(Arc::new(UnitNoise::new(mdp, seed)), sigma)
+    }
+
+    /// The δ-environment σ·z of an existing unit draw (no new variates).
+    pub fn scaled(unit: Arc<UnitNoise>, sigma: f64) -> Result<DeltaEnv, NoiseError> {
         if !(sigma.is_finite() && sigma >= 0.0) {
             return Err(NoiseError::BadSigma(sigma));
         }
-        let n_states = mdp.n_states();
-        let n_blocks = n_states.div_ceil(BLOCK);
-        let mut env = DeltaEnv {
-            sigma,
-            seed,
-            key: seed::derive(&[stream::NOISE, mdp.identity, seed]),
-            n_states,
-            n_blocks,
-            row_noise: Vec::with_capacity(mdp.n_rows()),
-            block_cum: Vec::with_capacity(mdp.n_rows() * n_blocks),
-        };
-        let mut values = [0.0; BLOCK];
-        for r in 0..mdp.n_rows() {
-            let mut total = 0.0;
-            for b in 0..n_blocks {
-                let len = env.block_values(r, b, &mut values);
-                total += values[..len].iter().sum::<f64>();
-                env.block_cum.push(total);
-            }
-            env.row_noise.push(total);
-        }
-        Ok(env)
+        Ok(DeltaEnv { sigma, unit })
     }
 
-    /// Fills `out` with |δ(r, j)| for the states j of block `b`; returns how many.
-    fn block_values(&self, r: usize, b: usize, out: &mut [f64; BLOCK]) -> usize {
-        let len = BLOCK.min(self.n_states - b * BLOCK);
-        let mut rng = seed::rng(&[self.key, r as u64, b as u64]);
-        for v in out[..len].iter_mut() {
-            let z: f64 = StandardNormal.sample(&mut rng);
-            *v = self.sigma * z.abs();
-        }
-        len
+    pub fn seed(&self) -> u64 {
+        self.unit.seed
     }
 
     /// Σ_j |δ(r, j)|.
     pub fn row_noise(&self, r: usize) -> f64 {
-        self.row_noise[r]
+        self.sigma * self.unit.row_sum[r]
     }
 
     /// All |δ(r, j)| of a row, j = 0 .. n (for brute-force checks and dynamic programming).
     pub fn abs_delta_row(&self, r: usize, out: &mut Vec<f64>) {
         out.clear();
         let mut values = [0.0; BLOCK];
-        for b in 0..self.n_blocks {
-            let len = self.block_values(r, b, &mut values);
-            out.extend_from_slice(&values[..len]);
+        for b in 0..self.unit.n_blocks {
+            let len = self.unit.block_values(r, b, &mut values);
+            out.extend(values[..len].iter().map(|z| self.sigma * z));
         }
     }
 
@@ -103,40 +147,26 @@ impl DeltaEnv {
     pub fn dense_row(&self, mdp: &Mdp, r: usize) -> Vec<f64> {
         let mut row = Vec::new();
         self.abs_delta_row(r, &mut row);
-        let n = self.n_states as f64;
+        let n = self.unit.n_states as f64;
         for e in mdp.entries(r) {
             row[mdp.next[e] as usize] += n * mdp.prob[e];
         }
-        let z = n + self.row_noise[r];
+        let z = n + self.row_noise(r);
         row.iter_mut().for_each(|x| *x /= z);
         row
     }
 
-    /// Samples the next state of row `r` from T_δ exactly.
+    /// Samples the next state of row `r` from T_δ exactly: u uniform on [0, n + σΣ|z|);
+    /// below n a standard successor by p, above it the state whose |z| interval holds
+    /// (u - n)/σ.
+    #[inline]
     pub fn sample(&self, mdp: &Mdp, r: usize, rng: &mut seed::Rng) -> usize {
-        let n = self.n_states as f64;
-        let u = rng.random::<f64>() * (n + self.row_noise[r]);
+        let n = self.unit.n_states as f64;
+        let u = rng.random::<f64>() * (n + self.row_noise(r));
         if u < n {
             return sample_standard(mdp, r, u / n);
         }
-        let v = u - n;
-        let cum = &self.block_cum[r * self.n_blocks..(r + 1) * self.n_blocks];
-        let b = cum.partition_point(|&c| c <= v).min(self.n_blocks - 1);
-        let mut rest = v - if b == 0 { 0.0 } else { cum[b - 1] };
-        let mut values = [0.0; BLOCK];
-        let len = self.block_values(r, b, &mut values);
-        for (j, &x) in values[..len].iter().enumerate() {
-            if rest < x {
-                return b * BLOCK + j;
-            }
-            rest -= x;
-        }
-        // Rounding put u at the very end of the block: the last state with noise mass.
-        let last = values[..len]
-            .iter()
-            .rposition(|&x| x > 0.0)
-            .unwrap_or(len - 1);
-        b * BLOCK + last
+        self.unit.locate(r, ((u - n) / self.sigma).min(self.unit.row_sum[r]))
     }
 }
 

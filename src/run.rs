@@ -14,7 +14,7 @@ use crate::explore::greedy;
 use crate::games::{Dynamics, GameError};
 use crate::layout::{Layout, LayoutError};
 use crate::mdp::Mdp;
-use crate::noise::{DeltaEnv, NoiseError, World};
+use crate::noise::{DeltaEnv, NoiseError, UnitNoise, World};
 use crate::seed::{self, stream};
 
 /// A world to train or test in: a layout, the game's dynamics, and a noise level.
@@ -154,6 +154,8 @@ pub enum RunError {
 #[derive(Default)]
 pub struct Worlds {
     mdps: HashMap<(String, String), Arc<Mdp>>,
+    /// One unit draw per (MDP, noise seed), shared by every σ.
+    units: HashMap<((String, String), u64), Arc<UnitNoise>>,
     noise: HashMap<((String, String), u64, u64), Arc<DeltaEnv>>,
     row_maps: HashMap<((String, String), (String, String)), Arc<Vec<Option<u32>>>>,
 }
@@ -176,8 +178,11 @@ impl Worlds {
             if w.sigma > 0.0 {
                 let nkey = (key.clone(), w.sigma.to_bits(), spec.noise_seed());
                 if !self.noise.contains_key(&nkey) {
-                    let env = DeltaEnv::new(&self.mdps[&key], w.sigma, spec.noise_seed())?;
-                    self.noise.insert(nkey, Arc::new(env));
+                    let unit = self
+                        .units
+                        .entry((key.clone(), spec.noise_seed()))
+                        .or_insert_with(|| Arc::new(UnitNoise::new(&self.mdps[&key], spec.noise_seed())));
+                    self.noise.insert(nkey, Arc::new(DeltaEnv::scaled(unit.clone(), w.sigma)?));
                 }
             } else if w.sigma < 0.0 || !w.sigma.is_finite() {
                 return Err(NoiseError::BadSigma(w.sigma).into());
@@ -219,6 +224,7 @@ impl Worlds {
 
     /// Drops the δ-environments (they are per seed; MDPs are kept).
     pub fn clear_noise(&mut self) {
+        self.units.clear();
         self.noise.clear();
     }
 }
@@ -382,4 +388,32 @@ fn test_episode(
         }
     }
     (ret, max_steps, true)
+}
+
+/// Runs a job's runs, seed by seed so that each seed's δ-environments are built once and
+/// shared by its runs (L and G of a seed face the same draw). Results come back in the
+/// job's order. `should_stop` is polled between runs; `Ok(None)` means it said stop.
+pub fn run_job(runs: &[RunSpec], should_stop: &dyn Fn() -> bool) -> Result<Option<Vec<RunResult>>, RunError> {
+    let mut seeds: Vec<u64> = Vec::new();
+    for r in runs {
+        if !seeds.contains(&r.seed) {
+            seeds.push(r.seed);
+        }
+    }
+    let mut results: Vec<Option<RunResult>> = vec![None; runs.len()];
+    let mut worlds = Worlds::new();
+    for seed in seeds {
+        worlds.clear_noise();
+        let mine: Vec<usize> = (0..runs.len()).filter(|&i| runs[i].seed == seed).collect();
+        for &i in &mine {
+            worlds.prepare(&runs[i])?;
+        }
+        for &i in &mine {
+            if should_stop() {
+                return Ok(None);
+            }
+            results[i] = Some(run(&runs[i], &worlds)?);
+        }
+    }
+    Ok(Some(results.into_iter().map(|r| r.expect("every run was run")).collect()))
 }

@@ -1,0 +1,200 @@
+//! `indoor train`: seeds of one agent type trained in-process (rayon) on one world and
+//! tested on one or more targets of the same layout; prints the final scores.
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use indoor::agents::AgentSpec;
+use indoor::run::{Protocol, RunSpec, WorldSpec, run_job};
+use indoor::stats;
+
+use crate::model::{load_layout, parse_dynamics};
+
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// A built-in layout name or a path to a .lay file.
+    #[arg(value_name = "LAYOUT")]
+    pub layout: String,
+    /// The training world's dynamics (default: the game's default).
+    #[arg(long, value_name = "SPEC")]
+    pub dynamics: Option<String>,
+    /// The training world's noise σ (0: noise-free).
+    #[arg(long, value_name = "S", default_value_t = 0.0, allow_negative_numbers = true)]
+    pub sigma: f64,
+    /// Agent type: qlearning-boltzmann, qlearning-egreedy, sarsa-boltzmann, sarsa-egreedy.
+    #[arg(long, value_name = "NAME")]
+    pub agent: String,
+    /// Number of seeds (runs), 0 .. N.
+    #[arg(long, value_name = "N", default_value_t = 20)]
+    pub seeds: u64,
+    /// A target to test on, written DYNAMICS/SIGMA (e.g. random/0.5, teleporting:0.5/0);
+    /// repeat for several. Default: the training world itself.
+    #[arg(long = "test-on", value_name = "DYNAMICS/SIGMA")]
+    pub test_on: Vec<String>,
+    /// Training episodes in all.
+    #[arg(long, default_value_t = 1000)]
+    pub episodes: usize,
+    /// Training episodes per block; a test follows every block.
+    #[arg(long, default_value_t = 10)]
+    pub block_size: usize,
+    /// Greedy test episodes per target after each block.
+    #[arg(long, default_value_t = 10)]
+    pub test_episodes: usize,
+    /// Step cap of every episode.
+    #[arg(long, default_value_t = 1000)]
+    pub max_steps: usize,
+    /// The sweep seed all random streams derive from.
+    #[arg(long, default_value_t = 1)]
+    pub sweep_seed: u64,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Serialize)]
+struct TargetSummary {
+    target: String,
+    final_mean: Option<f64>,
+    final_sem: Option<f64>,
+    curve_mean: Vec<f64>,
+    curve_sem: Vec<Option<f64>>,
+    per_seed_final: Vec<f64>,
+    truncated_test_episodes: u64,
+}
+
+#[derive(Serialize)]
+struct TrainSummary {
+    layout: String,
+    train: String,
+    agent: String,
+    seeds: u64,
+    protocol: Protocol,
+    seconds: f64,
+    steps: u64,
+    steps_per_second: f64,
+    truncated_train_episodes: u64,
+    targets: Vec<TargetSummary>,
+}
+
+fn finite(x: f64) -> Option<f64> {
+    x.is_finite().then_some(x)
+}
+
+pub fn train_command(args: &TrainArgs) -> Result<()> {
+    let layout = load_layout(&args.layout)?;
+    let agent: AgentSpec = args.agent.parse().map_err(|e| anyhow::anyhow!("--agent: {e}"))?;
+    if args.seeds == 0 {
+        bail!("--seeds must be at least 1");
+    }
+    if args.episodes == 0 || args.block_size == 0 || args.test_episodes == 0 || args.max_steps == 0 {
+        bail!("--episodes, --block-size, --test-episodes and --max-steps must be at least 1");
+    }
+    if args.episodes % args.block_size != 0 {
+        bail!("--block-size {} does not divide --episodes {}", args.block_size, args.episodes);
+    }
+    let world = |dynamics: Option<&str>, sigma: f64, what: &str| -> Result<WorldSpec> {
+        if !(sigma.is_finite() && sigma >= 0.0) {
+            bail!("{what}: sigma must be a finite number >= 0, got {sigma}");
+        }
+        let dynamics = parse_dynamics(dynamics, layout.game).with_context(|| what.to_string())?;
+        indoor::games::Game::new(&layout, dynamics).with_context(|| what.to_string())?;
+        Ok(WorldSpec { layout: layout.name.clone(), layout_text: layout.text(), dynamics, sigma })
+    };
+    let train = world(args.dynamics.as_deref(), args.sigma, "--dynamics")?;
+    let mut targets = Vec::new();
+    for t in &args.test_on {
+        let what = format!("--test-on {t:?}");
+        let (dynamics, sigma) = match t.rsplit_once('/') {
+            Some((d, s)) => {
+                (d, s.parse::<f64>().with_context(|| format!("{what}: sigma {s:?} is not a number"))?)
+            }
+            None => (t.as_str(), 0.0),
+        };
+        targets.push(world(Some(dynamics), sigma, &what)?);
+    }
+    if targets.is_empty() {
+        targets.push(train.clone());
+    }
+    let protocol = Protocol {
+        blocks: args.episodes / args.block_size,
+        train_episodes_per_block: args.block_size,
+        test_episodes: args.test_episodes,
+        max_steps: args.max_steps,
+    };
+    let runs: Vec<RunSpec> = (0..args.seeds)
+        .map(|seed| RunSpec {
+            train: train.clone(),
+            targets: targets.clone(),
+            agent,
+            protocol,
+            sweep_seed: args.sweep_seed,
+            seed,
+        })
+        .collect();
+    let start = std::time::Instant::now();
+    // One seed a task: each builds its own δ-environments, rayon spreads them over cores.
+    let results = runs
+        .par_iter()
+        .map(|r| run_job(std::slice::from_ref(r), &|| false).map(|x| x.expect("never stopped").remove(0)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let seconds = start.elapsed().as_secs_f64();
+    let steps: u64 = results.iter().map(|r| r.steps).sum();
+    let mut summaries = Vec::new();
+    for (i, t) in targets.iter().enumerate() {
+        let curves: Vec<&[f64]> = results.iter().map(|r| r.targets[i].scores.as_slice()).collect();
+        let per_block = stats::curve_mean_sem(&curves)?;
+        let last = per_block.last().expect("at least one block");
+        summaries.push(TargetSummary {
+            target: t.name(),
+            final_mean: finite(last.mean),
+            final_sem: finite(last.sem),
+            curve_mean: per_block.iter().map(|b| b.mean).collect(),
+            curve_sem: per_block.iter().map(|b| finite(b.sem)).collect(),
+            per_seed_final: curves.iter().map(|c| *c.last().expect("a block")).collect(),
+            truncated_test_episodes: results.iter().map(|r| r.targets[i].truncated as u64).sum(),
+        });
+    }
+    let summary = TrainSummary {
+        layout: layout.name.clone(),
+        train: train.name(),
+        agent: agent.name().into(),
+        seeds: args.seeds,
+        protocol,
+        seconds,
+        steps,
+        steps_per_second: steps as f64 / seconds,
+        truncated_train_episodes: results.iter().map(|r| r.train_truncated as u64).sum(),
+        targets: summaries,
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&summary)?);
+        return Ok(());
+    }
+    println!(
+        "{} trained on {} ({} seeds, {} blocks of {} episodes): {:.2} s, {:.1} M steps/s",
+        summary.agent,
+        summary.train,
+        args.seeds,
+        protocol.blocks,
+        protocol.train_episodes_per_block,
+        seconds,
+        summary.steps_per_second / 1e6
+    );
+    for t in &summary.targets {
+        let fmt = |x: Option<f64>| x.map_or("n/a".to_string(), |v| format!("{v:.2}"));
+        println!(
+            "  on {:<32} final score {} ± {} (SEM){}",
+            t.target,
+            fmt(t.final_mean),
+            fmt(t.final_sem),
+            if t.truncated_test_episodes > 0 {
+                format!(", {} test episodes cut at {} steps", t.truncated_test_episodes, args.max_steps)
+            } else {
+                String::new()
+            }
+        );
+    }
+    Ok(())
+}
