@@ -3,6 +3,7 @@
 //! between coordinator and workers, and statistics. No I/O: the binaries do that.
 
 pub mod agents;
+pub mod analysis;
 pub mod dp;
 pub mod explore;
 pub mod games;

@@ -90,7 +90,10 @@ impl UnitNoise {
             rest -= x;
         }
         // Rounding put v at the very end of the block: the last state with noise mass.
-        let last = values[..len].iter().rposition(|&x| x > 0.0).unwrap_or(len - 1);
+        let last = values[..len]
+            .iter()
+            .rposition(|&x| x > 0.0)
+            .unwrap_or(len - 1);
         b * BLOCK + last
     }
 }
@@ -166,7 +169,8 @@ impl DeltaEnv {
         if u < n {
             return sample_standard(mdp, r, u / n);
         }
-        self.unit.locate(r, ((u - n) / self.sigma).min(self.unit.row_sum[r]))
+        self.unit
+            .locate(r, ((u - n) / self.sigma).min(self.unit.row_sum[r]))
     }
 }
 

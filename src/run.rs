@@ -40,6 +40,12 @@ impl WorldSpec {
     }
 }
 
+/// The seed of the δ draws of seed k in a sweep: every noisy world of seed k is drawn from it
+/// (with the world's MDP identity), so L and G of seed k face the same target.
+pub fn noise_seed(sweep_seed: u64, k: u64) -> u64 {
+    seed::derive(&[sweep_seed, stream::NOISE, k])
+}
+
 /// Episode counts of the protocol.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Protocol {
@@ -96,7 +102,7 @@ impl RunSpec {
 
     /// The seed of the δ draw of a noisy world in this run (shared by L and G of seed k).
     pub fn noise_seed(&self) -> u64 {
-        seed::derive(&[self.sweep_seed, stream::NOISE, self.seed])
+        noise_seed(self.sweep_seed, self.seed)
     }
 }
 
@@ -181,8 +187,11 @@ impl Worlds {
                     let unit = self
                         .units
                         .entry((key.clone(), spec.noise_seed()))
-                        .or_insert_with(|| Arc::new(UnitNoise::new(&self.mdps[&key], spec.noise_seed())));
-                    self.noise.insert(nkey, Arc::new(DeltaEnv::scaled(unit.clone(), w.sigma)?));
+                        .or_insert_with(|| {
+                            Arc::new(UnitNoise::new(&self.mdps[&key], spec.noise_seed()))
+                        });
+                    self.noise
+                        .insert(nkey, Arc::new(DeltaEnv::scaled(unit.clone(), w.sigma)?));
                 }
             } else if w.sigma < 0.0 || !w.sigma.is_finite() {
                 return Err(NoiseError::BadSigma(w.sigma).into());
@@ -393,7 +402,10 @@ fn test_episode(
 /// Runs a job's runs, seed by seed so that each seed's δ-environments are built once and
 /// shared by its runs (L and G of a seed face the same draw). Results come back in the
 /// job's order. `should_stop` is polled between runs; `Ok(None)` means it said stop.
-pub fn run_job(runs: &[RunSpec], should_stop: &dyn Fn() -> bool) -> Result<Option<Vec<RunResult>>, RunError> {
+pub fn run_job(
+    runs: &[RunSpec],
+    should_stop: &dyn Fn() -> bool,
+) -> Result<Option<Vec<RunResult>>, RunError> {
     let mut seeds: Vec<u64> = Vec::new();
     for r in runs {
         if !seeds.contains(&r.seed) {
@@ -415,5 +427,10 @@ pub fn run_job(runs: &[RunSpec], should_stop: &dyn Fn() -> bool) -> Result<Optio
             results[i] = Some(run(&runs[i], &worlds)?);
         }
     }
-    Ok(Some(results.into_iter().map(|r| r.expect("every run was run")).collect()))
+    Ok(Some(
+        results
+            .into_iter()
+            .map(|r| r.expect("every run was run"))
+            .collect(),
+    ))
 }

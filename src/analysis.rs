@@ -1,0 +1,517 @@
+//! From a sweep's results to the paper's numbers (SPEC 6): per comparison and agent type
+//! the L and G curves, the final-point tests and verdict, exploration overlap (D_LG),
+//! regret against the DP optimum; across comparisons the Holm adjustment, D_LG by verdict
+//! and the Spearman correlation between D_LG and R_G - R_L per game.
+//!
+//! Pure: it takes the sweep and the runs' results in memory and rebuilds the MDPs it needs.
+
+use std::collections::HashMap;
+
+use serde::Serialize;
+
+use crate::agents::BitSet;
+use crate::dp;
+use crate::games::GameError;
+use crate::layout::{GameKind, Layout};
+use crate::mdp::Mdp;
+use crate::noise::{DeltaEnv, UnitNoise};
+use crate::plan::{Comparison, ComparisonKind, Sweep};
+use crate::run::{WorldSpec, noise_seed};
+use crate::stats::{self, BootstrapCi, BootstrapConfig, MeanSem, Spearman, TTest, Verdict};
+
+/// What one stored run contributes.
+#[derive(Debug, Clone)]
+pub struct RunRecord {
+    /// The training world's name (`WorldSpec::name`).
+    pub train: String,
+    pub agent: String,
+    pub seed: u64,
+    /// (target name, scores per block, truncated test episodes).
+    pub curves: Vec<(String, Vec<f64>, u32)>,
+    pub train_truncated: u32,
+    pub visited_states: BitSet,
+    pub taken_rows: BitSet,
+}
+
+/// Overlap of the (state, action) pairs L and G met, as percentages of the pairs either met.
+#[derive(Debug, Clone, Serialize)]
+pub struct Coverage {
+    pub p_lg: f64,
+    pub p_l: f64,
+    pub p_g: f64,
+    /// D_LG = P_L + P_G, mean over paired seeds.
+    pub d_lg: f64,
+    pub d_lg_sem: f64,
+    pub per_seed_d_lg: Vec<f64>,
+}
+
+/// The exploration grid of one seed: per target row (state, action), who met it.
+#[derive(Debug, Clone, Serialize)]
+pub struct Grid {
+    pub seed: u64,
+    pub n_states: usize,
+    pub n_actions: usize,
+    pub action_names: Vec<String>,
+    /// (target state, action, 1 = both, 2 = only L, 3 = only G), by state coverage.
+    pub cells: Vec<(u32, u8, u8)>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Exploration {
+    /// The paper's count: a pair is met when its state was visited.
+    pub by_state: Coverage,
+    /// The stricter count: the action was actually taken in that state.
+    pub by_action: Coverage,
+    pub grid: Grid,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Regret {
+    /// Optimal expected undiscounted return of the target within the step cap.
+    pub r_star: f64,
+    /// δ draws R* is averaged over (0 for a noise-free target).
+    pub noise_draws: usize,
+    /// Σ over blocks of (R* - mean score).
+    pub l_regret: f64,
+    pub g_regret: f64,
+    /// L regret / G regret: above 1, G came closer to the optimum.
+    pub ratio: f64,
+}
+
+/// One comparison for one agent type.
+#[derive(Debug, Clone, Serialize)]
+pub struct Cell {
+    pub comparison: String,
+    pub kind: ComparisonKind,
+    pub game: GameKind,
+    pub layout: String,
+    pub target: String,
+    pub l_train: String,
+    pub g_train: String,
+    pub agent: String,
+    /// L and G are the same training (σ = 0 target): identical by construction.
+    pub trivial: bool,
+    pub n_l: usize,
+    pub n_g: usize,
+    pub n_paired: usize,
+    pub l_curve: Vec<MeanSem>,
+    pub g_curve: Vec<MeanSem>,
+    pub l_final: Vec<f64>,
+    pub g_final: Vec<f64>,
+    pub student: Option<TTest>,
+    pub welch: Option<TTest>,
+    pub paired: Option<TTest>,
+    pub hedges_g: f64,
+    pub bootstrap: Option<BootstrapCi>,
+    /// Student p-value, Holm-adjusted across the non-trivial cells of the sweep.
+    pub p_holm: f64,
+    pub verdict: Verdict,
+    pub l_truncated: u64,
+    pub g_truncated: u64,
+    pub exploration: Option<Exploration>,
+    pub regret: Option<Regret>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct VerdictGroups {
+    /// Mean D_LG (state coverage) of the cells with G > L, and of the others.
+    pub g_better_d_lg: Vec<f64>,
+    pub others_d_lg: Vec<f64>,
+    pub test: Option<TTest>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct GameCorrelation {
+    pub game: GameKind,
+    /// Spearman ρ between D_LG and R_G - R_L over the game's non-trivial cells.
+    pub spearman: Option<Spearman>,
+    pub n: usize,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Analysis {
+    pub cells: Vec<Cell>,
+    pub d_lg_by_verdict: VerdictGroups,
+    pub correlations: Vec<GameCorrelation>,
+    pub regret_noise_draws: usize,
+    pub bootstrap_seed: u64,
+}
+
+/// Options of the analysis.
+#[derive(Debug, Clone, Copy)]
+pub struct Options {
+    /// δ draws (the first seeds' draws) R* of a noisy target is averaged over.
+    pub regret_noise_draws: usize,
+    pub bootstrap_seed: u64,
+    pub bootstrap_resamples: usize,
+}
+
+impl Default for Options {
+    fn default() -> Options {
+        Options {
+            regret_noise_draws: 2,
+            bootstrap_seed: 20250,
+            bootstrap_resamples: 2000,
+        }
+    }
+}
+
+/// MDPs by world, built once.
+struct Models {
+    mdps: HashMap<(String, String), Mdp>,
+}
+
+impl Models {
+    fn get(&mut self, w: &WorldSpec) -> Result<&Mdp, GameError> {
+        let key = (w.layout_text.clone(), w.dynamics.to_string());
+        if !self.mdps.contains_key(&key) {
+            let layout = Layout::parse(&w.layout, &w.layout_text)?;
+            self.mdps
+                .insert(key.clone(), Mdp::build(&layout, w.dynamics)?);
+        }
+        Ok(&self.mdps[&key])
+    }
+}
+
+/// Analyses every comparison × agent type of the sweep from the runs present (a partial
+/// sweep gives cells with fewer seeds).
+pub fn analyse(sweep: &Sweep, runs: &[RunRecord], options: Options) -> Result<Analysis, GameError> {
+    let mut by_training: HashMap<(&str, &str), Vec<&RunRecord>> = HashMap::new();
+    for r in runs {
+        by_training
+            .entry((r.train.as_str(), r.agent.as_str()))
+            .or_default()
+            .push(r);
+    }
+    for list in by_training.values_mut() {
+        list.sort_by_key(|r| r.seed);
+    }
+    let mut models = Models {
+        mdps: HashMap::new(),
+    };
+    let mut r_star_cache: HashMap<String, (f64, usize)> = HashMap::new();
+    let mut cells = Vec::new();
+    for c in &sweep.comparisons {
+        for agent in &sweep.agents {
+            let name = agent.name();
+            let empty = Vec::new();
+            let (l_name, g_name) = (c.l_train.name(), c.g_train.name());
+            let l = by_training.get(&(l_name.as_str(), name)).unwrap_or(&empty);
+            let g = by_training.get(&(g_name.as_str(), name)).unwrap_or(&empty);
+            let mut cell = cell(sweep, c, name, l, g, &mut models, options)?;
+            if !cell.l_curve.is_empty() && !cell.g_curve.is_empty() {
+                let target = c.target.name();
+                let (r_star, draws) = match r_star_cache.get(&target) {
+                    Some(&x) => x,
+                    None => {
+                        let x = r_star(sweep, &c.target, &mut models, options.regret_noise_draws)?;
+                        r_star_cache.insert(target, x);
+                        x
+                    }
+                };
+                let regret = |curve: &[MeanSem]| curve.iter().map(|b| r_star - b.mean).sum::<f64>();
+                let (lr, gr) = (regret(&cell.l_curve), regret(&cell.g_curve));
+                cell.regret = Some(Regret {
+                    r_star,
+                    noise_draws: draws,
+                    l_regret: lr,
+                    g_regret: gr,
+                    ratio: lr / gr,
+                });
+            }
+            cells.push(cell);
+        }
+    }
+    // Holm across the non-trivial cells that have a p-value.
+    let idx: Vec<usize> = (0..cells.len()).filter(|&i| !cells[i].trivial).collect();
+    let ps: Vec<f64> = idx
+        .iter()
+        .map(|&i| cells[i].student.as_ref().map_or(f64::NAN, |t| t.p_value))
+        .collect();
+    let adjusted = stats::holm_adjust(&ps).unwrap_or_else(|_| vec![f64::NAN; ps.len()]);
+    for (&i, &p) in idx.iter().zip(&adjusted) {
+        let c = &mut cells[i];
+        c.p_holm = p;
+        c.verdict = if c.g_final.is_empty() || c.l_final.is_empty() {
+            Verdict::Undetermined
+        } else {
+            stats::verdict(&c.g_final, &c.l_final, p, stats::ALPHA).unwrap_or(Verdict::Undetermined)
+        };
+    }
+    let d_lg = |c: &Cell| c.exploration.as_ref().map(|e| e.by_state.d_lg);
+    let live: Vec<&Cell> = cells
+        .iter()
+        .filter(|c| !c.trivial && d_lg(c).is_some())
+        .collect();
+    let g_better: Vec<f64> = live
+        .iter()
+        .filter(|c| c.verdict == Verdict::GBetter)
+        .filter_map(|c| d_lg(c))
+        .collect();
+    let others: Vec<f64> = live
+        .iter()
+        .filter(|c| c.verdict != Verdict::GBetter)
+        .filter_map(|c| d_lg(c))
+        .collect();
+    let test = stats::student_t_test(&g_better, &others).ok();
+    let mut correlations = Vec::new();
+    for game in [GameKind::Pacman, GameKind::Pong, GameKind::Breakout] {
+        let mine: Vec<&&Cell> = live.iter().filter(|c| c.game == game).collect();
+        if mine.is_empty() {
+            continue;
+        }
+        let x: Vec<f64> = mine.iter().filter_map(|c| d_lg(c)).collect();
+        let y: Vec<f64> = mine
+            .iter()
+            .map(|c| mean_of(&c.g_final) - mean_of(&c.l_final))
+            .collect();
+        correlations.push(GameCorrelation {
+            game,
+            spearman: stats::spearman(&x, &y).ok(),
+            n: x.len(),
+        });
+    }
+    Ok(Analysis {
+        cells,
+        d_lg_by_verdict: VerdictGroups {
+            g_better_d_lg: g_better,
+            others_d_lg: others,
+            test,
+        },
+        correlations,
+        regret_noise_draws: options.regret_noise_draws,
+        bootstrap_seed: options.bootstrap_seed,
+    })
+}
+
+fn mean_of(xs: &[f64]) -> f64 {
+    xs.iter().sum::<f64>() / xs.len() as f64
+}
+
+fn curve_of<'a>(r: &'a RunRecord, target: &str) -> Option<&'a (String, Vec<f64>, u32)> {
+    r.curves.iter().find(|(t, _, _)| t == target)
+}
+
+fn cell(
+    sweep: &Sweep,
+    c: &Comparison,
+    agent: &str,
+    l: &[&RunRecord],
+    g: &[&RunRecord],
+    models: &mut Models,
+    options: Options,
+) -> Result<Cell, GameError> {
+    let target = c.target.name();
+    let curves = |runs: &[&RunRecord]| -> Vec<Vec<f64>> {
+        runs.iter()
+            .filter_map(|r| curve_of(r, &target))
+            .map(|(_, s, _)| s.clone())
+            .collect()
+    };
+    let truncated = |runs: &[&RunRecord]| {
+        runs.iter()
+            .filter_map(|r| curve_of(r, &target))
+            .map(|x| x.2 as u64)
+            .sum::<u64>()
+    };
+    let (lc, gc) = (curves(l), curves(g));
+    let summary = |cs: &[Vec<f64>]| stats::curve_mean_sem(cs).unwrap_or_default();
+    let last = |cs: &[Vec<f64>]| {
+        cs.iter()
+            .filter_map(|x| x.last().copied())
+            .collect::<Vec<f64>>()
+    };
+    let (l_final, g_final) = (last(&lc), last(&gc));
+    // Pairs: the same seed on both sides (they share the target's δ draw).
+    let mut paired_l = Vec::new();
+    let mut paired_g = Vec::new();
+    let mut pairs = Vec::new();
+    for lr in l {
+        if let Some(gr) = g.iter().find(|gr| gr.seed == lr.seed)
+            && let (Some(a), Some(b)) = (curve_of(lr, &target), curve_of(gr, &target))
+        {
+            paired_l.push(*a.1.last().unwrap_or(&f64::NAN));
+            paired_g.push(*b.1.last().unwrap_or(&f64::NAN));
+            pairs.push((*lr, *gr));
+        }
+    }
+    let both = !l_final.is_empty() && !g_final.is_empty();
+    let trivial = c.l_train == c.g_train;
+    let exploration = if pairs.is_empty() {
+        None
+    } else {
+        Some(exploration(c, &pairs, models)?)
+    };
+    let (l_truncated, g_truncated) = (truncated(l), truncated(g));
+    Ok(Cell {
+        comparison: c.name.clone(),
+        kind: c.kind,
+        game: models.get(&c.target)?.game_kind(),
+        layout: c.target.layout.clone(),
+        target,
+        l_train: c.l_train.name(),
+        g_train: c.g_train.name(),
+        agent: agent.to_string(),
+        trivial,
+        n_l: lc.len(),
+        n_g: gc.len(),
+        n_paired: pairs.len(),
+        l_curve: summary(&lc),
+        g_curve: summary(&gc),
+        student: both
+            .then(|| stats::student_t_test(&g_final, &l_final).ok())
+            .flatten(),
+        welch: both
+            .then(|| stats::welch_t_test(&g_final, &l_final).ok())
+            .flatten(),
+        paired: (!paired_l.is_empty())
+            .then(|| stats::paired_t_test(&paired_g, &paired_l).ok())
+            .flatten(),
+        hedges_g: if both {
+            stats::hedges_g(&g_final, &l_final).unwrap_or(f64::NAN)
+        } else {
+            f64::NAN
+        },
+        bootstrap: both
+            .then(|| {
+                let mut cfg = BootstrapConfig::new(options.bootstrap_seed ^ sweep.sweep_seed);
+                cfg.resamples = options.bootstrap_resamples;
+                stats::bootstrap_mean_diff_ci(&g_final, &l_final, cfg).ok()
+            })
+            .flatten(),
+        p_holm: f64::NAN,
+        verdict: if trivial {
+            Verdict::NoDifference
+        } else {
+            Verdict::Undetermined
+        },
+        l_truncated,
+        g_truncated,
+        l_final,
+        g_final,
+        exploration,
+        regret: None,
+    })
+}
+
+/// L's and G's visited sets mapped into the target MDP's rows, per paired seed.
+fn exploration(
+    c: &Comparison,
+    pairs: &[(&RunRecord, &RunRecord)],
+    models: &mut Models,
+) -> Result<Exploration, GameError> {
+    let target = models.get(&c.target)?.clone();
+    let mut maps = Vec::new();
+    for w in [&c.l_train, &c.g_train] {
+        let train = models.get(w)?;
+        // For each target state / row, the training MDP's state / row with its identity.
+        maps.push((target.match_states(train), target.match_rows(train)));
+    }
+    let rows_of = |side: usize, r: &RunRecord| -> (BitSet, BitSet) {
+        let (states, rows) = &maps[side];
+        let mut by_state = BitSet::new(target.n_rows());
+        let mut by_action = BitSet::new(target.n_rows());
+        for s in 0..target.n_states() {
+            if states[s].is_some_and(|t| r.visited_states.contains(t as usize)) {
+                for row in target.rows(s) {
+                    by_state.insert(row);
+                }
+            }
+            for row in target.rows(s) {
+                if rows[row].is_some_and(|t| r.taken_rows.contains(t as usize)) {
+                    by_action.insert(row);
+                }
+            }
+        }
+        (by_state, by_action)
+    };
+    let mut per_seed: Vec<[(f64, f64, f64); 2]> = Vec::new();
+    let mut grid = None;
+    for (l, g) in pairs {
+        let (ls, la) = rows_of(0, l);
+        let (gs, ga) = rows_of(1, g);
+        per_seed.push([overlap(&ls, &gs), overlap(&la, &ga)]);
+        if grid.is_none() {
+            let mut cells = Vec::new();
+            for s in 0..target.n_states() {
+                for row in target.rows(s) {
+                    let code = match (ls.contains(row), gs.contains(row)) {
+                        (true, true) => 1,
+                        (true, false) => 2,
+                        (false, true) => 3,
+                        (false, false) => continue,
+                    };
+                    cells.push((s as u32, target.row_action[row], code));
+                }
+            }
+            let names = target.game.action_names();
+            grid = Some(Grid {
+                seed: l.seed,
+                n_states: target.n_states(),
+                n_actions: names.len(),
+                action_names: names.iter().map(|n| n.to_string()).collect(),
+                cells,
+            });
+        }
+    }
+    let coverage = |k: usize| {
+        let d: Vec<f64> = per_seed.iter().map(|p| p[k].1 + p[k].2).collect();
+        let m = |f: fn(&(f64, f64, f64)) -> f64| {
+            mean_of(&per_seed.iter().map(|p| f(&p[k])).collect::<Vec<_>>())
+        };
+        Coverage {
+            p_lg: m(|x| x.0),
+            p_l: m(|x| x.1),
+            p_g: m(|x| x.2),
+            d_lg: mean_of(&d),
+            d_lg_sem: stats::sem(&d).unwrap_or(f64::NAN),
+            per_seed_d_lg: d,
+        }
+    };
+    Ok(Exploration {
+        by_state: coverage(0),
+        by_action: coverage(1),
+        grid: grid.expect("at least one pair"),
+    })
+}
+
+/// (P_LG, P_L, P_G) in percent of the pairs met by either.
+fn overlap(l: &BitSet, g: &BitSet) -> (f64, f64, f64) {
+    let (mut both, mut only_l, mut only_g) = (0usize, 0usize, 0usize);
+    for (a, b) in l.words.iter().zip(&g.words) {
+        both += (a & b).count_ones() as usize;
+        only_l += (a & !b).count_ones() as usize;
+        only_g += (!a & b).count_ones() as usize;
+    }
+    let either = (both + only_l + only_g) as f64;
+    if either == 0.0 {
+        return (f64::NAN, f64::NAN, f64::NAN);
+    }
+    (
+        100.0 * both as f64 / either,
+        100.0 * only_l as f64 / either,
+        100.0 * only_g as f64 / either,
+    )
+}
+
+/// R* of a target: for a noisy one, the mean over the δ draws of its first seeds.
+fn r_star(
+    sweep: &Sweep,
+    target: &WorldSpec,
+    models: &mut Models,
+    draws: usize,
+) -> Result<(f64, usize), GameError> {
+    let mdp = models.get(target)?;
+    let horizon = sweep.protocol.max_steps;
+    if target.sigma == 0.0 {
+        return Ok((dp::undiscounted(mdp, None, horizon).v[0], 0));
+    }
+    let draws = draws.clamp(1, sweep.seeds as usize);
+    let mut total = 0.0;
+    for k in 0..draws as u64 {
+        let unit = std::sync::Arc::new(UnitNoise::new(mdp, noise_seed(sweep.sweep_seed, k)));
+        let env = DeltaEnv::scaled(unit, target.sigma).expect("sigma checked by the plan");
+        total += dp::undiscounted(mdp, Some(&env), horizon).v[0];
+    }
+    Ok((total / draws as f64, draws))
+}
