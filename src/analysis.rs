@@ -16,7 +16,7 @@ use crate::layout::{GameKind, Layout};
 use crate::mdp::Mdp;
 use crate::noise::{DeltaEnv, UnitNoise};
 use crate::plan::{Comparison, ComparisonKind, Sweep};
-use crate::run::{WorldSpec, noise_seed};
+use crate::run::{RunResult, RunSpec, WorldSpec, noise_seed};
 use crate::stats::{self, BootstrapCi, BootstrapConfig, MeanSem, Spearman, TTest, Verdict};
 
 /// What one stored run contributes.
@@ -31,6 +31,21 @@ pub struct RunRecord {
     pub train_truncated: u32,
     pub visited_states: BitSet,
     pub taken_rows: BitSet,
+}
+
+impl RunRecord {
+    /// The record of a run's result.
+    pub fn from_run(spec: &RunSpec, result: &RunResult) -> RunRecord {
+        RunRecord {
+            train: spec.train.name(),
+            agent: spec.agent.name().to_string(),
+            seed: spec.seed,
+            curves: result.targets.iter().map(|t| (t.target.clone(), t.scores.clone(), t.truncated)).collect(),
+            train_truncated: result.train_truncated,
+            visited_states: result.visited_states.clone(),
+            taken_rows: result.taken_rows.clone(),
+        }
+    }
 }
 
 /// Overlap of the (state, action) pairs L and G met, as percentages of the pairs either met.
