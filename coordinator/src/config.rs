@@ -1,0 +1,46 @@
+//! Reading a sweep file: the text, `--set` overrides, and layouts named by built-in name or
+//! by a path (relative to the sweep file's folder, then to the working directory).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+
+use indoor::layout::builtin;
+use indoor::plan::{Sweep, parse_sweep};
+
+/// The sweep file used when none is named.
+pub const DEFAULT_SWEEP: &str = "configs/quick.toml";
+
+/// A parsed sweep with the text it came from.
+pub struct LoadedSweep {
+    pub path: PathBuf,
+    pub text: String,
+    pub overrides: Vec<String>,
+    pub sweep: Sweep,
+}
+
+pub fn load_sweep(path: &Path, overrides: &[String]) -> Result<LoadedSweep> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read sweep file {}", path.display()))?;
+    let folder = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let resolve = |name: &str| -> Result<String, String> {
+        if let Some(text) = builtin(name) {
+            return Ok(text.to_string());
+        }
+        for candidate in [folder.join(name), PathBuf::from(name)] {
+            if candidate.is_file() {
+                return std::fs::read_to_string(&candidate).map_err(|e| format!("cannot read layout {}: {e}", candidate.display()));
+            }
+        }
+        Err(format!("unknown layout {name:?}: not a built-in layout and no such file"))
+    };
+    let sweep = parse_sweep(&path.display().to_string(), &text, overrides, &resolve)?;
+    Ok(LoadedSweep { path: path.to_path_buf(), text, overrides: overrides.to_vec(), sweep })
+}
+
+/// A sweep's id: names its iceoryx2 services, so two sweeps (or two stores of one sweep)
+/// never meet. Derived from the fingerprint and the store path.
+pub fn sweep_id(sweep: &Sweep) -> String {
+    let store = std::path::absolute(&sweep.store).unwrap_or_else(|_| PathBuf::from(&sweep.store));
+    let text = format!("{}|{}", sweep.fingerprint(), store.display());
+    format!("s{}", &blake3::hash(text.as_bytes()).to_hex()[..15])
+}

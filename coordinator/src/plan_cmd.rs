@@ -1,0 +1,104 @@
+//! `indoor plan CONFIG`: what a sweep will do, and about how long it will take here.
+
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Result;
+use clap::Args;
+
+use indoor::plan::{ComparisonKind, Plan, Sweep};
+use indoor::run::{Protocol, run_job};
+
+use crate::config::{DEFAULT_SWEEP, load_sweep, sweep_id};
+
+#[derive(Debug, Args)]
+pub struct PlanArgs {
+    /// The sweep file (default: configs/quick.toml).
+    #[arg(value_name = "CONFIG")]
+    pub config: Option<PathBuf>,
+    /// Override a sweep-file value, e.g. --set seeds=50 --set protocol.blocks=20.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Skip the timing sample (no estimate).
+    #[arg(long)]
+    pub no_estimate: bool,
+}
+
+pub fn plan_command(args: &PlanArgs) -> Result<()> {
+    let path = args.config.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_SWEEP));
+    let loaded = load_sweep(&path, &args.set)?;
+    let sweep = &loaded.sweep;
+    let plan = sweep.plan();
+    let mut worlds = BTreeSet::new();
+    let mut mdps = BTreeSet::new();
+    for c in &sweep.comparisons {
+        for w in [&c.target, &c.l_train, &c.g_train] {
+            worlds.insert(w.name());
+            mdps.insert(format!("{}/{}", w.layout, w.dynamics));
+        }
+    }
+    let count = |k: ComparisonKind| sweep.comparisons.iter().filter(|c| c.kind == k).count();
+    let trivial = sweep.comparisons.iter().filter(|c| c.l_train == c.g_train).count();
+    println!("sweep      {} (id {}, fingerprint {})", path.display(), sweep_id(sweep), sweep.fingerprint());
+    println!("store      {}", sweep.store);
+    println!("worlds     {} ({} MDP structures; a world is an MDP at one noise level)", worlds.len(), mdps.len());
+    println!(
+        "comparisons {} (noise {}, semantic {}, explicit {}; {} trivial with L = G) x {} agent types",
+        sweep.comparisons.len(),
+        count(ComparisonKind::Noise),
+        count(ComparisonKind::Semantic),
+        count(ComparisonKind::Explicit),
+        trivial,
+        sweep.agents.len()
+    );
+    println!(
+        "runs       {} trainings x {} seeds = {} runs",
+        sweep.trainings().len(),
+        sweep.seeds,
+        plan.runs()
+    );
+    println!("jobs       {} (up to {} seeds each)", plan.jobs.len(), sweep.seeds_per_job);
+    println!("episodes   {} (training and test)", plan.episodes());
+    if !args.no_estimate {
+        let (seconds, sampled) = estimate_seconds(sweep, &plan)?;
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        println!(
+            "estimate   {:.0} s on one core, about {:.0} s with {cores} workers (from {sampled} sample runs)",
+            seconds,
+            seconds / cores as f64
+        );
+    }
+    Ok(())
+}
+
+/// Times a few shortened runs per layout and scales them to the whole plan.
+pub fn estimate_seconds(sweep: &Sweep, plan: &Plan) -> Result<(f64, usize)> {
+    const SAMPLE_BLOCKS: usize = 5;
+    const PER_LAYOUT: usize = 3;
+    let mut layouts: Vec<&str> = Vec::new();
+    for job in &plan.jobs {
+        let l = job.runs[0].train.layout.as_str();
+        if !layouts.contains(&l) {
+            layouts.push(l);
+        }
+    }
+    let (mut total, mut sampled) = (0.0, 0);
+    for layout in layouts {
+        let runs: Vec<_> = plan.jobs.iter().flat_map(|j| &j.runs).filter(|r| r.train.layout == layout).collect();
+        let step = (runs.len() / PER_LAYOUT).max(1);
+        let mut sample: Vec<_> = runs.iter().step_by(step).take(PER_LAYOUT).map(|r| (*r).clone()).collect();
+        let blocks = sweep.protocol.blocks.min(SAMPLE_BLOCKS);
+        for r in &mut sample {
+            r.protocol = Protocol { blocks, ..r.protocol };
+        }
+        let start = Instant::now();
+        for r in &sample {
+            run_job(std::slice::from_ref(r), &|| false)?;
+        }
+        let per_run = start.elapsed().as_secs_f64() / sample.len() as f64 * sweep.protocol.blocks as f64 / blocks as f64;
+        total += per_run * runs.len() as f64;
+        sampled += sample.len();
+    }
+    Ok((total, sampled))
+}
