@@ -10,6 +10,7 @@ pub mod layout;
 pub mod mdp;
 pub mod noise;
 pub mod plan;
+pub mod protocol;
 pub mod run;
 pub mod seed;
 pub mod stats;

@@ -1,0 +1,916 @@
+//! The coordinator ↔ worker wire protocol: message types and their encoding, no I/O.
+//!
+//! Both binaries speak it over one iceoryx2 request-response service per sweep (the transport
+//! glue lives in `coordinator/src/bus.rs` and `worker/src/bus.rs`). Every message is a
+//! [`FrameHeader`] (carried as the iceoryx2 *user header*) plus a byte payload (the iceoryx2
+//! `[u8]` slice payload).
+//!
+//! * worker → coordinator: [`Request`] "I am `worker_id`, I am (not) idle, here is the result of
+//!   my previous job (if any)".
+//! * coordinator → worker: [`Reply`]: the next job, `Wait` (nothing to hand out right now, ask
+//!   again later), `Shutdown`, or `Refused` (the request was rejected; the reason says why).
+//!
+//! Job and result payloads are opaque bytes here (the sweep code bincode-encodes its own types).
+//!
+//! # Frame layout (stable across protocol versions)
+//!
+//! The header's first two fields (magic, version) keep their place in every version, so a peer
+//! with another version is always told "version mismatch" rather than some confusing decode
+//! error. Decoding checks, in this order: magic, version, reserved fields, kind, payload length,
+//! checksum, then the payload's own structure.
+//!
+//! | field         | type | meaning                                                    |
+//! |---------------|------|------------------------------------------------------------|
+//! | `magic`       | u32  | [`MAGIC`] (`"INDR"`)                                       |
+//! | `version`     | u32  | [`PROTOCOL_VERSION`]                                       |
+//! | `kind`        | u32  | [`MessageKind`]                                            |
+//! | `flags`       | u32  | reserved, 0                                                |
+//! | `payload_len` | u64  | number of payload bytes that follow                        |
+//! | `checksum`    | u32  | CRC-32 (IEEE, as zlib) of the payload bytes                |
+//! | `reserved`    | u32  | 0                                                          |
+//!
+//! The header is `#[repr(C)]`, 32 bytes, 8-byte aligned, and has no `u128` (a 16-byte aligned
+//! user header made iceoryx2 0.10's slice pool lose a bucket and fail with `OutOfMemory`).
+//!
+//! Request payload (version 1): `idle: u8 (0|1)`, `has_previous: u8 (0|1)`,
+//! `worker_id_len: u16 LE`, `worker_id` (UTF-8, a valid [`validate_id`] id), then, when
+//! `has_previous`, the previous job's result: all remaining bytes. `Job` payload: the job bytes.
+//! `Refused` payload: the reason, UTF-8. `Wait` and `Shutdown`: empty.
+
+use core::fmt;
+
+use iceoryx2_bb_derive_macros::ZeroCopySend;
+use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
+
+/// Version of the wire protocol. Bump on any change of the payload layouts or message kinds.
+pub const PROTOCOL_VERSION: u32 = 1;
+
+/// First field of every frame: the ASCII bytes `INDR` read as a little-endian `u32`.
+pub const MAGIC: u32 = u32::from_le_bytes(*b"INDR");
+
+/// Size of [`FrameHeader`] in bytes (also the size of [`FrameHeader::to_bytes`]).
+pub const HEADER_LEN: usize = 32;
+
+/// Longest sweep or worker id accepted by [`validate_id`].
+pub const MAX_ID_LEN: usize = 48;
+
+/// The fixed header in front of every message (the iceoryx2 user header).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[type_name("indoor::protocol::FrameHeader")]
+#[repr(C)]
+pub struct FrameHeader {
+    /// [`MAGIC`].
+    pub magic: u32,
+    /// [`PROTOCOL_VERSION`] of the sender.
+    pub version: u32,
+    /// A [`MessageKind`] as `u32`.
+    pub kind: u32,
+    /// Reserved, must be 0.
+    pub flags: u32,
+    /// Number of payload bytes.
+    pub payload_len: u64,
+    /// [`crc32`] of the payload.
+    pub checksum: u32,
+    /// Reserved, must be 0.
+    pub reserved: u32,
+}
+
+const _: () = assert!(core::mem::size_of::<FrameHeader>() == HEADER_LEN);
+const _: () = assert!(core::mem::align_of::<FrameHeader>() == 8);
+
+impl Default for FrameHeader {
+    /// An all-zero header (bad magic): what a freshly loaned sample holds before it is filled.
+    fn default() -> Self {
+        FrameHeader {
+            magic: 0,
+            version: 0,
+            kind: 0,
+            flags: 0,
+            payload_len: 0,
+            checksum: 0,
+            reserved: 0,
+        }
+    }
+}
+
+impl FrameHeader {
+    /// The header of a message of `kind` whose payload is `payload`.
+    pub fn for_payload(kind: MessageKind, payload: &[u8]) -> Self {
+        FrameHeader {
+            magic: MAGIC,
+            version: PROTOCOL_VERSION,
+            kind: kind as u32,
+            flags: 0,
+            payload_len: payload.len() as u64,
+            checksum: crc32(payload),
+            reserved: 0,
+        }
+    }
+
+    /// Little-endian serialization, for transports other than the iceoryx2 user header.
+    pub fn to_bytes(&self) -> [u8; HEADER_LEN] {
+        let mut out = [0u8; HEADER_LEN];
+        out[0..4].copy_from_slice(&self.magic.to_le_bytes());
+        out[4..8].copy_from_slice(&self.version.to_le_bytes());
+        out[8..12].copy_from_slice(&self.kind.to_le_bytes());
+        out[12..16].copy_from_slice(&self.flags.to_le_bytes());
+        out[16..24].copy_from_slice(&self.payload_len.to_le_bytes());
+        out[24..28].copy_from_slice(&self.checksum.to_le_bytes());
+        out[28..32].copy_from_slice(&self.reserved.to_le_bytes());
+        out
+    }
+
+    /// Splits `bytes` into a header and the payload that follows it (not yet checked).
+    pub fn from_bytes(bytes: &[u8]) -> Result<(FrameHeader, &[u8]), ProtocolError> {
+        if bytes.len() < HEADER_LEN {
+            return Err(ProtocolError::Truncated {
+                what: "frame header",
+                needed: HEADER_LEN,
+                available: bytes.len(),
+            });
+        }
+        let u32_at = |i: usize| u32::from_le_bytes(bytes[i..i + 4].try_into().unwrap());
+        let header = FrameHeader {
+            magic: u32_at(0),
+            version: u32_at(4),
+            kind: u32_at(8),
+            flags: u32_at(12),
+            payload_len: u64::from_le_bytes(bytes[16..24].try_into().unwrap()),
+            checksum: u32_at(24),
+            reserved: u32_at(28),
+        };
+        Ok((header, &bytes[HEADER_LEN..]))
+    }
+
+    /// Checks magic, version, reserved fields, kind, length and checksum against `payload`, and
+    /// returns the message kind.
+    pub fn check(&self, payload: &[u8]) -> Result<MessageKind, ProtocolError> {
+        if self.magic != MAGIC {
+            return Err(ProtocolError::BadMagic { found: self.magic });
+        }
+        if self.version != PROTOCOL_VERSION {
+            return Err(ProtocolError::VersionMismatch {
+                ours: PROTOCOL_VERSION,
+                theirs: self.version,
+            });
+        }
+        if self.flags != 0 || self.reserved != 0 {
+            return Err(ProtocolError::Malformed {
+                what: "frame header",
+                detail: format!(
+                    "reserved fields must be 0, found flags={:#x} reserved={:#x}",
+                    self.flags, self.reserved
+                ),
+            });
+        }
+        let kind = MessageKind::from_u32(self.kind).ok_or(ProtocolError::UnknownKind(self.kind))?;
+        if self.payload_len != payload.len() as u64 {
+            return Err(ProtocolError::LengthMismatch {
+                announced: self.payload_len,
+                actual: payload.len(),
+            });
+        }
+        let actual = crc32(payload);
+        if actual != self.checksum {
+            return Err(ProtocolError::ChecksumMismatch {
+                expected: self.checksum,
+                actual,
+            });
+        }
+        Ok(kind)
+    }
+}
+
+/// What a frame carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u32)]
+pub enum MessageKind {
+    /// worker → coordinator: [`Request`].
+    Request = 1,
+    /// coordinator → worker: [`Reply::Job`].
+    Job = 2,
+    /// coordinator → worker: [`Reply::Wait`].
+    Wait = 3,
+    /// coordinator → worker: [`Reply::Shutdown`].
+    Shutdown = 4,
+    /// coordinator → worker: [`Reply::Refused`].
+    Refused = 5,
+}
+
+impl MessageKind {
+    /// The kind with this wire value, if any.
+    pub fn from_u32(value: u32) -> Option<Self> {
+        Some(match value {
+            1 => MessageKind::Request,
+            2 => MessageKind::Job,
+            3 => MessageKind::Wait,
+            4 => MessageKind::Shutdown,
+            5 => MessageKind::Refused,
+            _ => return None,
+        })
+    }
+}
+
+/// Why a frame was rejected. Every variant names what is wrong.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ProtocolError {
+    /// The frame does not start with [`MAGIC`]: not one of ours.
+    #[error("bad magic {found:#010x} (expected {MAGIC:#010x}): not an indoor frame")]
+    BadMagic {
+        /// The value found.
+        found: u32,
+    },
+    /// The peer speaks another protocol version.
+    #[error(
+        "protocol version mismatch: the peer speaks version {theirs}, this build speaks version {ours}"
+    )]
+    VersionMismatch {
+        /// [`PROTOCOL_VERSION`] of this build.
+        ours: u32,
+        /// Version in the frame.
+        theirs: u32,
+    },
+    /// The kind field holds no known [`MessageKind`].
+    #[error("unknown message kind {0}")]
+    UnknownKind(u32),
+    /// A known kind, but not one that may arrive here (e.g. a reply sent to the coordinator).
+    #[error("unexpected message kind {found:?}, expected {expected}")]
+    UnexpectedKind {
+        /// What was acceptable.
+        expected: &'static str,
+        /// What arrived.
+        found: MessageKind,
+    },
+    /// The header's payload length differs from the number of bytes that arrived.
+    #[error("length mismatch: the header announces {announced} payload bytes, {actual} arrived")]
+    LengthMismatch {
+        /// `payload_len` in the header.
+        announced: u64,
+        /// Bytes present.
+        actual: usize,
+    },
+    /// The payload does not hash to the header's checksum.
+    #[error("checksum mismatch: the header says {expected:#010x}, the payload hashes to {actual:#010x}")]
+    ChecksumMismatch {
+        /// Checksum in the header.
+        expected: u32,
+        /// Checksum of the bytes that arrived.
+        actual: u32,
+    },
+    /// A structure needs more bytes than there are.
+    #[error("truncated {what}: needs {needed} bytes, only {available} present")]
+    Truncated {
+        /// The structure being read.
+        what: &'static str,
+        /// Bytes it needs.
+        needed: usize,
+        /// Bytes present.
+        available: usize,
+    },
+    /// A field holds an impossible value.
+    #[error("malformed {what}: {detail}")]
+    Malformed {
+        /// The field or structure.
+        what: &'static str,
+        /// What is wrong with it.
+        detail: String,
+    },
+}
+
+/// A message cannot be encoded.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum EncodeError {
+    /// The worker id is not a valid id.
+    #[error(transparent)]
+    Id(#[from] IdError),
+    /// The output buffer does not have the exact encoded length.
+    #[error("output buffer has {actual} bytes, the message needs exactly {needed}")]
+    BufferSize {
+        /// Bytes needed ([`RequestRef::encoded_len`] / [`ReplyRef::encoded_len`]).
+        needed: usize,
+        /// Bytes given.
+        actual: usize,
+    },
+}
+
+/// A sweep or worker id that cannot be used in service and node names.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("invalid {what} {value:?}: {reason}")]
+pub struct IdError {
+    /// "sweep id" or "worker id".
+    pub what: &'static str,
+    /// The rejected value.
+    pub value: String,
+    /// Why.
+    pub reason: &'static str,
+}
+
+/// Checks that `value` can name a sweep or a worker: 1 to [`MAX_ID_LEN`] bytes of ASCII letters,
+/// digits, `-` and `_`. (`what` is only used in the error.)
+pub fn validate_id(what: &'static str, value: &str) -> Result<(), IdError> {
+    let err = |reason| IdError {
+        what,
+        value: value.to_owned(),
+        reason,
+    };
+    if value.is_empty() {
+        return Err(err("must not be empty"));
+    }
+    if value.len() > MAX_ID_LEN {
+        return Err(err("longer than 48 bytes"));
+    }
+    if !value
+        .bytes()
+        .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_')
+    {
+        return Err(err("only ASCII letters, digits, '-' and '_' are allowed"));
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// Names shared by both binaries (pure functions of the sweep id, so the two sides meet).
+
+/// Name of the sweep's request-response service.
+pub fn jobs_service_name(sweep_id: &str) -> String {
+    format!("indoor/{sweep_id}/jobs")
+}
+
+/// Name of the event service workers notify after sending a request.
+pub fn requests_event_name(sweep_id: &str) -> String {
+    format!("indoor/{sweep_id}/jobs/requests")
+}
+
+/// Name of the event service the coordinator notifies after replying (or to wake waiting workers).
+pub fn replies_event_name(sweep_id: &str) -> String {
+    format!("indoor/{sweep_id}/jobs/replies")
+}
+
+/// Prefix of every iceoryx2 file of the sweep (shared memory, node and service files). Each sweep
+/// gets its own iceoryx2 namespace: `Node::list` under it sees only the sweep's own nodes.
+pub fn shm_prefix(sweep_id: &str) -> String {
+    format!("indoor_{sweep_id}_")
+}
+
+/// Node name of the coordinator.
+pub const COORDINATOR_NODE_NAME: &str = "indoor-coordinator";
+
+/// Prefix of worker node names.
+pub const WORKER_NODE_PREFIX: &str = "indoor-worker-";
+
+/// Node name of a worker.
+pub fn worker_node_name(worker_id: &str) -> String {
+    format!("{WORKER_NODE_PREFIX}{worker_id}")
+}
+
+/// The worker id in a worker node name, if it is one.
+pub fn worker_id_of_node(node_name: &str) -> Option<&str> {
+    node_name
+        .strip_prefix(WORKER_NODE_PREFIX)
+        .filter(|id| !id.is_empty())
+}
+
+// ---------------------------------------------------------------------------------------------
+// Messages.
+
+/// worker → coordinator, owned.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Request {
+    /// Who asks.
+    pub worker_id: String,
+    /// `true`: give me a job. `false`: I am delivering `previous` and leaving (answer `Shutdown`).
+    pub idle: bool,
+    /// The encoded result of the previous job, if there is one to deliver.
+    pub previous: Option<Vec<u8>>,
+}
+
+/// worker → coordinator, borrowed (what is encoded and what decoding returns, without copying
+/// a result of several megabytes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RequestRef<'a> {
+    /// Who asks.
+    pub worker_id: &'a str,
+    /// See [`Request::idle`].
+    pub idle: bool,
+    /// See [`Request::previous`].
+    pub previous: Option<&'a [u8]>,
+}
+
+const REQUEST_FIXED: usize = 4;
+
+impl Request {
+    /// Borrowed view.
+    pub fn as_ref(&self) -> RequestRef<'_> {
+        RequestRef {
+            worker_id: &self.worker_id,
+            idle: self.idle,
+            previous: self.previous.as_deref(),
+        }
+    }
+}
+
+impl RequestRef<'_> {
+    /// Owned copy.
+    pub fn to_owned(&self) -> Request {
+        Request {
+            worker_id: self.worker_id.to_owned(),
+            idle: self.idle,
+            previous: self.previous.map(<[u8]>::to_vec),
+        }
+    }
+
+    /// Exact payload length of the encoded request.
+    pub fn encoded_len(&self) -> usize {
+        REQUEST_FIXED + self.worker_id.len() + self.previous.map_or(0, <[u8]>::len)
+    }
+
+    /// Writes the payload into `out` (exactly [`encoded_len`](Self::encoded_len) bytes, e.g. a
+    /// loaned shared-memory slice) and returns its header.
+    pub fn encode_into(&self, out: &mut [u8]) -> Result<FrameHeader, EncodeError> {
+        validate_id("worker id", self.worker_id)?;
+        let needed = self.encoded_len();
+        if out.len() != needed {
+            return Err(EncodeError::BufferSize {
+                needed,
+                actual: out.len(),
+            });
+        }
+        let id = self.worker_id.as_bytes();
+        out[0] = self.idle as u8;
+        out[1] = self.previous.is_some() as u8;
+        out[2..4].copy_from_slice(&(id.len() as u16).to_le_bytes());
+        out[4..4 + id.len()].copy_from_slice(id);
+        if let Some(previous) = self.previous {
+            out[4 + id.len()..].copy_from_slice(previous);
+        }
+        Ok(FrameHeader::for_payload(MessageKind::Request, out))
+    }
+
+    /// Encodes into a new buffer.
+    pub fn encode(&self) -> Result<(FrameHeader, Vec<u8>), EncodeError> {
+        let mut out = vec![0u8; self.encoded_len()];
+        let header = self.encode_into(&mut out)?;
+        Ok((header, out))
+    }
+}
+
+fn flag(byte: u8, what: &'static str) -> Result<bool, ProtocolError> {
+    match byte {
+        0 => Ok(false),
+        1 => Ok(true),
+        other => Err(ProtocolError::Malformed {
+            what,
+            detail: format!("expected 0 or 1, found {other}"),
+        }),
+    }
+}
+
+/// Checks the frame and decodes a request (borrowing from `payload`).
+pub fn decode_request<'a>(
+    header: &FrameHeader,
+    payload: &'a [u8],
+) -> Result<RequestRef<'a>, ProtocolError> {
+    match header.check(payload)? {
+        MessageKind::Request => {}
+        found => {
+            return Err(ProtocolError::UnexpectedKind {
+                expected: "Request",
+                found,
+            });
+        }
+    }
+    if payload.len() < REQUEST_FIXED {
+        return Err(ProtocolError::Truncated {
+            what: "request",
+            needed: REQUEST_FIXED,
+            available: payload.len(),
+        });
+    }
+    let idle = flag(payload[0], "request idle flag")?;
+    let has_previous = flag(payload[1], "request has-previous flag")?;
+    let id_len = u16::from_le_bytes([payload[2], payload[3]]) as usize;
+    let id_end = REQUEST_FIXED + id_len;
+    if payload.len() < id_end {
+        return Err(ProtocolError::Truncated {
+            what: "request worker id",
+            needed: id_end,
+            available: payload.len(),
+        });
+    }
+    let worker_id =
+        core::str::from_utf8(&payload[REQUEST_FIXED..id_end]).map_err(|e| ProtocolError::Malformed {
+            what: "request worker id",
+            detail: e.to_string(),
+        })?;
+    validate_id("worker id", worker_id).map_err(|e| ProtocolError::Malformed {
+        what: "request worker id",
+        detail: e.to_string(),
+    })?;
+    let rest = &payload[id_end..];
+    let previous = if has_previous {
+        Some(rest)
+    } else if rest.is_empty() {
+        None
+    } else {
+        return Err(ProtocolError::Malformed {
+            what: "request",
+            detail: format!("{} trailing bytes after a request without a result", rest.len()),
+        });
+    };
+    Ok(RequestRef {
+        worker_id,
+        idle,
+        previous,
+    })
+}
+
+/// coordinator → worker, owned.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Reply {
+    /// The next job (encoded).
+    Job(Vec<u8>),
+    /// Nothing to hand out right now; ask again later.
+    Wait,
+    /// Stop: finish, exit 0.
+    Shutdown,
+    /// The request was rejected; the reason says why (e.g. protocol version mismatch).
+    Refused(String),
+}
+
+/// coordinator → worker, borrowed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReplyRef<'a> {
+    /// See [`Reply::Job`].
+    Job(&'a [u8]),
+    /// See [`Reply::Wait`].
+    Wait,
+    /// See [`Reply::Shutdown`].
+    Shutdown,
+    /// See [`Reply::Refused`].
+    Refused(&'a str),
+}
+
+impl Reply {
+    /// Borrowed view.
+    pub fn as_ref(&self) -> ReplyRef<'_> {
+        match self {
+            Reply::Job(job) => ReplyRef::Job(job),
+            Reply::Wait => ReplyRef::Wait,
+            Reply::Shutdown => ReplyRef::Shutdown,
+            Reply::Refused(reason) => ReplyRef::Refused(reason),
+        }
+    }
+}
+
+impl<'a> ReplyRef<'a> {
+    /// Owned copy.
+    pub fn to_owned(&self) -> Reply {
+        match *self {
+            ReplyRef::Job(job) => Reply::Job(job.to_vec()),
+            ReplyRef::Wait => Reply::Wait,
+            ReplyRef::Shutdown => Reply::Shutdown,
+            ReplyRef::Refused(reason) => Reply::Refused(reason.to_owned()),
+        }
+    }
+
+    /// The wire kind.
+    pub fn kind(&self) -> MessageKind {
+        match self {
+            ReplyRef::Job(_) => MessageKind::Job,
+            ReplyRef::Wait => MessageKind::Wait,
+            ReplyRef::Shutdown => MessageKind::Shutdown,
+            ReplyRef::Refused(_) => MessageKind::Refused,
+        }
+    }
+
+    fn body(&self) -> &'a [u8] {
+        match *self {
+            ReplyRef::Job(job) => job,
+            ReplyRef::Wait | ReplyRef::Shutdown => &[],
+            ReplyRef::Refused(reason) => reason.as_bytes(),
+        }
+    }
+
+    /// Exact payload length of the encoded reply.
+    pub fn encoded_len(&self) -> usize {
+        self.body().len()
+    }
+
+    /// Writes the payload into `out` (exactly [`encoded_len`](Self::encoded_len) bytes) and
+    /// returns its header.
+    pub fn encode_into(&self, out: &mut [u8]) -> Result<FrameHeader, EncodeError> {
+        let body = self.body();
+        if out.len() != body.len() {
+            return Err(EncodeError::BufferSize {
+                needed: body.len(),
+                actual: out.len(),
+            });
+        }
+        out.copy_from_slice(body);
+        Ok(FrameHeader::for_payload(self.kind(), out))
+    }
+
+    /// Encodes into a new buffer.
+    pub fn encode(&self) -> (FrameHeader, Vec<u8>) {
+        let body = self.body().to_vec();
+        (FrameHeader::for_payload(self.kind(), &body), body)
+    }
+}
+
+/// Checks the frame and decodes a reply (borrowing from `payload`).
+pub fn decode_reply<'a>(
+    header: &FrameHeader,
+    payload: &'a [u8],
+) -> Result<ReplyRef<'a>, ProtocolError> {
+    let empty = |kind: &'static str| -> Result<(), ProtocolError> {
+        if payload.is_empty() {
+            Ok(())
+        } else {
+            Err(ProtocolError::Malformed {
+                what: kind,
+                detail: format!("expected an empty payload, found {} bytes", payload.len()),
+            })
+        }
+    };
+    Ok(match header.check(payload)? {
+        MessageKind::Job => ReplyRef::Job(payload),
+        MessageKind::Wait => {
+            empty("Wait reply")?;
+            ReplyRef::Wait
+        }
+        MessageKind::Shutdown => {
+            empty("Shutdown reply")?;
+            ReplyRef::Shutdown
+        }
+        MessageKind::Refused => ReplyRef::Refused(core::str::from_utf8(payload).map_err(|e| {
+            ProtocolError::Malformed {
+                what: "Refused reason",
+                detail: e.to_string(),
+            }
+        })?),
+        found @ MessageKind::Request => {
+            return Err(ProtocolError::UnexpectedKind {
+                expected: "a reply (Job, Wait, Shutdown or Refused)",
+                found,
+            });
+        }
+    })
+}
+
+/// Decodes a request from header bytes followed by payload bytes ([`FrameHeader::to_bytes`]).
+pub fn decode_request_bytes(frame: &[u8]) -> Result<RequestRef<'_>, ProtocolError> {
+    let (header, payload) = FrameHeader::from_bytes(frame)?;
+    decode_request(&header, payload)
+}
+
+/// Decodes a reply from header bytes followed by payload bytes ([`FrameHeader::to_bytes`]).
+pub fn decode_reply_bytes(frame: &[u8]) -> Result<ReplyRef<'_>, ProtocolError> {
+    let (header, payload) = FrameHeader::from_bytes(frame)?;
+    decode_reply(&header, payload)
+}
+
+impl fmt::Display for MessageKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        fmt::Debug::fmt(self, f)
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// CRC-32 (IEEE 802.3 polynomial, reflected, as zlib/PNG), slicing by 8.
+
+const CRC_TABLES: [[u32; 256]; 8] = {
+    let mut tables = [[0u32; 256]; 8];
+    let mut i = 0;
+    while i < 256 {
+        let mut c = i as u32;
+        let mut k = 0;
+        while k < 8 {
+            c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
+            k += 1;
+        }
+        tables[0][i] = c;
+        i += 1;
+    }
+    let mut t = 1;
+    while t < 8 {
+        let mut i = 0;
+        while i < 256 {
+            let prev = tables[t - 1][i];
+            tables[t][i] = (prev >> 8) ^ tables[0][(prev & 0xFF) as usize];
+            i += 1;
+        }
+        t += 1;
+    }
+    tables
+};
+
+/// CRC-32 of `bytes` (IEEE polynomial, as zlib's `crc32`): `crc32(b"123456789") == 0xCBF43926`.
+pub fn crc32(bytes: &[u8]) -> u32 {
+    let t = &CRC_TABLES;
+    let mut crc = !0u32;
+    let mut chunks = bytes.chunks_exact(8);
+    for c in &mut chunks {
+        let lo = crc ^ u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+        crc = t[7][(lo & 0xFF) as usize]
+            ^ t[6][((lo >> 8) & 0xFF) as usize]
+            ^ t[5][((lo >> 16) & 0xFF) as usize]
+            ^ t[4][(lo >> 24) as usize]
+            ^ t[3][c[4] as usize]
+            ^ t[2][c[5] as usize]
+            ^ t[1][c[6] as usize]
+            ^ t[0][c[7] as usize];
+    }
+    for &b in chunks.remainder() {
+        crc = (crc >> 8) ^ t[0][((crc ^ b as u32) & 0xFF) as usize];
+    }
+    !crc
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn crc32_known_vectors() {
+        assert_eq!(crc32(b""), 0);
+        assert_eq!(crc32(b"123456789"), 0xCBF4_3926);
+        assert_eq!(
+            crc32(b"The quick brown fox jumps over the lazy dog"),
+            0x414F_A339
+        );
+        // slicing path and byte path agree
+        let data: Vec<u8> = (0..1000u32).map(|i| (i * 31 % 251) as u8).collect();
+        let bytewise = {
+            let mut crc = !0u32;
+            for &b in &data {
+                crc = (crc >> 8) ^ CRC_TABLES[0][((crc ^ b as u32) & 0xFF) as usize];
+            }
+            !crc
+        };
+        assert_eq!(crc32(&data), bytewise);
+    }
+
+    #[test]
+    fn request_round_trip() {
+        for previous in [None, Some(&b""[..]), Some(&b"result bytes"[..])] {
+            for idle in [false, true] {
+                let req = RequestRef {
+                    worker_id: "w-3",
+                    idle,
+                    previous,
+                };
+                let (header, payload) = req.encode().unwrap();
+                assert_eq!(header.payload_len as usize, payload.len());
+                assert_eq!(decode_request(&header, &payload).unwrap(), req);
+                let mut frame = header.to_bytes().to_vec();
+                frame.extend_from_slice(&payload);
+                assert_eq!(decode_request_bytes(&frame).unwrap(), req);
+                assert_eq!(req.to_owned().as_ref(), req);
+            }
+        }
+    }
+
+    #[test]
+    fn reply_round_trip() {
+        for reply in [
+            ReplyRef::Job(b"job"),
+            ReplyRef::Job(b""),
+            ReplyRef::Wait,
+            ReplyRef::Shutdown,
+            ReplyRef::Refused("nope"),
+        ] {
+            let (header, payload) = reply.encode();
+            assert_eq!(decode_reply(&header, &payload).unwrap(), reply);
+            let mut buf = vec![0; reply.encoded_len()];
+            assert_eq!(reply.encode_into(&mut buf).unwrap(), header);
+            assert_eq!(reply.to_owned().as_ref(), reply);
+        }
+    }
+
+    fn sample() -> (FrameHeader, Vec<u8>) {
+        RequestRef {
+            worker_id: "w0",
+            idle: true,
+            previous: Some(b"0123456789"),
+        }
+        .encode()
+        .unwrap()
+    }
+
+    #[test]
+    fn rejects_bad_magic() {
+        let (mut h, p) = sample();
+        h.magic = 0xdead_beef;
+        assert_eq!(
+            decode_request(&h, &p),
+            Err(ProtocolError::BadMagic { found: 0xdead_beef })
+        );
+        // garbage bytes
+        let garbage: Vec<u8> = (0..100u8).map(|i| i.wrapping_mul(97)).collect();
+        assert!(matches!(
+            decode_request_bytes(&garbage),
+            Err(ProtocolError::BadMagic { .. })
+        ));
+    }
+
+    #[test]
+    fn rejects_wrong_version_naming_both() {
+        let (mut h, p) = sample();
+        h.version = PROTOCOL_VERSION + 1;
+        let err = decode_request(&h, &p).unwrap_err();
+        assert_eq!(
+            err,
+            ProtocolError::VersionMismatch {
+                ours: PROTOCOL_VERSION,
+                theirs: PROTOCOL_VERSION + 1
+            }
+        );
+        let text = err.to_string();
+        assert!(text.contains(&PROTOCOL_VERSION.to_string()));
+        assert!(text.contains(&(PROTOCOL_VERSION + 1).to_string()));
+    }
+
+    #[test]
+    fn rejects_length_and_checksum_and_truncation() {
+        let (h, p) = sample();
+        assert_eq!(
+            decode_request(&h, &p[..p.len() - 3]),
+            Err(ProtocolError::LengthMismatch {
+                announced: p.len() as u64,
+                actual: p.len() - 3
+            })
+        );
+        let mut q = p.clone();
+        q[7] ^= 0x10;
+        assert!(matches!(
+            decode_request(&h, &q),
+            Err(ProtocolError::ChecksumMismatch { .. })
+        ));
+        // a consistent frame (length and checksum match) whose content is cut short
+        let short = &p[..3];
+        let h2 = FrameHeader::for_payload(MessageKind::Request, short);
+        assert!(matches!(
+            decode_request(&h2, short),
+            Err(ProtocolError::Truncated { what: "request", .. })
+        ));
+        // worker id length pointing past the end
+        let mut cut = p.clone();
+        cut[2] = 200;
+        let h3 = FrameHeader::for_payload(MessageKind::Request, &cut);
+        assert!(matches!(
+            decode_request(&h3, &cut),
+            Err(ProtocolError::Truncated { what: "request worker id", .. })
+        ));
+        // header itself truncated
+        assert!(matches!(
+            decode_request_bytes(&h.to_bytes()[..10]),
+            Err(ProtocolError::Truncated { what: "frame header", .. })
+        ));
+    }
+
+    #[test]
+    fn rejects_wrong_kinds_and_fields() {
+        let (mut h, p) = sample();
+        assert!(matches!(
+            decode_reply(&h, &p),
+            Err(ProtocolError::UnexpectedKind { found: MessageKind::Request, .. })
+        ));
+        h.kind = 99;
+        assert_eq!(decode_request(&h, &p), Err(ProtocolError::UnknownKind(99)));
+        let (mut h, p) = sample();
+        h.flags = 1;
+        assert!(matches!(decode_request(&h, &p), Err(ProtocolError::Malformed { .. })));
+        let (h, p) = ReplyRef::Job(b"x").encode();
+        assert!(matches!(
+            decode_request(&h, &p),
+            Err(ProtocolError::UnexpectedKind { found: MessageKind::Job, .. })
+        ));
+        let mut bad = b"\x02\x00\x02\x00w0".to_vec();
+        let hb = FrameHeader::for_payload(MessageKind::Request, &bad);
+        assert!(matches!(decode_request(&hb, &bad), Err(ProtocolError::Malformed { .. })));
+        bad[0] = 1;
+        bad[2] = 2;
+        bad[4] = b'/';
+        let hb = FrameHeader::for_payload(MessageKind::Request, &bad);
+        assert!(matches!(decode_request(&hb, &bad), Err(ProtocolError::Malformed { .. })));
+    }
+
+    #[test]
+    fn ids_and_names() {
+        assert!(validate_id("sweep id", "quick-2024_01").is_ok());
+        assert!(validate_id("sweep id", "").is_err());
+        assert!(validate_id("sweep id", "a/b").is_err());
+        assert!(validate_id("sweep id", &"x".repeat(49)).is_err());
+        assert_eq!(worker_id_of_node(&worker_node_name("7")), Some("7"));
+        assert_eq!(worker_id_of_node(COORDINATOR_NODE_NAME), None);
+        assert!(
+            RequestRef {
+                worker_id: "bad id",
+                idle: true,
+                previous: None
+            }
+            .encode()
+            .is_err()
+        );
+    }
+}
