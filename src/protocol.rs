@@ -26,7 +26,7 @@
 //! | `kind`        | u32  | [`MessageKind`]                                            |
 //! | `flags`       | u32  | reserved, 0                                                |
 //! | `payload_len` | u64  | number of payload bytes that follow                        |
-//! | `checksum`    | u32  | CRC-32 (IEEE, as zlib) of the payload bytes                |
+//! | `checksum`    | u32  | CRC-32C (Castagnoli) of the payload bytes                  |
 //! | `reserved`    | u32  | 0                                                          |
 //!
 //! The header is `#[repr(C)]`, 32 bytes, 8-byte aligned, and has no `u128` (a 16-byte aligned
@@ -69,7 +69,7 @@ pub struct FrameHeader {
     pub flags: u32,
     /// Number of payload bytes.
     pub payload_len: u64,
-    /// [`crc32`] of the payload.
+    /// [`crc32c`] of the payload.
     pub checksum: u32,
     /// Reserved, must be 0.
     pub reserved: u32,
@@ -102,7 +102,7 @@ impl FrameHeader {
             kind: kind as u32,
             flags: 0,
             payload_len: payload.len() as u64,
-            checksum: crc32(payload),
+            checksum: crc32c(payload),
             reserved: 0,
         }
     }
@@ -170,7 +170,7 @@ impl FrameHeader {
                 actual: payload.len(),
             });
         }
-        let actual = crc32(payload);
+        let actual = crc32c(payload);
         if actual != self.checksum {
             return Err(ProtocolError::ChecksumMismatch {
                 expected: self.checksum,
@@ -250,7 +250,9 @@ pub enum ProtocolError {
         actual: usize,
     },
     /// The payload does not hash to the header's checksum.
-    #[error("checksum mismatch: the header says {expected:#010x}, the payload hashes to {actual:#010x}")]
+    #[error(
+        "checksum mismatch: the header says {expected:#010x}, the payload hashes to {actual:#010x}"
+    )]
     ChecksumMismatch {
         /// Checksum in the header.
         expected: u32,
@@ -351,6 +353,14 @@ pub fn replies_event_name(sweep_id: &str) -> String {
 pub fn shm_prefix(sweep_id: &str) -> String {
     format!("indoor_{sweep_id}_")
 }
+
+/// Event id, on the requests event service, of "a request was sent".
+pub const REQUEST_EVENT: usize = 1;
+/// Event id, on the replies event service, of "a reply was sent".
+pub const REPLY_EVENT: usize = 1;
+/// Event id, on the replies event service, of "wake up and ask again" (ends a worker's sleep
+/// after a `Wait` answer).
+pub const WAKE_EVENT: usize = 2;
 
 /// Node name of the coordinator.
 pub const COORDINATOR_NODE_NAME: &str = "indoor-coordinator";
@@ -497,11 +507,12 @@ pub fn decode_request<'a>(
             available: payload.len(),
         });
     }
-    let worker_id =
-        core::str::from_utf8(&payload[REQUEST_FIXED..id_end]).map_err(|e| ProtocolError::Malformed {
+    let worker_id = core::str::from_utf8(&payload[REQUEST_FIXED..id_end]).map_err(|e| {
+        ProtocolError::Malformed {
             what: "request worker id",
             detail: e.to_string(),
-        })?;
+        }
+    })?;
     validate_id("worker id", worker_id).map_err(|e| ProtocolError::Malformed {
         what: "request worker id",
         detail: e.to_string(),
@@ -514,7 +525,10 @@ pub fn decode_request<'a>(
     } else {
         return Err(ProtocolError::Malformed {
             what: "request",
-            detail: format!("{} trailing bytes after a request without a result", rest.len()),
+            detail: format!(
+                "{} trailing bytes after a request without a result",
+                rest.len()
+            ),
         });
     };
     Ok(RequestRef {
@@ -676,7 +690,11 @@ impl fmt::Display for MessageKind {
 }
 
 // ---------------------------------------------------------------------------------------------
-// CRC-32 (IEEE 802.3 polynomial, reflected, as zlib/PNG), slicing by 8.
+// CRC-32C (Castagnoli, reflected; as in iSCSI, ext4, SSE4.2 `crc32`): the SSE4.2 instruction when
+// the CPU has it (about 8 bytes a cycle), slicing-by-8 tables otherwise (about 1.5 GB/s). Both
+// give the same values.
+
+const CRC32C_POLY: u32 = 0x82F6_3B78;
 
 const CRC_TABLES: [[u32; 256]; 8] = {
     let mut tables = [[0u32; 256]; 8];
@@ -685,7 +703,7 @@ const CRC_TABLES: [[u32; 256]; 8] = {
         let mut c = i as u32;
         let mut k = 0;
         while k < 8 {
-            c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
+            c = if c & 1 != 0 { CRC32C_POLY ^ (c >> 1) } else { c >> 1 };
             k += 1;
         }
         tables[0][i] = c;
@@ -704,8 +722,19 @@ const CRC_TABLES: [[u32; 256]; 8] = {
     tables
 };
 
-/// CRC-32 of `bytes` (IEEE polynomial, as zlib's `crc32`): `crc32(b"123456789") == 0xCBF43926`.
-pub fn crc32(bytes: &[u8]) -> u32 {
+/// CRC-32C of `bytes`: `crc32c(b"123456789") == 0xE3069283`.
+pub fn crc32c(bytes: &[u8]) -> u32 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("sse4.2") {
+            // SAFETY: the CPU supports SSE4.2 (checked just above).
+            return unsafe { crc32c_sse42(bytes) };
+        }
+    }
+    crc32c_table(bytes)
+}
+
+fn crc32c_table(bytes: &[u8]) -> u32 {
     let t = &CRC_TABLES;
     let mut crc = !0u32;
     let mut chunks = bytes.chunks_exact(8);
@@ -726,28 +755,54 @@ pub fn crc32(bytes: &[u8]) -> u32 {
     !crc
 }
 
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "sse4.2")]
+unsafe fn crc32c_sse42(bytes: &[u8]) -> u32 {
+    use std::arch::x86_64::{_mm_crc32_u8, _mm_crc32_u64};
+    let mut crc = !0u64;
+    let mut chunks = bytes.chunks_exact(8);
+    for c in &mut chunks {
+        crc = _mm_crc32_u64(crc, u64::from_le_bytes(c.try_into().unwrap()));
+    }
+    let mut crc = crc as u32;
+    for &b in chunks.remainder() {
+        crc = _mm_crc32_u8(crc, b);
+    }
+    !crc
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn crc32_known_vectors() {
-        assert_eq!(crc32(b""), 0);
-        assert_eq!(crc32(b"123456789"), 0xCBF4_3926);
-        assert_eq!(
-            crc32(b"The quick brown fox jumps over the lazy dog"),
-            0x414F_A339
-        );
-        // slicing path and byte path agree
-        let data: Vec<u8> = (0..1000u32).map(|i| (i * 31 % 251) as u8).collect();
-        let bytewise = {
+    fn crc32c_known_vectors() {
+        for f in [crc32c, crc32c_table] {
+            assert_eq!(f(b""), 0);
+            assert_eq!(f(b"123456789"), 0xE306_9283);
+            assert_eq!(f(&[0u8; 32]), 0x8A91_36AA);
+            assert_eq!(f(&[0xFFu8; 32]), 0x62A8_AB43);
+        }
+        // every length and alignment: the fast path agrees with the tables and with a bitwise
+        // reference
+        let data: Vec<u8> = (0..300u32).map(|i| (i * 31 % 251) as u8).collect();
+        let bitwise = |bytes: &[u8]| {
             let mut crc = !0u32;
-            for &b in &data {
-                crc = (crc >> 8) ^ CRC_TABLES[0][((crc ^ b as u32) & 0xFF) as usize];
+            for &b in bytes {
+                crc ^= b as u32;
+                for _ in 0..8 {
+                    crc = if crc & 1 != 0 { CRC32C_POLY ^ (crc >> 1) } else { crc >> 1 };
+                }
             }
             !crc
         };
-        assert_eq!(crc32(&data), bytewise);
+        for start in 0..9 {
+            for end in start..data.len() {
+                let slice = &data[start..end];
+                assert_eq!(crc32c(slice), bitwise(slice));
+                assert_eq!(crc32c_table(slice), bitwise(slice));
+            }
+        }
     }
 
     #[test]
@@ -851,7 +906,10 @@ mod tests {
         let h2 = FrameHeader::for_payload(MessageKind::Request, short);
         assert!(matches!(
             decode_request(&h2, short),
-            Err(ProtocolError::Truncated { what: "request", .. })
+            Err(ProtocolError::Truncated {
+                what: "request",
+                ..
+            })
         ));
         // worker id length pointing past the end
         let mut cut = p.clone();
@@ -859,12 +917,18 @@ mod tests {
         let h3 = FrameHeader::for_payload(MessageKind::Request, &cut);
         assert!(matches!(
             decode_request(&h3, &cut),
-            Err(ProtocolError::Truncated { what: "request worker id", .. })
+            Err(ProtocolError::Truncated {
+                what: "request worker id",
+                ..
+            })
         ));
         // header itself truncated
         assert!(matches!(
             decode_request_bytes(&h.to_bytes()[..10]),
-            Err(ProtocolError::Truncated { what: "frame header", .. })
+            Err(ProtocolError::Truncated {
+                what: "frame header",
+                ..
+            })
         ));
     }
 
@@ -873,26 +937,41 @@ mod tests {
         let (mut h, p) = sample();
         assert!(matches!(
             decode_reply(&h, &p),
-            Err(ProtocolError::UnexpectedKind { found: MessageKind::Request, .. })
+            Err(ProtocolError::UnexpectedKind {
+                found: MessageKind::Request,
+                ..
+            })
         ));
         h.kind = 99;
         assert_eq!(decode_request(&h, &p), Err(ProtocolError::UnknownKind(99)));
         let (mut h, p) = sample();
         h.flags = 1;
-        assert!(matches!(decode_request(&h, &p), Err(ProtocolError::Malformed { .. })));
+        assert!(matches!(
+            decode_request(&h, &p),
+            Err(ProtocolError::Malformed { .. })
+        ));
         let (h, p) = ReplyRef::Job(b"x").encode();
         assert!(matches!(
             decode_request(&h, &p),
-            Err(ProtocolError::UnexpectedKind { found: MessageKind::Job, .. })
+            Err(ProtocolError::UnexpectedKind {
+                found: MessageKind::Job,
+                ..
+            })
         ));
         let mut bad = b"\x02\x00\x02\x00w0".to_vec();
         let hb = FrameHeader::for_payload(MessageKind::Request, &bad);
-        assert!(matches!(decode_request(&hb, &bad), Err(ProtocolError::Malformed { .. })));
+        assert!(matches!(
+            decode_request(&hb, &bad),
+            Err(ProtocolError::Malformed { .. })
+        ));
         bad[0] = 1;
         bad[2] = 2;
         bad[4] = b'/';
         let hb = FrameHeader::for_payload(MessageKind::Request, &bad);
-        assert!(matches!(decode_request(&hb, &bad), Err(ProtocolError::Malformed { .. })));
+        assert!(matches!(
+            decode_request(&hb, &bad),
+            Err(ProtocolError::Malformed { .. })
+        ));
     }
 
     #[test]

@@ -1,0 +1,444 @@
+//! Worker side of the sweep bus: a client of the sweep's iceoryx2 request-response service that
+//! pulls work. Each request says whether the worker is idle and carries the previous job's
+//! result; the reply is the next job, `Wait`, `Shutdown` or `Refused`.
+//!
+//! The service layout is the coordinator's (`coordinator/src/bus.rs`); this side only opens what
+//! the coordinator created, requiring the same payload/header types and safe overflow off. All
+//! names come from [`indoor::protocol`].
+
+use std::cell::Cell;
+use std::fmt;
+use std::mem::MaybeUninit;
+use std::time::{Duration, Instant};
+
+use iceoryx2::node::NodeView;
+use iceoryx2::port::client::Client;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::request_response::RequestResponseOpenError;
+use iceoryx2::service::port_factory::request_response::PortFactory as RequestResponseFactory;
+
+use indoor::protocol::{
+    COORDINATOR_NODE_NAME, EncodeError, FrameHeader, IdError, ProtocolError, REQUEST_EVENT, Reply,
+    RequestRef, WAKE_EVENT, decode_reply, jobs_service_name, replies_event_name,
+    requests_event_name, shm_prefix, validate_id, worker_node_name,
+};
+
+/// The iceoryx2 service flavour used by the bus.
+pub type Ipc = ipc::Service;
+
+/// The longest a wait sleeps before it looks for termination signals again.
+const SIGNAL_POLL: Duration = Duration::from_millis(100);
+
+type JobsClient = Client<Ipc, [u8], FrameHeader, [u8], FrameHeader>;
+type JobsFactory = RequestResponseFactory<Ipc, [u8], FrameHeader, [u8], FrameHeader>;
+type EventFactory = iceoryx2::service::port_factory::event::PortFactory<Ipc>;
+
+/// Connection settings.
+#[derive(Debug, Clone)]
+pub struct WorkerOptions {
+    /// How long [`WorkerBus::connect`] waits for the coordinator to create the sweep's services.
+    pub connect_timeout: Duration,
+    /// Initial size of a request (result) slice in bytes; larger results make iceoryx2
+    /// reallocate (power-of-two strategy).
+    pub initial_max_result_len: usize,
+    /// How often a worker waiting for a reply checks that the coordinator is still alive.
+    pub liveness_check: Duration,
+}
+
+impl Default for WorkerOptions {
+    fn default() -> Self {
+        WorkerOptions {
+            connect_timeout: Duration::from_secs(30),
+            initial_max_result_len: 1 << 20,
+            liveness_check: Duration::from_secs(1),
+        }
+    }
+}
+
+/// Errors of the worker bus.
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    /// The sweep or worker id cannot be used in iceoryx2 names.
+    #[error(transparent)]
+    Id(#[from] IdError),
+    /// No coordinator created the sweep's service in time.
+    #[error("no coordinator serves sweep {sweep_id:?} (waited {waited:?})")]
+    NoCoordinator {
+        /// The sweep.
+        sweep_id: String,
+        /// How long we waited.
+        waited: Duration,
+    },
+    /// The coordinator went away while we waited for its answer.
+    #[error("the coordinator of sweep {sweep_id:?} is gone: {detail}")]
+    CoordinatorGone {
+        /// The sweep.
+        sweep_id: String,
+        /// How we noticed.
+        detail: &'static str,
+    },
+    /// The coordinator refused our request.
+    #[error("the coordinator refused our request: {0}")]
+    Refused(String),
+    /// The coordinator's reply failed a protocol check.
+    #[error("invalid reply from the coordinator: {0}")]
+    Protocol(#[from] ProtocolError),
+    /// A request could not be encoded.
+    #[error(transparent)]
+    Encode(#[from] EncodeError),
+    /// A second termination signal arrived while waiting.
+    #[error("interrupted by a termination signal")]
+    Interrupted,
+    /// An iceoryx2 call failed.
+    #[error("iceoryx2 failed while {context}: {detail}")]
+    Ipc {
+        /// What the bus was doing.
+        context: &'static str,
+        /// The iceoryx2 error.
+        detail: String,
+    },
+}
+
+fn ipc<E: fmt::Debug>(context: &'static str) -> impl FnOnce(E) -> BusError {
+    move |e| BusError::Ipc {
+        context,
+        detail: format!("{e:?}"),
+    }
+}
+
+/// What the coordinator answered, with the job (if any) copied out of shared memory.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Answer {
+    /// Run this job.
+    Job(Vec<u8>),
+    /// Nothing to do now; call [`WorkerBus::wait_for_work`] and ask again.
+    Wait,
+    /// Stop.
+    Shutdown,
+}
+
+/// The worker's end of the bus. Single-threaded.
+pub struct WorkerBus {
+    sweep_id: String,
+    worker_id: String,
+    config: Config,
+    options: WorkerOptions,
+    // Field order is drop order: ports before their services, services before the node.
+    client: JobsClient,
+    requests: Notifier<Ipc>,
+    replies: Listener<Ipc>,
+    _jobs: JobsFactory,
+    _requests_event: EventFactory,
+    _replies_event: EventFactory,
+    node: Node<Ipc>,
+    signals: Cell<u32>,
+}
+
+impl fmt::Debug for WorkerBus {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("WorkerBus")
+            .field("sweep_id", &self.sweep_id)
+            .field("worker_id", &self.worker_id)
+            .finish_non_exhaustive()
+    }
+}
+
+impl WorkerBus {
+    /// Creates the node `indoor-worker-<worker_id>` in the sweep's namespace and connects to the
+    /// coordinator's services, waiting up to `options.connect_timeout` for them to appear.
+    pub fn connect(
+        sweep_id: &str,
+        worker_id: &str,
+        options: &WorkerOptions,
+    ) -> Result<Self, BusError> {
+        validate_id("sweep id", sweep_id)?;
+        validate_id("worker id", worker_id)?;
+        let mut config = Config::global_config().clone();
+        config.global.prefix = FileName::new(shm_prefix(sweep_id).as_bytes())
+            .map_err(ipc("building the sweep's file prefix"))?;
+        let node = NodeBuilder::new()
+            .name(&NodeName::new(&worker_node_name(worker_id)).map_err(ipc("naming the node"))?)
+            .config(&config)
+            .create::<Ipc>()
+            .map_err(ipc("creating the worker node"))?;
+
+        let jobs_name = ServiceName::new(&jobs_service_name(sweep_id))
+            .map_err(ipc("naming the jobs service"))?;
+        let started = Instant::now();
+        let signals = Cell::new(0);
+        let jobs = loop {
+            match node
+                .service_builder(&jobs_name)
+                .request_response::<[u8], [u8]>()
+                .request_user_header::<FrameHeader>()
+                .response_user_header::<FrameHeader>()
+                .enable_safe_overflow_for_requests(false)
+                .enable_safe_overflow_for_responses(false)
+                .open()
+            {
+                Ok(jobs) => break jobs,
+                Err(
+                    RequestResponseOpenError::DoesNotExist
+                    | RequestResponseOpenError::IsMarkedForDestruction
+                    | RequestResponseOpenError::HangsInCreation,
+                ) if started.elapsed() < options.connect_timeout => {
+                    if node.wait(Duration::from_millis(20)).is_err() {
+                        signals.set(signals.get() + 1);
+                        return Err(BusError::Interrupted);
+                    }
+                }
+                Err(
+                    RequestResponseOpenError::DoesNotExist
+                    | RequestResponseOpenError::IsMarkedForDestruction
+                    | RequestResponseOpenError::HangsInCreation,
+                ) => {
+                    return Err(BusError::NoCoordinator {
+                        sweep_id: sweep_id.to_owned(),
+                        waited: started.elapsed(),
+                    });
+                }
+                Err(e) => return Err(ipc("opening the jobs service")(e)),
+            }
+        };
+        // The coordinator creates both event services before the jobs service.
+        let event = |name: String| -> Result<EventFactory, BusError> {
+            node.service_builder(&ServiceName::new(&name).map_err(ipc("naming an event service"))?)
+                .event()
+                .open()
+                .map_err(ipc("opening an event service"))
+        };
+        let requests_event = event(requests_event_name(sweep_id))?;
+        let replies_event = event(replies_event_name(sweep_id))?;
+        let client = jobs
+            .client_builder()
+            .initial_max_slice_len(options.initial_max_result_len.max(64))
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .create()
+            .map_err(ipc("creating the client"))?;
+        let requests = requests_event
+            .notifier_builder()
+            .default_event_id(EventId::new(REQUEST_EVENT))
+            .create()
+            .map_err(ipc("creating the requests notifier"))?;
+        let replies = replies_event
+            .listener_builder()
+            .create()
+            .map_err(ipc("creating the replies listener"))?;
+        Ok(WorkerBus {
+            sweep_id: sweep_id.to_owned(),
+            worker_id: worker_id.to_owned(),
+            config,
+            options: options.clone(),
+            client,
+            requests,
+            replies,
+            _jobs: jobs,
+            _requests_event: requests_event,
+            _replies_event: replies_event,
+            node,
+            signals,
+        })
+    }
+
+    /// This worker's id.
+    pub fn worker_id(&self) -> &str {
+        &self.worker_id
+    }
+
+    /// The sweep id.
+    pub fn sweep_id(&self) -> &str {
+        &self.sweep_id
+    }
+
+    /// Number of SIGINT/SIGTERM received so far (iceoryx2 catches them; each is counted once).
+    /// A job that runs long should call this now and then and stop early when it grows.
+    pub fn termination_signals(&self) -> u32 {
+        self.poll_signal();
+        self.signals.get()
+    }
+
+    fn poll_signal(&self) -> bool {
+        if self.node.wait(Duration::ZERO).is_err() {
+            self.signals.set(self.signals.get() + 1);
+            true
+        } else {
+            false
+        }
+    }
+
+    /// Is the coordinator's node alive? (Absent or dead both count as gone.)
+    pub fn coordinator_alive(&self) -> Result<bool, BusError> {
+        let mut alive = false;
+        Node::<Ipc>::list(&self.config, |state| {
+            if let NodeState::Alive(view) = &state
+                && let Some(details) = view.details()
+                && details.name().as_str() == COORDINATOR_NODE_NAME
+            {
+                alive = true;
+                return CallbackProgression::Stop;
+            }
+            CallbackProgression::Continue
+        })
+        .map_err(ipc("listing the sweep's nodes"))?;
+        Ok(alive)
+    }
+
+    /// Sends one request (idle flag and the previous job's result) and waits for the answer.
+    ///
+    /// Keeps waiting through the first termination signal (the coordinator decides what happens
+    /// next; send `idle = false` afterwards); returns [`BusError::Interrupted`] on a second one.
+    /// Returns [`BusError::CoordinatorGone`] when the coordinator's node dies or it drops the
+    /// request unanswered, and [`BusError::Refused`] when it refused the request.
+    pub fn exchange(&self, idle: bool, previous: Option<&[u8]>) -> Result<Answer, BusError> {
+        let request = RequestRef {
+            worker_id: &self.worker_id,
+            idle,
+            previous,
+        };
+        let signals_before = self.signals.get();
+        let started = Instant::now();
+        let pending = loop {
+            let mut sample = self
+                .client
+                .loan_slice_uninit(request.encoded_len())
+                .map_err(ipc("loaning a request"))?;
+            let header = request.encode_into(zeroed(sample.payload_mut()))?;
+            *sample.user_header_mut() = header;
+            // SAFETY: `zeroed` initialized every byte.
+            let sample = unsafe { sample.assume_init() };
+            let pending = sample.send().map_err(ipc("sending a request"))?;
+            if pending.number_of_server_connections() > 0 {
+                break pending;
+            }
+            // The service exists but no server is connected (yet, or any more).
+            drop(pending);
+            if started.elapsed() > self.options.connect_timeout {
+                return Err(BusError::CoordinatorGone {
+                    sweep_id: self.sweep_id.clone(),
+                    detail: "no server is connected to the jobs service",
+                });
+            }
+            if self.node.wait(Duration::from_millis(20)).is_err() {
+                self.signals.set(self.signals.get() + 1);
+            }
+            if self.signals.get() >= signals_before + 2 {
+                return Err(BusError::Interrupted);
+            }
+        };
+        self.requests
+            .notify()
+            .map_err(ipc("notifying the coordinator"))?;
+
+        let mut next_liveness_check = Instant::now() + self.options.liveness_check;
+        loop {
+            if let Some(response) = pending.receive().map_err(ipc("receiving the reply"))? {
+                let reply = decode_reply(response.user_header(), response.payload())?;
+                return reply_to_answer(reply.to_owned());
+            }
+            if !pending.is_connected() {
+                // Either the reply raced in just now, or the server dropped our request.
+                if let Some(response) = pending.receive().map_err(ipc("receiving the reply"))? {
+                    let reply = decode_reply(response.user_header(), response.payload())?;
+                    return reply_to_answer(reply.to_owned());
+                }
+                return Err(BusError::CoordinatorGone {
+                    sweep_id: self.sweep_id.clone(),
+                    detail: "it dropped our request without answering",
+                });
+            }
+            if Instant::now() >= next_liveness_check {
+                if !self.coordinator_alive()? {
+                    return Err(BusError::CoordinatorGone {
+                        sweep_id: self.sweep_id.clone(),
+                        detail: "its node is dead or absent",
+                    });
+                }
+                next_liveness_check = Instant::now() + self.options.liveness_check;
+            }
+            // Any replies event (ours or another worker's) makes us look again.
+            let _ = self.replies.timed_wait(|_| {}, SIGNAL_POLL);
+            self.poll_signal();
+            if self.signals.get() >= signals_before + 2 {
+                return Err(BusError::Interrupted);
+            }
+        }
+    }
+
+    /// After [`Answer::Wait`]: sleeps up to `timeout`, returning early when the coordinator calls
+    /// `wake_workers` or a termination signal arrives. Replies to other workers do not end the
+    /// sleep (that would make idle workers poll each other awake).
+    pub fn wait_for_work(&self, timeout: Duration) {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let now = Instant::now();
+            if now >= deadline {
+                return;
+            }
+            let mut woken = false;
+            let _ = self.replies.timed_wait(
+                |activation| woken |= activation.id == EventId::new(WAKE_EVENT),
+                (deadline - now).min(SIGNAL_POLL),
+            );
+            if woken || self.poll_signal() {
+                return;
+            }
+        }
+    }
+
+    /// The pull loop: asks for work, runs `run_job` on each job, returns its result with the next
+    /// request, until the coordinator answers `Shutdown`. After a termination signal the worker
+    /// finishes the job in hand, delivers it with `idle = false` and expects `Shutdown`.
+    pub fn run<F>(&self, wait_timeout: Duration, mut run_job: F) -> Result<RunStats, BusError>
+    where
+        F: FnMut(&[u8], &WorkerBus) -> Vec<u8>,
+    {
+        let mut stats = RunStats::default();
+        let mut previous: Option<Vec<u8>> = None;
+        loop {
+            let idle = self.termination_signals() == 0;
+            match self.exchange(idle, previous.as_deref())? {
+                Answer::Job(job) => {
+                    previous = Some(run_job(&job, self));
+                    stats.jobs += 1;
+                }
+                Answer::Wait => {
+                    previous = None;
+                    stats.waits += 1;
+                    self.wait_for_work(wait_timeout);
+                }
+                Answer::Shutdown => return Ok(stats),
+            }
+        }
+    }
+}
+
+/// Counters of [`WorkerBus::run`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RunStats {
+    /// Jobs run.
+    pub jobs: u64,
+    /// `Wait` answers received.
+    pub waits: u64,
+}
+
+fn reply_to_answer(reply: Reply) -> Result<Answer, BusError> {
+    match reply {
+        Reply::Job(job) => Ok(Answer::Job(job)),
+        Reply::Wait => Ok(Answer::Wait),
+        Reply::Shutdown => Ok(Answer::Shutdown),
+        Reply::Refused(reason) => Err(BusError::Refused(reason)),
+    }
+}
+
+/// Zero-fills a loaned, uninitialized byte slice and returns it as initialized bytes.
+fn zeroed(buf: &mut [MaybeUninit<u8>]) -> &mut [u8] {
+    // SAFETY: every byte is written before the slice is viewed as `[u8]`; `u8` has no invalid
+    // bit patterns and the same layout as `MaybeUninit<u8>`.
+    unsafe {
+        core::ptr::write_bytes(buf.as_mut_ptr(), 0, buf.len());
+        &mut *(buf as *mut [MaybeUninit<u8>] as *mut [u8])
+    }
+}
