@@ -332,10 +332,13 @@ impl CoordinatorBus {
             .max_servers(1)
             .max_clients(max_clients)
             .max_nodes(max_nodes)
-            .max_active_requests_per_client(2)
-            .max_loaned_requests(2)
-            .max_response_buffer_size(2)
-            .max_borrowed_responses_per_pending_response(2)
+            // A worker has one request in flight at a time. These four numbers multiply into
+            // the number of chunks of every data segment (the server's: clients × 2 × 3), and a
+            // segment grown for a large message grows every chunk: keep them at 1.
+            .max_active_requests_per_client(1)
+            .max_loaned_requests(1)
+            .max_response_buffer_size(1)
+            .max_borrowed_responses_per_pending_response(1)
             .open_or_create()
             .map_err(ipc("opening the jobs service"))?;
 

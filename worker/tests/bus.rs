@@ -55,6 +55,21 @@ impl Drop for Sweep {
     }
 }
 
+/// (apparent size, resident bytes) of the sweep's files in /dev/shm.
+fn shm_usage(sweep: &Sweep) -> (u64, u64) {
+    use std::os::unix::fs::MetadataExt;
+    let prefix = protocol::shm_prefix(&sweep.0);
+    let mut total = (0, 0);
+    for entry in std::fs::read_dir("/dev/shm").unwrap().flatten() {
+        if entry.file_name().to_string_lossy().starts_with(&prefix) {
+            let meta = entry.metadata().unwrap();
+            total.0 += meta.len();
+            total.1 += meta.blocks() * 512;
+        }
+    }
+    total
+}
+
 struct Worker {
     id: String,
     child: Child,
@@ -358,6 +373,8 @@ fn large_results_arrive_intact() {
         .collect();
     let mut dispatch = Dispatch::new(jobs);
     dispatch.serve(&bus, 1, Duration::from_secs(120));
+    let (apparent, resident) = shm_usage(&sweep);
+    eprintln!("shared memory of the sweep: {apparent} bytes apparent, {resident} bytes resident");
     let (status, err) = w.wait(Duration::from_secs(10));
     assert!(status.success(), "{status} {err}");
 }
