@@ -10,7 +10,8 @@
 //! * coordinator → worker: [`Reply`]: the next job, `Wait` (nothing to hand out right now, ask
 //!   again later), `Shutdown`, or `Refused` (the request was rejected; the reason says why).
 //!
-//! Job and result payloads are opaque bytes here (the sweep code bincode-encodes its own types).
+//! Job and result payloads are opaque bytes to the frames; [`encode_payload`] and
+//! [`decode_payload`] are the one bincode 2 configuration both sides use for them.
 //!
 //! # Frame layout (stable across protocol versions)
 //!
@@ -690,6 +691,78 @@ impl fmt::Display for MessageKind {
 }
 
 // ---------------------------------------------------------------------------------------------
+// Job and result payloads: bincode 2 (serde), one configuration for both sides.
+
+/// Largest payload [`decode_payload`] will allocate for (a guard against a corrupt length).
+pub const MAX_PAYLOAD_DECODE: usize = 1 << 30;
+
+fn payload_config() -> impl bincode::config::Config {
+    bincode::config::standard().with_limit::<MAX_PAYLOAD_DECODE>()
+}
+
+/// A job or result payload cannot be encoded or decoded.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum PayloadError {
+    /// bincode failed to encode.
+    #[error("cannot encode the {what} payload: {detail}")]
+    Encode {
+        /// e.g. "job".
+        what: &'static str,
+        /// bincode's message.
+        detail: String,
+    },
+    /// bincode failed to decode.
+    #[error("cannot decode the {what} payload: {detail}")]
+    Decode {
+        /// e.g. "job".
+        what: &'static str,
+        /// bincode's message.
+        detail: String,
+    },
+    /// Decoding left bytes over.
+    #[error("the {what} payload has {extra} trailing bytes")]
+    Trailing {
+        /// e.g. "job".
+        what: &'static str,
+        /// Bytes left over.
+        extra: usize,
+    },
+}
+
+/// Encodes a job or result (`what` names it in errors) as the payload of a [`Reply::Job`] or
+/// [`Request::previous`].
+pub fn encode_payload<T: serde::Serialize>(
+    what: &'static str,
+    value: &T,
+) -> Result<Vec<u8>, PayloadError> {
+    bincode::serde::encode_to_vec(value, payload_config()).map_err(|e| PayloadError::Encode {
+        what,
+        detail: e.to_string(),
+    })
+}
+
+/// Decodes a payload made by [`encode_payload`]; every byte must be used.
+pub fn decode_payload<T: serde::de::DeserializeOwned>(
+    what: &'static str,
+    bytes: &[u8],
+) -> Result<T, PayloadError> {
+    let (value, used) =
+        bincode::serde::decode_from_slice(bytes, payload_config()).map_err(|e| {
+            PayloadError::Decode {
+                what,
+                detail: e.to_string(),
+            }
+        })?;
+    if used != bytes.len() {
+        return Err(PayloadError::Trailing {
+            what,
+            extra: bytes.len() - used,
+        });
+    }
+    Ok(value)
+}
+
+// ---------------------------------------------------------------------------------------------
 // CRC-32C (Castagnoli, reflected; as in iSCSI, ext4, SSE4.2 `crc32`): the SSE4.2 instruction when
 // the CPU has it (about 8 bytes a cycle), slicing-by-8 tables otherwise (about 1.5 GB/s). Both
 // give the same values.
@@ -703,7 +776,11 @@ const CRC_TABLES: [[u32; 256]; 8] = {
         let mut c = i as u32;
         let mut k = 0;
         while k < 8 {
-            c = if c & 1 != 0 { CRC32C_POLY ^ (c >> 1) } else { c >> 1 };
+            c = if c & 1 != 0 {
+                CRC32C_POLY ^ (c >> 1)
+            } else {
+                c >> 1
+            };
             k += 1;
         }
         tables[0][i] = c;
@@ -791,7 +868,11 @@ mod tests {
             for &b in bytes {
                 crc ^= b as u32;
                 for _ in 0..8 {
-                    crc = if crc & 1 != 0 { CRC32C_POLY ^ (crc >> 1) } else { crc >> 1 };
+                    crc = if crc & 1 != 0 {
+                        CRC32C_POLY ^ (crc >> 1)
+                    } else {
+                        crc >> 1
+                    };
                 }
             }
             !crc
@@ -972,6 +1053,37 @@ mod tests {
             decode_request(&hb, &bad),
             Err(ProtocolError::Malformed { .. })
         ));
+    }
+
+    #[test]
+    fn payload_round_trip_and_errors() {
+        #[derive(Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+        struct Outcome {
+            id: String,
+            curve: Vec<f32>,
+            results: Result<Vec<u64>, String>,
+        }
+        let value = Outcome {
+            id: "ab12".into(),
+            curve: vec![0.5, -1.0, 3.25],
+            results: Ok(vec![1, 2, 300]),
+        };
+        let bytes = encode_payload("result", &value).unwrap();
+        assert_eq!(decode_payload::<Outcome>("result", &bytes).unwrap(), value);
+        let err = decode_payload::<Outcome>("result", &bytes[..bytes.len() - 1]).unwrap_err();
+        assert!(
+            matches!(err, PayloadError::Decode { what: "result", .. }),
+            "{err}"
+        );
+        let mut longer = bytes.clone();
+        longer.push(0);
+        assert_eq!(
+            decode_payload::<Outcome>("result", &longer),
+            Err(PayloadError::Trailing {
+                what: "result",
+                extra: 1
+            })
+        );
     }
 
     #[test]

@@ -231,6 +231,41 @@ pub struct WorkerNode {
     pub liveness: NodeLiveness,
 }
 
+/// A node of a sweep's namespace.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NodeInfo {
+    /// Node name (`indoor-coordinator`, `indoor-worker-<id>`, ...).
+    pub name: String,
+    /// Process id.
+    pub pid: i32,
+    /// Alive or dead.
+    pub liveness: NodeLiveness,
+}
+
+/// Every named node of the namespace of `config` (see [`sweep_config`]), sorted by name. Nodes
+/// whose details cannot be read are left out.
+pub fn list_nodes(config: &Config) -> Result<Vec<NodeInfo>, BusError> {
+    let mut out = Vec::new();
+    Node::<Ipc>::list(config, |state| {
+        let (details, liveness) = match &state {
+            NodeState::Alive(view) => (view.details(), NodeLiveness::Alive),
+            NodeState::Dead(view) => (view.details(), NodeLiveness::Dead),
+            NodeState::Inaccessible(_) | NodeState::Undefined(_) => (&None, NodeLiveness::Dead),
+        };
+        if let Some(details) = details {
+            out.push(NodeInfo {
+                name: details.name().as_str().to_owned(),
+                pid: details.process_id().value(),
+                liveness,
+            });
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(ipc("listing the sweep's nodes"))?;
+    out.sort_by(|a, b| a.name.cmp(&b.name));
+    Ok(out)
+}
+
 /// Result of [`CoordinatorBus::cleanup_dead_nodes`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct CleanupReport {
@@ -384,6 +419,21 @@ impl CoordinatorBus {
         })
     }
 
+    /// Ends the coordinator's part: drops the server, the services and the node, then, if no
+    /// other node of the sweep remains (alive or dead), removes the sweep's last iceoryx2 file (a
+    /// persistent per-namespace segment that iceoryx2 never deletes). Returns the number of files
+    /// removed. Dropping the bus without `close` is fine too; it only leaves that small file.
+    pub fn close(self) -> Result<usize, BusError> {
+        let config = self.config.clone();
+        let sweep_id = self.sweep_id.clone();
+        drop(self);
+        if list_nodes(&config)?.is_empty() {
+            purge_sweep_files(&sweep_id)
+        } else {
+            Ok(0)
+        }
+    }
+
     /// The sweep id.
     pub fn sweep_id(&self) -> &str {
         &self.sweep_id
@@ -494,28 +544,17 @@ impl CoordinatorBus {
     /// Every worker node of the sweep that `Node::list` reports, alive or dead. A worker whose
     /// node is absent is dead (its node may already have been cleaned up by another process).
     pub fn worker_nodes(&self) -> Result<Vec<WorkerNode>, BusError> {
-        let mut out = Vec::new();
-        Node::<Ipc>::list(&self.config, |state| {
-            let (view, liveness) = match &state {
-                NodeState::Alive(view) => (view.details(), NodeLiveness::Alive),
-                NodeState::Dead(view) => (view.details(), NodeLiveness::Dead),
-                NodeState::Inaccessible(_) | NodeState::Undefined(_) => (&None, NodeLiveness::Dead),
-            };
-            if let Some(details) = view
-                && let Some(worker_id) = worker_id_of_node(details.name().as_str())
-            {
-                out.push(WorkerNode {
-                    worker_id: worker_id.to_owned(),
-                    node_name: details.name().as_str().to_owned(),
-                    pid: details.process_id().value(),
-                    liveness,
-                });
-            }
-            CallbackProgression::Continue
-        })
-        .map_err(ipc("listing the sweep's nodes"))?;
-        out.sort_by(|a, b| a.worker_id.cmp(&b.worker_id));
-        Ok(out)
+        Ok(list_nodes(&self.config)?
+            .into_iter()
+            .filter_map(|n| {
+                Some(WorkerNode {
+                    worker_id: worker_id_of_node(&n.name)?.to_owned(),
+                    node_name: n.name,
+                    pid: n.pid,
+                    liveness: n.liveness,
+                })
+            })
+            .collect())
     }
 
     /// Ids of the workers whose process is alive. Anything not in the set is dead.

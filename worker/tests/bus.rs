@@ -19,9 +19,10 @@ use std::time::{Duration, Instant};
 
 use indoor::protocol::{self, FrameHeader, MessageKind, PROTOCOL_VERSION, ProtocolError, ReplyRef};
 use indoor_coordinator::bus::{
-    BusError, BusOptions, CoordinatorBus, Incoming, NodeLiveness, PendingRequest,
+    BusError, BusOptions, CoordinatorBus, Incoming, NodeLiveness, PendingRequest, list_nodes,
     purge_sweep_files,
     raw::{RawClient, request_frame},
+    sweep_config,
 };
 
 const WORKER: &str = env!("CARGO_BIN_EXE_indoor-worker");
@@ -47,8 +48,10 @@ impl Sweep {
 
 impl Drop for Sweep {
     fn drop(&mut self) {
+        // One file is expected unless the test called `close`: the namespace's persistent
+        // management segment, which iceoryx2 never removes. More would be a leak.
         match purge_sweep_files(&self.0) {
-            Ok(0) => {}
+            Ok(0 | 1) => {}
             Ok(n) => eprintln!("sweep {}: removed {n} leftover iceoryx2 files", self.0),
             Err(e) => eprintln!("sweep {}: cleanup failed: {e}", self.0),
         }
@@ -261,6 +264,113 @@ fn two_workers_200_jobs() {
     }
     eprintln!("jobs per worker: {:?}", dispatch.per_worker);
     assert!(bus.live_workers().unwrap().is_empty());
+    // Closing the last node removes the namespace's persistent segment: nothing is left.
+    assert_eq!(bus.close().unwrap(), 1);
+    assert_eq!(shm_usage(&sweep), (0, 0));
+    assert_eq!(purge_sweep_files(&sweep.0).unwrap(), 0);
+}
+
+#[test]
+fn idle_workers_can_be_held_until_work_arrives() {
+    // A long poll: the coordinator keeps idle requests unanswered, then hands out work.
+    let sweep = Sweep::new("hold");
+    let bus = CoordinatorBus::open(&sweep.0, &BusOptions::default()).unwrap();
+    let workers = [
+        Worker::spawn(&sweep, "h1", &[]),
+        Worker::spawn(&sweep, "h2", &[]),
+    ];
+    let mut held = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while held.len() < 2 {
+        assert!(Instant::now() < deadline);
+        if let Some(Incoming::Request(req)) = bus.recv(Duration::from_millis(200)).unwrap() {
+            held.push(req);
+        }
+    }
+    // Both wait quietly (no further requests, still connected) across their liveness checks.
+    assert!(bus.recv(Duration::from_millis(1500)).unwrap().is_none());
+    assert!(held.iter().all(|r| r.is_connected()));
+    let mut dispatch = Dispatch::new((0..10).map(|i| job_bytes(i, 500)).collect());
+    for req in held {
+        dispatch.handle(&bus, req);
+    }
+    dispatch.serve(&bus, 2, Duration::from_secs(20));
+    for w in workers {
+        assert!(w.wait(Duration::from_secs(10)).0.success());
+    }
+}
+
+/// Not a test by itself: the coordinator process of `coordinator_sigkill_is_noticed` (the test
+/// binary runs itself with `INDOOR_TEST_COORDINATOR=<sweep id>`). Holds every request forever.
+#[test]
+#[ignore]
+fn child_coordinator() {
+    let Ok(sweep_id) = std::env::var("INDOOR_TEST_COORDINATOR") else {
+        return;
+    };
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    let bus = CoordinatorBus::open(&sweep_id, &BusOptions::default()).unwrap();
+    let mut held = Vec::new();
+    let started = Instant::now();
+    while started.elapsed() < Duration::from_secs(60) {
+        if let Some(Incoming::Request(req)) = bus.recv(Duration::from_millis(100)).unwrap() {
+            held.push(req);
+        }
+    }
+}
+
+fn wait_for_node(sweep: &Sweep, name: &str) {
+    let config = sweep_config(&sweep.0).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !list_nodes(&config)
+        .unwrap()
+        .iter()
+        .any(|n| n.name == name && n.liveness == NodeLiveness::Alive)
+    {
+        assert!(Instant::now() < deadline, "node {name} did not appear");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+#[test]
+fn coordinator_sigkill_is_noticed_and_a_new_coordinator_takes_over() {
+    let sweep = Sweep::new("ckill");
+    let mut coordinator = Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--exact",
+            "child_coordinator",
+            "--ignored",
+            "--test-threads",
+            "1",
+        ])
+        .env("INDOOR_TEST_COORDINATOR", &sweep.0)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for_node(&sweep, protocol::COORDINATOR_NODE_NAME);
+    let w = Worker::spawn(&sweep, "survivor", &[]);
+    wait_for_node(&sweep, &protocol::worker_node_name("survivor"));
+    std::thread::sleep(Duration::from_millis(300)); // its request is held now
+    signal(coordinator.id(), "-KILL");
+    coordinator.wait().unwrap();
+    let killed = Instant::now();
+    let (status, err) = w.wait(Duration::from_secs(10));
+    eprintln!(
+        "worker noticed the dead coordinator after {:?}",
+        killed.elapsed()
+    );
+    assert_eq!(status.code(), Some(2), "{err}");
+    assert!(err.contains("dead or absent"), "{err}");
+    assert!(killed.elapsed() < Duration::from_secs(5));
+
+    // The dead coordinator's server port is cleaned up, so the lock is free again.
+    let bus = CoordinatorBus::open(&sweep.0, &BusOptions::default()).unwrap();
+    let w2 = Worker::spawn(&sweep, "next", &[]);
+    let mut dispatch = Dispatch::new((0..5).map(|i| job_bytes(i, 64)).collect());
+    dispatch.serve(&bus, 1, Duration::from_secs(20));
+    assert!(w2.wait(Duration::from_secs(10)).0.success());
+    assert_eq!(bus.close().unwrap(), 1);
 }
 
 /// Malformed request frames, each with a check of the reason it must be refused for.
