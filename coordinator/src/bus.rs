@@ -495,7 +495,7 @@ impl CoordinatorBus {
                 };
                 eprintln!("indoor bus [{}]: {rejection}", self.sweep_id);
                 self.rejected.set(self.rejected.get() + 1);
-                let text = format!("request refused: {}", rejection.reason);
+                let text = rejection.reason.to_string();
                 // The client may be gone or not speak our protocol; the refusal is best effort.
                 if send_reply(&active, ReplyRef::Refused(&text)).is_ok() {
                     let _ = self.replies.notify();

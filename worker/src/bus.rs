@@ -45,6 +45,9 @@ pub struct WorkerOptions {
     pub initial_max_result_len: usize,
     /// How often a worker waiting for a reply checks that the coordinator is still alive.
     pub liveness_check: Duration,
+    /// Tests only: the protocol version written into request headers.
+    #[doc(hidden)]
+    pub wire_version: u32,
 }
 
 impl Default for WorkerOptions {
@@ -53,6 +56,7 @@ impl Default for WorkerOptions {
             connect_timeout: Duration::from_secs(30),
             initial_max_result_len: 1 << 20,
             liveness_check: Duration::from_secs(1),
+            wire_version: indoor::protocol::PROTOCOL_VERSION,
         }
     }
 }
@@ -80,8 +84,13 @@ pub enum BusError {
         detail: &'static str,
     },
     /// The coordinator refused our request.
-    #[error("the coordinator refused our request: {0}")]
-    Refused(String),
+    #[error("the coordinator refused our request (sent as protocol version {version}): {reason}")]
+    Refused {
+        /// The version our request claimed.
+        version: u32,
+        /// The coordinator's reason.
+        reason: String,
+    },
     /// The coordinator's reply failed a protocol check.
     #[error("invalid reply from the coordinator: {0}")]
     Protocol(#[from] ProtocolError),
@@ -305,7 +314,8 @@ impl WorkerBus {
                 .client
                 .loan_slice_uninit(request.encoded_len())
                 .map_err(ipc("loaning a request"))?;
-            let header = request.encode_into(zeroed(sample.payload_mut()))?;
+            let mut header = request.encode_into(zeroed(sample.payload_mut()))?;
+            header.version = self.options.wire_version;
             *sample.user_header_mut() = header;
             // SAFETY: `zeroed` initialized every byte.
             let sample = unsafe { sample.assume_init() };
@@ -336,13 +346,13 @@ impl WorkerBus {
         loop {
             if let Some(response) = pending.receive().map_err(ipc("receiving the reply"))? {
                 let reply = decode_reply(response.user_header(), response.payload())?;
-                return reply_to_answer(reply.to_owned());
+                return self.answer(reply.to_owned());
             }
             if !pending.is_connected() {
                 // Either the reply raced in just now, or the server dropped our request.
                 if let Some(response) = pending.receive().map_err(ipc("receiving the reply"))? {
                     let reply = decode_reply(response.user_header(), response.payload())?;
-                    return reply_to_answer(reply.to_owned());
+                    return self.answer(reply.to_owned());
                 }
                 return Err(BusError::CoordinatorGone {
                     sweep_id: self.sweep_id.clone(),
@@ -364,6 +374,18 @@ impl WorkerBus {
             if self.signals.get() >= signals_before + 2 {
                 return Err(BusError::Interrupted);
             }
+        }
+    }
+
+    fn answer(&self, reply: Reply) -> Result<Answer, BusError> {
+        match reply {
+            Reply::Job(job) => Ok(Answer::Job(job)),
+            Reply::Wait => Ok(Answer::Wait),
+            Reply::Shutdown => Ok(Answer::Shutdown),
+            Reply::Refused(reason) => Err(BusError::Refused {
+                version: self.options.wire_version,
+                reason,
+            }),
         }
     }
 
@@ -422,15 +444,6 @@ pub struct RunStats {
     pub jobs: u64,
     /// `Wait` answers received.
     pub waits: u64,
-}
-
-fn reply_to_answer(reply: Reply) -> Result<Answer, BusError> {
-    match reply {
-        Reply::Job(job) => Ok(Answer::Job(job)),
-        Reply::Wait => Ok(Answer::Wait),
-        Reply::Shutdown => Ok(Answer::Shutdown),
-        Reply::Refused(reason) => Err(BusError::Refused(reason)),
-    }
 }
 
 /// Zero-fills a loaned, uninitialized byte slice and returns it as initialized bytes.

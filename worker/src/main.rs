@@ -27,6 +27,9 @@ struct Args {
     /// Demo/test only: milliseconds each job takes.
     #[arg(long, default_value_t = 0, hide = true)]
     demo_delay_ms: u64,
+    /// Test only: the protocol version to claim in requests.
+    #[arg(long, default_value_t = indoor::protocol::PROTOCOL_VERSION, hide = true)]
+    demo_wire_version: u32,
 }
 
 /// Exit codes.
@@ -43,6 +46,7 @@ fn main() -> ExitCode {
         .unwrap_or_else(|| format!("pid{}", std::process::id()));
     let options = WorkerOptions {
         connect_timeout: Duration::from_secs_f64(args.connect_timeout),
+        wire_version: args.demo_wire_version,
         ..WorkerOptions::default()
     };
     let result = WorkerBus::connect(&args.sweep, &worker_id, &options).and_then(|bus| {
@@ -65,7 +69,7 @@ fn main() -> ExitCode {
                 BusError::NoCoordinator { .. } | BusError::CoordinatorGone { .. } => {
                     EXIT_COORDINATOR_GONE
                 }
-                BusError::Refused(_) | BusError::Protocol(_) => EXIT_REFUSED,
+                BusError::Refused { .. } | BusError::Protocol(_) => EXIT_REFUSED,
                 BusError::Interrupted => EXIT_INTERRUPTED,
                 _ => 1,
             })

@@ -224,8 +224,19 @@ impl Dispatch {
 
     /// Serves until `workers` workers were told to shut down.
     fn serve(&mut self, bus: &CoordinatorBus, workers: usize, timeout: Duration) {
+        self.serve_until(bus, timeout, |d| d.shut_down.len() >= workers);
+        assert_eq!(self.finished, self.jobs.len());
+    }
+
+    /// Serves until `done` holds.
+    fn serve_until(
+        &mut self,
+        bus: &CoordinatorBus,
+        timeout: Duration,
+        done: impl Fn(&Dispatch) -> bool,
+    ) {
         let deadline = Instant::now() + timeout;
-        while self.shut_down.len() < workers {
+        while !done(self) {
             assert!(
                 Instant::now() < deadline,
                 "sweep did not finish: {}/{} jobs",
@@ -238,7 +249,6 @@ impl Dispatch {
                 None => {}
             }
         }
-        assert_eq!(self.finished, self.jobs.len());
     }
 }
 
@@ -467,6 +477,34 @@ fn invalid_requests_are_refused_and_the_sweep_completes() {
 }
 
 #[test]
+fn a_worker_with_another_protocol_version_is_refused_and_exits() {
+    let sweep = Sweep::new("ver");
+    let bus = CoordinatorBus::open(&sweep.0, &BusOptions::default()).unwrap();
+    let theirs = (PROTOCOL_VERSION + 1).to_string();
+    let old = Worker::spawn(&sweep, "old", &["--demo-wire-version", &theirs]);
+    let good = Worker::spawn(&sweep, "good", &[]);
+    let mut dispatch = Dispatch::new((0..20).map(|i| job_bytes(i, 300)).collect());
+    dispatch.serve_until(&bus, Duration::from_secs(30), |d| {
+        d.shut_down.len() == 1 && !d.rejections.is_empty()
+    });
+    assert_eq!(dispatch.finished, 20);
+    let (status, err) = old.wait(Duration::from_secs(10));
+    eprintln!("the old worker said: {err}");
+    assert_eq!(status.code(), Some(3), "{err}");
+    assert!(
+        err.contains(&format!(
+            "the peer speaks version {theirs}, this build speaks version {PROTOCOL_VERSION}"
+        )),
+        "{err}"
+    );
+    assert!(matches!(
+        dispatch.rejections.as_slice(),
+        [ProtocolError::VersionMismatch { .. }]
+    ));
+    assert!(good.wait(Duration::from_secs(10)).0.success());
+}
+
+#[test]
 fn large_results_arrive_intact() {
     let sweep = Sweep::new("big");
     let bus = CoordinatorBus::open(&sweep.0, &BusOptions::default()).unwrap();
@@ -686,6 +724,22 @@ fn bench() {
         samples[n / 2],
         samples[n * 99 / 100],
         samples[n - 1]
+    );
+
+    // The same with the coordinator spinning on `try_recv` instead of sleeping on its event:
+    // the difference is the coordinator's wake-up cost.
+    let t = Instant::now();
+    for _ in 0..n {
+        bus.reply(req, ReplyRef::Job(b"")).unwrap();
+        req = loop {
+            if let Some(Incoming::Request(r)) = bus.try_recv().unwrap() {
+                break r;
+            }
+        };
+    }
+    eprintln!(
+        "empty round trip, coordinator spinning: mean {:?}",
+        t.elapsed() / n as u32
     );
 
     // 1 MB job out, 1 MB result back (the worker reverses it).
