@@ -5,7 +5,10 @@ use std::time::{Duration, Instant};
 
 use clap::Parser;
 
-use indoor_worker::bus::{BusError, WorkerBus, WorkerOptions};
+use indoor::plan::{Job, JobOutcome};
+use indoor::protocol::{decode_payload, encode_payload};
+use indoor::run::run_job;
+use indoor_worker::bus::{Answer, BusError, WorkerBus, WorkerOptions};
 
 /// A sweep worker: connects to the coordinator of `--sweep`, pulls jobs until told to stop.
 #[derive(Debug, Parser)]
@@ -24,9 +27,12 @@ struct Args {
     /// the sleep early).
     #[arg(long, default_value_t = 1.0)]
     wait: f64,
-    /// Demo/test only: milliseconds each job takes.
-    #[arg(long, default_value_t = 0, hide = true)]
-    demo_delay_ms: u64,
+    /// Test only: a job holding a run of this seed fails with an injected error.
+    #[arg(long, hide = true)]
+    test_fail_seed: Option<u64>,
+    /// Test only: a job holding a run of this seed hangs (until a second signal).
+    #[arg(long, hide = true)]
+    test_hang_seed: Option<u64>,
     /// Test only: the protocol version to claim in requests.
     #[arg(long, default_value_t = indoor::protocol::PROTOCOL_VERSION, hide = true)]
     demo_wire_version: u32,
@@ -49,18 +55,8 @@ fn main() -> ExitCode {
         wire_version: args.demo_wire_version,
         ..WorkerOptions::default()
     };
-    let result = WorkerBus::connect(&args.sweep, &worker_id, &options).and_then(|bus| {
-        // Placeholder job runner until the sweep's job types land: the result of a job is its
-        // bytes reversed.
-        let delay = Duration::from_millis(args.demo_delay_ms);
-        bus.run(Duration::from_secs_f64(args.wait), |job, bus| {
-            let until = Instant::now() + delay;
-            while Instant::now() < until && bus.termination_signals() == 0 {
-                std::thread::sleep(Duration::from_millis(5).min(delay));
-            }
-            job.iter().rev().copied().collect()
-        })
-    });
+    let result = WorkerBus::connect(&args.sweep, &worker_id, &options)
+        .and_then(|bus| work(&bus, &args, Duration::from_secs_f64(args.wait)));
     match result {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {
@@ -75,4 +71,54 @@ fn main() -> ExitCode {
             })
         }
     }
+}
+
+/// Pulls jobs until the coordinator says shut down. The first termination signal lets the
+/// job in hand finish and be delivered (the request then says "not idle" and the coordinator
+/// answers shutdown); a second one abandons it (the coordinator requeues it).
+fn work(bus: &WorkerBus, args: &Args, wait: Duration) -> Result<(), BusError> {
+    let mut previous: Option<Vec<u8>> = None;
+    loop {
+        let idle = bus.termination_signals() == 0;
+        match bus.exchange(idle, previous.as_deref())? {
+            Answer::Job(bytes) => match execute(&bytes, bus, args) {
+                Some(outcome) => previous = Some(outcome),
+                None => return Err(BusError::Interrupted),
+            },
+            Answer::Wait => {
+                previous = None;
+                bus.wait_for_work(wait);
+            }
+            Answer::Shutdown => return Ok(()),
+        }
+    }
+}
+
+/// Runs one job; the encoded outcome, or None if a second signal stopped it.
+fn execute(bytes: &[u8], bus: &WorkerBus, args: &Args) -> Option<Vec<u8>> {
+    let start = Instant::now();
+    let stop = || bus.termination_signals() >= 2;
+    let (job_id, results) = match decode_payload::<Job>("job", bytes) {
+        Err(e) => (String::new(), Err(format!("the worker could not decode the job: {e}"))),
+        Ok(job) => {
+            let has_seed = |k: Option<u64>| k.is_some_and(|k| job.runs.iter().any(|r| r.seed == k));
+            let results = if has_seed(args.test_fail_seed) {
+                Err("injected failure (--test-fail-seed)".to_string())
+            } else if has_seed(args.test_hang_seed) {
+                while !stop() {
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                return None;
+            } else {
+                match run_job(&job.runs, &stop) {
+                    Ok(Some(results)) => Ok(results),
+                    Ok(None) => return None,
+                    Err(e) => Err(e.to_string()),
+                }
+            };
+            (job.id, results)
+        }
+    };
+    let outcome = JobOutcome { job_id, results, seconds: start.elapsed().as_secs_f64() };
+    Some(encode_payload("job outcome", &outcome).expect("a job outcome always encodes"))
 }
