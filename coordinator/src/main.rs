@@ -1,1 +1,45 @@
-fn main() {}
+//! `indoor`: the user-facing command line of the Indoor-Training Effect engine.
+//!
+//! Every failure the user can cause (a bad layout, dynamics, σ, an unwritable directory) is
+//! reported as one line `error: ...` on stderr with exit status 2; clap's usage errors exit
+//! with 2 as well.
+
+mod bench;
+mod cli;
+mod export;
+mod model;
+
+use std::io::Write;
+use std::process::ExitCode;
+
+use clap::Parser;
+
+use cli::{BenchCommand, Cli, Command};
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Mdp(args) => model::mdp_command(&args),
+        Command::Export(args) => export::export_command(&args),
+        Command::Layouts => model::layouts_command(),
+        Command::Bench(BenchCommand::Model(args)) => bench::bench_model(&args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        // `indoor ... | head` closing the pipe early is not an error of ours.
+        Err(e) if is_broken_pipe(&e) => ExitCode::SUCCESS,
+        Err(e) => {
+            // `{:#}` joins the context chain on one line: "what: why".
+            let message = format!("{e:#}").replace('\n', " ");
+            let _ = writeln!(std::io::stderr(), "error: {message}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}

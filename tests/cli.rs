@@ -1,0 +1,359 @@
+//! End-to-end tests of the `indoor` command line: each test runs the real binary in a child
+//! process. (This file belongs to the `indoor-coordinator` package, see its Cargo.toml, so
+//! that Cargo builds the binary first.)
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use serde_json::Value;
+
+struct Run {
+    code: i32,
+    stdout: String,
+    stderr: String,
+}
+
+fn indoor(args: &[&str]) -> Run {
+    let out = Command::new(env!("CARGO_BIN_EXE_indoor"))
+        .args(args)
+        .env_remove("RUST_BACKTRACE")
+        .output()
+        .expect("the indoor binary runs");
+    Run {
+        code: out.status.code().expect("exited, not killed"),
+        stdout: String::from_utf8(out.stdout).unwrap(),
+        stderr: String::from_utf8(out.stderr).unwrap(),
+    }
+}
+
+fn ok(args: &[&str]) -> String {
+    let r = indoor(args);
+    assert_eq!(r.code, 0, "indoor {args:?} failed: {}", r.stderr);
+    r.stdout
+}
+
+fn json(args: &[&str]) -> Value {
+    serde_json::from_str(&ok(args)).expect("one JSON object")
+}
+
+/// A fresh scratch directory for one test.
+fn scratch(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("cli-{name}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn repo_file(path: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(path)
+}
+
+#[test]
+fn mdp_v2_json_has_the_golden_figures() {
+    let v = json(&["mdp", "v2", "--json"]);
+    assert_eq!(v["states"], 982);
+    assert_eq!(v["terminal_win"], 25);
+    assert_eq!(v["terminal_lose"], 71);
+    assert_eq!(v["rows"], 2874);
+    assert_eq!(v["nonzeros"], 8526);
+    assert_eq!(v["game"], "pacman");
+    assert_eq!(v["layout"], "v2");
+    assert_eq!(v["dynamics"], "random");
+    assert_eq!(v["sigma"], 0.0);
+    assert!(v["noise_digest"].is_null());
+    assert!(v["build_seconds"].as_f64().unwrap() >= 0.0);
+    let (vd, r) = (
+        v["v_star_discounted"].as_f64().unwrap(),
+        v["return_star"].as_f64().unwrap(),
+    );
+    // Both food can be eaten: the optimal return is at most 2·10 + 500 - 2 steps.
+    assert!(vd > 0.0 && vd < 518.0, "{vd}");
+    assert!(r > vd && r < 518.0, "{r}");
+}
+
+#[test]
+fn mdp_reads_a_layout_file_like_the_built_in() {
+    let path = repo_file("configs/layouts/v3.lay");
+    let from_file = json(&["mdp", path.to_str().unwrap(), "--json"]);
+    let built_in = json(&["mdp", "v3", "--json"]);
+    for key in [
+        "states",
+        "rows",
+        "nonzeros",
+        "v_star_discounted",
+        "return_star",
+    ] {
+        assert_eq!(from_file[key], built_in[key], "{key}");
+    }
+    assert_eq!(from_file["states"], 466);
+}
+
+#[test]
+fn mdp_human_output_names_the_figures() {
+    let out = ok(&["mdp", "b3"]);
+    for word in [
+        "breakout",
+        "deterministic",
+        "states",
+        "123",
+        "build time",
+        "V*",
+        "R*",
+    ] {
+        assert!(out.contains(word), "{word} missing in\n{out}");
+    }
+}
+
+#[test]
+fn noisy_mdp_is_the_same_in_two_processes() {
+    let args = ["mdp", "v3", "--sigma", "0.5", "--seed", "7", "--json"];
+    let a = json(&args);
+    let b = json(&args);
+    let digest = a["noise_digest"].as_str().expect("a digest with noise");
+    assert_eq!(digest.len(), 16);
+    for key in ["noise_digest", "v_star_discounted", "return_star", "states"] {
+        assert_eq!(a[key], b[key], "{key}");
+    }
+    assert_eq!(a["sigma"], 0.5);
+    assert_eq!(a["seed"], 7);
+    let other = json(&["mdp", "v3", "--sigma", "0.5", "--seed", "8", "--json"]);
+    assert_ne!(other["noise_digest"], a["noise_digest"]);
+    let clean = json(&["mdp", "v3", "--json"]);
+    assert_ne!(clean["v_star_discounted"], a["v_star_discounted"]);
+}
+
+/// Transition lines as (state, action) -> probabilities, checking the header.
+fn read_transitions(path: &Path) -> (usize, BTreeMap<(usize, String), Vec<f64>>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("state,action,next_state,probability,reward")
+    );
+    let mut rows: BTreeMap<(usize, String), Vec<f64>> = BTreeMap::new();
+    let mut n = 0;
+    for line in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        assert_eq!(f.len(), 5, "{line}");
+        let p: f64 = f[3].parse().unwrap();
+        let _reward: f64 = f[4].parse().unwrap();
+        let _next: usize = f[2].parse().unwrap();
+        rows.entry((f[0].parse().unwrap(), f[1].to_string()))
+            .or_default()
+            .push(p);
+        n += 1;
+    }
+    (n, rows)
+}
+
+#[test]
+fn export_v3_writes_the_three_files() {
+    let dir = scratch("export-v3");
+    let out = dir.join("v3-export");
+    ok(&["export", "v3", "--out", out.to_str().unwrap()]);
+    let states = std::fs::read_to_string(out.join("states.csv")).unwrap();
+    let lines: Vec<&str> = states.lines().collect();
+    assert_eq!(lines[0], "state,kind,items,contents");
+    assert_eq!(lines.len(), 466 + 1);
+    let kinds = |k: &str| {
+        lines[1..]
+            .iter()
+            .filter(|l| l.split(',').nth(1) == Some(k))
+            .count()
+    };
+    assert_eq!((kinds("live"), kinds("win"), kinds("lose")), (400, 17, 49));
+    assert!(lines[1].starts_with("0,live,2,\"pacman=2,1 ghost=5,4 food="));
+
+    let (n, rows) = read_transitions(&out.join("transitions.csv"));
+    assert_eq!(n, 1600);
+    assert_eq!(rows.len(), 816);
+    for ((s, a), ps) in &rows {
+        let total: f64 = ps.iter().sum();
+        assert!((total - 1.0).abs() < 1e-12, "({s}, {a}) sums to {total}");
+        assert!(["North", "South", "East", "West"].contains(&a.as_str()));
+    }
+
+    let meta: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("meta.json")).unwrap()).unwrap();
+    assert_eq!(meta["format_version"], 1);
+    assert_eq!(meta["game"], "pacman");
+    assert_eq!(meta["layout"], "v3");
+    assert_eq!(meta["states"], 466);
+    assert_eq!(meta["rows"], 816);
+    assert_eq!(meta["transitions"], 1600);
+    assert_eq!(meta["actions"][3], "West");
+    assert!(meta["noise"].is_null());
+}
+
+#[test]
+fn noisy_export_is_the_dense_distribution() {
+    let dir = scratch("export-v3-noisy");
+    ok(&[
+        "export",
+        "v3",
+        "--sigma",
+        "0.5",
+        "--seed",
+        "7",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let (n, rows) = read_transitions(&dir.join("transitions.csv"));
+    assert_eq!(n, 816 * 466);
+    assert_eq!(rows.len(), 816);
+    for ((s, a), ps) in &rows {
+        assert_eq!(ps.len(), 466);
+        assert!(ps.iter().all(|&p| p > 0.0));
+        let total: f64 = ps.iter().sum();
+        assert!((total - 1.0).abs() < 1e-12, "({s}, {a}) sums to {total}");
+    }
+    let meta: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("meta.json")).unwrap()).unwrap();
+    let digest =
+        json(&["mdp", "v3", "--sigma", "0.5", "--seed", "7", "--json"])["noise_digest"].clone();
+    assert_eq!(meta["noise"]["digest"], digest);
+    assert_eq!(meta["sigma"], 0.5);
+}
+
+#[test]
+fn layouts_lists_the_built_ins() {
+    let out = ok(&["layouts"]);
+    for name in ["v2", "v3", "v4", "p1", "p2", "b1", "b2", "b3"] {
+        assert!(
+            out.lines()
+                .any(|l| l.split_whitespace().next() == Some(name)),
+            "{name} missing in\n{out}"
+        );
+    }
+    assert!(out.contains("pacman") && out.contains("pong") && out.contains("breakout"));
+    assert!(out.contains("11x7"));
+}
+
+#[test]
+fn bench_model_runs() {
+    let out = ok(&["bench", "model", "--quick"]);
+    for word in [
+        "v2/teleporting:0.5",
+        "b3/deterministic",
+        "M values/s",
+        "σ=0.5 ns",
+    ] {
+        assert!(out.contains(word), "{word} missing in\n{out}");
+    }
+}
+
+/// A bad input: exit status 2, one line on stderr naming the problem, no panic.
+fn assert_bad(args: &[&str], keyword: &str) {
+    let r = indoor(args);
+    assert_eq!(r.code, 2, "indoor {args:?}: {}", r.stderr);
+    let lines: Vec<&str> = r.stderr.lines().collect();
+    assert_eq!(
+        lines.len(),
+        1,
+        "indoor {args:?}: not one line:\n{}",
+        r.stderr
+    );
+    assert!(lines[0].starts_with("error: "), "{}", lines[0]);
+    assert!(
+        lines[0].contains(keyword),
+        "indoor {args:?}: {:?} lacks {keyword:?}",
+        lines[0]
+    );
+    assert!(!r.stderr.contains("panicked") && !r.stderr.contains("backtrace"));
+    assert!(r.stdout.is_empty(), "{}", r.stdout);
+}
+
+#[test]
+fn bad_input_is_one_line_and_exit_status_2() {
+    let dir = scratch("bad-input");
+    let ragged = dir.join("ragged.lay");
+    std::fs::write(&ragged, "%%%%%\n%P .%\n%%%%\n").unwrap();
+    let ragged = ragged.to_str().unwrap();
+    let no_ghost = dir.join("no-ghost.lay");
+    std::fs::write(&no_ghost, "%%%%%\n%P .%\n%%%%%\n").unwrap();
+    let no_ghost = no_ghost.to_str().unwrap();
+    let missing = dir.join("missing.lay");
+    let missing = missing.to_str().unwrap();
+    let out = dir.join("out");
+    let out = out.to_str().unwrap();
+    for command in [&["mdp"][..], &["export", "--out", out][..]] {
+        let with = |rest: &[&'static str]| -> Vec<String> {
+            command
+                .iter()
+                .map(|s| s.to_string())
+                .chain(rest.iter().map(|s| s.to_string()))
+                .collect()
+        };
+        let cases: Vec<(Vec<String>, &str)> = vec![
+            (with(&["v9"]), "unknown layout \"v9\""),
+            (with(&["v2", "--dynamics", "ghostly"]), "unknown dynamics"),
+            (with(&["v2", "--dynamics", "directional:1.5"]), "[0, 1]"),
+            (with(&["v2", "--dynamics", "teleporting:-0.2"]), "[0, 1]"),
+            (with(&["p1", "--dynamics", "directional"]), "[0, 1]"),
+            (with(&["v2", "--sigma", "-0.5"]), "--sigma"),
+            (with(&["v2", "--sigma=-1", "--seed", "3"]), "--sigma"),
+            (
+                with(&["p1", "--dynamics", "teleporting:0.5"]),
+                "does not fit pong",
+            ),
+            (
+                with(&["v3", "--dynamics", "following:0.3"]),
+                "does not fit pacman",
+            ),
+            (
+                with(&["b1", "--dynamics", "random"]),
+                "does not fit breakout",
+            ),
+        ];
+        for (args, keyword) in cases {
+            let args: Vec<&str> = args.iter().map(String::as_str).collect();
+            assert_bad(&args, keyword);
+        }
+        let file_cases = [
+            (missing, format!("cannot read layout file {missing}")),
+            (ragged, format!("{ragged}:3:5: malformed layout")),
+            (
+                no_ghost,
+                format!("{no_ghost}:1:1: malformed layout: no ghost"),
+            ),
+        ];
+        for (file, keyword) in &file_cases {
+            let mut args = command.to_vec();
+            args.push(file);
+            assert_bad(&args, keyword);
+        }
+    }
+}
+
+#[test]
+fn a_too_large_noisy_export_is_refused() {
+    let dir = scratch("too-large");
+    let out = dir.join("out");
+    assert_bad(
+        &[
+            "export",
+            "v3",
+            "--sigma",
+            "0.5",
+            "--max-entries",
+            "1000",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "--max-entries 1000",
+    );
+    assert!(!out.exists(), "nothing is written when refusing");
+}
+
+#[test]
+fn an_unwritable_output_directory_is_an_error() {
+    let dir = scratch("unwritable");
+    let file = dir.join("a-file");
+    std::fs::write(&file, "x").unwrap();
+    let out = file.join("sub");
+    assert_bad(
+        &["export", "v3", "--out", out.to_str().unwrap()],
+        "cannot create output directory",
+    );
+}
