@@ -357,3 +357,28 @@ fn an_unwritable_output_directory_is_an_error() {
         "cannot create output directory",
     );
 }
+
+#[test]
+fn ci_runs_the_test_command_of_the_readme() {
+    let readme = std::fs::read_to_string(repo_file("README.md")).unwrap();
+    let ci = std::fs::read_to_string(repo_file(".ci/run")).unwrap();
+    let command = "cargo test --workspace --release";
+    // The README opens with the main command and then the test command, in one code block.
+    let first_block: Vec<&str> = readme
+        .split("```")
+        .nth(1)
+        .expect("a code block")
+        .lines()
+        .filter(|l| !l.trim().is_empty())
+        .collect();
+    assert_eq!(
+        first_block,
+        [
+            "cargo run --release -p indoor-coordinator -- mdp v2",
+            command
+        ]
+    );
+    let ci_commands: Vec<&str> = ci.lines().filter(|l| l.starts_with("cargo ")).collect();
+    assert_eq!(ci_commands, [command]);
+    assert!(ci.contains("set -euo pipefail"));
+}
