@@ -40,7 +40,11 @@ impl RunRecord {
             train: spec.train.name(),
             agent: spec.agent.name().to_string(),
             seed: spec.seed,
-            curves: result.targets.iter().map(|t| (t.target.clone(), t.scores.clone(), t.truncated)).collect(),
+            curves: result
+                .targets
+                .iter()
+                .map(|t| (t.target.clone(), t.scores.clone(), t.truncated))
+                .collect(),
             train_truncated: result.train_truncated,
             visited_states: result.visited_states.clone(),
             taken_rows: result.taken_rows.clone(),

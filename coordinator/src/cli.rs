@@ -24,6 +24,10 @@ pub enum Command {
     Export(ExportArgs),
     /// List the built-in layouts with their game and size.
     Layouts,
+    /// Train seeds of one agent type in-process and print their final test scores.
+    Train(crate::train::TrainArgs),
+    /// Show what a sweep file expands to (comparisons, runs, jobs) and an estimated time.
+    Plan(crate::plan_cmd::PlanArgs),
     /// Measure performance.
     #[command(subcommand)]
     Bench(BenchCommand),

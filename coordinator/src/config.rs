@@ -20,7 +20,8 @@ pub struct LoadedSweep {
 }
 
 pub fn load_sweep(path: &Path, overrides: &[String]) -> Result<LoadedSweep> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read sweep file {}", path.display()))?;
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read sweep file {}", path.display()))?;
     let folder = path.parent().map(Path::to_path_buf).unwrap_or_default();
     let resolve = |name: &str| -> Result<String, String> {
         if let Some(text) = builtin(name) {
@@ -28,13 +29,21 @@ pub fn load_sweep(path: &Path, overrides: &[String]) -> Result<LoadedSweep> {
         }
         for candidate in [folder.join(name), PathBuf::from(name)] {
             if candidate.is_file() {
-                return std::fs::read_to_string(&candidate).map_err(|e| format!("cannot read layout {}: {e}", candidate.display()));
+                return std::fs::read_to_string(&candidate)
+                    .map_err(|e| format!("cannot read layout {}: {e}", candidate.display()));
             }
         }
-        Err(format!("unknown layout {name:?}: not a built-in layout and no such file"))
+        Err(format!(
+            "unknown layout {name:?}: not a built-in layout and no such file"
+        ))
     };
     let sweep = parse_sweep(&path.display().to_string(), &text, overrides, &resolve)?;
-    Ok(LoadedSweep { path: path.to_path_buf(), text, overrides: overrides.to_vec(), sweep })
+    Ok(LoadedSweep {
+        path: path.to_path_buf(),
+        text,
+        overrides: overrides.to_vec(),
+        sweep,
+    })
 }
 
 /// A sweep's id: names its iceoryx2 services, so two sweeps (or two stores of one sweep)

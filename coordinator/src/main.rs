@@ -6,8 +6,11 @@
 
 mod bench;
 mod cli;
+mod config;
 mod export;
 mod model;
+mod plan_cmd;
+mod train;
 
 use std::io::Write;
 use std::process::ExitCode;
@@ -22,6 +25,8 @@ fn main() -> ExitCode {
         Command::Mdp(args) => model::mdp_command(&args),
         Command::Export(args) => export::export_command(&args),
         Command::Layouts => model::layouts_command(),
+        Command::Train(args) => train::train_command(&args),
+        Command::Plan(args) => plan_cmd::plan_command(&args),
         Command::Bench(BenchCommand::Model(args)) => bench::bench_model(&args),
     };
     match result {

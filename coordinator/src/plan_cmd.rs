@@ -26,7 +26,10 @@ pub struct PlanArgs {
 }
 
 pub fn plan_command(args: &PlanArgs) -> Result<()> {
-    let path = args.config.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_SWEEP));
+    let path = args
+        .config
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(DEFAULT_SWEEP));
     let loaded = load_sweep(&path, &args.set)?;
     let sweep = &loaded.sweep;
     let plan = sweep.plan();
@@ -39,10 +42,23 @@ pub fn plan_command(args: &PlanArgs) -> Result<()> {
         }
     }
     let count = |k: ComparisonKind| sweep.comparisons.iter().filter(|c| c.kind == k).count();
-    let trivial = sweep.comparisons.iter().filter(|c| c.l_train == c.g_train).count();
-    println!("sweep      {} (id {}, fingerprint {})", path.display(), sweep_id(sweep), sweep.fingerprint());
+    let trivial = sweep
+        .comparisons
+        .iter()
+        .filter(|c| c.l_train == c.g_train)
+        .count();
+    println!(
+        "sweep      {} (id {}, fingerprint {})",
+        path.display(),
+        sweep_id(sweep),
+        sweep.fingerprint()
+    );
     println!("store      {}", sweep.store);
-    println!("worlds     {} ({} MDP structures; a world is an MDP at one noise level)", worlds.len(), mdps.len());
+    println!(
+        "worlds     {} ({} MDP structures; a world is an MDP at one noise level)",
+        worlds.len(),
+        mdps.len()
+    );
     println!(
         "comparisons {} (noise {}, semantic {}, explicit {}; {} trivial with L = G) x {} agent types",
         sweep.comparisons.len(),
@@ -58,7 +74,11 @@ pub fn plan_command(args: &PlanArgs) -> Result<()> {
         sweep.seeds,
         plan.runs()
     );
-    println!("jobs       {} (up to {} seeds each)", plan.jobs.len(), sweep.seeds_per_job);
+    println!(
+        "jobs       {} (up to {} seeds each)",
+        plan.jobs.len(),
+        sweep.seeds_per_job
+    );
     println!("episodes   {} (training and test)", plan.episodes());
     if !args.no_estimate {
         let (seconds, sampled) = estimate_seconds(sweep, &plan)?;
@@ -72,10 +92,12 @@ pub fn plan_command(args: &PlanArgs) -> Result<()> {
     Ok(())
 }
 
-/// Times a few shortened runs per layout and scales them to the whole plan.
+/// Times, per layout, the first job's first seeds at two short protocols, fits
+/// time = setup + blocks × per-block cost, and scales that to every job of the layout.
+/// Returns (seconds on one core, runs timed).
 pub fn estimate_seconds(sweep: &Sweep, plan: &Plan) -> Result<(f64, usize)> {
-    const SAMPLE_BLOCKS: usize = 5;
-    const PER_LAYOUT: usize = 3;
+    const SEEDS: u64 = 2;
+    let (short, long) = (1usize, 4usize.min(sweep.protocol.blocks.max(2)));
     let mut layouts: Vec<&str> = Vec::new();
     for job in &plan.jobs {
         let l = job.runs[0].train.layout.as_str();
@@ -83,22 +105,51 @@ pub fn estimate_seconds(sweep: &Sweep, plan: &Plan) -> Result<(f64, usize)> {
             layouts.push(l);
         }
     }
-    let (mut total, mut sampled) = (0.0, 0);
+    let (mut total, mut timed) = (0.0, 0);
     for layout in layouts {
-        let runs: Vec<_> = plan.jobs.iter().flat_map(|j| &j.runs).filter(|r| r.train.layout == layout).collect();
-        let step = (runs.len() / PER_LAYOUT).max(1);
-        let mut sample: Vec<_> = runs.iter().step_by(step).take(PER_LAYOUT).map(|r| (*r).clone()).collect();
-        let blocks = sweep.protocol.blocks.min(SAMPLE_BLOCKS);
-        for r in &mut sample {
-            r.protocol = Protocol { blocks, ..r.protocol };
-        }
-        let start = Instant::now();
-        for r in &sample {
-            run_job(std::slice::from_ref(r), &|| false)?;
-        }
-        let per_run = start.elapsed().as_secs_f64() / sample.len() as f64 * sweep.protocol.blocks as f64 / blocks as f64;
-        total += per_run * runs.len() as f64;
-        sampled += sample.len();
+        let jobs: Vec<_> = plan
+            .jobs
+            .iter()
+            .filter(|j| j.runs[0].train.layout == layout)
+            .collect();
+        let first_seed = jobs[0].runs[0].seed;
+        let sample: Vec<_> = jobs[0]
+            .runs
+            .iter()
+            .filter(|r| r.seed < first_seed + SEEDS)
+            .cloned()
+            .collect();
+        let time = |blocks: usize| -> Result<f64> {
+            let runs: Vec<_> = sample
+                .iter()
+                .map(|r| indoor::run::RunSpec {
+                    protocol: Protocol {
+                        blocks,
+                        ..r.protocol
+                    },
+                    ..r.clone()
+                })
+                .collect();
+            let start = Instant::now();
+            run_job(&runs, &|| false)?;
+            Ok(start.elapsed().as_secs_f64())
+        };
+        let (t_short, t_long) = (time(short)?, time(long)?);
+        let per_block = ((t_long - t_short) / (long - short) as f64).max(0.0);
+        let setup = (t_short - per_block * short as f64).max(0.0);
+        let sampled_seeds = sample.iter().map(|r| r.seed).max().unwrap_or(0) - first_seed + 1;
+        let per_seed = (setup + per_block * sweep.protocol.blocks as f64) / sampled_seeds as f64;
+        let seeds: u64 = jobs
+            .iter()
+            .map(|j| j.runs.iter().map(|r| r.seed).max().unwrap_or(0) - j.runs[0].seed + 1)
+            .sum();
+        total += per_seed * seeds as f64;
+        timed += 2 * sample.len();
+        eprintln!(
+            "  {layout}: {} jobs, about {:.2} s a seed on one core",
+            jobs.len(),
+            per_seed
+        );
     }
-    Ok((total, sampled))
+    Ok((total, timed))
 }

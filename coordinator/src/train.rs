@@ -21,7 +21,12 @@ pub struct TrainArgs {
     #[arg(long, value_name = "SPEC")]
     pub dynamics: Option<String>,
     /// The training world's noise σ (0: noise-free).
-    #[arg(long, value_name = "S", default_value_t = 0.0, allow_negative_numbers = true)]
+    #[arg(
+        long,
+        value_name = "S",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
     pub sigma: f64,
     /// Agent type: qlearning-boltzmann, qlearning-egreedy, sarsa-boltzmann, sarsa-egreedy.
     #[arg(long, value_name = "NAME")]
@@ -84,15 +89,23 @@ fn finite(x: f64) -> Option<f64> {
 
 pub fn train_command(args: &TrainArgs) -> Result<()> {
     let layout = load_layout(&args.layout)?;
-    let agent: AgentSpec = args.agent.parse().map_err(|e| anyhow::anyhow!("--agent: {e}"))?;
+    let agent: AgentSpec = args
+        .agent
+        .parse()
+        .map_err(|e| anyhow::anyhow!("--agent: {e}"))?;
     if args.seeds == 0 {
         bail!("--seeds must be at least 1");
     }
-    if args.episodes == 0 || args.block_size == 0 || args.test_episodes == 0 || args.max_steps == 0 {
+    if args.episodes == 0 || args.block_size == 0 || args.test_episodes == 0 || args.max_steps == 0
+    {
         bail!("--episodes, --block-size, --test-episodes and --max-steps must be at least 1");
     }
     if args.episodes % args.block_size != 0 {
-        bail!("--block-size {} does not divide --episodes {}", args.block_size, args.episodes);
+        bail!(
+            "--block-size {} does not divide --episodes {}",
+            args.block_size,
+            args.episodes
+        );
     }
     let world = |dynamics: Option<&str>, sigma: f64, what: &str| -> Result<WorldSpec> {
         if !(sigma.is_finite() && sigma >= 0.0) {
@@ -100,16 +113,23 @@ pub fn train_command(args: &TrainArgs) -> Result<()> {
         }
         let dynamics = parse_dynamics(dynamics, layout.game).with_context(|| what.to_string())?;
         indoor::games::Game::new(&layout, dynamics).with_context(|| what.to_string())?;
-        Ok(WorldSpec { layout: layout.name.clone(), layout_text: layout.text(), dynamics, sigma })
+        Ok(WorldSpec {
+            layout: layout.name.clone(),
+            layout_text: layout.text(),
+            dynamics,
+            sigma,
+        })
     };
     let train = world(args.dynamics.as_deref(), args.sigma, "--dynamics")?;
     let mut targets = Vec::new();
     for t in &args.test_on {
         let what = format!("--test-on {t:?}");
         let (dynamics, sigma) = match t.rsplit_once('/') {
-            Some((d, s)) => {
-                (d, s.parse::<f64>().with_context(|| format!("{what}: sigma {s:?} is not a number"))?)
-            }
+            Some((d, s)) => (
+                d,
+                s.parse::<f64>()
+                    .with_context(|| format!("{what}: sigma {s:?} is not a number"))?,
+            ),
             None => (t.as_str(), 0.0),
         };
         targets.push(world(Some(dynamics), sigma, &what)?);
@@ -137,13 +157,18 @@ pub fn train_command(args: &TrainArgs) -> Result<()> {
     // One seed a task: each builds its own δ-environments, rayon spreads them over cores.
     let results = runs
         .par_iter()
-        .map(|r| run_job(std::slice::from_ref(r), &|| false).map(|x| x.expect("never stopped").remove(0)))
+        .map(|r| {
+            run_job(std::slice::from_ref(r), &|| false).map(|x| x.expect("never stopped").remove(0))
+        })
         .collect::<Result<Vec<_>, _>>()?;
     let seconds = start.elapsed().as_secs_f64();
     let steps: u64 = results.iter().map(|r| r.steps).sum();
     let mut summaries = Vec::new();
     for (i, t) in targets.iter().enumerate() {
-        let curves: Vec<&[f64]> = results.iter().map(|r| r.targets[i].scores.as_slice()).collect();
+        let curves: Vec<&[f64]> = results
+            .iter()
+            .map(|r| r.targets[i].scores.as_slice())
+            .collect();
         let per_block = stats::curve_mean_sem(&curves)?;
         let last = per_block.last().expect("at least one block");
         summaries.push(TargetSummary {
@@ -190,7 +215,10 @@ pub fn train_command(args: &TrainArgs) -> Result<()> {
             fmt(t.final_mean),
             fmt(t.final_sem),
             if t.truncated_test_episodes > 0 {
-                format!(", {} test episodes cut at {} steps", t.truncated_test_episodes, args.max_steps)
+                format!(
+                    ", {} test episodes cut at {} steps",
+                    t.truncated_test_episodes, args.max_steps
+                )
             } else {
                 String::new()
             }

@@ -99,7 +99,10 @@ fn execute(bytes: &[u8], bus: &WorkerBus, args: &Args) -> Option<Vec<u8>> {
     let start = Instant::now();
     let stop = || bus.termination_signals() >= 2;
     let (job_id, results) = match decode_payload::<Job>("job", bytes) {
-        Err(e) => (String::new(), Err(format!("the worker could not decode the job: {e}"))),
+        Err(e) => (
+            String::new(),
+            Err(format!("the worker could not decode the job: {e}")),
+        ),
         Ok(job) => {
             let has_seed = |k: Option<u64>| k.is_some_and(|k| job.runs.iter().any(|r| r.seed == k));
             let results = if has_seed(args.test_fail_seed) {
@@ -119,6 +122,10 @@ fn execute(bytes: &[u8], bus: &WorkerBus, args: &Args) -> Option<Vec<u8>> {
             (job.id, results)
         }
     };
-    let outcome = JobOutcome { job_id, results, seconds: start.elapsed().as_secs_f64() };
+    let outcome = JobOutcome {
+        job_id,
+        results,
+        seconds: start.elapsed().as_secs_f64(),
+    };
     Some(encode_payload("job outcome", &outcome).expect("a job outcome always encodes"))
 }
