@@ -22,6 +22,12 @@ pub struct LoadedSweep {
 pub fn load_sweep(path: &Path, overrides: &[String]) -> Result<LoadedSweep> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read sweep file {}", path.display()))?;
+    let sweep = parse_sweep_file(path, &text, overrides)?;
+    Ok(LoadedSweep { path: path.to_path_buf(), text, overrides: overrides.to_vec(), sweep })
+}
+
+/// Parses a sweep file's text; layout files resolve relative to `path`'s folder first.
+pub fn parse_sweep_file(path: &Path, text: &str, overrides: &[String]) -> Result<Sweep> {
     let folder = path.parent().map(Path::to_path_buf).unwrap_or_default();
     let resolve = |name: &str| -> Result<String, String> {
         if let Some(text) = builtin(name) {
@@ -33,17 +39,9 @@ pub fn load_sweep(path: &Path, overrides: &[String]) -> Result<LoadedSweep> {
                     .map_err(|e| format!("cannot read layout {}: {e}", candidate.display()));
             }
         }
-        Err(format!(
-            "unknown layout {name:?}: not a built-in layout and no such file"
-        ))
+        Err(format!("unknown layout {name:?}: not a built-in layout and no such file"))
     };
-    let sweep = parse_sweep(&path.display().to_string(), &text, overrides, &resolve)?;
-    Ok(LoadedSweep {
-        path: path.to_path_buf(),
-        text,
-        overrides: overrides.to_vec(),
-        sweep,
-    })
+    Ok(parse_sweep(&path.display().to_string(), text, overrides, &resolve)?)
 }
 
 /// A sweep's id: names its iceoryx2 services, so two sweeps (or two stores of one sweep)

@@ -1,0 +1,94 @@
+//! `indoor report [STORE] [--out DIR]`: the browsable report of a sweep's store (also written
+//! at the end of `indoor run`). Works on a partial sweep.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+
+use indoor::analysis::{self, RunRecord};
+
+use crate::config::parse_sweep_file;
+use crate::store::{Store, StoredRun};
+use crate::sweep_cmd::store_path;
+
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// The sweep's store (default: the store of configs/quick.toml).
+    #[arg(value_name = "STORE")]
+    pub store: Option<PathBuf>,
+    /// Output folder (default: next to the store, `<store name>-report`).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+}
+
+pub fn report_command(args: &ReportArgs) -> Result<()> {
+    let path = store_path(&args.store)?;
+    let index = write_for_store(&path, args.out.clone())?;
+    println!("report: {}", index.display());
+    Ok(())
+}
+
+/// The report's default folder: `runs/quick.sqlite` → `runs/quick-report`.
+pub fn default_out(store: &Path) -> PathBuf {
+    let stem = store.file_stem().map_or("sweep".into(), |s| s.to_string_lossy().to_string());
+    store.with_file_name(format!("{stem}-report"))
+}
+
+fn record(r: &StoredRun) -> RunRecord {
+    RunRecord {
+        train: r.train_world.clone(),
+        agent: r.agent.clone(),
+        seed: r.seed,
+        curves: r
+            .targets
+            .iter()
+            .map(|t| (t.target.clone(), t.scores.iter().map(|&x| x as f64).collect(), t.truncated))
+            .collect(),
+        train_truncated: r.train_truncated,
+        visited_states: r.visited_states.clone(),
+        taken_rows: r.taken_rows.clone(),
+    }
+}
+
+/// Reads the store, analyses it and writes the report; returns the path of index.html.
+pub fn write_for_store(store_path: &Path, out: Option<PathBuf>) -> Result<PathBuf> {
+    let store = Store::open_read_only(store_path)?;
+    let info = store.sweep_info()?;
+    // The sweep as it was run: its file's text and overrides as stored; layouts are
+    // resolved again, and the fingerprint proves they did not change.
+    let sweep = parse_sweep_file(Path::new(&info.config_path), &info.config_text, &info.overrides)
+        .with_context(|| format!("re-reading the sweep stored in {}", store_path.display()))?;
+    if sweep.fingerprint() != info.fingerprint {
+        bail!(
+            "the layouts of the sweep in {} changed since it ran (fingerprint {} now, {} then)",
+            store_path.display(),
+            sweep.fingerprint(),
+            info.fingerprint
+        );
+    }
+    let runs = store.load_results()?;
+    if runs.is_empty() {
+        bail!("the store {} has no results yet: nothing to report", store_path.display());
+    }
+    let records: Vec<RunRecord> = runs.iter().map(record).collect();
+    let analysis = analysis::analyse(&sweep, &records, analysis::Options::default())?;
+    let counts = store.counts()?;
+    let out = out.unwrap_or_else(|| default_out(store_path));
+    let report_info = crate::report::ReportInfo {
+        sweep_id: info.sweep_id.clone(),
+        store: store_path.display().to_string(),
+        jobs_done: counts.done,
+        jobs_total: counts.total(),
+        generated_at: crate::report::now_utc(),
+        provenance: format!(
+            "config {}{}; git {}; host {}; {}",
+            info.config_path,
+            if info.overrides.is_empty() { String::new() } else { format!(" with --set {}", info.overrides.join(" ")) },
+            info.git_commit.as_deref().unwrap_or("unknown"),
+            info.host,
+            info.versions.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", ")
+        ),
+    };
+    crate::report::write_report(&sweep, &analysis, &report_info, &out)
+}

@@ -1,0 +1,257 @@
+//! Sweeps end to end: real `indoor` and `indoor-worker` processes, real iceoryx2, real
+//! SQLite. Faults and resumes are compared by the store's digest.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn indoor() -> &'static str {
+    env!("CARGO_BIN_EXE_indoor")
+}
+
+fn quick() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/quick.toml")
+}
+
+/// A fresh folder for one test's stores and reports.
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("indoor-sweep-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// The quick sweep shrunk to test size, stored at `store`.
+fn small(store: &Path, extra: &[&str]) -> Vec<String> {
+    let mut args: Vec<String> = vec![
+        "run".into(),
+        quick().display().to_string(),
+        "--set".into(),
+        format!("store={}", store.display()),
+        "--set".into(),
+        "seeds=6".into(),
+        "--set".into(),
+        "seeds_per_job=2".into(),
+        "--set".into(),
+        "protocol.blocks=6".into(),
+    ];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    args
+}
+
+fn run(args: &[String]) -> Output {
+    Command::new(indoor()).args(args).stdin(Stdio::null()).output().unwrap()
+}
+
+fn spawn(args: &[String]) -> Child {
+    use std::os::unix::process::CommandExt;
+    Command::new(indoor())
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .process_group(0)
+        .spawn()
+        .unwrap()
+}
+
+fn text(o: &Output) -> String {
+    format!("stdout:\n{}\nstderr:\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+/// The digest line of a store (the last line `indoor digest` prints).
+fn digest(store: &Path) -> String {
+    let o = Command::new(indoor()).args(["digest", &store.display().to_string()]).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    String::from_utf8_lossy(&o.stdout).lines().last().unwrap().to_string()
+}
+
+fn status(store: &Path) -> String {
+    let o = Command::new(indoor()).args(["status", &store.display().to_string()]).output().unwrap();
+    String::from_utf8_lossy(&o.stdout).to_string()
+}
+
+/// Jobs done, read from `indoor status`.
+fn done(store: &Path) -> u64 {
+    status(store)
+        .lines()
+        .find(|l| l.starts_with("jobs"))
+        .and_then(|l| l.split(": ").nth(1))
+        .and_then(|l| l.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0)
+}
+
+fn kill(pid: i32, signal: &str) {
+    let _ = Command::new("kill").args([signal, &pid.to_string()]).status();
+}
+
+/// The worker processes a coordinator started.
+fn children(pid: u32) -> Vec<i32> {
+    let o = Command::new("pgrep").args(["-P", &pid.to_string()]).output().unwrap();
+    String::from_utf8_lossy(&o.stdout).lines().filter_map(|l| l.trim().parse().ok()).collect()
+}
+
+fn wait_until(limit: Duration, mut ok: impl FnMut() -> bool) -> bool {
+    let start = Instant::now();
+    while start.elapsed() < limit {
+        if ok() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    false
+}
+
+/// Longer jobs, so that a kill lands in the middle of one.
+const SLOW: &[&str] = &["--set", "protocol.blocks=40"];
+
+/// The reference: the small sweep with 2 workers, uninterrupted.
+fn reference(dir: &Path, extra: &[&str]) -> String {
+    let store = dir.join("reference.sqlite");
+    let mut args = vec!["--workers", "2", "--no-report"];
+    args.extend_from_slice(extra);
+    let o = run(&small(&store, &args));
+    assert!(o.status.success(), "{}", text(&o));
+    digest(&store)
+}
+
+#[test]
+fn quick_sweep_end_to_end_with_two_workers() {
+    let dir = scratch("e2e");
+    let store = dir.join("quick.sqlite");
+    let o = run(&small(&store, &["--workers", "2"]));
+    assert!(o.status.success(), "{}", text(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    let report = out.lines().find_map(|l| l.strip_prefix("report: ")).expect("prints the report path");
+    assert!(Path::new(report).is_file(), "{report}");
+    let s = status(&store);
+    assert!(s.contains("finished"), "{s}");
+    assert!(s.contains("0 leased, 0 pending, 0 failed"), "{s}");
+    // Running it again finds everything done and redoes nothing.
+    let again = run(&small(&store, &["--workers", "2", "--no-report"]));
+    assert!(again.status.success(), "{}", text(&again));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("resuming"), "{}", text(&again));
+}
+
+#[test]
+fn digest_is_the_same_for_one_and_three_workers() {
+    let dir = scratch("workers");
+    let want = reference(&dir, &[]);
+    for n in ["1", "3"] {
+        let store = dir.join(format!("w{n}.sqlite"));
+        let o = run(&small(&store, &["--workers", n, "--no-report"]));
+        assert!(o.status.success(), "{}", text(&o));
+        assert_eq!(digest(&store), want, "{n} workers");
+    }
+}
+
+#[test]
+fn killed_workers_lose_nothing() {
+    let dir = scratch("sigkill-worker");
+    let want = reference(&dir, SLOW);
+    let store = dir.join("killed.sqlite");
+    let child = spawn(&small(&store, &[&["--workers", "2", "--no-report"], SLOW].concat()));
+    let pid = child.id();
+    assert!(wait_until(Duration::from_secs(20), || children(pid).len() == 2), "workers started");
+    std::thread::sleep(Duration::from_millis(300));
+    for w in children(pid) {
+        kill(w, "-KILL");
+    }
+    let o = child.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(digest(&store), want);
+}
+
+#[test]
+fn a_killed_sweep_resumes_to_the_same_digest() {
+    let dir = scratch("sigkill-all");
+    let want = reference(&dir, SLOW);
+    let store = dir.join("resumed.sqlite");
+    let child = spawn(&small(&store, &[&["--workers", "2", "--no-report"], SLOW].concat()));
+    let pgid = child.id() as i32;
+    assert!(wait_until(Duration::from_secs(30), || done(&store) >= 1), "some jobs done");
+    // The whole process group: coordinator and workers.
+    kill(-pgid, "-KILL");
+    let o = child.wait_with_output().unwrap();
+    assert!(!o.status.success());
+    let o = run(&small(&store, &[&["--workers", "2", "--no-report"], SLOW].concat()));
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("resuming"), "{}", text(&o));
+    assert_eq!(digest(&store), want);
+}
+
+#[test]
+fn two_sweeps_run_side_by_side() {
+    let dir = scratch("two");
+    let (a, b) = (dir.join("a.sqlite"), dir.join("b.sqlite"));
+    let first = spawn(&small(&a, &["--workers", "1", "--no-report"]));
+    let second = spawn(&small(&b, &["--workers", "1", "--no-report", "--set", "sweep_seed=7"]));
+    for c in [first, second] {
+        let o = c.wait_with_output().unwrap();
+        assert!(o.status.success(), "{}", text(&o));
+    }
+    assert_ne!(digest(&a), digest(&b), "another sweep seed gives other results");
+}
+
+#[test]
+fn a_job_that_keeps_failing_is_recorded_and_the_sweep_goes_on() {
+    let dir = scratch("failing");
+    let store = dir.join("failing.sqlite");
+    let o = run(&small(&store, &["--workers", "2", "--no-report", "--worker-arg=--test-fail-seed", "--worker-arg=0"]));
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    let s = status(&store);
+    // Seed 0 sits in one job per layout: v3, p1, b3.
+    assert!(s.contains(", 3 failed"), "{s}");
+    assert!(s.contains("injected failure"), "{s}");
+}
+
+#[test]
+fn a_hung_worker_is_killed_when_its_lease_runs_out() {
+    let dir = scratch("hung");
+    let store = dir.join("hung.sqlite");
+    let args = small(
+        &store,
+        &[
+            "--workers",
+            "2",
+            "--no-report",
+            "--lease-seconds",
+            "1",
+            "--max-attempts",
+            "2",
+            "--worker-arg=--test-hang-seed",
+            "--worker-arg=0",
+        ],
+    );
+    let o = run(&args);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("no result within the lease"), "{err}");
+    assert!(status(&store).contains(", 3 failed"));
+}
+
+#[test]
+fn a_changed_config_is_refused_with_the_keys_that_differ() {
+    let dir = scratch("changed");
+    let store = dir.join("c.sqlite");
+    let o = run(&small(&store, &["--workers", "1", "--no-report"]));
+    assert!(o.status.success(), "{}", text(&o));
+    let o = run(&small(&store, &["--workers", "1", "--no-report", "--set", "protocol.max_steps=500"]));
+    assert_eq!(o.status.code(), Some(3), "{}", text(&o));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("protocol.max_steps"), "{}", text(&o));
+}
+
+#[test]
+fn a_store_that_is_not_ours_is_never_touched() {
+    let dir = scratch("foreign");
+    for (name, bytes) in [("garbage.sqlite", b"this is not a database at all".to_vec()), ("empty-ish.sqlite", vec![0u8; 4096])] {
+        let store = dir.join(name);
+        std::fs::write(&store, &bytes).unwrap();
+        let o = run(&small(&store, &["--workers", "1", "--no-report"]));
+        assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.starts_with("error: ") && err.contains(name), "{err}");
+        assert_eq!(std::fs::read(&store).unwrap(), bytes, "{name} unchanged");
+    }
+}
