@@ -1,0 +1,919 @@
+//! Store tests on real SQLite files in a fresh directory under the system temp dir (kept
+//! for inspection when `INDOOR_KEEP_TEST_STORES` is set).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU32, Ordering};
+
+use indoor::agents::BitSet;
+use indoor::plan::{Job, Sweep, parse_sweep};
+use indoor::run::{RunResult, RunSpec, TargetCurve};
+
+use super::*;
+
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(name: &str) -> TempDir {
+        static N: AtomicU32 = AtomicU32::new(0);
+        let nanos = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .unwrap()
+            .as_nanos();
+        let dir = std::env::temp_dir().join(format!(
+            "indoor-store-test-{name}-{}-{nanos}-{}",
+            std::process::id(),
+            N.fetch_add(1, Ordering::Relaxed)
+        ));
+        fs::create_dir_all(&dir).unwrap();
+        TempDir(dir)
+    }
+
+    fn join(&self, name: &str) -> PathBuf {
+        self.0.join(name)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        if std::env::var_os("INDOOR_KEEP_TEST_STORES").is_some() {
+            eprintln!("kept {}", self.0.display());
+        } else {
+            let _ = fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+/// Every file in a directory with its length and a hash of its bytes.
+fn snapshot(dir: &Path) -> BTreeMap<String, (usize, String)> {
+    fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            let bytes = fs::read(e.path()).unwrap();
+            (
+                e.file_name().to_string_lossy().into_owned(),
+                (bytes.len(), blake3::hash(&bytes).to_hex().to_string()),
+            )
+        })
+        .collect()
+}
+
+/// `snapshot` without the side files SQLite makes when it reads a WAL-mode store of ours
+/// (a `-shm` index and an empty `-wal`): reading cannot avoid them, and they hold nothing.
+fn snapshot_stores(dir: &Path) -> BTreeMap<String, (usize, String)> {
+    let mut s = snapshot(dir);
+    s.retain(|name, (len, _)| !(name.ends_with("-shm") || (name.ends_with("-wal") && *len == 0)));
+    s
+}
+
+const TOML: &str = r#"
+store = "unused.sqlite"
+seeds = 4
+seeds_per_job = 2
+agents = ["qlearning-boltzmann", "sarsa-egreedy"]
+
+[protocol]
+blocks = 6
+train_episodes_per_block = 3
+test_episodes = 2
+max_steps = 50
+
+[[noise]]
+layouts = ["v3"]
+dynamics = ["random"]
+sigmas = [0.1, 0.5]
+
+[[noise]]
+layouts = ["p1"]
+dynamics = ["random"]
+sigmas = [0.5]
+"#;
+
+fn overrides(o: &[&str]) -> Vec<String> {
+    o.iter().map(|s| s.to_string()).collect()
+}
+
+fn sweep(o: &[&str]) -> Sweep {
+    parse_sweep("test.toml", TOML, &overrides(o), &|name| {
+        indoor::layout::builtin(name)
+            .map(str::to_string)
+            .ok_or_else(|| format!("no layout {name}"))
+    })
+    .unwrap()
+}
+
+fn init(s: &Sweep, o: &[&str]) -> SweepInit {
+    let mut i = SweepInit::new("test-sweep", "test.toml", TOML, &overrides(o), s);
+    i.git_commit = Some("0123abcd".into());
+    i.versions.insert("indoor".into(), "0.1.0".into());
+    i.versions.insert("rusqlite".into(), "0.44.0".into());
+    i
+}
+
+fn jobs() -> Vec<Job> {
+    let jobs = sweep(&[]).plan().jobs;
+    assert!(jobs.len() >= 4, "the test sweep has {} jobs", jobs.len());
+    jobs
+}
+
+/// A result with the right shape whose every value depends on the run.
+fn fake_result(spec: &RunSpec) -> RunResult {
+    let id = spec.identity();
+    let p = spec.protocol;
+    let value = |k: u64| (id.rotate_left((k % 64) as u32) % 1000) as f64 / 7.0 - 50.0;
+    let mut visited_states = BitSet::new(70 + (id % 100) as usize);
+    for i in (0..visited_states.len).step_by(1 + (id % 5) as usize) {
+        visited_states.insert(i);
+    }
+    let mut taken_rows = BitSet::new(200 + (id % 30) as usize);
+    for i in (0..taken_rows.len).step_by(3) {
+        taken_rows.insert(i);
+    }
+    RunResult {
+        targets: spec
+            .targets
+            .iter()
+            .enumerate()
+            .map(|(t, w)| TargetCurve {
+                target: w.name(),
+                scores: (0..p.blocks).map(|b| value((b * 7 + t) as u64)).collect(),
+                truncated: (id % 3) as u32 + t as u32,
+            })
+            .collect(),
+        train_returns: (0..p.blocks * p.train_episodes_per_block)
+            .map(|e| value(e as u64 + 100))
+            .collect(),
+        train_truncated: (id % 11) as u32,
+        visited_states,
+        taken_rows,
+        steps: id % 100_000,
+    }
+}
+
+fn results(job: &Job) -> Vec<RunResult> {
+    job.runs.iter().map(fake_result).collect()
+}
+
+fn lease_and_complete(store: &mut Store, job: &Job, worker: &str) -> bool {
+    assert!(store.lease(&job.id, worker, now_ms() + 60_000).unwrap());
+    store
+        .complete(&job.id, &job.runs, &results(job), 0.25)
+        .unwrap()
+}
+
+fn open(path: &Path) -> (Store, Opened) {
+    let s = sweep(&[]);
+    Store::create_or_open(path, &init(&s, &[])).unwrap()
+}
+
+fn count(store: &Store, table: &str) -> i64 {
+    store
+        .conn
+        .query_row(&format!("SELECT COUNT(*) FROM {table}"), [], |r| r.get(0))
+        .unwrap()
+}
+
+#[test]
+fn create_lease_complete_reopen_resume() {
+    let dir = TempDir::new("lifecycle");
+    let path = dir.join("runs/sweep.sqlite");
+    let jobs = jobs();
+    let s = sweep(&[]);
+    {
+        let (mut store, opened) = Store::create_or_open(&path, &init(&s, &[])).unwrap();
+        assert_eq!(opened, Opened::Created);
+        assert_eq!(store.insert_jobs(&jobs).unwrap(), jobs.len());
+        assert_eq!(
+            store.counts().unwrap(),
+            JobCounts {
+                pending: jobs.len() as u64,
+                ..JobCounts::default()
+            }
+        );
+        let next = store.next_pending(2).unwrap();
+        assert_eq!(next.len(), 2);
+        assert_eq!(next[0].0, jobs[0].id);
+        assert_eq!(next[1].0, jobs[1].id);
+        assert_eq!(decode_job(&next[0].1).unwrap(), jobs[0]);
+        assert_eq!(store.job(&jobs[1].id).unwrap().as_ref(), Some(&jobs[1]));
+
+        assert!(store.lease(&jobs[0].id, "w1", now_ms() + 1000).unwrap());
+        assert!(!store.lease(&jobs[0].id, "w2", now_ms() + 1000).unwrap());
+        assert_eq!(store.counts().unwrap().leased, 1);
+        assert_eq!(store.leases().unwrap()[0].worker, "w1");
+        assert!(
+            store
+                .complete(&jobs[0].id, &jobs[0].runs, &results(&jobs[0]), 1.5)
+                .unwrap()
+        );
+        assert!(lease_and_complete(&mut store, &jobs[1], "w2"));
+        assert_eq!(store.counts().unwrap().done, 2);
+        // A crash here: the store is dropped without finish_sweep.
+    }
+    let (mut store, opened) = Store::create_or_open(&path, &init(&s, &[])).unwrap();
+    assert_eq!(opened, Opened::Resumed);
+    assert_eq!(store.insert_jobs(&jobs).unwrap(), 0);
+    let c = store.counts().unwrap();
+    assert_eq!(
+        (c.done, c.pending, c.total()),
+        (2, jobs.len() as u64 - 2, jobs.len() as u64)
+    );
+    let next: Vec<String> = store
+        .next_pending(100)
+        .unwrap()
+        .into_iter()
+        .map(|(id, _)| id)
+        .collect();
+    let expected: Vec<String> = jobs[2..].iter().map(|j| j.id.clone()).collect();
+    assert_eq!(next, expected, "done jobs are not handed out again");
+    for job in &jobs[2..] {
+        assert!(lease_and_complete(&mut store, job, "w1"));
+    }
+    store.finish_sweep().unwrap();
+    let info = store.sweep_info().unwrap();
+    assert_eq!(info.sweep_id, "test-sweep");
+    assert_eq!(info.config_text, TOML);
+    assert_eq!(info.fingerprint, s.fingerprint());
+    assert_eq!(info.flat, s.flat());
+    assert_eq!(info.git_commit.as_deref(), Some("0123abcd"));
+    assert_eq!(info.versions["rusqlite"], "0.44.0");
+    assert!(info.finished_at_ms.unwrap() >= info.started_at_ms);
+    assert_eq!(count(&store, "sessions"), 2);
+    assert_eq!(count(&store, "comparisons"), s.comparisons.len() as i64);
+    let runs: usize = jobs.iter().map(|j| j.runs.len()).sum();
+    assert_eq!(store.load_results().unwrap().len(), runs);
+}
+
+#[test]
+fn completing_twice_is_a_no_op() {
+    let dir = TempDir::new("twice");
+    let (mut store, _) = open(&dir.join("s.sqlite"));
+    let jobs = jobs();
+    store.insert_jobs(&jobs).unwrap();
+    assert!(lease_and_complete(&mut store, &jobs[0], "w1"));
+    let digest = store.digest().unwrap();
+    let runs = count(&store, "runs");
+    // The same job again, even with other values (a late duplicate from a hung worker).
+    let mut other = results(&jobs[0]);
+    other[0].steps += 1;
+    assert!(
+        !store
+            .complete(&jobs[0].id, &jobs[0].runs, &other, 9.0)
+            .unwrap()
+    );
+    assert!(!store.lease(&jobs[0].id, "w2", now_ms()).unwrap());
+    assert_eq!(
+        store.release(&jobs[0].id, "late", 3).unwrap(),
+        Released::NotLeased
+    );
+    assert_eq!(store.digest().unwrap(), digest);
+    assert_eq!(count(&store, "runs"), runs);
+    assert_eq!(store.counts().unwrap().done, 1);
+}
+
+#[test]
+fn a_changed_config_is_refused_with_the_differing_keys() {
+    let dir = TempDir::new("changed");
+    let path = dir.join("s.sqlite");
+    {
+        let (mut store, _) = open(&path);
+        store.insert_jobs(&jobs()).unwrap();
+    }
+    let before = snapshot_stores(&dir.0);
+    let o = ["seeds=5", "protocol.blocks=7"];
+    let changed = sweep(&o);
+    let err = Store::create_or_open(&path, &init(&changed, &o))
+        .err()
+        .unwrap();
+    match &err {
+        StoreError::ConfigChanged { differing_keys } => {
+            assert_eq!(differing_keys, &["protocol.blocks", "seeds"], "{err}");
+        }
+        other => panic!("expected ConfigChanged, got {other}"),
+    }
+    assert!(err.to_string().contains("protocol.blocks, seeds"), "{err}");
+    eprintln!("{err}");
+    assert_eq!(
+        snapshot_stores(&dir.0),
+        before,
+        "a refused open writes nothing"
+    );
+    // Added and removed keys count too.
+    let fewer = sweep(&["agents=[\"sarsa-egreedy\"]"]);
+    let Err(StoreError::ConfigChanged { differing_keys }) =
+        Store::create_or_open(&path, &init(&fewer, &[]))
+    else {
+        panic!("expected ConfigChanged");
+    };
+    assert!(
+        differing_keys.iter().any(|k| k.starts_with("agents[1]")),
+        "{differing_keys:?}"
+    );
+    // The original config still resumes.
+    assert_eq!(open(&path).1, Opened::Resumed);
+}
+
+#[test]
+fn a_file_that_is_not_sqlite_is_refused_and_untouched() {
+    let dir = TempDir::new("notsqlite");
+    let mut noise = Vec::new();
+    let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+    for _ in 0..10_000 {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        noise.push(x as u8);
+    }
+    for (name, bytes) in [
+        ("text.sqlite", b"name,score\nv3,1.5\n".repeat(100)),
+        ("random.sqlite", noise),
+        ("empty.sqlite", Vec::new()),
+    ] {
+        let path = dir.join(name);
+        fs::write(&path, &bytes).unwrap();
+        let before = snapshot(&dir.0);
+        let err = Store::create_or_open(&path, &init(&sweep(&[]), &[]))
+            .err()
+            .unwrap();
+        assert!(matches!(err, StoreError::NotOurs { .. }), "{name}: {err}");
+        assert!(err.to_string().contains("left untouched"), "{err}");
+        eprintln!("{err}");
+        let err = Store::open_read_only(&path).err().unwrap();
+        assert!(matches!(err, StoreError::NotOurs { .. }), "{name}: {err}");
+        assert_eq!(snapshot(&dir.0), before, "{name}: nothing written or added");
+    }
+    let err = Store::open_read_only(dir.join("absent.sqlite"))
+        .err()
+        .unwrap();
+    assert!(matches!(err, StoreError::Missing { .. }), "{err}");
+}
+
+#[test]
+fn a_foreign_sqlite_database_is_refused_and_untouched() {
+    let dir = TempDir::new("foreign");
+    let path = dir.join("other.sqlite");
+    {
+        let conn = Connection::open(&path).unwrap();
+        conn.execute_batch(
+            "CREATE TABLE foo (a INTEGER, b TEXT); INSERT INTO foo VALUES (1, 'x'), (2, 'y');",
+        )
+        .unwrap();
+    }
+    let before = snapshot(&dir.0);
+    let err = Store::create_or_open(&path, &init(&sweep(&[]), &[]))
+        .err()
+        .unwrap();
+    assert!(matches!(err, StoreError::NotOurs { .. }), "{err}");
+    assert!(err.to_string().contains("another program"), "{err}");
+    eprintln!("{err}");
+    assert!(Store::open_read_only(&path).is_err());
+    assert_eq!(snapshot(&dir.0), before);
+
+    // Another program's application id.
+    let path = dir.join("app.sqlite");
+    {
+        let conn = Connection::open(&path).unwrap();
+        conn.execute_batch("PRAGMA application_id = 1234; CREATE TABLE t (x);")
+            .unwrap();
+    }
+    let before = snapshot(&dir.0);
+    let err = Store::create_or_open(&path, &init(&sweep(&[]), &[]))
+        .err()
+        .unwrap();
+    assert!(err.to_string().contains("0x000004d2"), "{err}");
+    assert_eq!(snapshot(&dir.0), before);
+}
+
+#[test]
+fn another_schema_version_is_refused_and_untouched() {
+    let dir = TempDir::new("version");
+    let path = dir.join("s.sqlite");
+    drop(open(&path));
+    {
+        let conn = Connection::open(&path).unwrap();
+        conn.pragma_update(None, "user_version", SCHEMA_VERSION + 1)
+            .unwrap();
+    }
+    let before = snapshot(&dir.0);
+    for err in [
+        Store::create_or_open(&path, &init(&sweep(&[]), &[]))
+            .err()
+            .unwrap(),
+        Store::open_read_only(&path).err().unwrap(),
+    ] {
+        match err {
+            StoreError::SchemaVersion {
+                found, expected, ..
+            } => assert_eq!((found, expected), (SCHEMA_VERSION + 1, SCHEMA_VERSION)),
+            other => panic!("expected SchemaVersion, got {other}"),
+        }
+    }
+    assert_eq!(snapshot(&dir.0), before);
+}
+
+/// A store with every job done, closed (its write-ahead log checkpointed away).
+fn filled_store(dir: &TempDir, name: &str) -> PathBuf {
+    let path = dir.join(name);
+    let (mut store, _) = open(&path);
+    let jobs = jobs();
+    store.insert_jobs(&jobs).unwrap();
+    for job in &jobs {
+        lease_and_complete(&mut store, job, "w");
+    }
+    drop(store);
+    assert!(!sibling(&path, "-wal").exists());
+    path
+}
+
+#[test]
+fn a_truncated_or_damaged_store_is_an_error_and_untouched() {
+    let dir = TempDir::new("truncated");
+    let path = filled_store(&dir, "full.sqlite");
+    let full = fs::read(&path).unwrap();
+    assert!(full.len() > 8 * 4096, "{} bytes", full.len());
+    for keep in [10, 99, 100, 4096, full.len() / 2, full.len() - 4096] {
+        let cut = dir.join(&format!("cut-{keep}.sqlite"));
+        fs::write(&cut, &full[..keep]).unwrap();
+        let before = snapshot_stores(&dir.0);
+        let err = Store::create_or_open(&cut, &init(&sweep(&[]), &[]))
+            .err()
+            .unwrap_or_else(|| panic!("{keep} bytes opened"));
+        assert!(matches!(err, StoreError::Corrupt { .. }), "{keep}: {err}");
+        eprintln!("{err}");
+        assert!(err.to_string().contains("truncated"), "{err}");
+        assert!(Store::open_read_only(&cut).is_err());
+        assert_eq!(snapshot_stores(&dir.0), before, "{keep}");
+    }
+    // Garbage over the pages after the first: refused at open or by every read of the
+    // results, never a panic.
+    let mut damaged = full.clone();
+    for (i, b) in damaged[4096..].iter_mut().enumerate() {
+        *b = (i as u8).wrapping_mul(37) ^ 0x5a;
+    }
+    let bad = dir.join("damaged.sqlite");
+    fs::write(&bad, &damaged).unwrap();
+    let before = snapshot_stores(&dir.0);
+    match Store::open_read_only(&bad) {
+        Err(e) => assert!(matches!(e, StoreError::Corrupt { .. }), "{e}"),
+        Ok(store) => {
+            let e = store.check_integrity().unwrap_err();
+            assert!(matches!(e, StoreError::Corrupt { .. }), "{e}");
+            assert!(store.digest().is_err());
+            assert!(store.load_results().is_err());
+        }
+    }
+    match Store::create_or_open(&bad, &init(&sweep(&[]), &[])) {
+        Err(e) => {
+            assert!(matches!(e, StoreError::Corrupt { .. }), "{e}");
+            eprintln!("{e}");
+        }
+        Ok(_) => panic!("a damaged store opened for writing"),
+    }
+    assert_eq!(snapshot_stores(&dir.0), before);
+}
+
+#[test]
+fn the_digest_does_not_depend_on_how_the_sweep_ran() {
+    let dir = TempDir::new("digest");
+    let jobs = jobs();
+    let (mut a, _) = open(&dir.join("a.sqlite"));
+    a.insert_jobs(&jobs).unwrap();
+    for job in &jobs {
+        lease_and_complete(&mut a, job, "w1");
+    }
+    // B: other workers, reverse order, failed attempts, a coordinator restart.
+    let b_path = dir.join("b.sqlite");
+    {
+        let (mut b, _) = open(&b_path);
+        b.insert_jobs(&jobs).unwrap();
+        for job in jobs.iter().rev().take(2) {
+            b.lease(&job.id, "w9", 0).unwrap();
+            assert_eq!(
+                b.release(&job.id, "killed", 5).unwrap(),
+                Released::Requeued { attempts: 1 }
+            );
+            lease_and_complete(&mut b, job, "w7");
+        }
+        b.lease(&jobs[0].id, "w3", 0).unwrap();
+    }
+    let (mut b, _) = open(&b_path);
+    assert_eq!(b.reset_leases().unwrap(), 1);
+    for (i, job) in jobs.iter().enumerate().rev().skip(2) {
+        lease_and_complete(&mut b, job, &format!("w{i}"));
+    }
+    assert_eq!(b.counts().unwrap(), a.counts().unwrap());
+    let digest = a.digest().unwrap();
+    assert_eq!(digest.len(), 64);
+    assert_eq!(b.digest().unwrap(), digest);
+    assert_eq!(b.load_results().unwrap(), a.load_results().unwrap());
+
+    // A missing job or a changed value changes it.
+    let (mut c, _) = open(&dir.join("c.sqlite"));
+    c.insert_jobs(&jobs).unwrap();
+    for job in &jobs[1..] {
+        lease_and_complete(&mut c, job, "w1");
+    }
+    assert_ne!(c.digest().unwrap(), digest);
+    let mut r = results(&jobs[0]);
+    r[1].targets[0].scores[3] += 0.5;
+    c.lease(&jobs[0].id, "w", 0).unwrap();
+    c.complete(&jobs[0].id, &jobs[0].runs, &r, 0.0).unwrap();
+    assert_ne!(c.digest().unwrap(), digest);
+}
+
+#[test]
+fn the_digest_covers_every_result_column() {
+    let dir = TempDir::new("columns");
+    let (store, _) = open(&dir.join("s.sqlite"));
+    for (table, columns) in [
+        ("runs", schema::RUN_COLUMNS),
+        ("run_targets", schema::TARGET_COLUMNS),
+    ] {
+        let mut stmt = store
+            .conn
+            .prepare(&format!("SELECT name FROM pragma_table_info('{table}')"))
+            .unwrap();
+        let names: Vec<String> = stmt
+            .query_map([], |r| r.get(0))
+            .unwrap()
+            .map(|r| r.unwrap())
+            .collect();
+        assert_eq!(names, columns, "{table}");
+    }
+}
+
+#[test]
+fn results_round_trip() {
+    let dir = TempDir::new("roundtrip");
+    let (mut store, _) = open(&dir.join("s.sqlite"));
+    let jobs = jobs();
+    store.insert_jobs(&jobs).unwrap();
+    // Complete in reverse: loading is still in plan order.
+    for job in jobs.iter().rev() {
+        lease_and_complete(&mut store, job, "w");
+    }
+    let stored = store.load_results().unwrap();
+    let expected: Vec<(usize, usize, &RunSpec)> = jobs
+        .iter()
+        .enumerate()
+        .flat_map(|(j, job)| job.runs.iter().enumerate().map(move |(i, r)| (j, i, r)))
+        .collect();
+    assert_eq!(stored.len(), expected.len());
+    let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+    for (run, &(j, i, spec)) in stored.iter().zip(&expected) {
+        let result = fake_result(spec);
+        assert_eq!(run.job_id, jobs[j].id);
+        assert_eq!((run.job_ordinal, run.run_index), (j as u64, i as u32));
+        assert_eq!(run.train_world, spec.train.name());
+        assert_eq!(run.train_sigma, spec.train.sigma);
+        assert_eq!(run.agent, spec.agent.name());
+        assert_eq!(run.seed, spec.seed);
+        assert_eq!(run.identity, spec.identity());
+        assert_eq!(run.train_returns, f32s(&result.train_returns));
+        assert_eq!(run.train_truncated, result.train_truncated);
+        assert_eq!(run.visited_states, result.visited_states);
+        assert_eq!(run.taken_rows, result.taken_rows);
+        assert_eq!(run.steps, result.steps);
+        assert_eq!(run.targets.len(), result.targets.len());
+        for (s, t) in run.targets.iter().zip(&result.targets) {
+            assert_eq!(s.target, t.target);
+            assert_eq!(s.scores, f32s(&t.scores));
+            assert_eq!(s.truncated, t.truncated);
+        }
+    }
+    // The encodings themselves.
+    assert_eq!(
+        blob::f32_blob(&[1.0, -2.5]),
+        [0, 0, 0x80, 0x3f, 0, 0, 0x20, 0xc0]
+    );
+    assert_eq!(
+        blob::f32s(&blob::f32_blob(&[0.1, 1e30])).unwrap(),
+        [0.1f32, 1e30]
+    );
+    assert_eq!(
+        blob::u64_blob(&[1, 1 << 63]),
+        [1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0x80]
+    );
+    assert!(blob::f32s(&[0; 5]).is_err());
+    // The view.
+    let curves = count(&store, "curves");
+    assert_eq!(
+        curves,
+        stored.iter().map(|r| r.targets.len() as i64).sum::<i64>()
+    );
+}
+
+#[test]
+fn a_job_is_retried_then_failed() {
+    let dir = TempDir::new("retry");
+    let (mut store, _) = open(&dir.join("s.sqlite"));
+    let jobs = jobs();
+    store.insert_jobs(&jobs).unwrap();
+    let id = &jobs[0].id;
+    for attempt in 1..=2 {
+        assert!(store.lease(id, "w", now_ms()).unwrap());
+        assert_eq!(
+            store.release(id, &format!("boom {attempt}"), 3).unwrap(),
+            Released::Requeued { attempts: attempt }
+        );
+        assert_eq!(store.next_pending(1).unwrap()[0].0, *id, "retried first");
+    }
+    assert!(store.lease(id, "w", now_ms()).unwrap());
+    assert_eq!(
+        store.release(id, "boom 3", 3).unwrap(),
+        Released::Failed { attempts: 3 }
+    );
+    assert_eq!(store.counts().unwrap().failed, 1);
+    assert_eq!(
+        store.failed_jobs().unwrap(),
+        [FailedJob {
+            job_id: id.clone(),
+            ordinal: 0,
+            layout: jobs[0].runs[0].train.layout.clone(),
+            attempts: 3,
+            error: Some("boom 3".into()),
+        }]
+    );
+    assert!(
+        !store.lease(id, "w", now_ms()).unwrap(),
+        "failed jobs are not leased"
+    );
+    assert_eq!(store.release(id, "again", 3).unwrap(), Released::NotLeased);
+    // A late good result of a failed job is still taken.
+    assert!(
+        store
+            .complete(id, &jobs[0].runs, &results(&jobs[0]), 1.0)
+            .unwrap()
+    );
+    assert_eq!(store.counts().unwrap().failed, 0);
+    // Failed jobs are tried afresh on resume.
+    assert!(store.lease(&jobs[1].id, "w", now_ms()).unwrap());
+    store.release(&jobs[1].id, "x", 1).unwrap();
+    assert_eq!(store.requeue_failed().unwrap(), 1);
+    assert_eq!(store.counts().unwrap().failed, 0);
+    assert!(store.lease(&jobs[1].id, "w", now_ms()).unwrap());
+    assert_eq!(
+        store.release(&jobs[1].id, "y", 2).unwrap(),
+        Released::Requeued { attempts: 1 }
+    );
+    assert!(matches!(
+        store.lease("nope", "w", 0),
+        Err(StoreError::UnknownJob(_))
+    ));
+    assert!(matches!(
+        store.release("nope", "w", 3),
+        Err(StoreError::UnknownJob(_))
+    ));
+}
+
+#[test]
+fn leases_of_a_dead_coordinator_are_reset() {
+    let dir = TempDir::new("leases");
+    let path = dir.join("s.sqlite");
+    let jobs = jobs();
+    {
+        let (mut store, _) = open(&path);
+        store.insert_jobs(&jobs).unwrap();
+        store.lease(&jobs[0].id, "w1", 123).unwrap();
+        store.lease(&jobs[2].id, "w2", 456).unwrap();
+        assert!(store.extend_lease(&jobs[2].id, 789).unwrap());
+        let leases = store.leases().unwrap();
+        assert_eq!(leases.len(), 2);
+        assert_eq!(
+            (leases[1].worker.as_str(), leases[1].deadline_ms),
+            ("w2", 789)
+        );
+    }
+    let (mut store, _) = open(&path);
+    assert_eq!(store.counts().unwrap().leased, 2);
+    assert_eq!(store.reset_leases().unwrap(), 2);
+    assert!(store.leases().unwrap().is_empty());
+    assert_eq!(store.counts().unwrap().pending, jobs.len() as u64);
+    assert_eq!(store.next_pending(1).unwrap()[0].0, jobs[0].id);
+}
+
+#[test]
+fn readers_follow_a_running_sweep() {
+    let dir = TempDir::new("readers");
+    let path = dir.join("s.sqlite");
+    let (mut writer, _) = open(&path);
+    let jobs = jobs();
+    writer.insert_jobs(&jobs).unwrap();
+    let mut reader = Store::open_read_only(&path).unwrap();
+    assert_eq!(reader.counts().unwrap().pending, jobs.len() as u64);
+    lease_and_complete(&mut writer, &jobs[0], "w");
+    assert_eq!(reader.counts().unwrap().done, 1);
+    assert_eq!(reader.digest().unwrap(), writer.digest().unwrap());
+    assert_eq!(reader.load_results().unwrap().len(), jobs[0].runs.len());
+    assert!(matches!(
+        reader.lease(&jobs[1].id, "w", 0),
+        Err(StoreError::ReadOnly { .. })
+    ));
+    assert!(matches!(
+        reader.finish_sweep(),
+        Err(StoreError::ReadOnly { .. })
+    ));
+    // A second writer is refused while the first is open, and welcome after.
+    let err = Store::create_or_open(&path, &init(&sweep(&[]), &[]))
+        .err()
+        .unwrap();
+    assert!(matches!(err, StoreError::Locked { .. }), "{err}");
+    eprintln!("{err}");
+    drop(writer);
+    assert_eq!(reader.counts().unwrap().done, 1);
+    drop(reader);
+    assert_eq!(open(&path).1, Opened::Resumed);
+}
+
+#[test]
+fn results_that_do_not_fit_the_job_are_rejected() {
+    let dir = TempDir::new("bad");
+    let (mut store, _) = open(&dir.join("s.sqlite"));
+    let jobs = jobs();
+    store.insert_jobs(&jobs).unwrap();
+    let job = &jobs[0];
+    store.lease(&job.id, "w", 0).unwrap();
+    let good = results(job);
+    let mut cases: Vec<(&str, Vec<RunResult>)> = Vec::new();
+    cases.push(("missing run", good[1..].to_vec()));
+    let mut r = good.clone();
+    r[0].targets[0].scores.pop();
+    cases.push(("short curve", r));
+    let mut r = good.clone();
+    r[0].targets[0].target = "elsewhere".into();
+    cases.push(("wrong target", r));
+    let mut r = good.clone();
+    r[1].targets.pop();
+    cases.push(("missing target", r));
+    let mut r = good.clone();
+    r[0].visited_states.words.pop();
+    cases.push(("short bitset", r));
+    let mut r = good.clone();
+    r[0].train_returns.clear();
+    cases.push(("no returns", r));
+    for (what, r) in cases {
+        let err = store.complete(&job.id, &job.runs, &r, 1.0).err();
+        assert!(
+            matches!(err, Some(StoreError::BadResult { .. })),
+            "{what}: {err:?}"
+        );
+    }
+    let err = store
+        .complete(&job.id, &jobs[1].runs, &results(&jobs[1]), 1.0)
+        .err();
+    assert!(
+        matches!(err, Some(StoreError::BadResult { .. })),
+        "other job's runs"
+    );
+    let err = store.complete("nope", &job.runs, &good, 1.0).err();
+    assert!(matches!(err, Some(StoreError::BadResult { .. })), "{err:?}");
+    assert_eq!(count(&store, "runs"), 0);
+    assert_eq!(count(&store, "run_targets"), 0);
+    assert_eq!(store.counts().unwrap().leased, 1);
+    assert!(store.complete(&job.id, &job.runs, &good, 1.0).unwrap());
+
+    let mut forged = jobs[1].clone();
+    forged.runs.pop();
+    assert!(matches!(
+        store.insert_jobs(&[forged]),
+        Err(StoreError::BadJob { .. })
+    ));
+}
+
+#[test]
+fn creation_leaves_no_temporary_files() {
+    let dir = TempDir::new("tmpfiles");
+    let path = dir.join("s.sqlite");
+    let (store, opened) = open(&path);
+    assert_eq!(opened, Opened::Created);
+    let names: Vec<String> = snapshot(&dir.0).into_keys().collect();
+    assert!(names.iter().all(|n| n.starts_with("s.sqlite")), "{names:?}");
+    drop(store);
+    let names: Vec<String> = snapshot(&dir.0).into_keys().collect();
+    assert_eq!(names, ["s.sqlite", "s.sqlite.lock"]);
+    // The file itself says what it is.
+    let header = fs::read(&path).unwrap();
+    assert_eq!(&header[68..72], &APPLICATION_ID.to_be_bytes());
+    assert_eq!(header[18..20], [2, 2], "WAL mode is recorded in the file");
+}
+
+/// The child of `a_writer_killed_mid_transaction_loses_nothing_committed`: completes two
+/// jobs, then dies by SIGABRT halfway through writing a third.
+#[test]
+#[ignore = "run by a_writer_killed_mid_transaction_loses_nothing_committed"]
+fn crash_child() {
+    let Some(path) = std::env::var_os("INDOOR_STORE_CRASH_PATH") else {
+        return;
+    };
+    let path = PathBuf::from(path);
+    let (mut store, _) = open(&path);
+    let jobs = jobs();
+    store.insert_jobs(&jobs).unwrap();
+    lease_and_complete(&mut store, &jobs[0], "w");
+    lease_and_complete(&mut store, &jobs[1], "w");
+    store.lease(&jobs[2].id, "w", 0).unwrap();
+    let tx = store.conn.transaction().unwrap();
+    tx.execute(
+        "INSERT INTO runs SELECT ?1, run_index + 100, train_world, train_layout,
+            train_dynamics, train_sigma, agent, seed, run_identity, train_returns,
+            train_truncated, visited_states_len, visited_states_count, visited_states,
+            taken_rows_len, taken_rows_count, taken_rows, steps FROM runs WHERE job_id = ?2",
+        [&jobs[2].id, &jobs[0].id],
+    )
+    .unwrap();
+    tx.execute(
+        "UPDATE jobs SET state = 'done' WHERE job_id = ?1",
+        [&jobs[2].id],
+    )
+    .unwrap();
+    std::process::abort();
+}
+
+#[test]
+fn a_writer_killed_mid_transaction_loses_nothing_committed() {
+    let dir = TempDir::new("crash");
+    let path = dir.join("s.sqlite");
+    let status = std::process::Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--exact",
+            "store::tests::crash_child",
+            "--ignored",
+            "--nocapture",
+        ])
+        .env("INDOOR_STORE_CRASH_PATH", &path)
+        .stderr(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(!status.success(), "the child was to abort");
+    assert!(
+        sibling(&path, "-wal").exists(),
+        "the child died without a checkpoint"
+    );
+    let jobs = jobs();
+    let (mut store, opened) = open(&path);
+    assert_eq!(opened, Opened::Resumed, "the lock died with its holder");
+    let c = store.counts().unwrap();
+    assert_eq!((c.done, c.leased), (2, 1));
+    assert_eq!(
+        count(&store, "runs") as usize,
+        jobs[0].runs.len() + jobs[1].runs.len(),
+        "the half-written job left nothing"
+    );
+    // The same two jobs done without a crash give the same digest.
+    let (mut clean, _) = open(&dir.join("clean.sqlite"));
+    clean.insert_jobs(&jobs).unwrap();
+    lease_and_complete(&mut clean, &jobs[0], "x");
+    lease_and_complete(&mut clean, &jobs[1], "x");
+    assert_eq!(store.digest().unwrap(), clean.digest().unwrap());
+    assert_eq!(store.reset_leases().unwrap(), 1);
+    assert!(lease_and_complete(&mut store, &jobs[2], "w"));
+}
+
+/// Throughput of the writer with `synchronous = FULL` and of the checks, on a store of a
+/// few thousand runs: `cargo test -p indoor-coordinator --release store_timing -- --ignored --nocapture`.
+#[test]
+#[ignore = "a measurement, not a check"]
+fn store_timing() {
+    let dir = TempDir::new("timing");
+    let path = dir.join("s.sqlite");
+    let s = sweep(&[
+        "seeds=400",
+        "protocol.blocks=100",
+        "protocol.train_episodes_per_block=10",
+    ]);
+    let jobs = s.plan().jobs;
+    let (mut store, _) = Store::create_or_open(&path, &init(&s, &["seeds=400"])).unwrap();
+    store.insert_jobs(&jobs).unwrap();
+    let t = std::time::Instant::now();
+    let mut runs = 0;
+    for job in &jobs {
+        lease_and_complete(&mut store, job, "w");
+        runs += job.runs.len();
+    }
+    let write = t.elapsed();
+    eprintln!(
+        "{} jobs, {runs} runs written in {write:?} ({:?} per job: lease + complete)",
+        jobs.len(),
+        write / jobs.len() as u32
+    );
+    let t = std::time::Instant::now();
+    let d = store.digest().unwrap();
+    eprintln!("digest {d} in {:?}", t.elapsed());
+    let t = std::time::Instant::now();
+    assert_eq!(store.load_results().unwrap().len(), runs);
+    eprintln!("load_results in {:?}", t.elapsed());
+    drop(store);
+    let size = fs::metadata(&path).unwrap().len();
+    let t = std::time::Instant::now();
+    let store = Store::open_read_only(&path).unwrap();
+    eprintln!("open_read_only in {:?}", t.elapsed());
+    let t = std::time::Instant::now();
+    store.check_integrity().unwrap();
+    eprintln!(
+        "full quick_check of {} MB in {:?}",
+        size / 1_000_000,
+        t.elapsed()
+    );
+}
