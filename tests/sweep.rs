@@ -82,8 +82,10 @@ fn done(store: &Path) -> u64 {
         .unwrap_or(0)
 }
 
+/// Sends `signal` (e.g. KILL) to a process, or to a process group if `pid` is negative.
 fn kill(pid: i32, signal: &str) {
-    let _ = Command::new("kill").args([signal, &pid.to_string()]).status();
+    let ok = Command::new("kill").args(["-s", signal, "--", &pid.to_string()]).status().unwrap().success();
+    assert!(ok, "kill -s {signal} -- {pid}");
 }
 
 /// The worker processes a coordinator started.
@@ -104,7 +106,8 @@ fn wait_until(limit: Duration, mut ok: impl FnMut() -> bool) -> bool {
 }
 
 /// Longer jobs, so that a kill lands in the middle of one.
-const SLOW: &[&str] = &["--set", "protocol.blocks=40"];
+const SLOW: &[&str] =
+    &["--set", "protocol.blocks=100", "--set", "seeds=40", "--set", "seeds_per_job=10"];
 
 /// The reference: the small sweep with 2 workers, uninterrupted.
 fn reference(dir: &Path, extra: &[&str]) -> String {
@@ -156,10 +159,12 @@ fn killed_workers_lose_nothing() {
     assert!(wait_until(Duration::from_secs(20), || children(pid).len() == 2), "workers started");
     std::thread::sleep(Duration::from_millis(300));
     for w in children(pid) {
-        kill(w, "-KILL");
+        kill(w, "KILL");
     }
     let o = child.wait_with_output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
+    // The kills landed mid-job: jobs went back to the queue.
+    assert!(String::from_utf8_lossy(&o.stderr).contains("back to the queue"), "{}", text(&o));
     assert_eq!(digest(&store), want);
 }
 
@@ -172,7 +177,7 @@ fn a_killed_sweep_resumes_to_the_same_digest() {
     let pgid = child.id() as i32;
     assert!(wait_until(Duration::from_secs(30), || done(&store) >= 1), "some jobs done");
     // The whole process group: coordinator and workers.
-    kill(-pgid, "-KILL");
+    kill(-pgid, "KILL");
     let o = child.wait_with_output().unwrap();
     assert!(!o.status.success());
     let o = run(&small(&store, &[&["--workers", "2", "--no-report"], SLOW].concat()));

@@ -28,6 +28,15 @@ pub enum Command {
     Train(crate::train::TrainArgs),
     /// Show what a sweep file expands to (comparisons, runs, jobs) and an estimated time.
     Plan(crate::plan_cmd::PlanArgs),
+    /// Run a sweep: a coordinator and N worker processes; resumes where an earlier run
+    /// stopped. Ends by writing the report.
+    Run(crate::sweep_cmd::RunArgs),
+    /// Show a sweep's progress from its store (while it runs or after).
+    Status(crate::sweep_cmd::StoreArgs),
+    /// One hash over all results of a store, in canonical order (its last line).
+    Digest(crate::sweep_cmd::StoreArgs),
+    /// Write the browsable report (HTML, CSV, JSON) of a sweep's store.
+    Report(crate::report_cmd::ReportArgs),
     /// Measure performance.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -80,6 +89,10 @@ pub struct ExportArgs {
 pub enum BenchCommand {
     /// Model timings: enumeration per MDP, δ-environment build rate, noisy step cost.
     Model(BenchModelArgs),
+    /// Agent steps per second for each agent type on v2, p2, b2, noise-free and at σ = 0.5.
+    Train(crate::bench_run::BenchTrainArgs),
+    /// A sweep through the workers and the same jobs in-process: wall times and ratio.
+    Sweep(crate::bench_run::BenchSweepArgs),
 }
 
 #[derive(Debug, Args)]

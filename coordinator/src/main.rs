@@ -5,11 +5,18 @@
 //! with 2 as well.
 
 mod bench;
+mod bench_run;
 mod cli;
 mod config;
+mod dispatch;
 mod export;
 mod model;
 mod plan_cmd;
+mod progress;
+mod report;
+mod report_cmd;
+mod store;
+mod sweep_cmd;
 mod train;
 
 use std::io::Write;
@@ -21,18 +28,31 @@ use cli::{BenchCommand, Cli, Command};
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // iceoryx2 would warn that it runs on its default config; only its errors matter here.
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     let result = match cli.command {
         Command::Mdp(args) => model::mdp_command(&args),
         Command::Export(args) => export::export_command(&args),
         Command::Layouts => model::layouts_command(),
         Command::Train(args) => train::train_command(&args),
         Command::Plan(args) => plan_cmd::plan_command(&args),
+        Command::Run(args) => sweep_cmd::run_command(&args),
+        Command::Status(args) => sweep_cmd::status_command(&args),
+        Command::Digest(args) => sweep_cmd::digest_command(&args),
+        Command::Report(args) => report_cmd::report_command(&args),
         Command::Bench(BenchCommand::Model(args)) => bench::bench_model(&args),
+        Command::Bench(BenchCommand::Train(args)) => bench_run::bench_train(&args),
+        Command::Bench(BenchCommand::Sweep(args)) => bench_run::bench_sweep(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         // `indoor ... | head` closing the pipe early is not an error of ours.
         Err(e) if is_broken_pipe(&e) => ExitCode::SUCCESS,
+        Err(e) if e.downcast_ref::<sweep_cmd::ExitWith>().is_some() => {
+            let exit = e.downcast_ref::<sweep_cmd::ExitWith>().expect("just checked");
+            let _ = writeln!(std::io::stderr(), "{}", exit.1);
+            ExitCode::from(exit.0)
+        }
         Err(e) => {
             // `{:#}` joins the context chain on one line: "what: why".
             let message = format!("{e:#}").replace('\n', " ");
