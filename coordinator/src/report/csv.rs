@@ -1,0 +1,292 @@
+//! The report's tables as CSV (RFC 4180): summary.csv, curves.csv, exploration.csv.
+//! Numbers are written with Rust's shortest round-trip representation, so they are the
+//! values in report.json; a NaN or infinite value is an empty field.
+
+use indoor::analysis::{Analysis, Cell, Coverage};
+use indoor::plan::Sweep;
+
+use super::fmt::{mean, sem, verdict_code};
+
+/// Rows of fields, written as CSV.
+#[derive(Default)]
+pub struct Table {
+    out: String,
+}
+
+/// One field.
+pub enum F<'a> {
+    S(&'a str),
+    N(f64),
+    U(u64),
+    B(bool),
+}
+
+/// A text field, quoted when it contains a comma, a quote or a line break.
+pub fn quote(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) || s.starts_with(' ') || s.ends_with(' ') {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// A number field: empty when NaN or infinite.
+pub fn number(x: f64) -> String {
+    if x.is_finite() {
+        format!("{x}")
+    } else {
+        String::new()
+    }
+}
+
+impl Table {
+    pub fn new(header: &[&str]) -> Table {
+        let mut t = Table::default();
+        t.out.push_str(
+            &header
+                .iter()
+                .map(|h| quote(h))
+                .collect::<Vec<_>>()
+                .join(","),
+        );
+        t.out.push_str("\r\n");
+        t
+    }
+
+    pub fn row(&mut self, fields: &[F]) {
+        let cells: Vec<String> = fields
+            .iter()
+            .map(|f| match f {
+                F::S(s) => quote(s),
+                F::N(x) => number(*x),
+                F::U(n) => n.to_string(),
+                F::B(b) => b.to_string(),
+            })
+            .collect();
+        self.out.push_str(&cells.join(","));
+        self.out.push_str("\r\n");
+    }
+
+    pub fn finish(self) -> String {
+        self.out
+    }
+}
+
+fn opt_n(x: Option<f64>) -> F<'static> {
+    F::N(x.unwrap_or(f64::NAN))
+}
+
+pub const SUMMARY_HEADER: &[&str] = &[
+    "comparison",
+    "kind",
+    "game",
+    "layout",
+    "target",
+    "l_train",
+    "g_train",
+    "agent",
+    "trivial",
+    "verdict",
+    "n_l",
+    "n_g",
+    "n_paired",
+    "l_final_mean",
+    "l_final_sem",
+    "g_final_mean",
+    "g_final_sem",
+    "g_minus_l",
+    "student_t",
+    "student_df",
+    "student_p",
+    "p_holm",
+    "welch_t",
+    "welch_df",
+    "welch_p",
+    "paired_t",
+    "paired_df",
+    "paired_p",
+    "hedges_g",
+    "bootstrap_lower",
+    "bootstrap_upper",
+    "bootstrap_level",
+    "d_lg_state",
+    "d_lg_state_sem",
+    "d_lg_action",
+    "d_lg_action_sem",
+    "r_star",
+    "r_star_noise_draws",
+    "l_regret",
+    "g_regret",
+    "regret_ratio",
+    "l_truncated",
+    "g_truncated",
+];
+
+pub fn kind_name(c: &Cell) -> String {
+    serde_json::to_value(c.kind)
+        .ok()
+        .and_then(|v| v.as_str().map(String::from))
+        .unwrap_or_default()
+}
+
+pub fn summary(analysis: &Analysis) -> String {
+    let mut t = Table::new(SUMMARY_HEADER);
+    for c in &analysis.cells {
+        let kind = kind_name(c);
+        let game = c.game.to_string();
+        let (lm, ls) = (mean(&c.l_final), sem(&c.l_final));
+        let (gm, gs) = (mean(&c.g_final), sem(&c.g_final));
+        let ex = c.exploration.as_ref();
+        let test = |t: &Option<indoor::stats::TTest>| {
+            [
+                opt_n(t.map(|t| t.statistic)),
+                opt_n(t.map(|t| t.df)),
+                opt_n(t.map(|t| t.p_value)),
+            ]
+        };
+        let [st, sd, sp] = test(&c.student);
+        let [wt, wd, wp] = test(&c.welch);
+        let [pt, pd, pp] = test(&c.paired);
+        let r = c.regret.as_ref();
+        t.row(&[
+            F::S(&c.comparison),
+            F::S(&kind),
+            F::S(&game),
+            F::S(&c.layout),
+            F::S(&c.target),
+            F::S(&c.l_train),
+            F::S(&c.g_train),
+            F::S(&c.agent),
+            F::B(c.trivial),
+            F::S(verdict_code(c.verdict)),
+            F::U(c.n_l as u64),
+            F::U(c.n_g as u64),
+            F::U(c.n_paired as u64),
+            F::N(lm),
+            F::N(ls),
+            F::N(gm),
+            F::N(gs),
+            F::N(gm - lm),
+            st,
+            sd,
+            sp,
+            F::N(c.p_holm),
+            wt,
+            wd,
+            wp,
+            pt,
+            pd,
+            pp,
+            F::N(c.hedges_g),
+            opt_n(c.bootstrap.map(|b| b.lower)),
+            opt_n(c.bootstrap.map(|b| b.upper)),
+            opt_n(c.bootstrap.map(|b| b.level)),
+            opt_n(ex.map(|e| e.by_state.d_lg)),
+            opt_n(ex.map(|e| e.by_state.d_lg_sem)),
+            opt_n(ex.map(|e| e.by_action.d_lg)),
+            opt_n(ex.map(|e| e.by_action.d_lg_sem)),
+            opt_n(r.map(|r| r.r_star)),
+            opt_n(r.map(|r| r.noise_draws as f64)),
+            opt_n(r.map(|r| r.l_regret)),
+            opt_n(r.map(|r| r.g_regret)),
+            opt_n(r.map(|r| r.ratio)),
+            F::U(c.l_truncated),
+            F::U(c.g_truncated),
+        ]);
+    }
+    t.finish()
+}
+
+pub const CURVES_HEADER: &[&str] = &[
+    "comparison",
+    "agent",
+    "role",
+    "target",
+    "block",
+    "episode",
+    "mean",
+    "sem",
+    "n",
+];
+
+/// Long format: one row per (cell, role, block). `block` counts from 1; `episode` is the
+/// number of training episodes before that test, block × train_episodes_per_block.
+pub fn curves(sweep: &Sweep, analysis: &Analysis) -> String {
+    let per_block = sweep.protocol.train_episodes_per_block as u64;
+    let mut t = Table::new(CURVES_HEADER);
+    for c in &analysis.cells {
+        for (role, curve) in [("L", &c.l_curve), ("G", &c.g_curve)] {
+            for (i, b) in curve.iter().enumerate() {
+                let block = i as u64 + 1;
+                t.row(&[
+                    F::S(&c.comparison),
+                    F::S(&c.agent),
+                    F::S(role),
+                    F::S(&c.target),
+                    F::U(block),
+                    F::U(block * per_block),
+                    F::N(b.mean),
+                    F::N(b.sem),
+                    F::U(b.n as u64),
+                ]);
+            }
+        }
+    }
+    t.finish()
+}
+
+pub const EXPLORATION_HEADER: &[&str] = &[
+    "comparison",
+    "agent",
+    "measure",
+    "p_lg",
+    "p_l",
+    "p_g",
+    "d_lg",
+    "d_lg_sem",
+    "n_paired",
+];
+
+pub fn exploration(analysis: &Analysis) -> String {
+    let mut t = Table::new(EXPLORATION_HEADER);
+    for c in &analysis.cells {
+        let Some(e) = &c.exploration else { continue };
+        for (measure, cov) in [("by_state", &e.by_state), ("by_action", &e.by_action)] {
+            let cov: &Coverage = cov;
+            t.row(&[
+                F::S(&c.comparison),
+                F::S(&c.agent),
+                F::S(measure),
+                F::N(cov.p_lg),
+                F::N(cov.p_l),
+                F::N(cov.p_g),
+                F::N(cov.d_lg),
+                F::N(cov.d_lg_sem),
+                F::U(c.n_paired as u64),
+            ]);
+        }
+    }
+    t.finish()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quoting_and_missing_numbers() {
+        assert_eq!(
+            quote("v3/random/0.1 vs G:v3/random/0"),
+            "v3/random/0.1 vs G:v3/random/0"
+        );
+        assert_eq!(quote("a,b"), "\"a,b\"");
+        assert_eq!(quote("say \"hi\""), "\"say \"\"hi\"\"\"");
+        assert_eq!(quote("two\nlines"), "\"two\nlines\"");
+        assert_eq!(number(f64::NAN), "");
+        assert_eq!(number(f64::INFINITY), "");
+        assert_eq!(number(0.1), "0.1");
+        let mut t = Table::new(&["a", "b"]);
+        t.row(&[F::S("x,y"), F::N(f64::NAN)]);
+        assert_eq!(t.finish(), "a,b\r\n\"x,y\",\r\n");
+    }
+}

@@ -1,0 +1,675 @@
+//! The report's figures as inline SVG: learning-curve panels, exploration grids, D_LG by
+//! verdict, regret ratios, and D_LG against the final reward gap.
+
+use indoor::analysis::Grid;
+use indoor::stats::{MeanSem, Verdict};
+
+use super::fmt::{NA, num};
+use super::svg::{Anchor, Frame, Scale, Svg, c, nice_range, nice_ticks, tick_label};
+
+/// The colours of the two agents, as in the paper: L green, G red.
+pub const L_COLOR: &str = "#1a9641";
+pub const G_COLOR: &str = "#d7191c";
+/// Exploration grid: pairs met by both agents.
+pub const BOTH_COLOR: &str = "#a0a0a0";
+/// D_LG bars (the paper's colours): cells with G > L grey, the others brown.
+pub const GROUP_G_COLOR: &str = "#8c8c8c";
+pub const GROUP_OTHER_COLOR: &str = "#a6611a";
+
+/// Which agent a curve belongs to.
+#[derive(Clone, Copy, PartialEq)]
+pub enum Role {
+    L,
+    G,
+}
+
+impl Role {
+    pub fn color(self) -> &'static str {
+        match self {
+            Role::L => L_COLOR,
+            Role::G => G_COLOR,
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::L => "L",
+            Role::G => "G",
+        }
+    }
+}
+
+/// One line of a learning-curve panel.
+pub struct Series<'a> {
+    pub role: Role,
+    /// Which target of the panel (0 = the first, drawn solid; 1 dashed with ×; ...).
+    pub style: usize,
+    /// The target's label in the legend, e.g. "σ = 0.5".
+    pub label: String,
+    pub curve: &'a [MeanSem],
+}
+
+const DASHES: [&str; 4] = ["", "6 3", "1.5 3", "8 3 2 3"];
+
+fn dash(style: usize) -> &'static str {
+    DASHES[style % DASHES.len()]
+}
+
+/// A marker at (x, y): none for style 0, × for 1, ○ for 2, □ for 3 and beyond.
+fn marker(svg: &mut Svg, style: usize, x: f64, y: f64, color: &str) {
+    match style % 4 {
+        0 => {}
+        1 => svg.path(
+            &format!(
+                "M{} {}l6 6M{} {}l-6 6",
+                c(x - 3.0),
+                c(y - 3.0),
+                c(x + 3.0),
+                c(y - 3.0)
+            ),
+            &format!(r#"stroke="{color}" stroke-width="1.4" fill="none""#),
+        ),
+        2 => svg.circle(
+            x,
+            y,
+            2.8,
+            &format!(r##"stroke="{color}" stroke-width="1.2" fill="#fff""##),
+            None,
+        ),
+        _ => svg.rect(
+            x - 2.5,
+            y - 2.5,
+            5.0,
+            5.0,
+            &format!(r##"stroke="{color}" stroke-width="1.2" fill="#fff""##),
+        ),
+    }
+}
+
+/// A learning-curve panel: mean score against training episodes, with SEM bands. Points
+/// with an undefined mean are left out (the line breaks); an undefined SEM (one seed) has no
+/// band.
+pub fn curves_panel(title: &str, series: &[Series], episodes_per_block: usize) -> String {
+    let (w, plot_h) = (440.0, 230.0);
+    let legend_rows = series.len().div_ceil(2);
+    let (left, right, top) = (64.0, w - 14.0, 30.0);
+    let bottom = top + plot_h;
+    let h = bottom + 44.0 + legend_rows as f64 * 17.0 + 6.0;
+    let mut svg = Svg::new(w, h);
+    svg.text(
+        w / 2.0,
+        18.0,
+        title,
+        13.0,
+        Anchor::Middle,
+        r#"font-weight="bold""#,
+    );
+
+    let blocks = series.iter().map(|s| s.curve.len()).max().unwrap_or(0);
+    let x_of = |i: usize| ((i + 1) * episodes_per_block) as f64;
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for s in series {
+        for b in s.curve {
+            if b.mean.is_finite() {
+                let e = if b.sem.is_finite() { b.sem } else { 0.0 };
+                lo = lo.min(b.mean - e);
+                hi = hi.max(b.mean + e);
+            }
+        }
+    }
+    if blocks == 0 || !lo.is_finite() {
+        svg.rect(
+            left,
+            top,
+            right - left,
+            plot_h,
+            r##"fill="#fafafa" stroke="#999""##,
+        );
+        svg.text(
+            (left + right) / 2.0,
+            top + plot_h / 2.0,
+            "no results yet",
+            13.0,
+            Anchor::Middle,
+            r##"fill="#777""##,
+        );
+        return svg.finish(title);
+    }
+    let (y0, y1) = nice_range(lo, hi, 5);
+    let f = Frame::draw(
+        &mut svg,
+        (left, top, right, bottom),
+        (0.0, x_of(blocks - 1)),
+        (y0, y1),
+        "training episodes",
+        "mean test score",
+    );
+    // Bands first, then lines on top.
+    for s in series {
+        for run in finite_runs(s.curve, true) {
+            let mut d = String::new();
+            for (k, &i) in run.iter().enumerate() {
+                let b = &s.curve[i];
+                d.push_str(&format!(
+                    "{}{} {}",
+                    if k == 0 { "M" } else { "L" },
+                    c(f.x.map(x_of(i))),
+                    c(f.y.map(b.mean + b.sem))
+                ));
+            }
+            for &i in run.iter().rev() {
+                let b = &s.curve[i];
+                d.push_str(&format!(
+                    "L{} {}",
+                    c(f.x.map(x_of(i))),
+                    c(f.y.map(b.mean - b.sem))
+                ));
+            }
+            d.push('Z');
+            svg.path(
+                &d,
+                &format!(
+                    r#"fill="{}" fill-opacity="0.16" stroke="none""#,
+                    s.role.color()
+                ),
+            );
+        }
+    }
+    let every = (blocks / 12).max(1);
+    for s in series {
+        let color = s.role.color();
+        let dash_attr = match dash(s.style) {
+            "" => String::new(),
+            d => format!(r#" stroke-dasharray="{d}""#),
+        };
+        for run in finite_runs(s.curve, false) {
+            let pts: Vec<(f64, f64)> = run
+                .iter()
+                .map(|&i| (f.x.map(x_of(i)), f.y.map(s.curve[i].mean)))
+                .collect();
+            if pts.len() == 1 {
+                svg.circle(pts[0].0, pts[0].1, 2.0, &format!(r#"fill="{color}""#), None);
+            }
+            svg.polyline(
+                &pts,
+                &format!(r#"stroke="{color}" stroke-width="1.8"{dash_attr}"#),
+            );
+            for (k, &i) in run.iter().enumerate() {
+                if i % every == every - 1 || k + 1 == run.len() {
+                    marker(&mut svg, s.style, pts[k].0, pts[k].1, color);
+                }
+            }
+        }
+    }
+    // Legend: two entries per row under the x-axis title.
+    let ly = bottom + 52.0;
+    for (k, s) in series.iter().enumerate() {
+        let (col, row) = (k % 2, k / 2);
+        let x = left + col as f64 * 190.0;
+        let y = ly + row as f64 * 17.0;
+        let color = s.role.color();
+        let dash_attr = match dash(s.style) {
+            "" => String::new(),
+            d => format!(r#" stroke-dasharray="{d}""#),
+        };
+        svg.line(
+            x,
+            y - 4.0,
+            x + 28.0,
+            y - 4.0,
+            &format!(r#"stroke="{color}" stroke-width="2"{dash_attr}"#),
+        );
+        marker(&mut svg, s.style, x + 14.0, y - 4.0, color);
+        let label = if s.label.is_empty() {
+            s.role.name().to_string()
+        } else {
+            format!("{} · {}", s.role.name(), s.label)
+        };
+        svg.text(x + 34.0, y, &label, 11.0, Anchor::Start, "");
+    }
+    svg.finish(title)
+}
+
+/// Runs of consecutive indices whose mean (and, for `need_sem`, SEM) are finite.
+fn finite_runs(curve: &[MeanSem], need_sem: bool) -> Vec<Vec<usize>> {
+    let mut runs = Vec::new();
+    let mut cur = Vec::new();
+    for (i, b) in curve.iter().enumerate() {
+        if b.mean.is_finite() && (!need_sem || b.sem.is_finite()) {
+            cur.push(i);
+        } else if !cur.is_empty() {
+            runs.push(std::mem::take(&mut cur));
+        }
+    }
+    if !cur.is_empty() {
+        runs.push(cur);
+    }
+    runs
+}
+
+/// The exploration grid of one seed: target states on x, actions on y; a cell is grey when
+/// both agents met the pair, green when only L did, red when only G did, white when neither.
+pub fn exploration_grid(grid: &Grid, title: &str) -> String {
+    let n_actions = grid.n_actions.max(1);
+    let (w, left, right, top, row_h) = (900.0, 78.0, 886.0, 26.0, 20.0);
+    let bottom = top + row_h * n_actions as f64;
+    let h = bottom + 58.0;
+    let mut svg = Svg::new(w, h);
+    svg.text(
+        left,
+        17.0,
+        title,
+        12.0,
+        Anchor::Start,
+        r#"font-weight="bold""#,
+    );
+    let n_states = grid.n_states.max(1);
+    let x = Scale::new(0.0, n_states as f64, left, right);
+    svg.rect(
+        left,
+        top,
+        right - left,
+        bottom - top,
+        r##"fill="#fff" stroke="none""##,
+    );
+    // Per action row, runs of consecutive states with the same code become one rectangle;
+    // each code is one <path>, so a grid of thousands of states stays small.
+    let mut rows: Vec<Vec<u8>> = vec![vec![0; n_states]; n_actions];
+    for &(s, a, code) in &grid.cells {
+        if let Some(row) = rows.get_mut(a as usize)
+            && let Some(cell) = row.get_mut(s as usize)
+        {
+            *cell = code;
+        }
+    }
+    let mut paths = [String::new(), String::new(), String::new()];
+    for (a, row) in rows.iter().enumerate() {
+        let y = top + a as f64 * row_h;
+        let mut s = 0;
+        while s < n_states {
+            let code = row[s];
+            let mut e = s + 1;
+            while e < n_states && row[e] == code {
+                e += 1;
+            }
+            if (1..=3).contains(&code) {
+                let (x0, x1) = (x.map(s as f64), x.map(e as f64));
+                paths[code as usize - 1].push_str(&format!(
+                    "M{} {}h{}v{}h{}z",
+                    c(x0),
+                    c(y),
+                    c(x1 - x0),
+                    c(row_h),
+                    c(x0 - x1)
+                ));
+            }
+            s = e;
+        }
+    }
+    for (d, color) in paths.iter().zip([BOTH_COLOR, L_COLOR, G_COLOR]) {
+        svg.path(d, &format!(r#"fill="{color}" stroke="none""#));
+    }
+    // Lines between the actions, as in the paper, and the action names.
+    for a in 0..=n_actions {
+        let y = top + a as f64 * row_h;
+        svg.line(left, y, right, y, r##"stroke="#000" stroke-width="1""##);
+    }
+    svg.line(left, top, left, bottom, r##"stroke="#000""##);
+    svg.line(right, top, right, bottom, r##"stroke="#000""##);
+    for a in 0..n_actions {
+        let name = grid.action_names.get(a).map_or("?", |s| s.as_str());
+        svg.text(
+            left - 6.0,
+            top + (a as f64 + 0.5) * row_h + 4.0,
+            name,
+            11.0,
+            Anchor::End,
+            "",
+        );
+    }
+    for t in nice_ticks(0.0, n_states as f64, 8) {
+        let px = x.map(t);
+        svg.line(px, bottom, px, bottom + 4.0, r##"stroke="#666""##);
+        svg.text(px, bottom + 15.0, &tick_label(t), 10.0, Anchor::Middle, "");
+    }
+    svg.text(
+        (left + right) / 2.0,
+        bottom + 29.0,
+        &format!("target state index (0 … {})", n_states - 1),
+        11.0,
+        Anchor::Middle,
+        "",
+    );
+    let ly = bottom + 48.0;
+    let mut lx = left;
+    for (label, color) in [
+        ("both", BOTH_COLOR),
+        ("only L", L_COLOR),
+        ("only G", G_COLOR),
+        ("neither", "#fff"),
+    ] {
+        svg.rect(
+            lx,
+            ly - 9.0,
+            12.0,
+            10.0,
+            &format!(r##"fill="{color}" stroke="#666" stroke-width="0.5""##),
+        );
+        svg.text(lx + 16.0, ly, label, 11.0, Anchor::Start, "");
+        lx += 80.0;
+    }
+    svg.finish(title)
+}
+
+/// Mean D_LG of two groups of cells, with SEM whiskers and the individual values as dots.
+pub struct BarGroup<'a> {
+    pub label: String,
+    pub values: &'a [f64],
+    pub color: &'static str,
+}
+
+pub fn d_lg_bars(groups: &[BarGroup], title: &str, subtitle: &str) -> String {
+    let (w, h) = (440.0, 320.0);
+    let (left, right, top, bottom) = (64.0, w - 20.0, 46.0, h - 46.0);
+    let mut svg = Svg::new(w, h);
+    svg.text(
+        w / 2.0,
+        17.0,
+        title,
+        13.0,
+        Anchor::Middle,
+        r#"font-weight="bold""#,
+    );
+    svg.text(w / 2.0, 34.0, subtitle, 11.0, Anchor::Middle, "");
+    let mut hi: f64 = 0.0;
+    for g in groups {
+        for &v in g.values {
+            if v.is_finite() {
+                hi = hi.max(v);
+            }
+        }
+        let (m, s) = (super::fmt::mean(g.values), super::fmt::sem(g.values));
+        if (m + s).is_finite() {
+            hi = hi.max(m + s);
+        }
+    }
+    let (_, y1) = nice_range(0.0, if hi > 0.0 { hi } else { 1.0 }, 5);
+    let f = Frame::draw(
+        &mut svg,
+        (left, top, right, bottom),
+        (0.0, groups.len().max(1) as f64),
+        (0.0, y1),
+        "",
+        "D_LG (% of pairs met by either)",
+    );
+    // Cover the numeric x ticks Frame drew: this axis is categorical.
+    svg.rect(
+        left - 20.0,
+        bottom + 1.0,
+        right - left + 40.0,
+        18.0,
+        r##"fill="#fff""##,
+    );
+    for (k, g) in groups.iter().enumerate() {
+        let cx = f.x.map(k as f64 + 0.5);
+        let bw = (f.x.map(1.0) - f.x.map(0.0)) * 0.5;
+        let (m, s) = (super::fmt::mean(g.values), super::fmt::sem(g.values));
+        if m.is_finite() {
+            svg.rect_titled(
+                cx - bw / 2.0,
+                f.y.map(m),
+                bw,
+                f.y.map(0.0) - f.y.map(m),
+                &format!(r#"fill="{}" fill-opacity="0.85""#, g.color),
+                &format!(
+                    "mean {} ± {} (SEM), n = {}",
+                    num(m, 3),
+                    num(s, 2),
+                    g.values.len()
+                ),
+            );
+            if s.is_finite() {
+                let (ya, yb) = (f.y.map(m - s), f.y.map(m + s));
+                svg.line(cx, ya, cx, yb, r##"stroke="#000" stroke-width="1.5""##);
+                svg.line(
+                    cx - 8.0,
+                    ya,
+                    cx + 8.0,
+                    ya,
+                    r##"stroke="#000" stroke-width="1.5""##,
+                );
+                svg.line(
+                    cx - 8.0,
+                    yb,
+                    cx + 8.0,
+                    yb,
+                    r##"stroke="#000" stroke-width="1.5""##,
+                );
+            }
+        } else {
+            svg.text(
+                cx,
+                bottom - 8.0,
+                NA,
+                12.0,
+                Anchor::Middle,
+                r##"fill="#777""##,
+            );
+        }
+        let n = g.values.len();
+        for (i, &v) in g.values.iter().enumerate() {
+            if v.is_finite() {
+                let jitter = if n > 1 {
+                    (i as f64 / (n - 1) as f64 - 0.5) * bw * 0.6
+                } else {
+                    0.0
+                };
+                svg.circle(
+                    cx + jitter,
+                    f.y.map(v),
+                    2.5,
+                    r##"fill="#222" fill-opacity="0.55""##,
+                    Some(&num(v, 3)),
+                );
+            }
+        }
+        svg.text(
+            cx,
+            bottom + 16.0,
+            &format!("{} (n = {n})", g.label),
+            11.0,
+            Anchor::Middle,
+            "",
+        );
+        svg.text(
+            cx,
+            bottom + 31.0,
+            &format!("{} ± {}", num(m, 3), num(s, 2)),
+            11.0,
+            Anchor::Middle,
+            r##"fill="#555""##,
+        );
+    }
+    svg.finish(title)
+}
+
+/// One bar of the regret-ratio figure.
+pub struct RatioBar {
+    pub label: String,
+    pub ratio: f64,
+    pub tooltip: String,
+}
+
+/// L regret / G regret per cell on a log₂ axis centred at 1: bars to the right (red) where G
+/// came closer to the optimum, to the left (green) where L did.
+pub fn regret_bars(bars: &[RatioBar], title: &str) -> String {
+    let row_h = 17.0;
+    let (w, left, right, top) = (900.0, 380.0, 860.0, 40.0);
+    let bottom = top + row_h * bars.len().max(1) as f64;
+    let h = bottom + 44.0;
+    let mut svg = Svg::new(w, h);
+    svg.text(
+        w / 2.0,
+        17.0,
+        title,
+        13.0,
+        Anchor::Middle,
+        r#"font-weight="bold""#,
+    );
+    svg.text(
+        (left + right) / 2.0,
+        33.0,
+        "← L closer to R*        L regret / G regret (log scale)        G closer to R* →",
+        11.0,
+        Anchor::Middle,
+        r##"fill="#555""##,
+    );
+    let usable = |r: f64| r.is_finite() && r > 0.0;
+    let m = bars
+        .iter()
+        .filter(|b| usable(b.ratio))
+        .map(|b| b.ratio.log2().abs())
+        .fold(0.25_f64, f64::max);
+    let (_, m) = nice_range(0.0, m, 4);
+    let x = Scale::new(-m, m, left, right);
+    svg.rect(
+        left,
+        top,
+        right - left,
+        bottom - top,
+        r##"fill="#fff" stroke="#999""##,
+    );
+    for t in nice_ticks(-m, m, 8) {
+        let px = x.map(t);
+        svg.line(px, top, px, bottom, r##"stroke="#eee""##);
+        svg.text(
+            px,
+            bottom + 15.0,
+            &num(2f64.powf(t), 2),
+            10.0,
+            Anchor::Middle,
+            "",
+        );
+    }
+    svg.line(
+        x.map(0.0),
+        top,
+        x.map(0.0),
+        bottom,
+        r##"stroke="#000" stroke-width="1""##,
+    );
+    for (k, b) in bars.iter().enumerate() {
+        let y = top + k as f64 * row_h;
+        svg.text(left - 6.0, y + row_h * 0.7, &b.label, 11.0, Anchor::End, "");
+        if usable(b.ratio) {
+            let v = b.ratio.log2().clamp(-m, m);
+            let (x0, x1) = (x.map(0.0), x.map(v));
+            let color = if v >= 0.0 { G_COLOR } else { L_COLOR };
+            svg.rect_titled(
+                x0.min(x1),
+                y + 3.0,
+                (x1 - x0).abs().max(1.0),
+                row_h - 6.0,
+                &format!(r#"fill="{color}" fill-opacity="0.8""#),
+                &b.tooltip,
+            );
+            let (tx, anchor) = if v >= 0.0 {
+                (x1 + 4.0, Anchor::Start)
+            } else {
+                (x1 - 4.0, Anchor::End)
+            };
+            svg.text(tx, y + row_h * 0.7, &num(b.ratio, 3), 10.0, anchor, "");
+        } else {
+            svg.text(
+                x.map(0.0) + 6.0,
+                y + row_h * 0.7,
+                &format!("{} ({})", NA, b.tooltip),
+                10.0,
+                Anchor::Start,
+                r##"fill="#777""##,
+            );
+        }
+    }
+    svg.finish(title)
+}
+
+/// One cell in the D_LG versus reward-gap scatter.
+pub struct Point {
+    pub x: f64,
+    pub y: f64,
+    pub verdict: Verdict,
+    pub label: String,
+}
+
+/// D_LG (x) against R_G - R_L (y) for the cells of one game, coloured by verdict.
+pub fn scatter(points: &[Point], title: &str, subtitle: &str) -> String {
+    let (w, h) = (440.0, 330.0);
+    let (left, right, top, bottom) = (70.0, w - 16.0, 46.0, h - 66.0);
+    let mut svg = Svg::new(w, h);
+    svg.text(
+        w / 2.0,
+        17.0,
+        title,
+        13.0,
+        Anchor::Middle,
+        r#"font-weight="bold""#,
+    );
+    svg.text(w / 2.0, 34.0, subtitle, 11.0, Anchor::Middle, "");
+    let finite: Vec<&Point> = points
+        .iter()
+        .filter(|p| p.x.is_finite() && p.y.is_finite())
+        .collect();
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for p in &finite {
+        x0 = x0.min(p.x);
+        x1 = x1.max(p.x);
+        y0 = y0.min(p.y);
+        y1 = y1.max(p.y);
+    }
+    let (x0, x1) = nice_range(x0.min(0.0), x1, 5);
+    let (y0, y1) = nice_range(y0.min(0.0), y1.max(0.0), 5);
+    let f = Frame::draw(
+        &mut svg,
+        (left, top, right, bottom),
+        (x0, x1),
+        (y0, y1),
+        "D_LG (%)",
+        "R_G - R_L (final mean score)",
+    );
+    svg.line(
+        left,
+        f.y.map(0.0),
+        right,
+        f.y.map(0.0),
+        r##"stroke="#888" stroke-dasharray="3 3""##,
+    );
+    for p in &finite {
+        let style = match p.verdict {
+            Verdict::GBetter => format!(r#"fill="{G_COLOR}" stroke="{G_COLOR}""#),
+            Verdict::LBetter => format!(r#"fill="{L_COLOR}" stroke="{L_COLOR}""#),
+            Verdict::NoDifference => r##"fill="#fff" stroke="#555" stroke-width="1.2""##.into(),
+            Verdict::Undetermined => r##"fill="#ddd" stroke="#aaa""##.into(),
+        };
+        svg.circle(f.x.map(p.x), f.y.map(p.y), 4.0, &style, Some(&p.label));
+    }
+    let ly = bottom + 54.0;
+    let mut lx = left - 40.0;
+    for (label, style) in [
+        ("G > L", format!(r#"fill="{G_COLOR}" stroke="{G_COLOR}""#)),
+        ("L > G", format!(r#"fill="{L_COLOR}" stroke="{L_COLOR}""#)),
+        (
+            "no difference",
+            r##"fill="#fff" stroke="#555" stroke-width="1.2""##.into(),
+        ),
+        ("undetermined", r##"fill="#ddd" stroke="#aaa""##.into()),
+    ] {
+        svg.circle(lx + 4.0, ly - 4.0, 4.0, &style, None);
+        svg.text(lx + 12.0, ly, label, 11.0, Anchor::Start, "");
+        lx += if label.len() > 6 { 100.0 } else { 62.0 };
+    }
+    svg.finish(title)
+}

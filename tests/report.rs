@@ -1,0 +1,415 @@
+//! End-to-end test of the report: a small real sweep (configs/quick.toml, shrunk with
+//! overrides) is run in-process, analysed, and written; the files are checked, and
+//! index.html is opened in headless Chromium (screenshot + DOM). Without a `chromium` on
+//! PATH the browser part is skipped with a notice, unless CI is set: then it fails.
+//!
+//! The report module is compiled into this test from its source (the coordinator is a
+//! binary crate). The report of the main test stays in
+//! `$CARGO_TARGET_TMPDIR/report/quick-partial/` (index.html, screenshot.png) for a look.
+
+#[allow(dead_code)]
+#[path = "../coordinator/src/report/mod.rs"]
+mod report;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use indoor::analysis::{Analysis, RunRecord, analyse};
+use indoor::plan::{Sweep, parse_sweep};
+use rayon::prelude::*;
+
+use report::{ReportInfo, write_report};
+
+fn sweep(overrides: &[&str]) -> Sweep {
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/quick.toml");
+    let text = std::fs::read_to_string(&file).expect("configs/quick.toml");
+    let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    parse_sweep("quick.toml", &text, &overrides, &|name| {
+        indoor::layout::builtin(name)
+            .map(String::from)
+            .ok_or_else(|| format!("no built-in layout {name}"))
+    })
+    .expect("the sweep parses")
+}
+
+/// Runs the jobs whose index `keep` accepts, in-process; returns the records and the number
+/// of jobs run.
+fn run(sweep: &Sweep, keep: &dyn Fn(usize) -> bool) -> (Vec<RunRecord>, usize, usize) {
+    let plan = sweep.plan();
+    let jobs: Vec<_> = plan
+        .jobs
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| keep(*i))
+        .map(|(_, j)| j)
+        .collect();
+    let done = jobs.len();
+    let records = jobs
+        .par_iter()
+        .flat_map_iter(|job| {
+            let results = indoor::run::run_job(&job.runs, &|| false)
+                .expect("the job runs")
+                .expect("not stopped");
+            job.runs
+                .iter()
+                .zip(results)
+                .map(|(spec, result)| RunRecord::from_run(spec, &result))
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    (records, done, plan.jobs.len())
+}
+
+fn info(sweep: &Sweep, done: usize, total: usize) -> ReportInfo {
+    ReportInfo {
+        sweep_id: format!("quick <{}>", sweep.fingerprint()),
+        store: "runs/quick.sqlite (in-process test: no store)".into(),
+        jobs_done: done,
+        jobs_total: total,
+        generated_at: "2025-01-01 00:00:00 UTC (test)".into(),
+        provenance: vec![
+            ("sweep file".into(), "configs/quick.toml".into()),
+            (
+                "overrides".into(),
+                "seeds, protocol.blocks, seeds_per_job".into(),
+            ),
+            (
+                "escaping check".into(),
+                "<script>alert(\"x\")</script> & 'quotes'".into(),
+            ),
+        ],
+    }
+}
+
+fn out_dir(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join("report")
+        .join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn read(dir: &Path, name: &str) -> String {
+    std::fs::read_to_string(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+/// A minimal RFC 4180 reader for the checks (quoted fields, doubled quotes).
+fn parse_csv(text: &str) -> Vec<Vec<String>> {
+    let mut rows = Vec::new();
+    let mut row = Vec::new();
+    let mut field = String::new();
+    let mut quoted = false;
+    let mut chars = text.chars().peekable();
+    while let Some(ch) = chars.next() {
+        match (quoted, ch) {
+            (true, '"') if chars.peek() == Some(&'"') => {
+                field.push('"');
+                chars.next();
+            }
+            (true, '"') => quoted = false,
+            (true, c) => field.push(c),
+            (false, '"') => quoted = true,
+            (false, ',') => row.push(std::mem::take(&mut field)),
+            (false, '\r') => {}
+            (false, '\n') => {
+                row.push(std::mem::take(&mut field));
+                rows.push(std::mem::take(&mut row));
+            }
+            (false, c) => field.push(c),
+        }
+    }
+    assert!(
+        field.is_empty() && row.is_empty(),
+        "CSV ends with a line break"
+    );
+    rows
+}
+
+/// Checks the files every report has, whatever its data.
+fn check_files(dir: &Path, analysis: &Analysis) -> String {
+    let html = read(dir, "index.html");
+    assert!(html.starts_with("<!DOCTYPE html>"));
+    assert!(html.trim_end().ends_with("</html>"));
+    assert!(!html.contains("NaN"), "a NaN leaked into the page");
+    assert!(!html.contains("inf<") && !html.contains(">inf"));
+    assert!(
+        !html.contains("<script"),
+        "the page must need no script (and escape text)"
+    );
+    assert!(
+        html.contains("&lt;script&gt;alert(&quot;x&quot;)&lt;/script&gt; &amp; &#39;quotes&#39;")
+    );
+    // Self-contained: no external resource (the SVG namespace is not a fetch).
+    let external = html.replace("xmlns=\"http://www.w3.org/2000/svg\"", "");
+    assert!(!external.contains("http://") && !external.contains("https://"));
+    assert!(!external.contains(" src="), "no external images or scripts");
+
+    let summary = parse_csv(&read(dir, "summary.csv"));
+    assert_eq!(summary[0].len(), 43);
+    assert_eq!(summary.len(), analysis.cells.len() + 1);
+    assert!(summary.iter().all(|r| r.len() == summary[0].len()));
+    assert!(summary.iter().flatten().all(|f| f != "NaN" && f != "inf"));
+    let curves = parse_csv(&read(dir, "curves.csv"));
+    let points: usize = analysis
+        .cells
+        .iter()
+        .map(|c| c.l_curve.len() + c.g_curve.len())
+        .sum();
+    assert_eq!(curves.len(), points + 1);
+    assert_eq!(
+        curves[0],
+        [
+            "comparison",
+            "agent",
+            "role",
+            "target",
+            "block",
+            "episode",
+            "mean",
+            "sem",
+            "n"
+        ]
+    );
+    let exploration = parse_csv(&read(dir, "exploration.csv"));
+    let with = analysis
+        .cells
+        .iter()
+        .filter(|c| c.exploration.is_some())
+        .count();
+    assert_eq!(exploration.len(), 2 * with + 1);
+
+    let json: serde_json::Value = serde_json::from_str(&read(dir, "report.json")).expect("JSON");
+    assert_eq!(json["schema"], 1);
+    assert_eq!(
+        json["analysis"]["cells"].as_array().map(|a| a.len()),
+        Some(analysis.cells.len())
+    );
+    assert!(json["info"]["jobs_total"].is_u64());
+    html
+}
+
+#[test]
+fn report_of_a_partial_quick_sweep_reads_in_a_browser() {
+    // 6 seeds in jobs of 3; the second job of the last layout is left out, so its cells
+    // have 3 seeds and the others 6.
+    let sweep = sweep(&["seeds=6", "seeds_per_job=3", "protocol.blocks=8"]);
+    let n_jobs = sweep.plan().jobs.len();
+    let (records, done, total) = run(&sweep, &|i| i != n_jobs - 1);
+    let analysis = analyse(&sweep, &records, Default::default()).expect("analysis");
+    let dir = out_dir("quick-partial");
+    let index = write_report(&sweep, &analysis, &info(&sweep, done, total), &dir).expect("report");
+    assert_eq!(index, dir.join("index.html"));
+    let html = check_files(&dir, &analysis);
+    assert!(html.contains("Partial sweep:"), "a partial sweep says so");
+    assert!(html.contains(&format!("{} of {} jobs", done, total)));
+    // One curve panel per (group, agent); one grid per cell with paired seeds.
+    let svgs = html.matches("<svg").count();
+    let grids = analysis
+        .cells
+        .iter()
+        .filter(|c| c.exploration.is_some())
+        .count();
+    assert!(svgs >= grids + 2, "{svgs} figures");
+    assert!(html.contains(r#"class="v v-"#));
+    // Every cell has a row in the overview, reachable by its anchor.
+    for i in 0..analysis.cells.len() {
+        assert!(html.contains(&format!("id=\"cell-{i}\"")));
+    }
+    // The verdicts in the CSV are those of the analysis.
+    let summary = parse_csv(&read(&dir, "summary.csv"));
+    let col = summary[0]
+        .iter()
+        .position(|h| h == "verdict")
+        .expect("verdict");
+    for (row, cell) in summary[1..].iter().zip(&analysis.cells) {
+        assert_eq!(row[col], format!("{:?}", cell.verdict));
+    }
+    browser_check(&index, svgs);
+}
+
+#[test]
+fn one_seed_gives_na_not_zero() {
+    // One comparison of a small layout, one seed: SEM, tests, CI and ρ are all undefined.
+    let sweep = sweep(&[
+        "seeds=1",
+        "protocol.blocks=4",
+        "semantic=[]",
+        r#"noise=[{layouts=["b3"], sigmas=[0.5]}]"#,
+    ]);
+    let (records, done, total) = run(&sweep, &|_| true);
+    let analysis = analyse(&sweep, &records, Default::default()).expect("analysis");
+    assert!(
+        analysis
+            .cells
+            .iter()
+            .all(|c| c.student.is_none_or(|t| t.p_value.is_nan()))
+    );
+    let dir = out_dir("one-seed");
+    write_report(&sweep, &analysis, &info(&sweep, done, total), &dir).expect("report");
+    let html = check_files(&dir, &analysis);
+    assert!(html.contains("n/a"));
+    assert!(!html.contains("p<sub>Holm</sub> = 0<"));
+    assert!(html.contains("Complete sweep:"));
+    // In the CSV an undefined number is an empty field, in the JSON a null.
+    let summary = parse_csv(&read(&dir, "summary.csv"));
+    let col = summary[0]
+        .iter()
+        .position(|h| h == "student_p")
+        .expect("student_p");
+    let sem = summary[0]
+        .iter()
+        .position(|h| h == "l_final_sem")
+        .expect("sem");
+    for row in &summary[1..] {
+        assert_eq!(row[col], "");
+        assert_eq!(row[sem], "");
+    }
+    let json: serde_json::Value = serde_json::from_str(&read(&dir, "report.json")).unwrap();
+    assert!(json["analysis"]["cells"][0]["p_holm"].is_null());
+    assert!(json["analysis"]["cells"][0]["l_curve"][0]["sem"].is_null());
+}
+
+#[test]
+fn a_sweep_without_results_still_reports_and_says_so() {
+    let sweep = sweep(&["seeds=2", "protocol.blocks=3"]);
+    let analysis = analyse(&sweep, &[], Default::default()).expect("analysis");
+    let dir = out_dir("empty");
+    let total = sweep.plan().jobs.len();
+    write_report(&sweep, &analysis, &info(&sweep, 0, total), &dir).expect("report");
+    let html = check_files(&dir, &analysis);
+    assert!(html.contains("No results yet."));
+    assert!(html.contains("no results yet"), "empty panels say so");
+}
+
+#[test]
+fn an_unwritable_output_directory_is_a_clear_error() {
+    let sweep = sweep(&["seeds=1", "protocol.blocks=2"]);
+    let analysis = analyse(&sweep, &[], Default::default()).expect("analysis");
+    let base = out_dir("unwritable");
+    std::fs::create_dir_all(&base).unwrap();
+    let file = base.join("a-file");
+    std::fs::write(&file, "not a directory").unwrap();
+    let target = file.join("report");
+    let err = write_report(&sweep, &analysis, &info(&sweep, 0, 1), &target).unwrap_err();
+    let message = format!("{err:#}");
+    assert!(
+        message.contains("cannot create the report directory") && message.contains("a-file"),
+        "{message}"
+    );
+}
+
+/// The `chromium` to use, or None (skip) when there is none and CI is not set.
+fn chromium() -> Option<PathBuf> {
+    for name in ["chromium", "chromium-browser"] {
+        if let Ok(out) = Command::new("which").arg(name).output()
+            && out.status.success()
+        {
+            let path = String::from_utf8_lossy(&out.stdout).trim().to_string();
+            if !path.is_empty() {
+                return Some(PathBuf::from(path));
+            }
+        }
+    }
+    if std::env::var_os("CI").is_some() {
+        panic!(
+            "CI is set but no `chromium` is on PATH: install it with \
+             `apt-get update && apt-get install -y --no-install-recommends chromium`"
+        );
+    }
+    eprintln!(
+        "NOTICE: skipping the browser check of the report: no `chromium` on PATH \
+         (apt-get install -y chromium); set CI to make this a failure"
+    );
+    None
+}
+
+/// Runs headless Chromium with `args` on `url`, killing it after two minutes.
+fn headless(chromium: &Path, profile: &Path, args: &[&str], url: &str) -> (String, String) {
+    let mut cmd = Command::new(chromium);
+    cmd.args([
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-dev-shm-usage",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--enable-logging=stderr",
+        "--v=0",
+    ])
+    .arg(format!("--user-data-dir={}", profile.display()))
+    .args(args)
+    .arg(url)
+    .stdin(Stdio::null())
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped());
+    let mut child = cmd.spawn().expect("chromium starts");
+    let (mut stdout, mut stderr) = (child.stdout.take().unwrap(), child.stderr.take().unwrap());
+    let out = std::thread::spawn(move || {
+        let mut s = String::new();
+        std::io::Read::read_to_string(&mut stdout, &mut s).ok();
+        s
+    });
+    let err = std::thread::spawn(move || {
+        let mut s = String::new();
+        std::io::Read::read_to_string(&mut stderr, &mut s).ok();
+        s
+    });
+    let start = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().expect("wait") {
+            let (o, e) = (out.join().unwrap(), err.join().unwrap());
+            assert!(status.success(), "chromium failed ({status}):\n{e}");
+            return (o, e);
+        }
+        if start.elapsed() > Duration::from_secs(120) {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("chromium did not finish in 120 s");
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+fn browser_check(index: &Path, svgs_written: usize) {
+    let Some(chromium) = chromium() else { return };
+    let dir = index.parent().unwrap();
+    let url = format!("file://{}", index.canonicalize().unwrap().display());
+    let profile = dir.join("chromium-profile");
+    let _ = std::fs::remove_dir_all(&profile);
+
+    // The DOM as the browser built it: every figure parsed as SVG, no NaN, no errors.
+    let (dom, log) = headless(&chromium, &profile, &["--dump-dom"], &url);
+    assert!(dom.contains("<body"), "chromium gave no DOM:\n{log}");
+    let svgs = dom.matches("<svg").count();
+    assert_eq!(svgs, svgs_written, "the browser parsed every figure");
+    assert!(dom.matches("<polyline").count() > 0, "the curves are drawn");
+    assert!(!dom.contains("NaN"));
+    for bad in ["Uncaught", "ERROR:CONSOLE", "Failed to load resource"] {
+        assert!(!log.contains(bad), "the page logged {bad}:\n{log}");
+    }
+
+    // A screenshot, to look at (the file tool shows it).
+    let shot = dir.join("screenshot.png");
+    let _ = std::fs::remove_file(&shot);
+    let arg = format!("--screenshot={}", shot.display());
+    let (_, log) = headless(
+        &chromium,
+        &profile,
+        &[&arg, "--window-size=1400,3000", "--hide-scrollbars"],
+        &url,
+    );
+    let png = std::fs::read(&shot).unwrap_or_else(|e| panic!("no screenshot ({e}):\n{log}"));
+    assert!(
+        png.starts_with(b"\x89PNG") && png.len() > 20_000,
+        "a real screenshot"
+    );
+    for bad in ["Uncaught", "ERROR:CONSOLE"] {
+        assert!(!log.contains(bad), "the page logged {bad}:\n{log}");
+    }
+    let _ = std::fs::remove_dir_all(&profile);
+    eprintln!("report screenshot: {}", shot.display());
+}
