@@ -228,6 +228,22 @@ fn report_of_a_partial_quick_sweep_reads_in_a_browser() {
     browser_check(&index, svgs);
 }
 
+/// The whole quick sweep as configured (20 seeds, 30 blocks): slower, for a look at a
+/// realistic report. `cargo test -p indoor-coordinator --test report -- --ignored`; the
+/// report is left in `$CARGO_TARGET_TMPDIR/report/quick-full/`.
+#[test]
+#[ignore = "a minute of runs; for looking at a realistic report"]
+fn report_of_the_whole_quick_sweep() {
+    let sweep = sweep(&[]);
+    let (records, done, total) = run(&sweep, &|_| true);
+    let analysis = analyse(&sweep, &records, Default::default()).expect("analysis");
+    let dir = out_dir("quick-full");
+    let index = write_report(&sweep, &analysis, &info(&sweep, done, total), &dir).expect("report");
+    let html = check_files(&dir, &analysis);
+    assert!(html.contains("Complete sweep:"));
+    browser_check(&index, html.matches("<svg").count());
+}
+
 #[test]
 fn one_seed_gives_na_not_zero() {
     // One comparison of a small layout, one seed: SEM, tests, CI and ρ are all undefined.

@@ -88,8 +88,13 @@ fn marker(svg: &mut Svg, style: usize, x: f64, y: f64, color: &str) {
 /// A learning-curve panel: mean score against training episodes, with SEM bands. Points
 /// with an undefined mean are left out (the line breaks); an undefined SEM (one seed) has no
 /// band.
-pub fn curves_panel(title: &str, series: &[Series], episodes_per_block: usize) -> String {
-    let (w, plot_h) = (440.0, 230.0);
+pub fn curves_panel(
+    title: &str,
+    series: &[Series],
+    episodes_per_block: usize,
+    width: f64,
+) -> String {
+    let (w, plot_h) = (width, 230.0);
     let legend_rows = series.len().div_ceil(2);
     let (left, right, top) = (64.0, w - 14.0, 30.0);
     let bottom = top + plot_h;
@@ -204,7 +209,7 @@ pub fn curves_panel(title: &str, series: &[Series], episodes_per_block: usize) -
     let ly = bottom + 52.0;
     for (k, s) in series.iter().enumerate() {
         let (col, row) = (k % 2, k / 2);
-        let x = left + col as f64 * 190.0;
+        let x = left + col as f64 * ((right - left) / 2.0);
         let y = ly + row as f64 * 17.0;
         let color = s.role.color();
         let dash_attr = match dash(s.style) {
@@ -247,10 +252,11 @@ fn finite_runs(curve: &[MeanSem], need_sem: bool) -> Vec<Vec<usize>> {
 }
 
 /// The exploration grid of one seed: target states on x, actions on y; a cell is grey when
-/// both agents met the pair, green when only L did, red when only G did, white when neither.
+/// both agents met the pair, green when only L did, red when only G did, white when neither
+/// (or when the action does not exist in that state).
 pub fn exploration_grid(grid: &Grid, title: &str) -> String {
     let n_actions = grid.n_actions.max(1);
-    let (w, left, right, top, row_h) = (900.0, 78.0, 886.0, 26.0, 20.0);
+    let (w, left, right, top, row_h) = (900.0, 78.0, 886.0, 26.0, 22.0);
     let bottom = top + row_h * n_actions as f64;
     let h = bottom + 58.0;
     let mut svg = Svg::new(w, h);
@@ -271,8 +277,6 @@ pub fn exploration_grid(grid: &Grid, title: &str) -> String {
         bottom - top,
         r##"fill="#fff" stroke="none""##,
     );
-    // Per action row, runs of consecutive states with the same code become one rectangle;
-    // each code is one <path>, so a grid of thousands of states stays small.
     let mut rows: Vec<Vec<u8>> = vec![vec![0; n_states]; n_actions];
     for &(s, a, code) in &grid.cells {
         if let Some(row) = rows.get_mut(a as usize)
@@ -281,28 +285,49 @@ pub fn exploration_grid(grid: &Grid, title: &str) -> String {
             *cell = code;
         }
     }
+    // A column is at least 2 px wide: thinner stripes of alternating colours would blend
+    // on screen (grey and green read as a lighter green). When a column holds several
+    // states, its cell is split vertically in proportion: both (grey) at the bottom, only
+    // L (green) above, only G (red) above that, the rest (neither) white.
+    let columns = columns_of(n_states, right - left);
+    // Per action row, runs of consecutive columns with the same split become one
+    // rectangle per colour; each colour is one <path>, so the grid stays small.
     let mut paths = [String::new(), String::new(), String::new()];
     for (a, row) in rows.iter().enumerate() {
         let y = top + a as f64 * row_h;
-        let mut s = 0;
-        while s < n_states {
-            let code = row[s];
-            let mut e = s + 1;
-            while e < n_states && row[e] == code {
+        let split = |&(s0, s1): &(usize, usize)| {
+            let mut n = [0usize; 3];
+            for &code in &row[s0..s1] {
+                if (1..=3).contains(&code) {
+                    n[code as usize - 1] += 1;
+                }
+            }
+            n.map(|k| k as f64 / (s1 - s0) as f64)
+        };
+        let mut b = 0;
+        while b < columns.len() {
+            let f = split(&columns[b]);
+            let mut e = b + 1;
+            while e < columns.len() && split(&columns[e]) == f {
                 e += 1;
             }
-            if (1..=3).contains(&code) {
-                let (x0, x1) = (x.map(s as f64), x.map(e as f64));
-                paths[code as usize - 1].push_str(&format!(
-                    "M{} {}h{}v{}h{}z",
-                    c(x0),
-                    c(y),
-                    c(x1 - x0),
-                    c(row_h),
-                    c(x0 - x1)
-                ));
+            let (x0, x1) = (x.map(columns[b].0 as f64), x.map(columns[e - 1].1 as f64));
+            let mut bottom_of = y + row_h;
+            for (k, frac) in f.iter().enumerate() {
+                if *frac > 0.0 {
+                    let hk = frac * row_h;
+                    paths[k].push_str(&format!(
+                        "M{} {}h{}v{}h{}z",
+                        c(x0),
+                        c(bottom_of - hk),
+                        c(x1 - x0),
+                        c(hk),
+                        c(x0 - x1)
+                    ));
+                    bottom_of -= hk;
+                }
             }
-            s = e;
+            b = e;
         }
     }
     for (d, color) in paths.iter().zip([BOTH_COLOR, L_COLOR, G_COLOR]) {
@@ -334,7 +359,15 @@ pub fn exploration_grid(grid: &Grid, title: &str) -> String {
     svg.text(
         (left + right) / 2.0,
         bottom + 29.0,
-        &format!("target state index (0 … {})", n_states - 1),
+        &if columns.len() < n_states {
+            format!(
+                "target state index (0 … {}); one column = {} states, split in proportion",
+                n_states - 1,
+                num(n_states as f64 / columns.len() as f64, 2)
+            )
+        } else {
+            format!("target state index (0 … {})", n_states - 1)
+        },
         11.0,
         Anchor::Middle,
         "",
@@ -345,7 +378,7 @@ pub fn exploration_grid(grid: &Grid, title: &str) -> String {
         ("both", BOTH_COLOR),
         ("only L", L_COLOR),
         ("only G", G_COLOR),
-        ("neither", "#fff"),
+        ("neither (or no such action)", "#fff"),
     ] {
         svg.rect(
             lx,
@@ -355,9 +388,20 @@ pub fn exploration_grid(grid: &Grid, title: &str) -> String {
             &format!(r##"fill="{color}" stroke="#666" stroke-width="0.5""##),
         );
         svg.text(lx + 16.0, ly, label, 11.0, Anchor::Start, "");
-        lx += 80.0;
+        lx += 16.0 + 7.0 * label.chars().count() as f64 + 18.0;
     }
     svg.finish(title)
+}
+
+/// The state ranges [s0, s1) of the grid's columns: one state per column when each gets at
+/// least 2 px, else as many columns of about equal size as fit.
+fn columns_of(n_states: usize, width: f64) -> Vec<(usize, usize)> {
+    let max = ((width / 2.0).floor() as usize).max(1);
+    let n = n_states.min(max).max(1);
+    (0..n)
+        .map(|b| (b * n_states / n, (b + 1) * n_states / n))
+        .filter(|(s0, s1)| s1 > s0)
+        .collect()
 }
 
 /// Mean D_LG of two groups of cells, with SEM whiskers and the individual values as dots.
@@ -515,14 +559,17 @@ pub fn regret_bars(bars: &[RatioBar], title: &str) -> String {
         Anchor::Middle,
         r#"font-weight="bold""#,
     );
-    svg.text(
-        (left + right) / 2.0,
-        33.0,
-        "← L closer to R*        L regret / G regret (log scale)        G closer to R* →",
-        11.0,
-        Anchor::Middle,
-        r##"fill="#555""##,
-    );
+    for (x, text, anchor) in [
+        (left, "← L closer to R*", Anchor::Start),
+        (
+            (left + right) / 2.0,
+            "L regret / G regret (log scale)",
+            Anchor::Middle,
+        ),
+        (right, "G closer to R* →", Anchor::End),
+    ] {
+        svg.text(x, 33.0, text, 11.0, anchor, r##"fill="#555""##);
+    }
     let usable = |r: f64| r.is_finite() && r > 0.0;
     let m = bars
         .iter()
@@ -538,17 +585,10 @@ pub fn regret_bars(bars: &[RatioBar], title: &str) -> String {
         bottom - top,
         r##"fill="#fff" stroke="#999""##,
     );
-    for t in nice_ticks(-m, m, 8) {
-        let px = x.map(t);
+    for r in ratio_ticks(m) {
+        let px = x.map(r.log2());
         svg.line(px, top, px, bottom, r##"stroke="#eee""##);
-        svg.text(
-            px,
-            bottom + 15.0,
-            &num(2f64.powf(t), 2),
-            10.0,
-            Anchor::Middle,
-            "",
-        );
+        svg.text(px, bottom + 15.0, &num(r, 2), 10.0, Anchor::Middle, "");
     }
     svg.line(
         x.map(0.0),
@@ -592,6 +632,31 @@ pub fn regret_bars(bars: &[RatioBar], title: &str) -> String {
     svg.finish(title)
 }
 
+/// Round ratios r and 1/r for a log₂ axis reaching ±m, spaced at least m/4 apart (in log₂)
+/// so that their labels do not collide.
+fn ratio_ticks(m: f64) -> Vec<f64> {
+    let candidates: [f64; 13] = [
+        1.1, 1.25, 1.5, 2.0, 3.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0, 256.0, 1024.0,
+    ];
+    let gap = m / 4.0 - 1e-9;
+    let mut up: Vec<f64> = Vec::new();
+    // From the largest down, so that the ends of the axis get a label.
+    for &r in candidates.iter().rev() {
+        let l = r.log2();
+        if l > m + 1e-9 || l < gap {
+            continue;
+        }
+        if up.last().is_none_or(|&prev: &f64| prev.log2() - l >= gap) {
+            up.push(r);
+        }
+    }
+    up.reverse();
+    let mut out: Vec<f64> = up.iter().rev().map(|r| 1.0 / r).collect();
+    out.push(1.0);
+    out.extend(up);
+    out
+}
+
 /// One cell in the D_LG versus reward-gap scatter.
 pub struct Point {
     pub x: f64,
@@ -630,8 +695,15 @@ pub fn scatter(points: &[Point], title: &str, subtitle: &str) -> String {
         y0 = y0.min(p.y);
         y1 = y1.max(p.y);
     }
+    // 4 % of room around the points, so that none sits on the frame (D_LG starts at 0).
+    let pad = |lo: f64, hi: f64| {
+        let d = if hi > lo { (hi - lo) * 0.04 } else { 0.0 };
+        (lo - d, hi + d)
+    };
+    let (_, x1) = pad(x0.min(0.0), x1);
+    let (y0, y1) = pad(y0.min(0.0), y1.max(0.0));
     let (x0, x1) = nice_range(x0.min(0.0), x1, 5);
-    let (y0, y1) = nice_range(y0.min(0.0), y1.max(0.0), 5);
+    let (y0, y1) = nice_range(y0, y1, 5);
     let f = Frame::draw(
         &mut svg,
         (left, top, right, bottom),
@@ -672,4 +744,37 @@ pub fn scatter(points: &[Point], title: &str, subtitle: &str) -> String {
         lx += if label.len() > 6 { 100.0 } else { 62.0 };
     }
     svg.finish(title)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grid_columns_cover_every_state_once() {
+        for (n, width) in [(1, 808.0), (123, 808.0), (935, 808.0), (20_000, 808.0)] {
+            let cols = columns_of(n, width);
+            assert_eq!(cols.first().unwrap().0, 0);
+            assert_eq!(cols.last().unwrap().1, n);
+            assert!(cols.windows(2).all(|w| w[0].1 == w[1].0));
+            assert!(cols.len() <= 404);
+        }
+        assert_eq!(columns_of(123, 808.0).len(), 123);
+    }
+
+    #[test]
+    fn ratio_ticks_are_symmetric_and_round() {
+        assert_eq!(ratio_ticks(0.25), vec![1.0 / 1.1, 1.0, 1.1]);
+        assert_eq!(
+            ratio_ticks(1.0),
+            vec![0.5, 1.0 / 1.5, 0.8, 1.0, 1.25, 1.5, 2.0]
+        );
+        for m in [0.25, 0.5, 1.0, 1.5, 3.0, 10.0] {
+            let t = ratio_ticks(m);
+            assert!(t.len() <= 11 && t.contains(&1.0), "{m}: {t:?}");
+            for w in t.windows(2) {
+                assert!(w[1].log2() - w[0].log2() >= m / 4.0 - 1e-9, "{m}: {t:?}");
+            }
+        }
+    }
 }

@@ -47,6 +47,17 @@ pub fn num(x: f64, digits: usize) -> String {
     s
 }
 
+/// Degrees of freedom: a whole number as such ("38"), a fractional one (Welch) to 0.1.
+pub fn df(x: f64) -> String {
+    if x.is_finite() && x.fract() == 0.0 {
+        format!("{x:.0}")
+    } else if x.is_finite() {
+        format!("{x:.1}")
+    } else {
+        num(x, 3)
+    }
+}
+
 /// An optional number.
 pub fn opt(x: Option<f64>, digits: usize) -> String {
     x.map_or_else(|| NA.into(), |x| num(x, digits))
@@ -124,6 +135,9 @@ mod tests {
         assert_eq!(opt_p(None), "n/a");
         assert_eq!(pm(3.0, f64::NAN), "3.000 ± n/a");
         assert_eq!(num(f64::INFINITY, 3), "∞");
+        assert_eq!(df(f64::NAN), "n/a");
+        assert_eq!(df(38.0), "38");
+        assert_eq!(df(37.23), "37.2");
     }
 
     #[test]

@@ -3,12 +3,12 @@
 use std::collections::HashMap;
 use std::fmt::Write;
 
-use indoor::analysis::{Analysis, Cell, Coverage};
+use indoor::analysis::{Analysis, Cell};
 use indoor::plan::{Comparison, ComparisonKind, Sweep};
 use indoor::stats::{TTest, Verdict};
 
 use super::figures::{self, BarGroup, Point, RatioBar, Role, Series};
-use super::fmt::{NA, escape, mean, num, opt, opt_p, p, pm, sem, verdict};
+use super::fmt::{NA, df, escape, mean, num, opt, opt_p, p, pm, sem, verdict};
 use super::{REPORT_SCHEMA, ReportInfo};
 
 const CSS: &str = r#"
@@ -24,9 +24,11 @@ p.note, .small { color: #555; font-size: 0.9rem; }
 .banner.partial { background: #fff4d6; border: 1px solid #e8c15a; }
 .banner.empty { background: #fde2e1; border: 1px solid #e39b98; }
 .banner.complete { background: #e5f3e8; border: 1px solid #9ccaa6; }
-table { border-collapse: collapse; font-size: 0.82rem; margin: 0.4rem 0 1rem; }
-th, td { border: 1px solid #ddd; padding: 0.22rem 0.45rem; vertical-align: top; }
+table { border-collapse: collapse; font-size: 0.8rem; margin: 0.4rem 0 1rem; }
+th, td { border: 1px solid #ddd; padding: 0.2rem 0.38rem; vertical-align: top; }
+.kind { color: #777; font-size: 0.72rem; font-weight: 400; }
 th { background: #f3f3f3; text-align: left; font-weight: 600; }
+table.overview td:first-child { min-width: 12.5rem; }
 td.n, th.n { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
 tr:target td { outline: 2px solid #4a7bd0; outline-offset: -2px; }
 .scroll { overflow-x: auto; }
@@ -253,7 +255,7 @@ fn header(h: &mut String, sweep: &Sweep, analysis: &Analysis, info: &ReportInfo)
     } else {
         let _ = writeln!(
             h,
-            r#"<div class="banner complete"><b>Complete sweep:</b> {} of {} jobs done; every cell has all {seeds} seeds for L and for G.</div>"#,
+            r#"<div class="banner complete"><b>Complete sweep:</b> {} of {} jobs done; every cell has all {seeds} seed(s) for L and for G.</div>"#,
             info.jobs_done, info.jobs_total
         );
     }
@@ -371,23 +373,20 @@ fn overview(h: &mut String, sweep: &Sweep, analysis: &Analysis) {
     let per_side = sweep.protocol.blocks * sweep.protocol.test_episodes;
     h.push_str(
         r#"<h2 id="overview">Overview table</h2>
-<p class="note">One row per comparison × agent type. Scores are the mean test score at the final block across seeds (± SEM). The tests compare G with L at the final block; <i>p<sub>Holm</sub></i> is the Student p-value adjusted across all non-trivial cells and decides the verdict. “n/a”: undefined (e.g. one seed, or zero variance), never 0. Hover a header for its meaning; docs/report.md has them all.</p>
-<div class="scroll"><table>
-<tr><th>comparison</th><th>kind</th><th>agent</th><th>verdict</th>
+<p class="note">One row per comparison × agent type. Scores are the mean test score at the final block across seeds (± SEM). The tests compare G with L at the final block; <i>p<sub>Holm</sub></i> is the Student p-value adjusted across all non-trivial cells and decides the verdict. “n/a”: undefined (e.g. one seed, or zero variance), never 0. Hover a header for its meaning, a p-value for its t and df; docs/report.md explains every column, and summary.csv has them all at full precision.</p>
+<div class="scroll"><table class="overview">
+<tr><th>comparison <span class="kind">kind</span></th><th>agent</th><th>verdict</th>
 <th class="n" title="mean final test score of L ± SEM">L final</th>
 <th class="n" title="mean final test score of G ± SEM">G final</th>
 <th class="n" title="mean(G) − mean(L) at the final block, with the percentile bootstrap CI">G − L [95% CI]</th>
-<th class="n" title="Student two-sided t-test, equal variances (the paper's test): t (df)">Student t (df)</th>
-<th class="n" title="Student p, unadjusted">p</th>
+<th class="n" title="Student two-sided t-test, equal variances (the paper's test), unadjusted">Student p</th>
 <th class="n" title="Student p, Holm-adjusted across the non-trivial cells; decides the verdict at 0.05">p<sub>Holm</sub></th>
 <th class="n" title="Welch's unequal-variance t-test, two-sided">Welch p</th>
 <th class="n" title="paired t-test over the seeds present on both sides (same δ draw)">paired p</th>
 <th class="n" title="Hedges' g of G against L (pooled SD, small-sample corrected)">Hedges g</th>
-<th class="n" title="D_LG = P_L + P_G by state coverage (the paper's count), mean ± SEM over paired seeds, in %">D<sub>LG</sub> state</th>
-<th class="n" title="D_LG by actions actually taken, mean ± SEM, in %">D<sub>LG</sub> action</th>
+<th class="n" title="D_LG = P_L + P_G by state coverage (the paper's count), mean ± SEM over paired seeds, in %; by action in the exploration table">D<sub>LG</sub> %</th>
 <th class="n" title="L regret / G regret; above 1 G came closer to the DP optimum R*">regret L/G</th>
-<th class="n" title="seeds with a curve: L / G / paired">n</th>
-<th class="n" title="test episodes cut by the step cap, L / G (of n × blocks × test episodes per side)">truncated</th></tr>
+<th class="n" title="seeds with a curve: L / G / paired; below, test episodes cut by the step cap, L / G (of n × blocks × test episodes per side)">n<br><span class="kind">truncated</span></th></tr>
 "#,
     );
     for (i, c) in analysis.cells.iter().enumerate() {
@@ -400,23 +399,27 @@ fn overview(h: &mut String, sweep: &Sweep, analysis: &Analysis) {
             ),
             None => NA.into(),
         };
-        let student = match c.student {
-            Some(t) => format!("{} ({})", num(t.statistic, 3), num(t.df, 3)),
-            None => NA.into(),
+        // A p-value cell, its t and df in the tooltip.
+        let test = |t: &Option<TTest>| match t {
+            Some(t) => format!(
+                "<td class=\"n\" title=\"t = {}, df = {}\">{}</td>",
+                num(t.statistic, 4),
+                df(t.df),
+                p(t.p_value)
+            ),
+            None => format!("<td class=\"n\">{NA}</td>"),
         };
-        let cov = |f: fn(&indoor::analysis::Exploration) -> &Coverage| {
-            c.exploration
-                .as_ref()
-                .map_or(NA.to_string(), |e| pm(f(e).d_lg, f(e).d_lg_sem))
-        };
+        let d_lg = c
+            .exploration
+            .as_ref()
+            .map_or(NA.to_string(), |e| pm(e.by_state.d_lg, e.by_state.d_lg_sem));
         let _ = writeln!(
             h,
-            "<tr id=\"cell-{i}\"><td>{}</td><td>{}</td><td>{}</td><td>{}</td>\
+            "<tr id=\"cell-{i}\"><td>{} <span class=\"kind\">{}</span></td><td>{}</td><td>{}</td>\
              <td class=\"n\">{}</td><td class=\"n\">{}</td><td class=\"n\">{}</td>\
+             {}<td class=\"n\">{}</td>{}{}\
              <td class=\"n\">{}</td><td class=\"n\">{}</td><td class=\"n\">{}</td>\
-             <td class=\"n\">{}</td><td class=\"n\">{}</td><td class=\"n\">{}</td>\
-             <td class=\"n\">{}</td><td class=\"n\">{}</td><td class=\"n\">{}</td>\
-             <td class=\"n\">{} / {} / {}</td><td class=\"n\" title=\"of {} and {} test episodes\">{} / {}</td></tr>",
+             <td class=\"n\">{} / {} / {}<br><span class=\"kind\" title=\"of {} and {} test episodes\">cut {} / {}</span></td></tr>",
             escape(&c.comparison),
             escape(&super::csv::kind_name(c)),
             escape(&c.agent),
@@ -424,14 +427,12 @@ fn overview(h: &mut String, sweep: &Sweep, analysis: &Analysis) {
             pm(mean(&c.l_final), sem(&c.l_final)),
             pm(mean(&c.g_final), sem(&c.g_final)),
             ci,
-            student,
-            test_p(&c.student),
+            test(&c.student),
             p(c.p_holm),
-            test_p(&c.welch),
-            test_p(&c.paired),
+            test(&c.welch),
+            test(&c.paired),
             num(c.hedges_g, 3),
-            cov(|e| &e.by_state),
-            cov(|e| &e.by_action),
+            d_lg,
             opt(c.regret.as_ref().map(|r| r.ratio), 3),
             c.n_l,
             c.n_g,
@@ -495,7 +496,9 @@ fn curves(h: &mut String, sweep: &Sweep, analysis: &Analysis) {
             if series.is_empty() {
                 continue;
             }
-            let svg = figures::curves_panel(a, &series, per_block);
+            // Four agent types (the paper's four panels) fit side by side.
+            let width = if agents.len() > 3 { 340.0 } else { 440.0 };
+            let svg = figures::curves_panel(a, &series, per_block, width);
             let _ = writeln!(
                 h,
                 "<figure>{svg}<figcaption><ul>{items}</ul></figcaption></figure>"
@@ -587,7 +590,7 @@ fn d_lg(h: &mut String, analysis: &Analysis) {
         Some(t) => format!(
             "Student t = {}, df = {}, p = {}",
             num(t.statistic, 3),
-            num(t.df, 3),
+            df(t.df),
             p(t.p_value)
         ),
         None => format!("t-test {NA} (a group is empty)"),
@@ -748,7 +751,7 @@ fn methods(h: &mut String, sweep: &Sweep, analysis: &Analysis) {
 <dt>Effect size</dt><dd>Hedges' g of G against L: (mean G − mean L) / pooled SD × (1 − 3 / (4 (n<sub>G</sub> + n<sub>L</sub>) − 9)).</dd>
 <dt>Bootstrap</dt><dd>Percentile {level} % interval of mean(G) − mean(L) from {resamples} resamples of each group independently, with replacement (numpy's linear quantiles). Generator PCG64-MCG seeded with {bseed} XOR the sweep seed {sseed} = {seed}, so the interval is reproducible.</dd>
 <dt>Holm adjustment and verdict</dt><dd>The Student p-values of all non-trivial cells of the sweep (comparison × agent type; a cell is trivial when L and G are the same training, a σ = 0 target) are Holm–Bonferroni adjusted together; undefined p-values are left out and stay undefined. Verdict: G &gt; L or L &gt; G when p<sub>Holm</sub> &lt; {alpha} (direction from the sign of the mean difference), otherwise no difference; undetermined when the test is undefined. A partial sweep's adjustment covers the cells present, so verdicts may change as it fills.</dd>
-<dt>Exploration</dt><dd>The states visited and (state, action) rows taken during training, mapped into the target MDP by state identity. Per seed present on both sides, P<sub>LG</sub>, P<sub>L</sub>, P<sub>G</sub> are percentages of the pairs met by either agent, D<sub>LG</sub> = P<sub>L</sub> + P<sub>G</sub>; the table gives their means over seeds and D<sub>LG</sub>'s SEM. D<sub>LG</sub> by verdict: a two-sided Student t-test between the cells with G &gt; L and the other non-trivial cells. Spearman's ρ (average ranks, t approximation for p, as scipy) per game between D<sub>LG</sub> and R<sub>G</sub> − R<sub>L</sub> (final mean scores); fewer than three cells or constant values give “n/a”.</dd>
+<dt>Exploration</dt><dd>The states visited and (state, action) rows taken during training, mapped into the target MDP by state identity. Per seed present on both sides, P<sub>LG</sub>, P<sub>L</sub>, P<sub>G</sub> are percentages of the pairs met by either agent, D<sub>LG</sub> = P<sub>L</sub> + P<sub>G</sub>; the table gives their means over seeds and D<sub>LG</sub>'s SEM. D<sub>LG</sub> by verdict: a two-sided Student t-test between the cells with G &gt; L and the other non-trivial cells. Spearman's ρ (average ranks, t approximation for p, as scipy) per game between D<sub>LG</sub> and R<sub>G</sub> − R<sub>L</sub> (final mean scores); with two cells ρ is ±1 and its p “n/a”, with fewer cells or constant values both are “n/a”.</dd>
 <dt>Regret</dt><dd>R* = the optimal expected undiscounted return of the target from its start state within {cap} steps, by dynamic programming on the explicit model; for a noisy target the mean of R* over the δ draws of the first {ndraws} seed(s) (option: {odraws}). Regret of a curve = Σ over blocks of (R* − mean score); the ratio is L regret / G regret. The paper defines no regret; this definition is ours (SPEC 6). The test scores may exceed an R* averaged over other draws, so a regret can be negative: read the ratio with the table.</dd>
 </dl>"#,
         blocks = sweep.protocol.blocks,
