@@ -35,7 +35,7 @@ fn sweep(overrides: &[&str]) -> Sweep {
 
 /// Runs the jobs whose index `keep` accepts, in-process; returns the records and the number
 /// of jobs run.
-fn run(sweep: &Sweep, keep: &dyn Fn(usize) -> bool) -> (Vec<RunRecord>, usize, usize) {
+fn run(sweep: &Sweep, keep: &dyn Fn(usize) -> bool) -> (Vec<RunRecord>, u64, u64) {
     let plan = sweep.plan();
     let jobs: Vec<_> = plan
         .jobs
@@ -44,7 +44,7 @@ fn run(sweep: &Sweep, keep: &dyn Fn(usize) -> bool) -> (Vec<RunRecord>, usize, u
         .filter(|(i, _)| keep(*i))
         .map(|(_, j)| j)
         .collect();
-    let done = jobs.len();
+    let done = jobs.len() as u64;
     let records = jobs
         .par_iter()
         .flat_map_iter(|job| {
@@ -58,27 +58,19 @@ fn run(sweep: &Sweep, keep: &dyn Fn(usize) -> bool) -> (Vec<RunRecord>, usize, u
                 .collect::<Vec<_>>()
         })
         .collect();
-    (records, done, plan.jobs.len())
+    (records, done, plan.jobs.len() as u64)
 }
 
-fn info(sweep: &Sweep, done: usize, total: usize) -> ReportInfo {
+fn info(sweep: &Sweep, done: u64, total: u64) -> ReportInfo {
     ReportInfo {
         sweep_id: format!("quick <{}>", sweep.fingerprint()),
         store: "runs/quick.sqlite (in-process test: no store)".into(),
         jobs_done: done,
         jobs_total: total,
         generated_at: "2025-01-01 00:00:00 UTC (test)".into(),
-        provenance: vec![
-            ("sweep file".into(), "configs/quick.toml".into()),
-            (
-                "overrides".into(),
-                "seeds, protocol.blocks, seeds_per_job".into(),
-            ),
-            (
-                "escaping check".into(),
-                "<script>alert(\"x\")</script> & 'quotes'".into(),
-            ),
-        ],
+        provenance: "config configs/quick.toml (in-process test); escaping check: \
+                     <script>alert(\"x\")</script> & 'quotes'"
+            .into(),
     }
 }
 
@@ -291,7 +283,7 @@ fn a_sweep_without_results_still_reports_and_says_so() {
     let sweep = sweep(&["seeds=2", "protocol.blocks=3"]);
     let analysis = analyse(&sweep, &[], Default::default()).expect("analysis");
     let dir = out_dir("empty");
-    let total = sweep.plan().jobs.len();
+    let total = sweep.plan().jobs.len() as u64;
     write_report(&sweep, &analysis, &info(&sweep, 0, total), &dir).expect("report");
     let html = check_files(&dir, &analysis);
     assert!(html.contains("No results yet."));
@@ -330,7 +322,7 @@ fn chromium() -> Option<PathBuf> {
     if std::env::var_os("CI").is_some() {
         panic!(
             "CI is set but no `chromium` is on PATH: install it with \
-             `apt-get update && apt-get install -y --no-install-recommends chromium`"
+             `apt-get update && apt-get install -y chromium`"
         );
     }
     eprintln!(

@@ -307,8 +307,8 @@ fn header(h: &mut String, sweep: &Sweep, analysis: &Analysis, info: &ReportInfo)
             sweep.sweep_seed
         ),
     );
-    for (k, v) in &info.provenance {
-        row(k, &escape(v));
+    if !info.provenance.is_empty() {
+        row("provenance", &escape(&info.provenance));
     }
     h.push_str("</table>\n");
     let _ = writeln!(

@@ -31,13 +31,42 @@ pub struct ReportInfo {
     pub sweep_id: String,
     /// Where the results were read from.
     pub store: String,
-    pub jobs_done: usize,
-    pub jobs_total: usize,
-    /// When the report was made, as the caller wants it shown.
+    pub jobs_done: u64,
+    pub jobs_total: u64,
+    /// When the report was made, as the caller wants it shown (e.g. [`now_utc`]).
     pub generated_at: String,
-    /// Anything else worth citing (program version, git commit, sweep file, command line),
-    /// as (what, value) pairs; shown in the page's header table in this order.
-    pub provenance: Vec<(String, String)>,
+    /// Anything else worth citing (sweep file and overrides, git commit, host, versions),
+    /// shown as given in the page's header.
+    pub provenance: String,
+}
+
+/// The current time as `YYYY-MM-DD HH:MM:SS UTC`.
+pub fn now_utc() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    utc(secs)
+}
+
+/// Seconds since the Unix epoch as `YYYY-MM-DD HH:MM:SS UTC` (proleptic Gregorian).
+fn utc(secs: u64) -> String {
+    let (days, rest) = (secs / 86_400, secs % 86_400);
+    // Howard Hinnant's civil_from_days.
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}-{month:02}-{day:02} {:02}:{:02}:{:02} UTC",
+        rest / 3600,
+        rest % 3600 / 60,
+        rest % 60
+    )
 }
 
 /// What report.json holds.
@@ -90,4 +119,16 @@ fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
         let _ = std::fs::remove_file(&tmp);
         format!("cannot move {} to {}", tmp.display(), path.display())
     })
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn utc_dates() {
+        assert_eq!(super::utc(0), "1970-01-01 00:00:00 UTC");
+        assert_eq!(super::utc(951_782_400), "2000-02-29 00:00:00 UTC");
+        assert_eq!(super::utc(1_735_689_599), "2024-12-31 23:59:59 UTC");
+        assert_eq!(super::utc(4_107_542_400), "2100-03-01 00:00:00 UTC");
+        assert!(super::now_utc().ends_with(" UTC"));
+    }
 }
