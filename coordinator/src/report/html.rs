@@ -694,7 +694,12 @@ fn regret(h: &mut String, analysis: &Analysis) {
             let r = c.regret.as_ref().expect("filtered");
             RatioBar {
                 label: format!("{} · {}", c.comparison, c.agent),
-                ratio: r.ratio,
+                // A ratio of regrets that are not both positive says nothing on a log axis.
+                ratio: if r.l_regret > 0.0 && r.g_regret > 0.0 {
+                    r.ratio
+                } else {
+                    f64::NAN
+                },
                 tooltip: format!(
                     "R* {}, L regret {}, G regret {}",
                     num(r.r_star, 4),
