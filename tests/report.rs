@@ -309,13 +309,12 @@ fn an_unwritable_output_directory_is_a_clear_error() {
 
 /// The `chromium` to use, or None (skip) when there is none and CI is not set.
 fn chromium() -> Option<PathBuf> {
-    for name in ["chromium", "chromium-browser"] {
-        if let Ok(out) = Command::new("which").arg(name).output()
-            && out.status.success()
-        {
-            let path = String::from_utf8_lossy(&out.stdout).trim().to_string();
-            if !path.is_empty() {
-                return Some(PathBuf::from(path));
+    let path = std::env::var_os("PATH").unwrap_or_default();
+    for dir in std::env::split_paths(&path) {
+        for name in ["chromium", "chromium-browser"] {
+            let candidate = dir.join(name);
+            if candidate.is_file() {
+                return Some(candidate);
             }
         }
     }
@@ -325,7 +324,10 @@ fn chromium() -> Option<PathBuf> {
              `apt-get update && apt-get install -y chromium`"
         );
     }
-    eprintln!(
+    // Straight to stderr: the test harness captures eprintln! of passing tests.
+    use std::io::Write;
+    let _ = writeln!(
+        std::io::stderr(),
         "NOTICE: skipping the browser check of the report: no `chromium` on PATH \
          (apt-get install -y chromium); set CI to make this a failure"
     );
@@ -419,5 +421,6 @@ fn browser_check(index: &Path, svgs_written: usize) {
         assert!(!log.contains(bad), "the page logged {bad}:\n{log}");
     }
     let _ = std::fs::remove_dir_all(&profile);
-    eprintln!("report screenshot: {}", shot.display());
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "report screenshot: {}", shot.display());
 }
