@@ -40,7 +40,11 @@ fn small(store: &Path, extra: &[&str]) -> Vec<String> {
 }
 
 fn run(args: &[String]) -> Output {
-    Command::new(indoor()).args(args).stdin(Stdio::null()).output().unwrap()
+    Command::new(indoor())
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap()
 }
 
 fn spawn(args: &[String]) -> Child {
@@ -56,18 +60,32 @@ fn spawn(args: &[String]) -> Child {
 }
 
 fn text(o: &Output) -> String {
-    format!("stdout:\n{}\nstderr:\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+    format!(
+        "stdout:\n{}\nstderr:\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
 }
 
 /// The digest line of a store (the last line `indoor digest` prints).
 fn digest(store: &Path) -> String {
-    let o = Command::new(indoor()).args(["digest", &store.display().to_string()]).output().unwrap();
+    let o = Command::new(indoor())
+        .args(["digest", &store.display().to_string()])
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", text(&o));
-    String::from_utf8_lossy(&o.stdout).lines().last().unwrap().to_string()
+    String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .last()
+        .unwrap()
+        .to_string()
 }
 
 fn status(store: &Path) -> String {
-    let o = Command::new(indoor()).args(["status", &store.display().to_string()]).output().unwrap();
+    let o = Command::new(indoor())
+        .args(["status", &store.display().to_string()])
+        .output()
+        .unwrap();
     String::from_utf8_lossy(&o.stdout).to_string()
 }
 
@@ -84,14 +102,24 @@ fn done(store: &Path) -> u64 {
 
 /// Sends `signal` (e.g. KILL) to a process, or to a process group if `pid` is negative.
 fn kill(pid: i32, signal: &str) {
-    let ok = Command::new("kill").args(["-s", signal, "--", &pid.to_string()]).status().unwrap().success();
+    let ok = Command::new("kill")
+        .args(["-s", signal, "--", &pid.to_string()])
+        .status()
+        .unwrap()
+        .success();
     assert!(ok, "kill -s {signal} -- {pid}");
 }
 
 /// The worker processes a coordinator started.
 fn children(pid: u32) -> Vec<i32> {
-    let o = Command::new("pgrep").args(["-P", &pid.to_string()]).output().unwrap();
-    String::from_utf8_lossy(&o.stdout).lines().filter_map(|l| l.trim().parse().ok()).collect()
+    let o = Command::new("pgrep")
+        .args(["-P", &pid.to_string()])
+        .output()
+        .unwrap();
+    String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .filter_map(|l| l.trim().parse().ok())
+        .collect()
 }
 
 fn wait_until(limit: Duration, mut ok: impl FnMut() -> bool) -> bool {
@@ -106,8 +134,14 @@ fn wait_until(limit: Duration, mut ok: impl FnMut() -> bool) -> bool {
 }
 
 /// Longer jobs, so that a kill lands in the middle of one.
-const SLOW: &[&str] =
-    &["--set", "protocol.blocks=100", "--set", "seeds=40", "--set", "seeds_per_job=10"];
+const SLOW: &[&str] = &[
+    "--set",
+    "protocol.blocks=100",
+    "--set",
+    "seeds=40",
+    "--set",
+    "seeds_per_job=10",
+];
 
 /// The reference: the small sweep with 2 workers, uninterrupted.
 fn reference(dir: &Path, extra: &[&str]) -> String {
@@ -126,7 +160,10 @@ fn quick_sweep_end_to_end_with_two_workers() {
     let o = run(&small(&store, &["--workers", "2"]));
     assert!(o.status.success(), "{}", text(&o));
     let out = String::from_utf8_lossy(&o.stdout);
-    let report = out.lines().find_map(|l| l.strip_prefix("report: ")).expect("prints the report path");
+    let report = out
+        .lines()
+        .find_map(|l| l.strip_prefix("report: "))
+        .expect("prints the report path");
     assert!(Path::new(report).is_file(), "{report}");
     let s = status(&store);
     assert!(s.contains("finished"), "{s}");
@@ -134,7 +171,11 @@ fn quick_sweep_end_to_end_with_two_workers() {
     // Running it again finds everything done and redoes nothing.
     let again = run(&small(&store, &["--workers", "2", "--no-report"]));
     assert!(again.status.success(), "{}", text(&again));
-    assert!(String::from_utf8_lossy(&again.stderr).contains("resuming"), "{}", text(&again));
+    assert!(
+        String::from_utf8_lossy(&again.stderr).contains("resuming"),
+        "{}",
+        text(&again)
+    );
 }
 
 #[test]
@@ -154,9 +195,15 @@ fn killed_workers_lose_nothing() {
     let dir = scratch("sigkill-worker");
     let want = reference(&dir, SLOW);
     let store = dir.join("killed.sqlite");
-    let child = spawn(&small(&store, &[&["--workers", "2", "--no-report"], SLOW].concat()));
+    let child = spawn(&small(
+        &store,
+        &[&["--workers", "2", "--no-report"], SLOW].concat(),
+    ));
     let pid = child.id();
-    assert!(wait_until(Duration::from_secs(20), || children(pid).len() == 2), "workers started");
+    assert!(
+        wait_until(Duration::from_secs(20), || children(pid).len() == 2),
+        "workers started"
+    );
     std::thread::sleep(Duration::from_millis(300));
     for w in children(pid) {
         kill(w, "KILL");
@@ -164,7 +211,11 @@ fn killed_workers_lose_nothing() {
     let o = child.wait_with_output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
     // The kills landed mid-job: jobs went back to the queue.
-    assert!(String::from_utf8_lossy(&o.stderr).contains("back to the queue"), "{}", text(&o));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("back to the queue"),
+        "{}",
+        text(&o)
+    );
     assert_eq!(digest(&store), want);
 }
 
@@ -173,16 +224,29 @@ fn a_killed_sweep_resumes_to_the_same_digest() {
     let dir = scratch("sigkill-all");
     let want = reference(&dir, SLOW);
     let store = dir.join("resumed.sqlite");
-    let child = spawn(&small(&store, &[&["--workers", "2", "--no-report"], SLOW].concat()));
+    let child = spawn(&small(
+        &store,
+        &[&["--workers", "2", "--no-report"], SLOW].concat(),
+    ));
     let pgid = child.id() as i32;
-    assert!(wait_until(Duration::from_secs(30), || done(&store) >= 1), "some jobs done");
+    assert!(
+        wait_until(Duration::from_secs(30), || done(&store) >= 1),
+        "some jobs done"
+    );
     // The whole process group: coordinator and workers.
     kill(-pgid, "KILL");
     let o = child.wait_with_output().unwrap();
     assert!(!o.status.success());
-    let o = run(&small(&store, &[&["--workers", "2", "--no-report"], SLOW].concat()));
+    let o = run(&small(
+        &store,
+        &[&["--workers", "2", "--no-report"], SLOW].concat(),
+    ));
     assert!(o.status.success(), "{}", text(&o));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("resuming"), "{}", text(&o));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("resuming"),
+        "{}",
+        text(&o)
+    );
     assert_eq!(digest(&store), want);
 }
 
@@ -191,19 +255,35 @@ fn two_sweeps_run_side_by_side() {
     let dir = scratch("two");
     let (a, b) = (dir.join("a.sqlite"), dir.join("b.sqlite"));
     let first = spawn(&small(&a, &["--workers", "1", "--no-report"]));
-    let second = spawn(&small(&b, &["--workers", "1", "--no-report", "--set", "sweep_seed=7"]));
+    let second = spawn(&small(
+        &b,
+        &["--workers", "1", "--no-report", "--set", "sweep_seed=7"],
+    ));
     for c in [first, second] {
         let o = c.wait_with_output().unwrap();
         assert!(o.status.success(), "{}", text(&o));
     }
-    assert_ne!(digest(&a), digest(&b), "another sweep seed gives other results");
+    assert_ne!(
+        digest(&a),
+        digest(&b),
+        "another sweep seed gives other results"
+    );
 }
 
 #[test]
 fn a_job_that_keeps_failing_is_recorded_and_the_sweep_goes_on() {
     let dir = scratch("failing");
     let store = dir.join("failing.sqlite");
-    let o = run(&small(&store, &["--workers", "2", "--no-report", "--worker-arg=--test-fail-seed", "--worker-arg=0"]));
+    let o = run(&small(
+        &store,
+        &[
+            "--workers",
+            "2",
+            "--no-report",
+            "--worker-arg=--test-fail-seed",
+            "--worker-arg=0",
+        ],
+    ));
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     let s = status(&store);
     // Seed 0 sits in one job per layout: v3, p1, b3.
@@ -242,15 +322,31 @@ fn a_changed_config_is_refused_with_the_keys_that_differ() {
     let store = dir.join("c.sqlite");
     let o = run(&small(&store, &["--workers", "1", "--no-report"]));
     assert!(o.status.success(), "{}", text(&o));
-    let o = run(&small(&store, &["--workers", "1", "--no-report", "--set", "protocol.max_steps=500"]));
+    let o = run(&small(
+        &store,
+        &[
+            "--workers",
+            "1",
+            "--no-report",
+            "--set",
+            "protocol.max_steps=500",
+        ],
+    ));
     assert_eq!(o.status.code(), Some(3), "{}", text(&o));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("protocol.max_steps"), "{}", text(&o));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("protocol.max_steps"),
+        "{}",
+        text(&o)
+    );
 }
 
 #[test]
 fn a_store_that_is_not_ours_is_never_touched() {
     let dir = scratch("foreign");
-    for (name, bytes) in [("garbage.sqlite", b"this is not a database at all".to_vec()), ("empty-ish.sqlite", vec![0u8; 4096])] {
+    for (name, bytes) in [
+        ("garbage.sqlite", b"this is not a database at all".to_vec()),
+        ("empty-ish.sqlite", vec![0u8; 4096]),
+    ] {
         let store = dir.join(name);
         std::fs::write(&store, &bytes).unwrap();
         let o = run(&small(&store, &["--workers", "1", "--no-report"]));

@@ -23,7 +23,8 @@ pub struct BenchTrainArgs {
 }
 
 fn world(layout: &str, sigma: f64) -> WorldSpec {
-    let l = indoor::layout::Layout::parse(layout, builtin(layout).expect("built-in")).expect("valid");
+    let l =
+        indoor::layout::Layout::parse(layout, builtin(layout).expect("built-in")).expect("valid");
     WorldSpec {
         layout: layout.into(),
         layout_text: l.text(),
@@ -37,7 +38,10 @@ fn steps_per_second(runs: &[RunSpec], parallel: bool) -> Result<(f64, f64)> {
     let start = Instant::now();
     let steps: u64 = if parallel {
         runs.par_iter()
-            .map(|r| run_job(std::slice::from_ref(r), &|| false).map(|x| x.expect("not stopped")[0].steps))
+            .map(|r| {
+                run_job(std::slice::from_ref(r), &|| false)
+                    .map(|x| x.expect("not stopped")[0].steps)
+            })
             .collect::<Result<Vec<_>, _>>()?
             .iter()
             .sum()
@@ -54,8 +58,13 @@ fn steps_per_second(runs: &[RunSpec], parallel: bool) -> Result<(f64, f64)> {
 
 pub fn bench_train(args: &BenchTrainArgs) -> Result<()> {
     let cores = rayon::current_num_threads();
-    println!("agent steps per second (training and test, δ-environment builds included), {cores} cores");
-    println!("{:<20} {:<8} {:>6} {:>14} {:>10} {:>14} {:>10}", "agent", "layout", "sigma", "1 thread", "ns/step", "all cores", "ns/step");
+    println!(
+        "agent steps per second (training and test, δ-environment builds included), {cores} cores"
+    );
+    println!(
+        "{:<20} {:<8} {:>6} {:>14} {:>10} {:>14} {:>10}",
+        "agent", "layout", "sigma", "1 thread", "ns/step", "all cores", "ns/step"
+    );
     for agent in AGENT_NAMES {
         for layout in ["v2", "p2", "b2"] {
             for sigma in [0.0, 0.5] {
@@ -103,8 +112,13 @@ pub struct BenchSweepArgs {
 }
 
 pub fn bench_sweep(args: &BenchSweepArgs) -> Result<()> {
-    let config = args.config.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_SWEEP));
-    let workers = args.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let config = args
+        .config
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(DEFAULT_SWEEP));
+    let workers = args
+        .workers
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let scratch = std::env::temp_dir().join(format!("indoor-bench-{}", std::process::id()));
     std::fs::create_dir_all(&scratch)?;
     let store = scratch.join("bench.sqlite");
@@ -123,7 +137,9 @@ pub fn bench_sweep(args: &BenchSweepArgs) -> Result<()> {
     let me = std::env::current_exe()?;
     let start = Instant::now();
     let mut cmd = Command::new(&me);
-    cmd.arg("run").arg(&config).args(["--workers", &workers.to_string(), "--no-report"]);
+    cmd.arg("run")
+        .arg(&config)
+        .args(["--workers", &workers.to_string(), "--no-report"]);
     for s in &sets {
         cmd.args(["--set", s]);
     }
@@ -135,10 +151,15 @@ pub fn bench_sweep(args: &BenchSweepArgs) -> Result<()> {
     println!("through {workers} workers (iceoryx2, SQLite): {bus_seconds:.2} s wall");
 
     if !args.workers_only {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(workers).build()?;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(workers)
+            .build()?;
         let start = Instant::now();
         pool.install(|| {
-            plan.jobs.par_iter().map(|j| run_job(&j.runs, &|| false).map(|_| ())).collect::<Result<Vec<_>, _>>()
+            plan.jobs
+                .par_iter()
+                .map(|j| run_job(&j.runs, &|| false).map(|_| ()))
+                .collect::<Result<Vec<_>, _>>()
         })?;
         let local_seconds = start.elapsed().as_secs_f64();
         println!("in-process, {workers} threads (no bus, no store): {local_seconds:.2} s wall");

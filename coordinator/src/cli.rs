@@ -32,7 +32,7 @@ pub enum Command {
     /// stopped. Ends by writing the report.
     Run(crate::sweep_cmd::RunArgs),
     /// Show a sweep's progress from its store (while it runs or after).
-    Status(crate::sweep_cmd::StoreArgs),
+    Status(crate::sweep_cmd::StatusArgs),
     /// One hash over all results of a store, in canonical order (its last line).
     Digest(crate::sweep_cmd::StoreArgs),
     /// Write the browsable report (HTML, CSV, JSON) of a sweep's store.

@@ -13,7 +13,6 @@ pub const DEFAULT_SWEEP: &str = "configs/quick.toml";
 
 /// A parsed sweep with the text it came from.
 pub struct LoadedSweep {
-    pub path: PathBuf,
     pub text: String,
     pub overrides: Vec<String>,
     pub sweep: Sweep,
@@ -23,7 +22,11 @@ pub fn load_sweep(path: &Path, overrides: &[String]) -> Result<LoadedSweep> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read sweep file {}", path.display()))?;
     let sweep = parse_sweep_file(path, &text, overrides)?;
-    Ok(LoadedSweep { path: path.to_path_buf(), text, overrides: overrides.to_vec(), sweep })
+    Ok(LoadedSweep {
+        text,
+        overrides: overrides.to_vec(),
+        sweep,
+    })
 }
 
 /// Parses a sweep file's text; layout files resolve relative to `path`'s folder first.
@@ -39,9 +42,16 @@ pub fn parse_sweep_file(path: &Path, text: &str, overrides: &[String]) -> Result
                     .map_err(|e| format!("cannot read layout {}: {e}", candidate.display()));
             }
         }
-        Err(format!("unknown layout {name:?}: not a built-in layout and no such file"))
+        Err(format!(
+            "unknown layout {name:?}: not a built-in layout and no such file"
+        ))
     };
-    Ok(parse_sweep(&path.display().to_string(), text, overrides, &resolve)?)
+    Ok(parse_sweep(
+        &path.display().to_string(),
+        text,
+        overrides,
+        &resolve,
+    )?)
 }
 
 /// A sweep's id: names its iceoryx2 services, so two sweeps (or two stores of one sweep)

@@ -75,16 +75,29 @@ pub struct Dispatcher<'a> {
 }
 
 fn now_ms() -> i64 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis() as i64)
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as i64)
 }
 
 impl<'a> Dispatcher<'a> {
-    pub fn new(store: &'a mut Store, bus: &'a CoordinatorBus, options: DispatchOptions, progress: Progress) -> Result<Self> {
+    pub fn new(
+        store: &'a mut Store,
+        bus: &'a CoordinatorBus,
+        options: DispatchOptions,
+        progress: Progress,
+    ) -> Result<Self> {
         let requeued = store.reset_leases()?;
         if requeued > 0 {
-            progress.log(&format!("{requeued} jobs leased by an earlier coordinator went back to the queue"));
+            progress.log(&format!(
+                "{requeued} jobs leased by an earlier coordinator went back to the queue"
+            ));
         }
-        let queue = store.next_pending(usize::MAX)?.into_iter().map(|(id, _)| id).collect();
+        let queue = store
+            .next_pending(usize::MAX)?
+            .into_iter()
+            .map(|(id, _)| id)
+            .collect();
         Ok(Dispatcher {
             store,
             bus,
@@ -107,7 +120,9 @@ impl<'a> Dispatcher<'a> {
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .spawn()
-            .with_context(|| format!("cannot start worker {}", self.options.worker_exe.display()))?;
+            .with_context(|| {
+                format!("cannot start worker {}", self.options.worker_exe.display())
+            })?;
         self.local.push(LocalWorker { id, child });
         Ok(())
     }
@@ -122,14 +137,17 @@ impl<'a> Dispatcher<'a> {
         loop {
             let signals = self.bus.termination_signals();
             if signals >= 2 {
-                self.progress.log("second signal: stopping now; run the same command again to resume");
+                self.progress
+                    .log("second signal: stopping now; run the same command again to resume");
                 self.kill_local();
                 return Ok(Ending::Interrupted);
             }
             let draining = signals == 1;
             if draining && !draining_logged {
                 draining_logged = true;
-                self.progress.log("signal: finishing the jobs in flight, then stopping (again to stop at once)");
+                self.progress.log(
+                    "signal: finishing the jobs in flight, then stopping (again to stop at once)",
+                );
             }
             if let Some(incoming) = self.bus.recv(Duration::from_millis(50))? {
                 match incoming {
@@ -146,8 +164,12 @@ impl<'a> Dispatcher<'a> {
             if nothing_left || (draining && self.out.is_empty()) {
                 return self.finish(draining);
             }
-            if self.options.workers > 0 && self.local.is_empty() && self.restarts >= self.options.max_restarts {
-                self.progress.log("every local worker died and the restart limit is reached: stopping");
+            if self.options.workers > 0
+                && self.local.is_empty()
+                && self.restarts >= self.options.max_restarts
+            {
+                self.progress
+                    .log("every local worker died and the restart limit is reached: stopping");
                 return Ok(Ending::Interrupted);
             }
         }
@@ -157,7 +179,11 @@ impl<'a> Dispatcher<'a> {
         self.out
             .iter()
             .map(|(w, o)| {
-                let layout = o.job.runs.first().map_or(String::new(), |r| r.train.layout.clone());
+                let layout = o
+                    .job
+                    .runs
+                    .first()
+                    .map_or(String::new(), |r| r.train.layout.clone());
                 (w.clone(), layout, o.since.elapsed().as_secs_f64())
             })
             .collect()
@@ -176,58 +202,113 @@ impl<'a> Dispatcher<'a> {
         if self.out.contains_key(&worker) {
             // It asks for work while holding a job and brought no result for it: the job is
             // lost (the worker restarted under the same name).
-            self.lose(&worker, "the worker asked for new work without returning its job")?;
+            self.lose(
+                &worker,
+                "the worker asked for new work without returning its job",
+            )?;
         }
         while let Some(job_id) = self.queue.pop_front() {
-            let Some(job) = self.store.job(&job_id)? else { continue };
+            let Some(job) = self.store.job(&job_id)? else {
+                continue;
+            };
             let deadline = Instant::now() + self.options.lease;
-            if !self.store.lease(&job_id, &worker, now_ms() + self.options.lease.as_millis() as i64)? {
+            if !self.store.lease(
+                &job_id,
+                &worker,
+                now_ms() + self.options.lease.as_millis() as i64,
+            )? {
                 continue; // done or failed meanwhile
             }
             let bytes = encode_payload("job", &job)?;
-            self.out.insert(worker.clone(), Out { job_id, job, since: Instant::now(), deadline });
+            self.out.insert(
+                worker.clone(),
+                Out {
+                    job_id,
+                    job,
+                    since: Instant::now(),
+                    deadline,
+                },
+            );
             return Ok(self.bus.reply(req, ReplyRef::Job(&bytes))?);
         }
-        let reply = if self.out.is_empty() { ReplyRef::Shutdown } else { ReplyRef::Wait };
+        let reply = if self.out.is_empty() {
+            ReplyRef::Shutdown
+        } else {
+            ReplyRef::Wait
+        };
         Ok(self.bus.reply(req, reply)?)
     }
 
-    fn take_outcome(&mut self, worker: &str, outcome: Result<JobOutcome, indoor::protocol::PayloadError>) -> Result<()> {
+    fn take_outcome(
+        &mut self,
+        worker: &str,
+        outcome: Result<JobOutcome, indoor::protocol::PayloadError>,
+    ) -> Result<()> {
         let Some(out) = self.out.remove(worker) else {
-            self.progress.log(&format!("worker {worker} returned a result for no job it holds: ignored"));
+            self.progress.log(&format!(
+                "worker {worker} returned a result for no job it holds: ignored"
+            ));
             return Ok(());
         };
         let outcome = match outcome {
             Ok(o) => o,
-            Err(e) => return self.requeue(out, &format!("worker {worker} sent an unreadable result: {e}")),
+            Err(e) => {
+                return self.requeue(
+                    out,
+                    &format!("worker {worker} sent an unreadable result: {e}"),
+                );
+            }
         };
         if outcome.job_id != out.job_id {
-            let msg = format!("worker {worker} answered job {} with a result for job {:?}", out.job_id, outcome.job_id);
+            let msg = format!(
+                "worker {worker} answered job {} with a result for job {:?}",
+                out.job_id, outcome.job_id
+            );
             return self.requeue(out, &msg);
         }
         match outcome.results {
             Err(error) => self.requeue(out, &format!("worker {worker}: {error}")),
-            Ok(results) => match self.store.complete(&out.job_id, &out.job.runs, &results, outcome.seconds) {
-                Ok(_) => {
-                    self.progress.job_done(out.job.runs.iter().map(|r| episodes(r)).sum(), outcome.seconds);
-                    Ok(())
+            Ok(results) => {
+                match self
+                    .store
+                    .complete(&out.job_id, &out.job.runs, &results, outcome.seconds)
+                {
+                    Ok(_) => {
+                        self.progress.job_done(
+                            out.job.runs.iter().map(|r| episodes(r)).sum(),
+                            outcome.seconds,
+                        );
+                        Ok(())
+                    }
+                    Err(crate::store::StoreError::BadResult { reason, .. }) => self.requeue(
+                        out,
+                        &format!(
+                            "worker {worker} sent a result that does not fit the job: {reason}"
+                        ),
+                    ),
+                    Err(e) => Err(e.into()),
                 }
-                Err(crate::store::StoreError::BadResult { reason, .. }) => {
-                    self.requeue(out, &format!("worker {worker} sent a result that does not fit the job: {reason}"))
-                }
-                Err(e) => Err(e.into()),
-            },
+            }
         }
     }
 
     fn requeue(&mut self, out: Out, error: &str) -> Result<()> {
-        match self.store.release(&out.job_id, error, self.options.max_attempts)? {
+        match self
+            .store
+            .release(&out.job_id, error, self.options.max_attempts)?
+        {
             Released::Requeued { attempts } => {
-                self.progress.log(&format!("job {} back to the queue (attempt {attempts} failed): {error}", short(&out.job_id)));
+                self.progress.log(&format!(
+                    "job {} back to the queue (attempt {attempts} failed): {error}",
+                    short(&out.job_id)
+                ));
                 self.queue.push_front(out.job_id);
             }
             Released::Failed { attempts } => {
-                self.progress.log(&format!("job {} failed {attempts} times, giving up on it: {error}", short(&out.job_id)));
+                self.progress.log(&format!(
+                    "job {} failed {attempts} times, giving up on it: {error}",
+                    short(&out.job_id)
+                ));
             }
             Released::NotLeased => {}
         }
@@ -258,29 +339,46 @@ impl<'a> Dispatcher<'a> {
             if !status.success() && work_left && self.bus.termination_signals() == 0 {
                 if self.restarts < self.options.max_restarts {
                     self.restarts += 1;
-                    self.progress.log(&format!("worker {id} died ({status}); starting another"));
+                    self.progress
+                        .log(&format!("worker {id} died ({status}); starting another"));
                     self.spawn_worker()?;
                 } else {
-                    self.progress.log(&format!("worker {id} died ({status}); restart limit reached"));
+                    self.progress.log(&format!(
+                        "worker {id} died ({status}); restart limit reached"
+                    ));
                 }
             }
         }
         // Workers not started here are watched through their iceoryx2 nodes.
         let live = self.bus.live_workers()?;
         let local: Vec<String> = self.local.iter().map(|w| w.id.clone()).collect();
-        let vanished: Vec<String> =
-            self.out.keys().filter(|w| !local.contains(w) && !live.contains(*w)).cloned().collect();
+        let vanished: Vec<String> = self
+            .out
+            .keys()
+            .filter(|w| !local.contains(w) && !live.contains(*w))
+            .cloned()
+            .collect();
         for w in vanished {
             self.lose(&w, "its node is gone (the process died)")?;
             self.bus.cleanup_dead_nodes();
         }
-        let expired: Vec<String> =
-            self.out.iter().filter(|(_, o)| Instant::now() > o.deadline).map(|(w, _)| w.clone()).collect();
+        let expired: Vec<String> = self
+            .out
+            .iter()
+            .filter(|(_, o)| Instant::now() > o.deadline)
+            .map(|(w, _)| w.clone())
+            .collect();
         for w in expired {
             if let Some(local) = self.local.iter_mut().find(|l| l.id == w) {
                 let _ = local.child.kill(); // its exit is handled on the next check
             }
-            self.lose(&w, &format!("no result within the lease of {} s (hung?)", self.options.lease.as_secs()))?;
+            self.lose(
+                &w,
+                &format!(
+                    "no result within the lease of {} s (hung?)",
+                    self.options.lease.as_secs()
+                ),
+            )?;
         }
         Ok(())
     }
@@ -304,11 +402,13 @@ impl<'a> Dispatcher<'a> {
                 self.bus.reply(req, ReplyRef::Shutdown)?;
             }
             self.bus.wake_workers()?;
-            self.local.retain_mut(|w| !matches!(w.child.try_wait(), Ok(Some(_))));
+            self.local
+                .retain_mut(|w| !matches!(w.child.try_wait(), Ok(Some(_))));
         }
         self.kill_local();
         let counts = self.store.counts()?;
         self.progress.update(counts, &[]);
+        self.progress.finish();
         Ok(if draining && counts.pending + counts.leased > 0 {
             Ending::Interrupted
         } else if counts.failed > 0 {

@@ -2,3 +2,4 @@
 //! modules directly.
 
 pub mod bus;
+pub mod report;

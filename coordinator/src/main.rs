@@ -13,7 +13,6 @@ mod export;
 mod model;
 mod plan_cmd;
 mod progress;
-mod report;
 mod report_cmd;
 mod store;
 mod sweep_cmd;
@@ -49,7 +48,9 @@ fn main() -> ExitCode {
         // `indoor ... | head` closing the pipe early is not an error of ours.
         Err(e) if is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) if e.downcast_ref::<sweep_cmd::ExitWith>().is_some() => {
-            let exit = e.downcast_ref::<sweep_cmd::ExitWith>().expect("just checked");
+            let exit = e
+                .downcast_ref::<sweep_cmd::ExitWith>()
+                .expect("just checked");
             let _ = writeln!(std::io::stderr(), "{}", exit.1);
             ExitCode::from(exit.0)
         }

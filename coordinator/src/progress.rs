@@ -25,8 +25,10 @@ impl Progress {
         let bar = std::io::stderr().is_terminal().then(|| {
             let bar = ProgressBar::new(total_jobs);
             bar.set_style(
-                ProgressStyle::with_template("{bar:30} {pos}/{len} jobs  {elapsed_precise} (ETA {eta})  {msg}")
-                    .expect("a valid template"),
+                ProgressStyle::with_template(
+                    "{bar:30} {pos}/{len} jobs  {elapsed_precise} (ETA {eta})  {msg}",
+                )
+                .expect("a valid template"),
             );
             bar.set_position(done_before);
             bar.reset_eta();
@@ -68,14 +70,22 @@ impl Progress {
             counts.failed,
             self.rate()
         );
-        let workers: Vec<String> = activity.iter().map(|(w, l, s)| format!("{w}:{l} {s:.0}s")).collect();
+        let workers: Vec<String> = activity
+            .iter()
+            .map(|(w, l, s)| format!("{w}:{l} {s:.0}s"))
+            .collect();
         match &self.bar {
             Some(bar) => {
                 bar.set_position(counts.done + counts.failed);
                 bar.set_message(format!("{jobs} | {}", workers.join(" ")));
             }
             None => {
-                let line = format!("[{:>6.1}s] jobs {}/{}: {jobs}", self.start.elapsed().as_secs_f64(), counts.done, counts.total());
+                let line = format!(
+                    "[{:>6.1}s] jobs {}/{}: {jobs}",
+                    self.start.elapsed().as_secs_f64(),
+                    counts.done,
+                    counts.total()
+                );
                 if self.last_line.get().elapsed() >= LOG_EVERY && *self.last.borrow() != line {
                     eprintln!("{line}");
                     self.last_line.set(Instant::now());

@@ -31,7 +31,9 @@ pub fn report_command(args: &ReportArgs) -> Result<()> {
 
 /// The report's default folder: `runs/quick.sqlite` → `runs/quick-report`.
 pub fn default_out(store: &Path) -> PathBuf {
-    let stem = store.file_stem().map_or("sweep".into(), |s| s.to_string_lossy().to_string());
+    let stem = store
+        .file_stem()
+        .map_or("sweep".into(), |s| s.to_string_lossy().to_string());
     store.with_file_name(format!("{stem}-report"))
 }
 
@@ -43,7 +45,13 @@ fn record(r: &StoredRun) -> RunRecord {
         curves: r
             .targets
             .iter()
-            .map(|t| (t.target.clone(), t.scores.iter().map(|&x| x as f64).collect(), t.truncated))
+            .map(|t| {
+                (
+                    t.target.clone(),
+                    t.scores.iter().map(|&x| x as f64).collect(),
+                    t.truncated,
+                )
+            })
             .collect(),
         train_truncated: r.train_truncated,
         visited_states: r.visited_states.clone(),
@@ -57,8 +65,12 @@ pub fn write_for_store(store_path: &Path, out: Option<PathBuf>) -> Result<PathBu
     let info = store.sweep_info()?;
     // The sweep as it was run: its file's text and overrides as stored; layouts are
     // resolved again, and the fingerprint proves they did not change.
-    let sweep = parse_sweep_file(Path::new(&info.config_path), &info.config_text, &info.overrides)
-        .with_context(|| format!("re-reading the sweep stored in {}", store_path.display()))?;
+    let sweep = parse_sweep_file(
+        Path::new(&info.config_path),
+        &info.config_text,
+        &info.overrides,
+    )
+    .with_context(|| format!("re-reading the sweep stored in {}", store_path.display()))?;
     if sweep.fingerprint() != info.fingerprint {
         bail!(
             "the layouts of the sweep in {} changed since it ran (fingerprint {} now, {} then)",
@@ -69,26 +81,37 @@ pub fn write_for_store(store_path: &Path, out: Option<PathBuf>) -> Result<PathBu
     }
     let runs = store.load_results()?;
     if runs.is_empty() {
-        bail!("the store {} has no results yet: nothing to report", store_path.display());
+        bail!(
+            "the store {} has no results yet: nothing to report",
+            store_path.display()
+        );
     }
     let records: Vec<RunRecord> = runs.iter().map(record).collect();
     let analysis = analysis::analyse(&sweep, &records, analysis::Options::default())?;
     let counts = store.counts()?;
     let out = out.unwrap_or_else(|| default_out(store_path));
-    let report_info = crate::report::ReportInfo {
+    let report_info = indoor_coordinator::report::ReportInfo {
         sweep_id: info.sweep_id.clone(),
         store: store_path.display().to_string(),
         jobs_done: counts.done,
         jobs_total: counts.total(),
-        generated_at: crate::report::now_utc(),
+        generated_at: indoor_coordinator::report::now_utc(),
         provenance: format!(
             "config {}{}; git {}; host {}; {}",
             info.config_path,
-            if info.overrides.is_empty() { String::new() } else { format!(" with --set {}", info.overrides.join(" ")) },
+            if info.overrides.is_empty() {
+                String::new()
+            } else {
+                format!(" with --set {}", info.overrides.join(" "))
+            },
             info.git_commit.as_deref().unwrap_or("unknown"),
             info.host,
-            info.versions.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", ")
+            info.versions
+                .iter()
+                .map(|(k, v)| format!("{k} {v}"))
+                .collect::<Vec<_>>()
+                .join(", ")
         ),
     };
-    crate::report::write_report(&sweep, &analysis, &report_info, &out)
+    indoor_coordinator::report::write_report(&sweep, &analysis, &report_info, &out)
 }

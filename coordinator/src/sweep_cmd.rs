@@ -54,6 +54,9 @@ pub struct RunArgs {
     /// Failed attempts after which a job is recorded as failed.
     #[arg(long, default_value_t = 3)]
     pub max_attempts: u32,
+    /// Give the jobs that failed in an earlier run another set of attempts.
+    #[arg(long)]
+    pub retry_failed: bool,
     /// Do not write the report at the end.
     #[arg(long)]
     pub no_report: bool,
@@ -86,21 +89,45 @@ fn versions() -> BTreeMap<String, String> {
 }
 
 fn git_commit() -> Option<String> {
-    let out = std::process::Command::new("git").args(["rev-parse", "HEAD"]).output().ok()?;
-    out.status.success().then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+    let out = std::process::Command::new("git")
+        .args(["rev-parse", "HEAD"])
+        .output()
+        .ok()?;
+    out.status
+        .success()
+        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
 }
 
 pub fn run_command(args: &RunArgs) -> Result<()> {
-    let path = args.config.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_SWEEP));
+    let path = args
+        .config
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(DEFAULT_SWEEP));
     let loaded = load_sweep(&path, &args.set)?;
     let sweep = &loaded.sweep;
     let id = sweep_id(sweep);
-    let workers = args.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let exe = if workers > 0 { worker_exe()? } else { PathBuf::new() };
-    if let Some(dir) = Path::new(&sweep.store).parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create the store's folder {}", dir.display()))?;
+    let workers = args
+        .workers
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let exe = if workers > 0 {
+        worker_exe()?
+    } else {
+        PathBuf::new()
+    };
+    if let Some(dir) = Path::new(&sweep.store)
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+    {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create the store's folder {}", dir.display()))?;
     }
-    let mut init = SweepInit::new(&id, &path.display().to_string(), &loaded.text, &loaded.overrides, sweep);
+    let mut init = SweepInit::new(
+        &id,
+        &path.display().to_string(),
+        &loaded.text,
+        &loaded.overrides,
+        sweep,
+    );
     init.git_commit = git_commit();
     init.versions = versions();
     let (mut store, opened) = match Store::create_or_open(&sweep.store, &init) {
@@ -120,13 +147,27 @@ pub fn run_command(args: &RunArgs) -> Result<()> {
     };
     let plan = sweep.plan();
     store.insert_jobs(&plan.jobs)?;
+    if args.retry_failed {
+        let n = store.requeue_failed()?;
+        eprintln!("{n} failed jobs back in the queue");
+    }
     let counts = store.counts()?;
-    let bus = CoordinatorBus::open(&id, &BusOptions { max_workers: workers.max(64), ..BusOptions::default() })?;
+    let bus = CoordinatorBus::open(
+        &id,
+        &BusOptions {
+            max_workers: workers.max(64),
+            ..BusOptions::default()
+        },
+    )?;
     eprintln!(
         "sweep {id}: {} jobs, {} runs ({}), store {}{}",
         counts.total(),
         plan.runs(),
-        if opened == Opened::Created { "new".to_string() } else { format!("resuming, {} done", counts.done) },
+        if opened == Opened::Created {
+            "new".to_string()
+        } else {
+            format!("resuming, {} done", counts.done)
+        },
         sweep.store,
         if workers == 0 {
             format!("; start workers with: indoor-worker --sweep {id}")
@@ -151,19 +192,31 @@ pub fn run_command(args: &RunArgs) -> Result<()> {
         Ending::Interrupted => {}
     }
     let counts = store.counts()?;
-    eprintln!("jobs: {} done, {} failed, {} left", counts.done, counts.failed, counts.pending + counts.leased);
+    eprintln!(
+        "jobs: {} done, {} failed, {} left",
+        counts.done,
+        counts.failed,
+        counts.pending + counts.leased
+    );
     drop(store);
     if !args.no_report && counts.done > 0 {
         let out = crate::report_cmd::write_for_store(Path::new(&sweep.store), None)?;
         println!("report: {}", out.display());
     }
     if counts.pending + counts.leased > 0 {
-        return Err(ExitWith(EXIT_INTERRUPTED, "interrupted: run the same command again to resume".into()).into());
+        return Err(ExitWith(
+            EXIT_INTERRUPTED,
+            "interrupted: run the same command again to resume".into(),
+        )
+        .into());
     }
     if counts.failed > 0 {
         return Err(ExitWith(
             EXIT_FAILED_JOBS,
-            format!("{} jobs failed; `indoor status {}` shows why", counts.failed, sweep.store),
+            format!(
+                "{} jobs failed; `indoor status {}` shows why",
+                counts.failed, sweep.store
+            ),
         )
         .into());
     }
@@ -177,21 +230,39 @@ pub struct StoreArgs {
     pub store: Option<PathBuf>,
 }
 
+#[derive(Debug, Args)]
+pub struct StatusArgs {
+    #[command(flatten)]
+    pub store: StoreArgs,
+    /// Also check the whole database file for damage (SQLite integrity check).
+    #[arg(long)]
+    pub check: bool,
+}
+
 /// The store named, or the default sweep's.
 pub fn store_path(arg: &Option<PathBuf>) -> Result<PathBuf> {
     match arg {
         Some(p) => Ok(p.clone()),
-        None => Ok(PathBuf::from(load_sweep(Path::new(DEFAULT_SWEEP), &[])?.sweep.store)),
+        None => Ok(PathBuf::from(
+            load_sweep(Path::new(DEFAULT_SWEEP), &[])?.sweep.store,
+        )),
     }
 }
 
-pub fn status_command(args: &StoreArgs) -> Result<()> {
-    let path = store_path(&args.store)?;
+pub fn status_command(args: &StatusArgs) -> Result<()> {
+    let path = store_path(&args.store.store)?;
     let store = Store::open_read_only(&path)?;
+    if args.check {
+        store.check_integrity()?;
+        println!("integrity ok");
+    }
     let info = store.sweep_info()?;
     let counts = store.counts()?;
     println!("store    {}", path.display());
-    println!("sweep    {} from {} (fingerprint {})", info.sweep_id, info.config_path, info.fingerprint);
+    println!(
+        "sweep    {} from {} (fingerprint {})",
+        info.sweep_id, info.config_path, info.fingerprint
+    );
     println!(
         "state    {}",
         match info.finished_at_ms {
@@ -209,7 +280,10 @@ pub fn status_command(args: &StoreArgs) -> Result<()> {
         counts.failed
     );
     for lease in store.leases()? {
-        println!("  leased {} to {} (attempts before: {})", lease.job_id, lease.worker, lease.attempts);
+        println!(
+            "  leased {} to {} (attempts before: {})",
+            lease.job_id, lease.worker, lease.attempts
+        );
     }
     for f in store.failed_jobs()? {
         println!(

@@ -445,10 +445,6 @@ impl Store {
         })
     }
 
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
     fn writable(&self) -> Result<()> {
         if self.read_only {
             return Err(StoreError::ReadOnly {
@@ -625,19 +621,6 @@ impl Store {
         if n == 0 && self.state(job_id)?.is_none() {
             return Err(StoreError::UnknownJob(job_id.into()));
         }
-        Ok(n == 1)
-    }
-
-    /// Moves a leased job's deadline (a worker that reports progress).
-    pub fn extend_lease(&mut self, job_id: &str, deadline_ms: i64) -> Result<bool> {
-        self.writable()?;
-        let n = self
-            .conn
-            .execute(
-                "UPDATE jobs SET lease_deadline_ms = ?2 WHERE job_id = ?1 AND state = 'leased'",
-                params![job_id, deadline_ms],
-            )
-            .at(&self.path)?;
         Ok(n == 1)
     }
 

@@ -677,12 +677,11 @@ fn leases_of_a_dead_coordinator_are_reset() {
         store.insert_jobs(&jobs).unwrap();
         store.lease(&jobs[0].id, "w1", 123).unwrap();
         store.lease(&jobs[2].id, "w2", 456).unwrap();
-        assert!(store.extend_lease(&jobs[2].id, 789).unwrap());
         let leases = store.leases().unwrap();
         assert_eq!(leases.len(), 2);
         assert_eq!(
             (leases[1].worker.as_str(), leases[1].deadline_ms),
-            ("w2", 789)
+            ("w2", 456)
         );
     }
     let (mut store, _) = open(&path);
