@@ -175,20 +175,45 @@ impl Default for Options {
     }
 }
 
-/// MDPs by world, built once.
+/// MDPs by world, and identity matchings between them, built once.
 struct Models {
     mdps: HashMap<(String, String), Mdp>,
+    /// (target, training) → for each target state / row, the training MDP's.
+    matches: HashMap<((String, String), (String, String)), (Vec<Option<u32>>, Vec<Option<u32>>)>,
+}
+
+fn key(w: &WorldSpec) -> (String, String) {
+    (w.layout_text.clone(), w.dynamics.to_string())
 }
 
 impl Models {
-    fn get(&mut self, w: &WorldSpec) -> Result<&Mdp, GameError> {
-        let key = (w.layout_text.clone(), w.dynamics.to_string());
-        if !self.mdps.contains_key(&key) {
-            let layout = Layout::parse(&w.layout, &w.layout_text)?;
-            self.mdps
-                .insert(key.clone(), Mdp::build(&layout, w.dynamics)?);
+    /// Builds the MDPs of every world of the sweep and the matchings its comparisons need.
+    fn new(sweep: &Sweep) -> Result<Models, GameError> {
+        let mut models = Models {
+            mdps: HashMap::new(),
+            matches: HashMap::new(),
+        };
+        for c in &sweep.comparisons {
+            for w in [&c.target, &c.l_train, &c.g_train] {
+                if !models.mdps.contains_key(&key(w)) {
+                    let layout = Layout::parse(&w.layout, &w.layout_text)?;
+                    models.mdps.insert(key(w), Mdp::build(&layout, w.dynamics)?);
+                }
+            }
+            for train in [&c.l_train, &c.g_train] {
+                let pair = (key(&c.target), key(train));
+                if !models.matches.contains_key(&pair) {
+                    let (target, train) = (&models.mdps[&pair.0], &models.mdps[&pair.1]);
+                    let m = (target.match_states(train), target.match_rows(train));
+                    models.matches.insert(pair, m);
+                }
+            }
         }
-        Ok(&self.mdps[&key])
+        Ok(models)
+    }
+
+    fn get(&self, w: &WorldSpec) -> &Mdp {
+        &self.mdps[&key(w)]
     }
 }
 
@@ -205,9 +230,7 @@ pub fn analyse(sweep: &Sweep, runs: &[RunRecord], options: Options) -> Result<An
     for list in by_training.values_mut() {
         list.sort_by_key(|r| r.seed);
     }
-    let mut models = Models {
-        mdps: HashMap::new(),
-    };
+    let models = Models::new(sweep)?;
     let mut r_star_cache: HashMap<String, (f64, usize)> = HashMap::new();
     let mut cells = Vec::new();
     for c in &sweep.comparisons {
@@ -217,13 +240,13 @@ pub fn analyse(sweep: &Sweep, runs: &[RunRecord], options: Options) -> Result<An
             let (l_name, g_name) = (c.l_train.name(), c.g_train.name());
             let l = by_training.get(&(l_name.as_str(), name)).unwrap_or(&empty);
             let g = by_training.get(&(g_name.as_str(), name)).unwrap_or(&empty);
-            let mut cell = cell(sweep, c, name, l, g, &mut models, options)?;
+            let mut cell = cell(sweep, c, name, l, g, &models, options);
             if !cell.l_curve.is_empty() && !cell.g_curve.is_empty() {
                 let target = c.target.name();
                 let (r_star, draws) = match r_star_cache.get(&target) {
                     Some(&x) => x,
                     None => {
-                        let x = r_star(sweep, &c.target, &mut models, options.regret_noise_draws)?;
+                        let x = r_star(sweep, &c.target, &models, options.regret_noise_draws);
                         r_star_cache.insert(target, x);
                         x
                     }
@@ -317,9 +340,9 @@ fn cell(
     agent: &str,
     l: &[&RunRecord],
     g: &[&RunRecord],
-    models: &mut Models,
+    models: &Models,
     options: Options,
-) -> Result<Cell, GameError> {
+) -> Cell {
     let target = c.target.name();
     let curves = |runs: &[&RunRecord]| -> Vec<Vec<f64>> {
         runs.iter()
@@ -359,13 +382,13 @@ fn cell(
     let exploration = if pairs.is_empty() {
         None
     } else {
-        Some(exploration(c, &pairs, models)?)
+        Some(exploration(c, &pairs, models))
     };
     let (l_truncated, g_truncated) = (truncated(l), truncated(g));
-    Ok(Cell {
+    Cell {
         comparison: c.name.clone(),
         kind: c.kind,
-        game: models.get(&c.target)?.game_kind(),
+        game: models.get(&c.target).game_kind(),
         layout: c.target.layout.clone(),
         target,
         l_train: c.l_train.name(),
@@ -410,22 +433,13 @@ fn cell(
         g_final,
         exploration,
         regret: None,
-    })
+    }
 }
 
 /// L's and G's visited sets mapped into the target MDP's rows, per paired seed.
-fn exploration(
-    c: &Comparison,
-    pairs: &[(&RunRecord, &RunRecord)],
-    models: &mut Models,
-) -> Result<Exploration, GameError> {
-    let target = models.get(&c.target)?.clone();
-    let mut maps = Vec::new();
-    for w in [&c.l_train, &c.g_train] {
-        let train = models.get(w)?;
-        // For each target state / row, the training MDP's state / row with its identity.
-        maps.push((target.match_states(train), target.match_rows(train)));
-    }
+fn exploration(c: &Comparison, pairs: &[(&RunRecord, &RunRecord)], models: &Models) -> Exploration {
+    let target = models.get(&c.target);
+    let maps = [&c.l_train, &c.g_train].map(|w| &models.matches[&(key(&c.target), key(w))]);
     let rows_of = |side: usize, r: &RunRecord| -> (BitSet, BitSet) {
         let (states, rows) = &maps[side];
         let mut by_state = BitSet::new(target.n_rows());
@@ -487,11 +501,11 @@ fn exploration(
             per_seed_d_lg: d,
         }
     };
-    Ok(Exploration {
+    Exploration {
         by_state: coverage(0),
         by_action: coverage(1),
         grid: grid.expect("at least one pair"),
-    })
+    }
 }
 
 /// (P_LG, P_L, P_G) in percent of the pairs met by either.
@@ -514,16 +528,11 @@ fn overlap(l: &BitSet, g: &BitSet) -> (f64, f64, f64) {
 }
 
 /// R* of a target: for a noisy one, the mean over the δ draws of its first seeds.
-fn r_star(
-    sweep: &Sweep,
-    target: &WorldSpec,
-    models: &mut Models,
-    draws: usize,
-) -> Result<(f64, usize), GameError> {
-    let mdp = models.get(target)?;
+fn r_star(sweep: &Sweep, target: &WorldSpec, models: &Models, draws: usize) -> (f64, usize) {
+    let mdp = models.get(target);
     let horizon = sweep.protocol.max_steps;
     if target.sigma == 0.0 {
-        return Ok((dp::undiscounted(mdp, None, horizon).v[0], 0));
+        return (dp::undiscounted(mdp, None, horizon).v[0], 0);
     }
     let draws = draws.clamp(1, sweep.seeds as usize);
     let mut total = 0.0;
@@ -532,5 +541,5 @@ fn r_star(
         let env = DeltaEnv::scaled(unit, target.sigma).expect("sigma checked by the plan");
         total += dp::undiscounted(mdp, Some(&env), horizon).v[0];
     }
-    Ok((total / draws as f64, draws))
+    (total / draws as f64, draws)
 }

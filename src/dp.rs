@@ -5,7 +5,7 @@
 //! For a δ-environment the expectation over T_δ of a row splits into the standard part and
 //! the noise part: E[f(s')] = (n Σ_e p_e f(next_e) + Σ_j |δ_j| f(j)) / (n + Σ_j |δ_j|).
 //! The noise part is a dense row; we regenerate the |δ| once into a dense f32 matrix
-//! (|rows| × |S|, 166 MB for Pong p2) and keep sums in f64.
+//! (|rows| × |S|, 9 MB for PacMan v2) and take its products with V in f32 (vectorised).
 
 use crate::mdp::Mdp;
 use crate::noise::DeltaEnv;
@@ -79,8 +79,17 @@ impl<'a> Backup<'a> {
         }
     }
 
-    /// E[v(s')] under row r.
-    fn expected_next(&self, r: usize, v: &[f64]) -> f64 {
+    /// The smallest change worth iterating for: the f32 noise products cannot resolve less.
+    fn floor(&self, tol: f64) -> f64 {
+        if self.noise.is_some() {
+            tol.max(1e-5)
+        } else {
+            tol
+        }
+    }
+
+    /// E[v(s')] under row r; `v32` is `v` in f32 for the dense noise part.
+    fn expected_next(&self, r: usize, v: &[f64], v32: &[f32]) -> f64 {
         let standard: f64 = self
             .mdp
             .entries(r)
@@ -90,8 +99,7 @@ impl<'a> Backup<'a> {
             None => standard,
             Some(nr) => {
                 let n = v.len();
-                let deltas = &nr.abs_delta[r * n..(r + 1) * n];
-                let noisy: f64 = deltas.iter().zip(v).map(|(&d, &x)| d as f64 * x).sum();
+                let noisy = dot(&nr.abs_delta[r * n..(r + 1) * n], v32);
                 nr.standard_weight[r] * standard + nr.noise_weight[r] * noisy
             }
         }
@@ -99,6 +107,11 @@ impl<'a> Backup<'a> {
 
     /// One Bellman sweep: q from v, then the new v; returns the largest change of v.
     fn sweep(&self, gamma: f64, v: &[f64], q: &mut [f64], v_new: &mut [f64]) -> f64 {
+        let v32: Vec<f32> = if self.noise.is_some() {
+            v.iter().map(|&x| x as f32).collect()
+        } else {
+            Vec::new()
+        };
         let mut change: f64 = 0.0;
         for s in 0..v.len() {
             let rows = self.mdp.rows(s);
@@ -108,7 +121,7 @@ impl<'a> Backup<'a> {
             }
             let mut best = f64::NEG_INFINITY;
             for r in rows {
-                q[r] = self.expected_reward[r] + gamma * self.expected_next(r, v);
+                q[r] = self.expected_reward[r] + gamma * self.expected_next(r, v, &v32);
                 best = best.max(q[r]);
             }
             change = change.max((best - v[s]).abs());
@@ -129,7 +142,7 @@ pub fn discounted(mdp: &Mdp, env: Option<&DeltaEnv>, gamma: f64, tol: f64) -> So
         let change = backup.sweep(gamma, &v, &mut q, &mut v_new);
         std::mem::swap(&mut v, &mut v_new);
         // Contraction bound: the remaining error is at most change·γ/(1-γ).
-        if change * gamma / (1.0 - gamma) < tol || iterations >= 100_000 {
+        if change * gamma / (1.0 - gamma) < backup.floor(tol) || iterations >= 100_000 {
             break;
         }
     }
@@ -137,7 +150,8 @@ pub fn discounted(mdp: &Mdp, env: Option<&DeltaEnv>, gamma: f64, tol: f64) -> So
 }
 
 /// Optimal expected undiscounted return from each state with at most `horizon` steps left
-/// (finite-horizon DP); stops early once another step changes no value by more than 1e-10.
+/// (finite-horizon DP); stops early once another step changes no value by more than 1e-10
+/// (1e-5 on a δ-environment, where the f32 noise products set the precision).
 pub fn undiscounted(mdp: &Mdp, env: Option<&DeltaEnv>, horizon: usize) -> Solution {
     let backup = Backup::new(mdp, env);
     let (mut v, mut v_new) = (vec![0.0; mdp.n_states()], vec![0.0; mdp.n_states()]);
@@ -147,9 +161,28 @@ pub fn undiscounted(mdp: &Mdp, env: Option<&DeltaEnv>, horizon: usize) -> Soluti
         iterations += 1;
         let change = backup.sweep(1.0, &v, &mut q, &mut v_new);
         std::mem::swap(&mut v, &mut v_new);
-        if change < 1e-10 {
+        if change < backup.floor(1e-10) {
             break;
         }
     }
     Solution { q, v, iterations }
+}
+
+/// Σ a_i b_i in f32 with eight independent partial sums (so that it vectorises), then f64.
+/// Relative error about 1e-6: plenty for values that the agents' scores are compared to.
+fn dot(a: &[f32], b: &[f32]) -> f64 {
+    let mut acc = [0.0f32; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f32 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    acc.iter().map(|&x| x as f64).sum::<f64>() + tail as f64
 }

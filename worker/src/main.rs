@@ -27,6 +27,12 @@ struct Args {
     /// the sleep early).
     #[arg(long, default_value_t = 1.0)]
     wait: f64,
+    /// Transport tests only: answer every job with its bytes reversed (no training).
+    #[arg(long, hide = true)]
+    demo_echo: bool,
+    /// Transport tests only: milliseconds each echoed job takes.
+    #[arg(long, default_value_t = 0, hide = true)]
+    demo_delay_ms: u64,
     /// Test only: a job holding a run of this seed fails with an injected error.
     #[arg(long, hide = true)]
     test_fail_seed: Option<u64>,
@@ -81,6 +87,9 @@ fn work(bus: &WorkerBus, args: &Args, wait: Duration) -> Result<(), BusError> {
     loop {
         let idle = bus.termination_signals() == 0;
         match bus.exchange(idle, previous.as_deref())? {
+            Answer::Job(bytes) if args.demo_echo => {
+                previous = Some(echo(&bytes, bus, args.demo_delay_ms))
+            }
             Answer::Job(bytes) => match execute(&bytes, bus, args) {
                 Some(outcome) => previous = Some(outcome),
                 None => return Err(BusError::Interrupted),
@@ -128,4 +137,15 @@ fn execute(bytes: &[u8], bus: &WorkerBus, args: &Args) -> Option<Vec<u8>> {
         seconds: start.elapsed().as_secs_f64(),
     };
     Some(encode_payload("job outcome", &outcome).expect("a job outcome always encodes"))
+}
+
+/// The transport tests' job: the payload reversed, after a delay (cut short by a signal).
+fn echo(bytes: &[u8], bus: &WorkerBus, delay_ms: u64) -> Vec<u8> {
+    let until = Instant::now() + Duration::from_millis(delay_ms);
+    while Instant::now() < until && bus.termination_signals() == 0 {
+        std::thread::sleep(
+            Duration::from_millis(5).min(until.saturating_duration_since(Instant::now())),
+        );
+    }
+    bytes.iter().rev().copied().collect()
 }

@@ -81,7 +81,15 @@ struct Worker {
 impl Worker {
     fn spawn(sweep: &Sweep, id: &str, extra: &[&str]) -> Worker {
         let child = Command::new(WORKER)
-            .args(["--sweep", &sweep.0, "--worker-id", id, "--wait", "0.2"])
+            .args([
+                "--sweep",
+                &sweep.0,
+                "--worker-id",
+                id,
+                "--wait",
+                "0.2",
+                "--demo-echo",
+            ])
             .args(extra)
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
