@@ -374,7 +374,7 @@ fn ci_runs_the_test_command_of_the_readme() {
     assert_eq!(
         first_block,
         [
-            "cargo run --release -p indoor-coordinator -- mdp v2",
+            "cargo build --release && target/release/indoor run",
             command
         ]
     );

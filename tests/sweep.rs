@@ -286,8 +286,8 @@ fn a_job_that_keeps_failing_is_recorded_and_the_sweep_goes_on() {
     ));
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     let s = status(&store);
-    // Seed 0 sits in one job per layout: v3, p1, b3.
-    assert!(s.contains(", 3 failed"), "{s}");
+    // Seed 0 sits in one job per layout: v2, v3, p1, b1, b3.
+    assert!(s.contains(", 5 failed"), "{s}");
     assert!(s.contains("injected failure"), "{s}");
 }
 
@@ -313,7 +313,7 @@ fn a_hung_worker_is_killed_when_its_lease_runs_out() {
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("no result within the lease"), "{err}");
-    assert!(status(&store).contains(", 3 failed"));
+    assert!(status(&store).contains(", 5 failed"));
 }
 
 #[test]
