@@ -11,7 +11,7 @@ use rayon::prelude::*;
 
 use indoor::agents::AGENT_NAMES;
 use indoor::layout::builtin;
-use indoor::run::{Protocol, RunSpec, WorldSpec, run_job};
+use indoor::run::{Protocol, RunSpec, WorldSpec, Worlds, run, run_job};
 
 use crate::config::{DEFAULT_SWEEP, load_sweep};
 
@@ -33,37 +33,40 @@ fn world(layout: &str, sigma: f64) -> WorldSpec {
     }
 }
 
-/// Steps per second of `seeds` runs, on one thread or on all cores.
+/// Steps per second of `runs` (their MDPs and δ-environments built beforehand, not timed),
+/// on one thread or on all cores; and the seconds the builds took.
 fn steps_per_second(runs: &[RunSpec], parallel: bool) -> Result<(f64, f64)> {
+    let build = Instant::now();
+    let mut worlds = Worlds::new();
+    for r in runs {
+        worlds.prepare(r)?;
+    }
+    let build_seconds = build.elapsed().as_secs_f64();
     let start = Instant::now();
     let steps: u64 = if parallel {
         runs.par_iter()
-            .map(|r| {
-                run_job(std::slice::from_ref(r), &|| false)
-                    .map(|x| x.expect("not stopped")[0].steps)
-            })
+            .map(|r| run(r, &worlds).map(|x| x.steps))
             .collect::<Result<Vec<_>, _>>()?
             .iter()
             .sum()
     } else {
         let mut total = 0;
         for r in runs {
-            total += run_job(std::slice::from_ref(r), &|| false)?.expect("not stopped")[0].steps;
+            total += run(r, &worlds)?.steps;
         }
         total
     };
-    let s = start.elapsed().as_secs_f64();
-    Ok((steps as f64 / s, s))
+    Ok((steps as f64 / start.elapsed().as_secs_f64(), build_seconds))
 }
 
 pub fn bench_train(args: &BenchTrainArgs) -> Result<()> {
     let cores = rayon::current_num_threads();
     println!(
-        "agent steps per second (training and test, δ-environment builds included), {cores} cores"
+        "agent steps per second (training and test episodes; MDP and δ-environment builds timed apart), {cores} cores"
     );
     println!(
-        "{:<20} {:<8} {:>6} {:>14} {:>10} {:>14} {:>10}",
-        "agent", "layout", "sigma", "1 thread", "ns/step", "all cores", "ns/step"
+        "{:<20} {:<8} {:>6} {:>14} {:>10} {:>14} {:>10} {:>16}",
+        "agent", "layout", "sigma", "1 thread", "ns/step", "all cores", "ns/step", "build ms/seed"
     );
     for agent in AGENT_NAMES {
         for layout in ["v2", "p2", "b2"] {
@@ -80,14 +83,15 @@ pub fn bench_train(args: &BenchTrainArgs) -> Result<()> {
                         })
                         .collect()
                 };
-                let (one, _) = steps_per_second(&make(args.seeds), false)?;
+                let (one, build) = steps_per_second(&make(args.seeds), false)?;
                 let (all, _) = steps_per_second(&make(args.seeds * cores as u64), true)?;
                 println!(
-                    "{agent:<20} {layout:<8} {sigma:>6} {:>12.1} M {:>10.1} {:>12.1} M {:>10.1}",
+                    "{agent:<20} {layout:<8} {sigma:>6} {:>12.1} M {:>10.1} {:>12.1} M {:>10.1} {:>16.2}",
                     one / 1e6,
                     1e9 / one,
                     all / 1e6,
-                    1e9 * cores as f64 / all
+                    1e9 * cores as f64 / all,
+                    1e3 * build / args.seeds as f64
                 );
             }
         }
