@@ -356,3 +356,42 @@ fn a_store_that_is_not_ours_is_never_touched() {
         assert_eq!(std::fs::read(&store).unwrap(), bytes, "{name} unchanged");
     }
 }
+
+#[test]
+fn spoiled_results_are_refused_and_nothing_is_lost() {
+    let dir = scratch("spoiled");
+    let want = reference(&dir, &[]);
+    for how in ["garbage", "truncated"] {
+        let store = dir.join(format!("{how}.sqlite"));
+        let spoil = format!("--worker-arg=--test-spoil-first-result={how}");
+        let o = run(&small(&store, &["--workers", "2", "--no-report", &spoil]));
+        assert!(o.status.success(), "{}", text(&o));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("sent an unreadable result"), "{how}: {err}");
+        assert_eq!(digest(&store), want, "{how}");
+    }
+}
+
+#[test]
+fn a_worker_of_another_protocol_version_is_refused_and_the_sweep_completes() {
+    use std::io::{BufRead, BufReader};
+    let dir = scratch("version");
+    let want = reference(&dir, SLOW);
+    let store = dir.join("v.sqlite");
+    let mut child = spawn(&small(&store, &[&["--workers", "1", "--no-report"], SLOW].concat()));
+    // The first line names the sweep id: "sweep <id>: ...".
+    let mut stderr = BufReader::new(child.stderr.take().unwrap());
+    let mut first = String::new();
+    stderr.read_line(&mut first).unwrap();
+    let id = first.strip_prefix("sweep ").and_then(|l| l.split(':').next()).expect("the sweep id").to_string();
+    let worker = Path::new(indoor()).with_file_name("indoor-worker");
+    let bad = Command::new(worker)
+        .args(["--sweep", &id, "--worker-id", "old", "--demo-wire-version", "99", "--connect-timeout", "10"])
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(3), "{}", text(&bad));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("99"), "{}", text(&bad));
+    let rest: Vec<String> = stderr.lines().map_while(Result::ok).collect();
+    assert!(child.wait().unwrap().success(), "{}", rest.join("\n"));
+    assert_eq!(digest(&store), want);
+}

@@ -39,6 +39,10 @@ struct Args {
     /// Test only: a job holding a run of this seed hangs (until a second signal).
     #[arg(long, hide = true)]
     test_hang_seed: Option<u64>,
+    /// Test only: spoil the first result sent: `garbage` (random bytes) or `truncated` (cut
+    /// in half); the coordinator must refuse it and requeue the job.
+    #[arg(long, hide = true)]
+    test_spoil_first_result: Option<String>,
     /// Test only: the protocol version to claim in requests.
     #[arg(long, default_value_t = indoor::protocol::PROTOCOL_VERSION, hide = true)]
     demo_wire_version: u32,
@@ -84,6 +88,7 @@ fn main() -> ExitCode {
 /// answers shutdown); a second one abandons it (the coordinator requeues it).
 fn work(bus: &WorkerBus, args: &Args, wait: Duration) -> Result<(), BusError> {
     let mut previous: Option<Vec<u8>> = None;
+    let mut spoil = args.test_spoil_first_result.clone();
     loop {
         let idle = bus.termination_signals() == 0;
         match bus.exchange(idle, previous.as_deref())? {
@@ -91,7 +96,15 @@ fn work(bus: &WorkerBus, args: &Args, wait: Duration) -> Result<(), BusError> {
                 previous = Some(echo(&bytes, bus, args.demo_delay_ms))
             }
             Answer::Job(bytes) => match execute(&bytes, bus, args) {
-                Some(outcome) => previous = Some(outcome),
+                Some(mut outcome) => {
+                    if let Some(how) = spoil.take() {
+                        outcome = match how.as_str() {
+                            "truncated" => outcome[..outcome.len() / 2].to_vec(),
+                            _ => (0..outcome.len().min(64)).map(|i| (i * 37 % 251) as u8).collect(),
+                        };
+                    }
+                    previous = Some(outcome);
+                }
                 None => return Err(BusError::Interrupted),
             },
             Answer::Wait => {
