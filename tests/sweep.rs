@@ -378,19 +378,39 @@ fn a_worker_of_another_protocol_version_is_refused_and_the_sweep_completes() {
     let dir = scratch("version");
     let want = reference(&dir, SLOW);
     let store = dir.join("v.sqlite");
-    let mut child = spawn(&small(&store, &[&["--workers", "1", "--no-report"], SLOW].concat()));
+    let mut child = spawn(&small(
+        &store,
+        &[&["--workers", "1", "--no-report"], SLOW].concat(),
+    ));
     // The first line names the sweep id: "sweep <id>: ...".
     let mut stderr = BufReader::new(child.stderr.take().unwrap());
     let mut first = String::new();
     stderr.read_line(&mut first).unwrap();
-    let id = first.strip_prefix("sweep ").and_then(|l| l.split(':').next()).expect("the sweep id").to_string();
+    let id = first
+        .strip_prefix("sweep ")
+        .and_then(|l| l.split(':').next())
+        .expect("the sweep id")
+        .to_string();
     let worker = Path::new(indoor()).with_file_name("indoor-worker");
     let bad = Command::new(worker)
-        .args(["--sweep", &id, "--worker-id", "old", "--demo-wire-version", "99", "--connect-timeout", "10"])
+        .args([
+            "--sweep",
+            &id,
+            "--worker-id",
+            "old",
+            "--demo-wire-version",
+            "99",
+            "--connect-timeout",
+            "10",
+        ])
         .output()
         .unwrap();
     assert_eq!(bad.status.code(), Some(3), "{}", text(&bad));
-    assert!(String::from_utf8_lossy(&bad.stderr).contains("99"), "{}", text(&bad));
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("99"),
+        "{}",
+        text(&bad)
+    );
     let rest: Vec<String> = stderr.lines().map_while(Result::ok).collect();
     assert!(child.wait().unwrap().success(), "{}", rest.join("\n"));
     assert_eq!(digest(&store), want);

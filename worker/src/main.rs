@@ -100,7 +100,9 @@ fn work(bus: &WorkerBus, args: &Args, wait: Duration) -> Result<(), BusError> {
                     if let Some(how) = spoil.take() {
                         outcome = match how.as_str() {
                             "truncated" => outcome[..outcome.len() / 2].to_vec(),
-                            _ => (0..outcome.len().min(64)).map(|i| (i * 37 % 251) as u8).collect(),
+                            _ => (0..outcome.len().min(64))
+                                .map(|i| (i * 37 % 251) as u8)
+                                .collect(),
                         };
                     }
                     previous = Some(outcome);

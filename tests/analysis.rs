@@ -1,0 +1,163 @@
+//! The analysis on hand-made results: pairing, tests, Holm, verdicts, trivial cells,
+//! exploration overlap against a count by hand, regret against the DP optimum.
+
+use indoor::agents::BitSet;
+use indoor::analysis::{Options, RunRecord, analyse};
+use indoor::dp;
+use indoor::layout::{Layout, builtin};
+use indoor::mdp::Mdp;
+use indoor::plan::{Sweep, parse_sweep};
+use indoor::stats::{self, Verdict};
+
+const SWEEP: &str = r#"
+store = "unused.sqlite"
+seeds = 4
+agents = ["qlearning-egreedy"]
+[protocol]
+blocks = 3
+[[noise]]
+layouts = ["v3"]
+dynamics = ["random"]
+sigmas = [0.5, 0.0]
+"#;
+
+fn sweep() -> Sweep {
+    parse_sweep("test.toml", SWEEP, &[], &|n| {
+        builtin(n).map(String::from).ok_or(format!("no {n}"))
+    })
+    .unwrap()
+}
+
+fn v3() -> Mdp {
+    Mdp::build(
+        &Layout::parse("v3", builtin("v3").unwrap()).unwrap(),
+        "random".parse().unwrap(),
+    )
+    .unwrap()
+}
+
+fn record(
+    train: &str,
+    seed: u64,
+    target: &str,
+    curve: [f64; 3],
+    states: &[usize],
+    mdp: &Mdp,
+) -> RunRecord {
+    let mut visited = BitSet::new(mdp.n_states());
+    for &s in states {
+        visited.insert(s);
+    }
+    let mut taken = BitSet::new(mdp.n_rows());
+    for &s in states {
+        // The first action of every visited live state.
+        if let Some(r) = mdp.rows(s).next() {
+            taken.insert(r);
+        }
+    }
+    RunRecord {
+        train: train.into(),
+        agent: "qlearning-egreedy".into(),
+        seed,
+        curves: vec![(target.into(), curve.to_vec(), 0)],
+        train_truncated: 0,
+        visited_states: visited,
+        taken_rows: taken,
+    }
+}
+
+#[test]
+fn cells_pair_seeds_test_and_measure_overlap() {
+    let sweep = sweep();
+    let mdp = v3();
+    let target = "v3/random/0.5";
+    let g_train = "v3/random/0";
+    let l_final = [10.0, 12.0, 11.0, 13.0];
+    let g_final = [30.0, 28.0, 33.0];
+    let mut runs = Vec::new();
+    for k in 0..4u64 {
+        runs.push(record(
+            target,
+            k,
+            target,
+            [0.0, 5.0, l_final[k as usize]],
+            &[0, 1, 2],
+            &mdp,
+        ));
+    }
+    // G misses seed 3 (a partial sweep); it also reports on the trivial σ = 0 target.
+    for k in 0..3u64 {
+        let mut r = record(
+            g_train,
+            k,
+            target,
+            [0.0, 9.0, g_final[k as usize]],
+            &[0, 1, 3],
+            &mdp,
+        );
+        r.curves
+            .push((g_train.into(), vec![1.0, 2.0, 3.0 + k as f64], 0));
+        runs.push(r);
+    }
+    let a = analyse(&sweep, &runs, Options::default()).unwrap();
+    assert_eq!(a.cells.len(), 2);
+    let c = a.cells.iter().find(|c| c.target == target).unwrap();
+    assert_eq!((c.n_l, c.n_g, c.n_paired), (4, 3, 3));
+    assert_eq!(c.l_final, l_final);
+    assert_eq!(c.g_final, g_final);
+    let t = stats::student_t_test(&g_final, &l_final).unwrap();
+    assert_eq!(c.student.unwrap().p_value, t.p_value);
+    // One non-trivial cell: Holm leaves its p as it is.
+    assert_eq!(c.p_holm, t.p_value);
+    assert_eq!(c.verdict, Verdict::GBetter);
+    assert!(!c.trivial);
+    // Exploration by state coverage: L met states {0, 1, 2}, G {0, 1, 3}; a pair (s, a)
+    // counts when s was visited, so P_LG = rows of {0, 1} over rows of {0, 1, 2, 3}.
+    let rows = |s: usize| mdp.rows(s).len() as f64;
+    let either = rows(0) + rows(1) + rows(2) + rows(3);
+    let e = c.exploration.as_ref().unwrap();
+    assert!((e.by_state.p_lg - 100.0 * (rows(0) + rows(1)) / either).abs() < 1e-12);
+    assert!((e.by_state.p_l - 100.0 * rows(2) / either).abs() < 1e-12);
+    assert!((e.by_state.p_g - 100.0 * rows(3) / either).abs() < 1e-12);
+    assert!((e.by_state.d_lg - (e.by_state.p_l + e.by_state.p_g)).abs() < 1e-12);
+    // By actions taken: one row per state, so 2 shared of 4.
+    assert!((e.by_action.p_lg - 50.0).abs() < 1e-12);
+    assert_eq!(e.by_state.per_seed_d_lg.len(), 3);
+    // The grid of the first paired seed marks exactly those rows.
+    let both = e.grid.cells.iter().filter(|x| x.2 == 1).count() as f64;
+    assert_eq!(both, rows(0) + rows(1));
+
+    // The σ = 0 comparison trains L and G alike: trivial, no difference by construction.
+    let trivial = a.cells.iter().find(|c| c.target == g_train).unwrap();
+    assert!(trivial.trivial);
+    assert_eq!(trivial.verdict, Verdict::NoDifference);
+    assert!(trivial.p_holm.is_nan());
+
+    // Regret against R* of the noise-free target: Σ over blocks of R* - mean score.
+    let r_star = dp::undiscounted(&mdp, None, sweep.protocol.max_steps).v[0];
+    let reg = trivial.regret.as_ref().unwrap();
+    assert!((reg.r_star - r_star).abs() < 1e-9);
+    let mean_curve = [1.0, 2.0, 4.0]; // seeds 0..3 of G give 3, 4, 5 at the last block
+    let want: f64 = mean_curve.iter().map(|m| r_star - m).sum();
+    assert!(
+        (reg.g_regret - want).abs() < 1e-9,
+        "{} vs {want}",
+        reg.g_regret
+    );
+}
+
+#[test]
+fn one_seed_and_no_variance_are_undetermined_not_significant() {
+    let sweep = sweep();
+    let mdp = v3();
+    let target = "v3/random/0.5";
+    let runs = vec![
+        record(target, 0, target, [0.0, 0.0, 5.0], &[0], &mdp),
+        record("v3/random/0", 0, target, [0.0, 0.0, 9.0], &[0], &mdp),
+    ];
+    let a = analyse(&sweep, &runs, Options::default()).unwrap();
+    let c = a.cells.iter().find(|c| c.target == target).unwrap();
+    assert!(c.student.is_none_or(|t| t.p_value.is_nan()));
+    assert_eq!(c.verdict, Verdict::Undetermined);
+    assert!(c.l_curve[2].sem.is_nan());
+}
