@@ -132,10 +132,14 @@ pub struct ComparisonFile {
 pub enum PlanError {
     #[error("{file}: {message}")]
     Toml { file: String, message: String },
-    #[error("{file}: key `{key}`: {message}")]
+    #[error("{file}: key `{key}`{}: {message}", where_written(*line, *from_set))]
     Value {
         file: String,
         key: String,
+        /// The line of the file that sets the key, when it is written there.
+        line: Option<usize>,
+        /// The value came from a `--set` override.
+        from_set: bool,
         message: String,
     },
     #[error("{file}: --set {assignment:?}: {message}")]
@@ -223,7 +227,67 @@ pub fn parse_sweep(
             message: e.to_string().trim_end().into(),
         })?;
     }
-    resolve(file, &sweep, layout_text)
+    resolve(file, &sweep, layout_text).map_err(|e| match e {
+        PlanError::Value {
+            file, key, message, ..
+        } => {
+            let overridden = overrides
+                .iter()
+                .any(|o| o.split_once('=').is_some_and(|(k, _)| k.trim() == key));
+            let line = if overridden {
+                None
+            } else {
+                line_of(text, &key)
+            };
+            PlanError::Value {
+                file,
+                key,
+                line,
+                from_set: overridden,
+                message,
+            }
+        }
+        other => other,
+    })
+}
+
+fn where_written(line: Option<usize>, from_set: bool) -> String {
+    match (line, from_set) {
+        (_, true) => " (from --set)".into(),
+        (Some(l), false) => format!(" (line {l})"),
+        (None, false) => String::new(),
+    }
+}
+
+/// The line (1-based) where a key is written: `seeds`, `protocol.blocks`, `noise[1]`.
+fn line_of(text: &str, key: &str) -> Option<usize> {
+    let lines: Vec<&str> = text.lines().map(str::trim).collect();
+    let is_key = |l: &str, k: &str| {
+        l.strip_prefix(k)
+            .is_some_and(|rest| rest.trim_start().starts_with('='))
+    };
+    if let Some((group, index)) = key.strip_suffix(']').and_then(|k| k.split_once('[')) {
+        let header = format!("[[{group}]]");
+        let index: usize = index.parse().ok()?;
+        return lines
+            .iter()
+            .enumerate()
+            .filter(|(_, l)| **l == header)
+            .nth(index)
+            .map(|(i, _)| i + 1);
+    }
+    let (table, name) = key
+        .split_once('.')
+        .map_or((None, key), |(t, n)| (Some(t), n));
+    let mut current: Option<&str> = None;
+    for (i, l) in lines.iter().enumerate() {
+        if l.starts_with('[') {
+            current = Some(l.trim_matches(|c| c == '[' || c == ']'));
+        } else if current == table && is_key(l, name) {
+            return Some(i + 1);
+        }
+    }
+    None
 }
 
 /// `a.b=value`: the value is read as TOML (`50`, `0.1`, `[1, 2]`, `"x"`), else as a string.
@@ -254,6 +318,8 @@ fn resolve(
     let bad = |key: &str, message: String| PlanError::Value {
         file: file.into(),
         key: key.into(),
+        line: None,
+        from_set: false,
         message,
     };
     if f.seeds == 0 {

@@ -382,3 +382,133 @@ fn ci_runs_the_test_command_of_the_readme() {
     assert_eq!(ci_commands, [command]);
     assert!(ci.contains("set -euo pipefail"));
 }
+
+#[test]
+fn train_prints_curves_per_target() {
+    let v = json(&[
+        "train",
+        "v3",
+        "--agent",
+        "sarsa-egreedy",
+        "--seeds",
+        "4",
+        "--episodes",
+        "200",
+        "--test-on",
+        "random/0.5",
+        "--test-on",
+        "v3/teleporting:0.5/0",
+        "--json",
+    ]);
+    let targets = v["targets"].as_array().unwrap();
+    assert_eq!(targets.len(), 2);
+    assert_eq!(targets[0]["target"], "v3/random/0.5");
+    assert_eq!(targets[1]["target"], "v3/teleporting:0.5/0");
+    for t in targets {
+        assert_eq!(t["curve_mean"].as_array().unwrap().len(), 20);
+        assert_eq!(t["curve_sem"].as_array().unwrap().len(), 20);
+        assert_eq!(t["per_seed_final"].as_array().unwrap().len(), 4);
+        let finals: Vec<f64> = t["per_seed_final"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        let mean = finals.iter().sum::<f64>() / 4.0;
+        assert!((t["final_mean"].as_f64().unwrap() - mean).abs() < 1e-9);
+        assert!(t["final_sem"].as_f64().unwrap() >= 0.0);
+    }
+    // The same command prints the same numbers.
+    let again = json(&[
+        "train",
+        "v3",
+        "--agent",
+        "sarsa-egreedy",
+        "--seeds",
+        "4",
+        "--episodes",
+        "200",
+        "--test-on",
+        "random/0.5",
+        "--test-on",
+        "v3/teleporting:0.5/0",
+        "--json",
+    ]);
+    assert_eq!(v["targets"], again["targets"]);
+}
+
+#[test]
+fn train_refuses_bad_input() {
+    assert_bad(
+        &["train", "v3", "--agent", "qlearning-softmax"],
+        "unknown agent",
+    );
+    assert_bad(
+        &["train", "v3", "--agent", "sarsa-egreedy", "--seeds", "0"],
+        "--seeds",
+    );
+    assert_bad(
+        &["train", "v3", "--agent", "sarsa-egreedy", "--episodes", "0"],
+        "at least 1",
+    );
+    assert_bad(
+        &[
+            "train",
+            "v3",
+            "--agent",
+            "sarsa-egreedy",
+            "--episodes",
+            "95",
+        ],
+        "does not divide",
+    );
+    assert_bad(
+        &[
+            "train",
+            "v3",
+            "--agent",
+            "sarsa-egreedy",
+            "--test-on",
+            "v2/random/0.5",
+        ],
+        "layout",
+    );
+    assert_bad(
+        &[
+            "train",
+            "v3",
+            "--agent",
+            "sarsa-egreedy",
+            "--test-on",
+            "following:0.3/0",
+        ],
+        "does not fit",
+    );
+}
+
+#[test]
+fn sweep_file_errors_name_the_key_and_line() {
+    let dir = scratch("sweep-file");
+    let file = dir.join("bad.toml");
+    std::fs::write(
+        &file,
+        "store = \"x.sqlite\"\nseeds = 2\nagents = [\"sarsa-egreedy\"]\ncolour = 3\n",
+    )
+    .unwrap();
+    let f = file.to_str().unwrap();
+    assert_bad(&["plan", f, "--no-estimate"], "line 4");
+    std::fs::write(&file, "store = \"x.sqlite\"\nseeds = 0\nagents = [\"sarsa-egreedy\"]\n[[noise]]\nlayouts = [\"v3\"]\nsigmas = [0.5]\n").unwrap();
+    assert_bad(&["plan", f, "--no-estimate"], "`seeds` (line 2)");
+    std::fs::write(&file, "store = \"x.sqlite\"\nseeds = 2\nagents = [\"sarsa-egreedy\"]\n[[noise]]\nlayouts = [\"v9\"]\nsigmas = [0.5]\n").unwrap();
+    assert_bad(&["plan", f, "--no-estimate"], "unknown layout \"v9\"");
+    assert_bad(
+        &[
+            "plan",
+            repo_file("configs/quick.toml").to_str().unwrap(),
+            "--no-estimate",
+            "--set",
+            "protocol.blocks=-3",
+        ],
+        "--set",
+    );
+}

@@ -124,14 +124,21 @@ pub fn train_command(args: &TrainArgs) -> Result<()> {
     let mut targets = Vec::new();
     for t in &args.test_on {
         let what = format!("--test-on {t:?}");
-        let (dynamics, sigma) = match t.rsplit_once('/') {
-            Some((d, s)) => (
-                d,
-                s.parse::<f64>()
-                    .with_context(|| format!("{what}: sigma {s:?} is not a number"))?,
+        // DYNAMICS/SIGMA, or LAYOUT/DYNAMICS/SIGMA with the training layout.
+        let parts: Vec<&str> = t.split('/').collect();
+        let (dynamics, sigma) = match parts.as_slice() {
+            [d] => (*d, "0"),
+            [d, s] => (*d, *s),
+            [l, d, s] if *l == layout.name => (*d, *s),
+            [l, _, _] => bail!(
+                "{what}: the target is on layout {l} but the agent trains on {}: targets must share the training layout",
+                layout.name
             ),
-            None => (t.as_str(), 0.0),
+            _ => bail!("{what}: write DYNAMICS/SIGMA, e.g. random/0.5"),
         };
+        let sigma: f64 = sigma
+            .parse()
+            .with_context(|| format!("{what}: sigma {sigma:?} is not a number"))?;
         targets.push(world(Some(dynamics), sigma, &what)?);
     }
     if targets.is_empty() {
