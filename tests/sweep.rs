@@ -415,3 +415,91 @@ fn a_worker_of_another_protocol_version_is_refused_and_the_sweep_completes() {
     assert!(child.wait().unwrap().success(), "{}", rest.join("\n"));
     assert_eq!(digest(&store), want);
 }
+
+/// Starts a sweep and returns it with its id (read from its first line on stderr) and the
+/// reader of the rest of its stderr.
+fn spawn_with_id(
+    args: &[String],
+) -> (Child, String, std::io::BufReader<std::process::ChildStderr>) {
+    use std::io::BufRead;
+    let mut child = spawn(args);
+    let mut stderr = std::io::BufReader::new(child.stderr.take().unwrap());
+    let mut first = String::new();
+    stderr.read_line(&mut first).unwrap();
+    let id = first
+        .strip_prefix("sweep ")
+        .and_then(|l| l.split(':').next())
+        .expect("the sweep id")
+        .to_string();
+    (child, id, stderr)
+}
+
+fn rest(stderr: std::io::BufReader<std::process::ChildStderr>) -> String {
+    use std::io::BufRead;
+    stderr
+        .lines()
+        .map_while(Result::ok)
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+#[test]
+fn workers_started_by_hand_serve_a_sweep() {
+    let dir = scratch("by-hand");
+    let want = reference(&dir, &[]);
+    let store = dir.join("h.sqlite");
+    let (mut child, id, stderr) = spawn_with_id(&small(&store, &["--workers", "0", "--no-report"]));
+    let worker = Path::new(indoor()).with_file_name("indoor-worker");
+    let workers: Vec<Child> = (0..2)
+        .map(|i| {
+            Command::new(&worker)
+                .args(["--sweep", &id, "--worker-id", &format!("hand{i}")])
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    let status = child.wait().unwrap();
+    let log = rest(stderr);
+    assert!(status.success(), "{log}");
+    for mut w in workers {
+        assert!(
+            w.wait().unwrap().success(),
+            "a worker exits 0 when told to shut down"
+        );
+    }
+    assert_eq!(digest(&store), want);
+}
+
+#[test]
+fn ctrl_c_finishes_the_jobs_in_flight_and_resumes_later() {
+    let dir = scratch("ctrl-c");
+    let want = reference(&dir, SLOW);
+    for signals in [1, 2] {
+        let store = dir.join(format!("c{signals}.sqlite"));
+        let args = small(&store, &[&["--workers", "2", "--no-report"], SLOW].concat());
+        let (mut child, _, stderr) = spawn_with_id(&args);
+        assert!(
+            wait_until(Duration::from_secs(30), || done(&store) >= 1),
+            "some jobs done"
+        );
+        // As a terminal's Ctrl-C: the whole process group.
+        let pgid = -(child.id() as i32);
+        kill(pgid, "INT");
+        if signals == 2 {
+            std::thread::sleep(Duration::from_millis(100));
+            kill(pgid, "INT");
+        }
+        let status = child.wait().unwrap();
+        let log = rest(stderr);
+        assert_eq!(status.code(), Some(130), "{signals} signal(s): {log}");
+        let expected = if signals == 1 {
+            "finishing the jobs in flight"
+        } else {
+            "stopping now"
+        };
+        assert!(log.contains(expected), "{log}");
+        let o = run(&args);
+        assert!(o.status.success(), "{}", text(&o));
+        assert_eq!(digest(&store), want, "{signals} signal(s)");
+    }
+}

@@ -391,19 +391,28 @@ impl<'a> Dispatcher<'a> {
     }
 
     /// Tells the workers to stop (they ask, get "shutdown") and waits for the local ones.
+    /// Every worker still alive (local or started by hand) asks once more and is told to
+    /// shut down; local ones are then waited for.
     fn finish(mut self, draining: bool) -> Result<Ending> {
         let until = Instant::now() + Duration::from_secs(10);
-        while !self.local.is_empty() && Instant::now() < until {
+        let mut told = std::collections::BTreeSet::new();
+        loop {
+            self.local
+                .retain_mut(|w| !matches!(w.child.try_wait(), Ok(Some(_))));
+            let live = self.bus.live_workers()?;
+            let waiting = live.iter().any(|w| !told.contains(w));
+            if (self.local.is_empty() && !waiting) || Instant::now() >= until {
+                break;
+            }
             if let Some(Incoming::Request(req)) = self.bus.recv(Duration::from_millis(50))? {
                 let worker = req.worker_id().to_string();
                 if let Some(bytes) = req.previous() {
                     self.take_outcome(&worker, decode_payload("job outcome", bytes))?;
                 }
                 self.bus.reply(req, ReplyRef::Shutdown)?;
+                told.insert(worker);
             }
             self.bus.wake_workers()?;
-            self.local
-                .retain_mut(|w| !matches!(w.child.try_wait(), Ok(Some(_))));
         }
         self.kill_local();
         let counts = self.store.counts()?;
