@@ -303,6 +303,8 @@ impl<'a> Dispatcher<'a> {
                     short(&out.job_id)
                 ));
                 self.queue.push_front(out.job_id);
+                // Workers told to wait may take it now.
+                self.bus.wake_workers()?;
             }
             Released::Failed { attempts } => {
                 self.progress.log(&format!(
