@@ -53,14 +53,16 @@ mod tests {
     use super::*;
     use rand::Rng as _;
 
+    const PINNED_HASH: u64 = 17_417_461_296_136_423_259;
+    const PINNED_DERIVE: u64 = 12_060_850_816_066_526_012;
+    const PINNED_FIRST_DRAW: u64 = 4_949_367_266_405_134_984;
+
     #[test]
     fn hash_and_generator_are_pinned() {
         // Changing these values changes every published result: do it on purpose only.
-        assert_eq!(stable_hash(b"indoor"), stable_hash(b"indoor"));
+        assert_eq!(stable_hash(b"indoor"), PINNED_HASH);
+        assert_eq!(derive(&[1, 2]), PINNED_DERIVE);
         assert_ne!(derive(&[1, 2]), derive(&[2, 1]));
-        let mut r = rng(&[42]);
-        let first = r.next_u64();
-        let mut again = rng(&[42]);
-        assert_eq!(first, again.next_u64());
+        assert_eq!(rng(&[42]).next_u64(), PINNED_FIRST_DRAW);
     }
 }

@@ -14,6 +14,7 @@ impl Boltzmann {
     #[inline]
     pub fn choose(&self, q: &[f64], rng: &mut Rng) -> usize {
         // Subtracting the largest Q keeps exp() finite; the probabilities are unchanged.
+        debug_assert!(q.len() <= 8, "the games have at most 4 actions");
         let top = q.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let mut weights = [0.0; 8];
         let mut total = 0.0;
