@@ -139,6 +139,16 @@ pub struct VerdictGroups {
     pub test: Option<TTest>,
 }
 
+/// The paper's Fig. 6 e/f: per game, mean D_LG of the cells where G > L against those where
+/// L > G ("vice-versa"), with a two-sided Student t-test.
+#[derive(Debug, Clone, Serialize)]
+pub struct GameVerdictGroups {
+    pub game: GameKind,
+    pub g_better_d_lg: Vec<f64>,
+    pub l_better_d_lg: Vec<f64>,
+    pub test: Option<TTest>,
+}
+
 #[derive(Debug, Clone, Serialize)]
 pub struct GameCorrelation {
     pub game: GameKind,
@@ -151,6 +161,7 @@ pub struct GameCorrelation {
 pub struct Analysis {
     pub cells: Vec<Cell>,
     pub d_lg_by_verdict: VerdictGroups,
+    pub d_lg_by_verdict_per_game: Vec<GameVerdictGroups>,
     pub correlations: Vec<GameCorrelation>,
     pub regret_noise_draws: usize,
     pub bootstrap_seed: u64,
@@ -296,6 +307,26 @@ pub fn analyse(sweep: &Sweep, runs: &[RunRecord], options: Options) -> Result<An
         .filter_map(|c| d_lg(c))
         .collect();
     let test = stats::student_t_test(&g_better, &others).ok();
+    let mut per_game = Vec::new();
+    for game in [GameKind::Pacman, GameKind::Pong, GameKind::Breakout] {
+        let of = |v: Verdict| -> Vec<f64> {
+            live.iter()
+                .filter(|c| c.game == game && c.verdict == v)
+                .filter_map(|c| d_lg(c))
+                .collect()
+        };
+        let (g_better, l_better) = (of(Verdict::GBetter), of(Verdict::LBetter));
+        if g_better.is_empty() && l_better.is_empty() {
+            continue;
+        }
+        let test = stats::student_t_test(&g_better, &l_better).ok();
+        per_game.push(GameVerdictGroups {
+            game,
+            g_better_d_lg: g_better,
+            l_better_d_lg: l_better,
+            test,
+        });
+    }
     let mut correlations = Vec::new();
     for game in [GameKind::Pacman, GameKind::Pong, GameKind::Breakout] {
         let mine: Vec<&&Cell> = live.iter().filter(|c| c.game == game).collect();
@@ -315,6 +346,7 @@ pub fn analyse(sweep: &Sweep, runs: &[RunRecord], options: Options) -> Result<An
     }
     Ok(Analysis {
         cells,
+        d_lg_by_verdict_per_game: per_game,
         d_lg_by_verdict: VerdictGroups {
             g_better_d_lg: g_better,
             others_d_lg: others,

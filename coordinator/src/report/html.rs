@@ -594,7 +594,7 @@ fn d_lg(h: &mut String, analysis: &Analysis) {
     let _ = writeln!(
         h,
         r#"<h2 id="dlg">D<sub>LG</sub> and the outcome</h2>
-<p class="note">As the paper's Fig. 6 (e, f): mean D<sub>LG</sub> (state coverage) of the non-trivial cells where G &gt; L, against all the others (L &gt; G, no difference, undetermined), with SEM whiskers and each cell as a dot; two-sided Student t-test between the groups. Then, per game, Spearman's ρ between a cell's D<sub>LG</sub> and R<sub>G</sub> − R<sub>L</sub> (its final mean scores); the paper reports ρ = 0.43 for PacMan and 0.26 for Pong, both p &lt; 0.005.</p>
+<p class="note">As the paper's Fig. 6 (e, f): mean D<sub>LG</sub> (state coverage) of the non-trivial cells where G &gt; L, against all the others (L &gt; G, no difference, undetermined), with SEM whiskers and each cell as a dot; two-sided Student t-test between the groups; then the same per game with G &gt; L against L &gt; G, as the paper's panels. Then, per game, Spearman's ρ between a cell's D<sub>LG</sub> and R<sub>G</sub> − R<sub>L</sub> (its final mean scores); the paper reports ρ = 0.43 for PacMan and 0.26 for Pong, both p &lt; 0.005, for "R<sub>LG</sub> = R<sub>G</sub> − R<sub>L</sub>", although its own finding (D<sub>LG</sub> higher where L &gt; G) implies a negative ρ for that difference: its figure may be for R<sub>L</sub> − R<sub>G</sub>, which flips the sign.</p>
 <div class="panels"><figure>{}<figcaption>{}</figcaption></figure>"#,
         figures::d_lg_bars(
             &[
@@ -614,6 +614,39 @@ fn d_lg(h: &mut String, analysis: &Analysis) {
         ),
         escape(&test)
     );
+    // Per game, G > L against L > G (the paper's "vice-versa").
+    for groups in &analysis.d_lg_by_verdict_per_game {
+        let test = match groups.test {
+            Some(t) => format!(
+                "Student t = {}, df = {}, p = {}",
+                num(t.statistic, 3),
+                df(t.df),
+                p(t.p_value)
+            ),
+            None => format!("t-test {NA} (a group is empty)"),
+        };
+        let _ = writeln!(
+            h,
+            "<figure>{}<figcaption>{}</figcaption></figure>",
+            figures::d_lg_bars(
+                &[
+                    BarGroup {
+                        label: "G > L".into(),
+                        values: &groups.g_better_d_lg,
+                        color: figures::GROUP_G_COLOR
+                    },
+                    BarGroup {
+                        label: "L > G".into(),
+                        values: &groups.l_better_d_lg,
+                        color: figures::GROUP_OTHER_COLOR
+                    },
+                ],
+                &format!("{}: D_LG by verdict", game_label(groups.game)),
+                &test
+            ),
+            escape(&test)
+        );
+    }
     for corr in &analysis.correlations {
         let points: Vec<Point> = analysis
             .cells
