@@ -20,6 +20,10 @@ pub const ITEM_REWARD: f64 = 10.0;
 /// Reward for reaching a win (+) or lose (-) state.
 pub const TERMINAL_REWARD: f64 = 500.0;
 
+/// The most states an explicit MDP may have (a user's big layout gets an error, not an
+/// exhausted machine). The paper's largest has 1825.
+pub const MAX_STATES: usize = 20_000_000;
+
 /// A finite MDP with its states' identities.
 #[derive(Debug, Clone)]
 pub struct Mdp {
@@ -57,6 +61,12 @@ impl Mdp {
         let mut merged: Vec<(u32, f64)> = Vec::new();
         let mut s = 0;
         while s < code.len() {
+            if code.len() > MAX_STATES {
+                return Err(GameError::TooManyStates {
+                    layout: layout.name.clone(),
+                    limit: MAX_STATES,
+                });
+            }
             let state = code[s];
             let k = game.state_kind(state);
             kind.push(k);

@@ -159,6 +159,10 @@ pub enum GameError {
     Layout(#[from] LayoutError),
     #[error(transparent)]
     Dynamics(#[from] DynamicsError),
+    #[error(
+        "{layout}: more than {limit} reachable states; the explicit MDP would not fit in memory"
+    )]
+    TooManyStates { layout: String, limit: usize },
 }
 
 /// One game variant: a layout with its rules and dynamics.
