@@ -77,24 +77,28 @@ impl UnitNoise {
     }
 
     /// The state j with Σ_{i<j} |z_i| ≤ v < Σ_{i≤j} |z_i| in row r, for v in [0, row sum).
+    /// The block's values are drawn one by one and the scan stops at the state: on average
+    /// half a block is regenerated.
     fn locate(&self, r: usize, v: f64) -> usize {
         let cum = &self.block_cum[r * self.n_blocks..(r + 1) * self.n_blocks];
         let b = cum.partition_point(|&c| c <= v).min(self.n_blocks - 1);
         let mut rest = v - if b == 0 { 0.0 } else { cum[b - 1] };
-        let mut values = [0.0; BLOCK];
-        let len = self.block_values(r, b, &mut values);
-        for (j, &x) in values[..len].iter().enumerate() {
+        let len = BLOCK.min(self.n_states - b * BLOCK);
+        let mut rng = seed::rng(&[self.key, r as u64, b as u64]);
+        let mut last_with_mass = 0;
+        for j in 0..len {
+            let z: f64 = StandardNormal.sample(&mut rng);
+            let x = z.abs();
             if rest < x {
                 return b * BLOCK + j;
             }
             rest -= x;
+            if x > 0.0 {
+                last_with_mass = j;
+            }
         }
         // Rounding put v at the very end of the block: the last state with noise mass.
-        let last = values[..len]
-            .iter()
-            .rposition(|&x| x > 0.0)
-            .unwrap_or(len - 1);
-        b * BLOCK + last
+        b * BLOCK + last_with_mass
     }
 }
 
