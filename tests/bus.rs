@@ -64,8 +64,10 @@ fn shm_usage(sweep: &Sweep) -> (u64, u64) {
     let prefix = protocol::shm_prefix(&sweep.0);
     let mut total = (0, 0);
     for entry in std::fs::read_dir("/dev/shm").unwrap().flatten() {
-        if entry.file_name().to_string_lossy().starts_with(&prefix) {
-            let meta = entry.metadata().unwrap();
+        // Another test's files may vanish between the listing and the look: only ours count.
+        if entry.file_name().to_string_lossy().starts_with(&prefix)
+            && let Ok(meta) = entry.metadata()
+        {
             total.0 += meta.len();
             total.1 += meta.blocks() * 512;
         }
