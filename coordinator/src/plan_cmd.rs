@@ -97,7 +97,12 @@ pub fn plan_command(args: &PlanArgs) -> Result<()> {
 /// Returns (seconds on one core, runs timed).
 pub fn estimate_seconds(sweep: &Sweep, plan: &Plan) -> Result<(f64, usize)> {
     const SEEDS: u64 = 2;
-    let (short, long) = (1usize, 4usize.min(sweep.protocol.blocks.max(2)));
+    // Later blocks cost more (agents that survive longer play longer episodes): fit over a
+    // span that reaches past the first blocks.
+    let (short, long) = (
+        2usize.min(sweep.protocol.blocks),
+        12usize.min(sweep.protocol.blocks.max(3)),
+    );
     let mut layouts: Vec<&str> = Vec::new();
     for job in &plan.jobs {
         let l = job.runs[0].train.layout.as_str();
