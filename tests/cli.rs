@@ -512,3 +512,17 @@ fn sweep_file_errors_name_the_key_and_line() {
         "--set",
     );
 }
+
+#[test]
+fn plan_counts_the_quick_sweep_and_estimates_its_time() {
+    let out = ok(&["plan", repo_file("configs/quick.toml").to_str().unwrap()]);
+    // 5 noise targets over v2, v3, p1, b1, b3 plus 2 semantic: 9 comparisons x 2 agents.
+    assert!(out.contains("comparisons 9 (noise 7, semantic 2"), "{out}");
+    assert!(out.contains("jobs       30 (up to 5 seeds each)"), "{out}");
+    let estimate = out
+        .lines()
+        .find(|l| l.starts_with("estimate"))
+        .expect("an estimate line");
+    let seconds: f64 = estimate.split_whitespace().nth(1).unwrap().parse().unwrap();
+    assert!(seconds > 0.0, "{estimate}");
+}
