@@ -383,23 +383,25 @@ fn ci_runs_the_test_command_of_the_readme() {
     assert!(ci.contains("set -euo pipefail"));
 }
 
+const TRAIN_TWO_TARGETS: &[&str] = &[
+    "train",
+    "v3",
+    "--agent",
+    "sarsa-egreedy",
+    "--seeds",
+    "4",
+    "--episodes",
+    "200",
+    "--test-on",
+    "random/0.5",
+    "--test-on",
+    "v3/teleporting:0.5/0",
+    "--json",
+];
+
 #[test]
 fn train_prints_curves_per_target() {
-    let v = json(&[
-        "train",
-        "v3",
-        "--agent",
-        "sarsa-egreedy",
-        "--seeds",
-        "4",
-        "--episodes",
-        "200",
-        "--test-on",
-        "random/0.5",
-        "--test-on",
-        "v3/teleporting:0.5/0",
-        "--json",
-    ]);
+    let v = json(TRAIN_TWO_TARGETS);
     let targets = v["targets"].as_array().unwrap();
     assert_eq!(targets.len(), 2);
     assert_eq!(targets[0]["target"], "v3/random/0.5");
@@ -419,21 +421,7 @@ fn train_prints_curves_per_target() {
         assert!(t["final_sem"].as_f64().unwrap() >= 0.0);
     }
     // The same command prints the same numbers.
-    let again = json(&[
-        "train",
-        "v3",
-        "--agent",
-        "sarsa-egreedy",
-        "--seeds",
-        "4",
-        "--episodes",
-        "200",
-        "--test-on",
-        "random/0.5",
-        "--test-on",
-        "v3/teleporting:0.5/0",
-        "--json",
-    ]);
+    let again = json(TRAIN_TWO_TARGETS);
     assert_eq!(v["targets"], again["targets"]);
 }
 

@@ -374,23 +374,13 @@ fn spoiled_results_are_refused_and_nothing_is_lost() {
 
 #[test]
 fn a_worker_of_another_protocol_version_is_refused_and_the_sweep_completes() {
-    use std::io::{BufRead, BufReader};
     let dir = scratch("version");
     let want = reference(&dir, SLOW);
     let store = dir.join("v.sqlite");
-    let mut child = spawn(&small(
+    let (mut child, id, stderr) = spawn_with_id(&small(
         &store,
         &[&["--workers", "1", "--no-report"], SLOW].concat(),
     ));
-    // The first line names the sweep id: "sweep <id>: ...".
-    let mut stderr = BufReader::new(child.stderr.take().unwrap());
-    let mut first = String::new();
-    stderr.read_line(&mut first).unwrap();
-    let id = first
-        .strip_prefix("sweep ")
-        .and_then(|l| l.split(':').next())
-        .expect("the sweep id")
-        .to_string();
     let worker = Path::new(indoor()).with_file_name("indoor-worker");
     let bad = Command::new(worker)
         .args([
@@ -411,8 +401,8 @@ fn a_worker_of_another_protocol_version_is_refused_and_the_sweep_completes() {
         "{}",
         text(&bad)
     );
-    let rest: Vec<String> = stderr.lines().map_while(Result::ok).collect();
-    assert!(child.wait().unwrap().success(), "{}", rest.join("\n"));
+    let log = rest(stderr);
+    assert!(child.wait().unwrap().success(), "{log}");
     assert_eq!(digest(&store), want);
 }
 

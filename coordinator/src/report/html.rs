@@ -580,9 +580,9 @@ fn exploration(h: &mut String, analysis: &Analysis) {
     h.push_str("</details>\n");
 }
 
-fn d_lg(h: &mut String, analysis: &Analysis) {
-    let g = &analysis.d_lg_by_verdict;
-    let test = match g.test {
+/// A t-test between two groups of cells, as the figures' subtitles say it.
+fn t_test_text(test: Option<TTest>) -> String {
+    match test {
         Some(t) => format!(
             "Student t = {}, df = {}, p = {}",
             num(t.statistic, 3),
@@ -590,7 +590,12 @@ fn d_lg(h: &mut String, analysis: &Analysis) {
             p(t.p_value)
         ),
         None => format!("t-test {NA} (a group is empty)"),
-    };
+    }
+}
+
+fn d_lg(h: &mut String, analysis: &Analysis) {
+    let g = &analysis.d_lg_by_verdict;
+    let test = t_test_text(g.test);
     let _ = writeln!(
         h,
         r#"<h2 id="dlg">D<sub>LG</sub> and the outcome</h2>
@@ -616,15 +621,7 @@ fn d_lg(h: &mut String, analysis: &Analysis) {
     );
     // Per game, G > L against L > G (the paper's "vice-versa").
     for groups in &analysis.d_lg_by_verdict_per_game {
-        let test = match groups.test {
-            Some(t) => format!(
-                "Student t = {}, df = {}, p = {}",
-                num(t.statistic, 3),
-                df(t.df),
-                p(t.p_value)
-            ),
-            None => format!("t-test {NA} (a group is empty)"),
-        };
+        let test = t_test_text(groups.test);
         let _ = writeln!(
             h,
             "<figure>{}<figcaption>{}</figcaption></figure>",
