@@ -206,9 +206,9 @@ impl Models {
         };
         for c in &sweep.comparisons {
             for w in [&c.target, &c.l_train, &c.g_train] {
-                if !models.mdps.contains_key(&key(w)) {
+                if let std::collections::hash_map::Entry::Vacant(slot) = models.mdps.entry(key(w)) {
                     let layout = Layout::parse(&w.layout, &w.layout_text)?;
-                    models.mdps.insert(key(w), Mdp::build(&layout, w.dynamics)?);
+                    slot.insert(Mdp::build(&layout, w.dynamics)?);
                 }
             }
             for train in [&c.l_train, &c.g_train] {

@@ -356,7 +356,8 @@ fn resolve(
             return Err(bad(k, format!("must be in [{lo}, {hi}], got {v}")));
         }
     }
-    if !(h.alpha > 0.0) {
+    // Written so that a NaN alpha is refused too.
+    if h.alpha.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
         return Err(bad("hyper.alpha", "must be > 0".into()));
     }
     if !(h.temperature > 0.0 && h.temperature.is_finite()) {

@@ -43,9 +43,10 @@ pub fn rng(parts: &[u64]) -> Rng {
 
 /// Stream labels, so that streams drawn from the same identity never coincide.
 pub mod stream {
-    pub const NOISE: u64 = 0x6e6f_6973_65;
-    pub const AGENT: u64 = 0x6167_656e_74;
-    pub const ENV: u64 = 0x656e_76;
+    // The ASCII bytes of the names.
+    pub const NOISE: u64 = 0x6e_6f69_7365;
+    pub const AGENT: u64 = 0x61_6765_6e74;
+    pub const ENV: u64 = 0x65_6e76;
 }
 
 #[cfg(test)]

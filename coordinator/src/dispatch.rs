@@ -274,10 +274,8 @@ impl<'a> Dispatcher<'a> {
                     .complete(&out.job_id, &out.job.runs, &results, outcome.seconds)
                 {
                     Ok(_) => {
-                        self.progress.job_done(
-                            out.job.runs.iter().map(|r| episodes(r)).sum(),
-                            outcome.seconds,
-                        );
+                        self.progress
+                            .job_done(out.job.runs.iter().map(episodes).sum(), outcome.seconds);
                         Ok(())
                     }
                     Err(crate::store::StoreError::BadResult { reason, .. }) => self.requeue(

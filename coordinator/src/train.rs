@@ -100,7 +100,7 @@ pub fn train_command(args: &TrainArgs) -> Result<()> {
     {
         bail!("--episodes, --block-size, --test-episodes and --max-steps must be at least 1");
     }
-    if args.episodes % args.block_size != 0 {
+    if !args.episodes.is_multiple_of(args.block_size) {
         bail!(
             "--block-size {} does not divide --episodes {}",
             args.block_size,

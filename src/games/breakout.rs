@@ -126,7 +126,7 @@ impl Breakout {
                     col += 1;
                 }
                 let run = (col - start) as usize;
-                if run % BRICK_WIDTH != 0 {
+                if !run.is_multiple_of(BRICK_WIDTH) {
                     return Err(layout.error_at(
                         Pos { col: start, row },
                         format!("a brick run is {run} cells wide: bricks are {BRICK_WIDTH} cells wide, so runs must be a multiple of {BRICK_WIDTH}"),
