@@ -2,8 +2,8 @@
 //! against brute force, dynamic programming on hand-checked cases.
 
 use indoor::dp;
-use indoor::games::{Dynamics, StateKind};
-use indoor::layout::{BUILTIN, GameKind, Layout, builtin};
+use indoor::games::{Dynamics, StateKind, experiment_dynamics};
+use indoor::layout::{BUILTIN, Layout, builtin};
 use indoor::mdp::Mdp;
 use indoor::noise::{DeltaEnv, expected_off_support_share};
 use indoor::seed;
@@ -66,18 +66,7 @@ fn all_variants() -> Vec<Mdp> {
     let mut out = Vec::new();
     for (name, text) in BUILTIN {
         let layout = Layout::parse(name, text).unwrap();
-        let dynamics: &[&str] = match layout.game {
-            GameKind::Pacman => &[
-                "random",
-                "directional:0.3",
-                "directional:0.6",
-                "teleporting:0.5",
-                "teleporting:0.2",
-            ],
-            GameKind::Pong => &["random", "following:0.3", "following:0.6"],
-            GameKind::Breakout => &["deterministic"],
-        };
-        for d in dynamics {
+        for d in experiment_dynamics(layout.game) {
             out.push(Mdp::build(&layout, d.parse().unwrap()).unwrap());
         }
     }

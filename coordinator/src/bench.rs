@@ -14,28 +14,13 @@ use std::time::{Duration, Instant};
 use anyhow::{Result, anyhow};
 use rand::RngExt;
 
-use indoor::games::Dynamics;
-use indoor::layout::{BUILTIN, GameKind, Layout, builtin};
+use indoor::games::{Dynamics, experiment_dynamics};
+use indoor::layout::{BUILTIN, Layout, builtin};
 use indoor::mdp::Mdp;
 use indoor::noise::{DeltaEnv, sample_standard};
 use indoor::seed;
 
 use crate::cli::BenchModelArgs;
-
-/// Every dynamics a game is run with in the experiments (SPEC 5.1).
-pub fn dynamics_of(game: GameKind) -> &'static [&'static str] {
-    match game {
-        GameKind::Pacman => &[
-            "random",
-            "directional:0.3",
-            "directional:0.6",
-            "teleporting:0.5",
-            "teleporting:0.2",
-        ],
-        GameKind::Pong => &["random", "following:0.3", "following:0.6"],
-        GameKind::Breakout => &["deterministic"],
-    }
-}
 
 struct Budget {
     min_time: Duration,
@@ -100,7 +85,7 @@ pub fn bench_model(args: &BenchModelArgs) -> Result<()> {
     )?;
     for (name, text) in BUILTIN {
         let layout = Layout::parse(name, text).map_err(|e| anyhow!(e))?;
-        for d in dynamics_of(layout.game) {
+        for d in experiment_dynamics(layout.game) {
             let dynamics: Dynamics = d.parse().map_err(|e| anyhow!("{e}"))?;
             let mdp = Mdp::build(&layout, dynamics).map_err(|e| anyhow!(e))?;
             let secs = time(&budget, || {

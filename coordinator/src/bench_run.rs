@@ -13,7 +13,7 @@ use indoor::agents::AGENT_NAMES;
 use indoor::layout::builtin;
 use indoor::run::{Protocol, RunSpec, WorldSpec, Worlds, run, run_job};
 
-use crate::config::{DEFAULT_SWEEP, load_sweep};
+use crate::config::{load_sweep, sweep_path};
 
 #[derive(Debug, Args)]
 pub struct BenchTrainArgs {
@@ -116,10 +116,7 @@ pub struct BenchSweepArgs {
 }
 
 pub fn bench_sweep(args: &BenchSweepArgs) -> Result<()> {
-    let config = args
-        .config
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(DEFAULT_SWEEP));
+    let config = sweep_path(&args.config);
     let workers = args
         .workers
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));

@@ -11,6 +11,11 @@ use indoor::plan::{Sweep, parse_sweep};
 /// The sweep file used when none is named.
 pub const DEFAULT_SWEEP: &str = "configs/quick.toml";
 
+/// The sweep file named on the command line, or the default one.
+pub fn sweep_path(arg: &Option<PathBuf>) -> PathBuf {
+    arg.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_SWEEP))
+}
+
 /// A parsed sweep with the text it came from.
 pub struct LoadedSweep {
     pub text: String,

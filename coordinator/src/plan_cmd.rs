@@ -10,7 +10,7 @@ use clap::Args;
 use indoor::plan::{ComparisonKind, Plan, Sweep};
 use indoor::run::{Protocol, run_job};
 
-use crate::config::{DEFAULT_SWEEP, load_sweep, sweep_id};
+use crate::config::{load_sweep, sweep_id, sweep_path};
 
 #[derive(Debug, Args)]
 pub struct PlanArgs {
@@ -26,10 +26,7 @@ pub struct PlanArgs {
 }
 
 pub fn plan_command(args: &PlanArgs) -> Result<()> {
-    let path = args
-        .config
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(DEFAULT_SWEEP));
+    let path = sweep_path(&args.config);
     let loaded = load_sweep(&path, &args.set)?;
     let sweep = &loaded.sweep;
     let plan = sweep.plan();

@@ -15,7 +15,7 @@ use clap::Args;
 
 use indoor_coordinator::bus::{BusOptions, CoordinatorBus, purge_sweep_files};
 
-use crate::config::{DEFAULT_SWEEP, load_sweep, sweep_id};
+use crate::config::{DEFAULT_SWEEP, load_sweep, sweep_id, sweep_path};
 use crate::dispatch::{DispatchOptions, Dispatcher, Ending};
 use crate::progress::Progress;
 use crate::store::{Opened, Store, StoreError, SweepInit};
@@ -99,10 +99,7 @@ fn git_commit() -> Option<String> {
 }
 
 pub fn run_command(args: &RunArgs) -> Result<()> {
-    let path = args
-        .config
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(DEFAULT_SWEEP));
+    let path = sweep_path(&args.config);
     let loaded = load_sweep(&path, &args.set)?;
     let sweep = &loaded.sweep;
     let id = sweep_id(sweep);

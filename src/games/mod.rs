@@ -152,6 +152,21 @@ impl Dynamics {
     }
 }
 
+/// Every dynamics a game is run with in the paper's experiments (SPEC 5.1).
+pub fn experiment_dynamics(game: GameKind) -> &'static [&'static str] {
+    match game {
+        GameKind::Pacman => &[
+            "random",
+            "directional:0.3",
+            "directional:0.6",
+            "teleporting:0.5",
+            "teleporting:0.2",
+        ],
+        GameKind::Pong => &["random", "following:0.3", "following:0.6"],
+        GameKind::Breakout => &["deterministic"],
+    }
+}
+
 /// Why a game could not be built from a layout and a dynamics.
 #[derive(Debug, Clone, Error, PartialEq)]
 pub enum GameError {
