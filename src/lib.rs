@@ -1,6 +1,6 @@
 //! The core of the Indoor-Training Effect engine: games turned into explicit MDPs, noise
-//! injection, dynamic programming, tabular agents, the experiment protocol, the messages
-//! between coordinator and workers, and statistics. No I/O: the binaries do that.
+//! injection, dynamic programming, tabular agents, the experiment protocol, sweep planning,
+//! statistics and the analysis. No I/O and no transport: the binaries and `indoor-bus` do that.
 
 pub mod agents;
 pub mod analysis;
@@ -11,7 +11,6 @@ pub mod layout;
 pub mod mdp;
 pub mod noise;
 pub mod plan;
-pub mod protocol;
 pub mod run;
 pub mod seed;
 pub mod stats;

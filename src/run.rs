@@ -155,6 +155,9 @@ pub enum RunError {
     NotPrepared(String),
 }
 
+/// Which MDP a world is: (layout text, dynamics).
+type MdpKey = (String, String);
+
 /// The models a set of runs needs, each built once: MDPs, δ-environments, and the row
 /// matching between a training MDP and a target MDP.
 #[derive(Default)]
@@ -163,7 +166,7 @@ pub struct Worlds {
     /// One unit draw per (MDP, noise seed), shared by every σ.
     units: HashMap<((String, String), u64), Arc<UnitNoise>>,
     noise: HashMap<((String, String), u64, u64), Arc<DeltaEnv>>,
-    row_maps: HashMap<((String, String), (String, String)), Arc<Vec<Option<u32>>>>,
+    row_maps: HashMap<(MdpKey, MdpKey), Arc<Vec<Option<u32>>>>,
 }
 
 impl Worlds {

@@ -17,8 +17,8 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 
 use indoor::plan::{Job, JobOutcome};
-use indoor::protocol::{ReplyRef, decode_payload, encode_payload};
-use indoor_coordinator::bus::{CoordinatorBus, Incoming, PendingRequest};
+use indoor_bus::frame::{PayloadError, ReplyRef, decode_payload, encode_payload};
+use indoor_bus::{CoordinatorBus, Incoming, PendingRequest};
 
 use crate::progress::Progress;
 use crate::store::{Released, Store};
@@ -242,7 +242,7 @@ impl<'a> Dispatcher<'a> {
     fn take_outcome(
         &mut self,
         worker: &str,
-        outcome: Result<JobOutcome, indoor::protocol::PayloadError>,
+        outcome: Result<JobOutcome, PayloadError>,
     ) -> Result<()> {
         let Some(out) = self.out.remove(worker) else {
             self.progress.log(&format!(

@@ -27,8 +27,7 @@ use cli::{BenchCommand, Cli, Command};
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    // iceoryx2 would warn that it runs on its default config; only its errors matter here.
-    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    indoor_bus::quiet_iceoryx2_logs();
     let result = match cli.command {
         Command::Mdp(args) => model::mdp_command(&args),
         Command::Export(args) => export::export_command(&args),

@@ -13,7 +13,7 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 
-use indoor_coordinator::bus::{BusOptions, CoordinatorBus, purge_sweep_files};
+use indoor_bus::{BusOptions, CoordinatorBus, purge_sweep_files};
 
 use crate::config::{DEFAULT_SWEEP, load_sweep, sweep_id, sweep_path};
 use crate::dispatch::{DispatchOptions, Dispatcher, Ending};

@@ -6,9 +6,10 @@ use std::time::{Duration, Instant};
 use clap::Parser;
 
 use indoor::plan::{Job, JobOutcome};
-use indoor::protocol::{decode_payload, encode_payload};
 use indoor::run::run_job;
-use indoor_worker::bus::{Answer, BusError, WorkerBus, WorkerOptions};
+use indoor_bus::{
+    BusError, PROTOCOL_VERSION, WorkerBus, WorkerOptions, decode_payload, encode_payload,
+};
 
 /// A sweep worker: connects to the coordinator of `--sweep`, pulls jobs until told to stop.
 #[derive(Debug, Parser)]
@@ -44,7 +45,7 @@ struct Args {
     #[arg(long, hide = true)]
     test_spoil_first_result: Option<String>,
     /// Test only: the protocol version to claim in requests.
-    #[arg(long, default_value_t = indoor::protocol::PROTOCOL_VERSION, hide = true)]
+    #[arg(long, default_value_t = PROTOCOL_VERSION, hide = true)]
     demo_wire_version: u32,
 }
 
@@ -55,7 +56,7 @@ const EXIT_INTERRUPTED: u8 = 130;
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    indoor_bus::quiet_iceoryx2_logs();
     let worker_id = args
         .worker_id
         .clone()
@@ -83,39 +84,24 @@ fn main() -> ExitCode {
     }
 }
 
-/// Pulls jobs until the coordinator says shut down. The first termination signal lets the
-/// job in hand finish and be delivered (the request then says "not idle" and the coordinator
-/// answers shutdown); a second one abandons it (the coordinator requeues it).
+/// Pulls jobs until the coordinator says shut down ([`WorkerBus::run`] is the loop and handles
+/// the signals: the first lets the job in hand finish and be delivered, a second abandons it).
 fn work(bus: &WorkerBus, args: &Args, wait: Duration) -> Result<(), BusError> {
-    let mut previous: Option<Vec<u8>> = None;
     let mut spoil = args.test_spoil_first_result.clone();
-    loop {
-        let idle = bus.termination_signals() == 0;
-        match bus.exchange(idle, previous.as_deref())? {
-            Answer::Job(bytes) if args.demo_echo => {
-                previous = Some(echo(&bytes, bus, args.demo_delay_ms))
-            }
-            Answer::Job(bytes) => match execute(&bytes, bus, args) {
-                Some(mut outcome) => {
-                    if let Some(how) = spoil.take() {
-                        outcome = match how.as_str() {
-                            "truncated" => outcome[..outcome.len() / 2].to_vec(),
-                            _ => (0..outcome.len().min(64))
-                                .map(|i| (i * 37 % 251) as u8)
-                                .collect(),
-                        };
-                    }
-                    previous = Some(outcome);
-                }
-                None => return Err(BusError::Interrupted),
-            },
-            Answer::Wait => {
-                previous = None;
-                bus.wait_for_work(wait);
-            }
-            Answer::Shutdown => return Ok(()),
+    bus.run(wait, |bytes, bus| {
+        if args.demo_echo {
+            return Some(echo(bytes, bus, args.demo_delay_ms));
         }
-    }
+        let outcome = execute(bytes, bus, args)?;
+        Some(match spoil.take().as_deref() {
+            None => outcome,
+            Some("truncated") => outcome[..outcome.len() / 2].to_vec(),
+            Some(_) => (0..outcome.len().min(64))
+                .map(|i| (i * 37 % 251) as u8)
+                .collect(),
+        })
+    })?;
+    Ok(())
 }
 
 /// Runs one job; the encoded outcome, or None if a second signal stopped it.

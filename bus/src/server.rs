@@ -1,7 +1,7 @@
-//! Coordinator side of the sweep bus: the single server of the sweep's iceoryx2
+//! The coordinator's end of the bus: the single server of the sweep's iceoryx2
 //! request-response service.
 //!
-//! Topology (all names are functions of the sweep id, see [`indoor::protocol`]):
+//! Topology (all names are functions of the sweep id, see [`crate::names`]):
 //!
 //! * request-response service `indoor/<sweep>/jobs`: request and response payloads are `[u8]`
 //!   slices, both user headers are [`FrameHeader`]. `max_servers(1)`: a request is delivered to
@@ -25,8 +25,6 @@
 use std::cell::Cell;
 use std::collections::BTreeSet;
 use std::fmt;
-use std::mem::MaybeUninit;
-use std::path::Path as StdPath;
 use std::time::{Duration, Instant};
 
 use iceoryx2::active_request::ActiveRequest;
@@ -35,24 +33,21 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::server::Server;
 use iceoryx2::prelude::*;
-use iceoryx2::service::port_factory::request_response::PortFactory as RequestResponseFactory;
 use iceoryx2::service::port_factory::server::ServerCreateError;
 
-use indoor::protocol::{
-    self, COORDINATOR_NODE_NAME, EncodeError, FrameHeader, IdError, ProtocolError, REPLY_EVENT,
-    REQUEST_EVENT, ReplyRef, WAKE_EVENT, decode_request, jobs_service_name, replies_event_name,
-    requests_event_name, shm_prefix, validate_id, worker_id_of_node,
+use crate::cleanup::{NodeLiveness, list_nodes, purge_sweep_files};
+use crate::frame::{FrameHeader, ProtocolError, ReplyRef, decode_request};
+use crate::names::{
+    COORDINATOR_NODE_NAME, REPLY_EVENT, WAKE_EVENT, replies_event_name, requests_event_name,
+    worker_id_of_node,
 };
-
-/// The iceoryx2 service flavour used by the bus (inter-process, single-threaded ports).
-pub type Ipc = ipc::Service;
-
-/// The longest a wait sleeps before it looks for termination signals again.
-pub const SIGNAL_POLL: Duration = Duration::from_millis(100);
+use crate::service::{
+    BusError, EventFactory, Ipc, JobsFactory, SIGNAL_POLL, Signals, create_node, ipc, jobs_service,
+    sweep_config,
+};
 
 type JobsServer = Server<Ipc, [u8], FrameHeader, [u8], FrameHeader>;
 type JobsActiveRequest = ActiveRequest<Ipc, [u8], FrameHeader, [u8], FrameHeader>;
-type JobsFactory = RequestResponseFactory<Ipc, [u8], FrameHeader, [u8], FrameHeader>;
 
 /// Sizing of the sweep's services.
 #[derive(Debug, Clone)]
@@ -76,52 +71,6 @@ impl Default for BusOptions {
 
 /// Client slots beyond `max_workers` (inspection tools, tests).
 const SPARE_CLIENTS: usize = 4;
-
-/// Errors of the coordinator bus.
-#[derive(Debug, thiserror::Error)]
-pub enum BusError {
-    /// The sweep id cannot be used in iceoryx2 names.
-    #[error(transparent)]
-    Id(#[from] IdError),
-    /// Another live coordinator already serves this sweep.
-    #[error(
-        "another coordinator is already serving sweep {sweep_id:?}{}; stop it or use another sweep id",
-        pid.map(|p| format!(" (pid {p})")).unwrap_or_default()
-    )]
-    CoordinatorAlreadyRunning {
-        /// The sweep.
-        sweep_id: String,
-        /// Its process id, when known.
-        pid: Option<i32>,
-    },
-    /// A reply could not be encoded.
-    #[error(transparent)]
-    Encode(#[from] EncodeError),
-    /// An iceoryx2 call failed.
-    #[error("iceoryx2 failed while {context}: {detail}")]
-    Ipc {
-        /// What the bus was doing.
-        context: &'static str,
-        /// The iceoryx2 error.
-        detail: String,
-    },
-}
-
-fn ipc<E: fmt::Debug>(context: &'static str) -> impl FnOnce(E) -> BusError {
-    move |e| BusError::Ipc {
-        context,
-        detail: format!("{e:?}"),
-    }
-}
-
-/// The iceoryx2 [`Config`] of a sweep: the global config with the sweep's file prefix.
-pub fn sweep_config(sweep_id: &str) -> Result<Config, BusError> {
-    validate_id("sweep id", sweep_id)?;
-    let mut config = Config::global_config().clone();
-    config.global.prefix = FileName::new(shm_prefix(sweep_id).as_bytes())
-        .map_err(ipc("building the sweep's file prefix"))?;
-    Ok(config)
-}
 
 /// A request that passed every protocol check. Holding it keeps the worker waiting (a long poll):
 /// answer it with [`CoordinatorBus::reply`], now or later.
@@ -207,17 +156,6 @@ pub enum Incoming {
     Rejected(Rejection),
 }
 
-/// Liveness of a worker node, as `Node::list` reports it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum NodeLiveness {
-    /// Its process is alive.
-    Alive,
-    /// Its process died without cleaning up (until someone runs
-    /// [`CoordinatorBus::cleanup_dead_nodes`]). A node that was already cleaned up is simply
-    /// absent from the list: treat absent as dead too.
-    Dead,
-}
-
 /// A worker node of the sweep.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct WorkerNode {
@@ -229,41 +167,6 @@ pub struct WorkerNode {
     pub pid: i32,
     /// Alive or dead.
     pub liveness: NodeLiveness,
-}
-
-/// A node of a sweep's namespace.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct NodeInfo {
-    /// Node name (`indoor-coordinator`, `indoor-worker-<id>`, ...).
-    pub name: String,
-    /// Process id.
-    pub pid: i32,
-    /// Alive or dead.
-    pub liveness: NodeLiveness,
-}
-
-/// Every named node of the namespace of `config` (see [`sweep_config`]), sorted by name. Nodes
-/// whose details cannot be read are left out.
-pub fn list_nodes(config: &Config) -> Result<Vec<NodeInfo>, BusError> {
-    let mut out = Vec::new();
-    Node::<Ipc>::list(config, |state| {
-        let (details, liveness) = match &state {
-            NodeState::Alive(view) => (view.details(), NodeLiveness::Alive),
-            NodeState::Dead(view) => (view.details(), NodeLiveness::Dead),
-            NodeState::Inaccessible(_) | NodeState::Undefined(_) => (&None, NodeLiveness::Dead),
-        };
-        if let Some(details) = details {
-            out.push(NodeInfo {
-                name: details.name().as_str().to_owned(),
-                pid: details.process_id().value(),
-                liveness,
-            });
-        }
-        CallbackProgression::Continue
-    })
-    .map_err(ipc("listing the sweep's nodes"))?;
-    out.sort_by(|a, b| a.name.cmp(&b.name));
-    Ok(out)
 }
 
 /// Result of [`CoordinatorBus::cleanup_dead_nodes`].
@@ -284,10 +187,10 @@ pub struct CoordinatorBus {
     requests: Listener<Ipc>,
     replies: Notifier<Ipc>,
     _jobs: JobsFactory,
-    _requests_event: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
-    _replies_event: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
+    _requests_event: EventFactory,
+    _replies_event: EventFactory,
     node: Node<Ipc>,
-    signals: Cell<u32>,
+    signals: Signals,
     rejected: Cell<u64>,
 }
 
@@ -306,11 +209,7 @@ impl CoordinatorBus {
     /// coordinator serves the sweep.
     pub fn open(sweep_id: &str, options: &BusOptions) -> Result<Self, BusError> {
         let config = sweep_config(sweep_id)?;
-        let node = NodeBuilder::new()
-            .name(&NodeName::new(COORDINATOR_NODE_NAME).map_err(ipc("naming the node"))?)
-            .config(&config)
-            .create::<Ipc>()
-            .map_err(ipc("creating the coordinator node"))?;
+        let node = create_node(&config, COORDINATOR_NODE_NAME)?;
 
         // A coordinator killed earlier leaves its server port behind; with max_servers(1) that
         // stale port would lock us out until its node is cleaned up.
@@ -354,15 +253,8 @@ impl CoordinatorBus {
         let requests_event = event(requests_event_name(sweep_id))?;
         let replies_event = event(replies_event_name(sweep_id))?;
 
-        let jobs_name = ServiceName::new(&jobs_service_name(sweep_id))
-            .map_err(ipc("naming the jobs service"))?;
-        let jobs = node
-            .service_builder(&jobs_name)
-            .request_response::<[u8], [u8]>()
-            .request_user_header::<FrameHeader>()
-            .response_user_header::<FrameHeader>()
-            .enable_safe_overflow_for_requests(false)
-            .enable_safe_overflow_for_responses(false)
+        // Fire-and-forget: a result sent by a worker that dies before the reply still arrives.
+        let jobs = jobs_service(&node, sweep_id)?
             .enable_fire_and_forget_requests(true)
             .max_servers(1)
             .max_clients(max_clients)
@@ -414,7 +306,7 @@ impl CoordinatorBus {
             _requests_event: requests_event,
             _replies_event: replies_event,
             node,
-            signals: Cell::new(0),
+            signals: Signals::default(),
             rejected: Cell::new(0),
         })
     }
@@ -529,16 +421,11 @@ impl CoordinatorBus {
     /// Number of SIGINT/SIGTERM received so far (iceoryx2 catches them; each is counted once).
     pub fn termination_signals(&self) -> u32 {
         self.poll_signal();
-        self.signals.get()
+        self.signals.count()
     }
 
     fn poll_signal(&self) -> bool {
-        if self.node.wait(Duration::ZERO).is_err() {
-            self.signals.set(self.signals.get() + 1);
-            true
-        } else {
-            false
-        }
+        self.signals.poll(&self.node)
     }
 
     /// Every worker node of the sweep that `Node::list` reports, alive or dead. A worker whose
@@ -579,171 +466,10 @@ impl CoordinatorBus {
 }
 
 fn send_reply(active: &JobsActiveRequest, reply: ReplyRef<'_>) -> Result<(), BusError> {
-    let len = reply.encoded_len();
     let mut response = active
-        .loan_slice_uninit(len)
+        .loan_slice(reply.encoded_len())
         .map_err(ipc("loaning a reply"))?;
-    let header = reply.encode_into(zeroed(response.payload_mut()))?;
-    *response.user_header_mut() = header;
-    // SAFETY: `zeroed` initialized every byte of the payload.
-    let response = unsafe { response.assume_init() };
+    *response.user_header_mut() = reply.encode_into(response.payload_mut())?;
     response.send().map_err(ipc("sending a reply"))?;
     Ok(())
-}
-
-/// Zero-fills a loaned, uninitialized byte slice and returns it as initialized bytes.
-pub(crate) fn zeroed(buf: &mut [MaybeUninit<u8>]) -> &mut [u8] {
-    // SAFETY: every byte is written before the slice is viewed as `[u8]`; `u8` has no invalid
-    // bit patterns and the same layout as `MaybeUninit<u8>`.
-    unsafe {
-        core::ptr::write_bytes(buf.as_mut_ptr(), 0, buf.len());
-        &mut *(buf as *mut [MaybeUninit<u8>] as *mut [u8])
-    }
-}
-
-/// Removes every iceoryx2 file of the sweep (shared memory under `/dev/shm`, node and service
-/// files under the iceoryx2 root) and returns how many were removed. Only for when no process of
-/// the sweep is alive (tests, or a sweep directory a crash left behind).
-pub fn purge_sweep_files(sweep_id: &str) -> Result<usize, BusError> {
-    let config = sweep_config(sweep_id)?;
-    let prefix = shm_prefix(sweep_id);
-    let root = config.global.root_path().to_string();
-    let mut removed = 0;
-    for dir in ["/dev/shm", root.as_str()] {
-        removed += purge_dir(StdPath::new(dir), &prefix);
-    }
-    Ok(removed)
-}
-
-fn purge_dir(dir: &StdPath, prefix: &str) -> usize {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return 0;
-    };
-    let mut removed = 0;
-    for entry in entries.flatten() {
-        let path = entry.path();
-        let name = entry.file_name();
-        let Ok(kind) = entry.file_type() else {
-            continue;
-        };
-        if kind.is_dir() {
-            removed += purge_dir(&path, prefix);
-        } else if name.to_string_lossy().starts_with(prefix) && std::fs::remove_file(&path).is_ok()
-        {
-            removed += 1;
-        }
-    }
-    removed
-}
-
-/// For tests and diagnostics: a client of the sweep's jobs service that sends arbitrary frames
-/// (wrong versions, garbage, truncated payloads) exactly as given.
-#[doc(hidden)]
-pub mod raw {
-    use super::*;
-    use iceoryx2::port::client::Client;
-
-    type JobsClient = Client<Ipc, [u8], FrameHeader, [u8], FrameHeader>;
-
-    /// A raw client with its own node.
-    pub struct RawClient {
-        client: JobsClient,
-        requests: Notifier<Ipc>,
-        _jobs: JobsFactory,
-        _requests_event: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
-        node: Node<Ipc>,
-    }
-
-    impl RawClient {
-        /// Connects to the (existing) jobs service of `sweep_id` as node `node_name`.
-        pub fn connect(sweep_id: &str, node_name: &str) -> Result<Self, BusError> {
-            let config = sweep_config(sweep_id)?;
-            let node = NodeBuilder::new()
-                .name(&NodeName::new(node_name).map_err(ipc("naming the node"))?)
-                .config(&config)
-                .create::<Ipc>()
-                .map_err(ipc("creating the node"))?;
-            let jobs = node
-                .service_builder(
-                    &ServiceName::new(&jobs_service_name(sweep_id)).map_err(ipc("naming"))?,
-                )
-                .request_response::<[u8], [u8]>()
-                .request_user_header::<FrameHeader>()
-                .response_user_header::<FrameHeader>()
-                .open()
-                .map_err(ipc("opening the jobs service"))?;
-            let requests_event = node
-                .service_builder(
-                    &ServiceName::new(&requests_event_name(sweep_id)).map_err(ipc("naming"))?,
-                )
-                .event()
-                .open()
-                .map_err(ipc("opening the requests event"))?;
-            let client = jobs
-                .client_builder()
-                .initial_max_slice_len(4096)
-                .allocation_strategy(AllocationStrategy::PowerOfTwo)
-                .create()
-                .map_err(ipc("creating the client"))?;
-            let requests = requests_event
-                .notifier_builder()
-                .default_event_id(EventId::new(REQUEST_EVENT))
-                .create()
-                .map_err(ipc("creating the notifier"))?;
-            Ok(RawClient {
-                client,
-                requests,
-                _jobs: jobs,
-                _requests_event: requests_event,
-                node,
-            })
-        }
-
-        /// Sends `header` + `payload` as they are and waits up to `timeout` for the answer
-        /// (`None` if none came).
-        pub fn send(
-            &self,
-            header: FrameHeader,
-            payload: &[u8],
-            timeout: Duration,
-        ) -> Result<Option<(FrameHeader, Vec<u8>)>, BusError> {
-            let mut request = self
-                .client
-                .loan_slice_uninit(payload.len())
-                .map_err(ipc("loaning"))?;
-            zeroed(request.payload_mut()).copy_from_slice(payload);
-            *request.user_header_mut() = header;
-            // SAFETY: initialized above.
-            let request = unsafe { request.assume_init() };
-            let pending = request.send().map_err(ipc("sending"))?;
-            self.requests.notify().map_err(ipc("notifying"))?;
-            let deadline = Instant::now() + timeout;
-            loop {
-                if let Some(response) = pending.receive().map_err(ipc("receiving"))? {
-                    return Ok(Some((*response.user_header(), response.payload().to_vec())));
-                }
-                if Instant::now() >= deadline {
-                    return Ok(None);
-                }
-                self.node
-                    .wait(Duration::from_millis(1))
-                    .map_err(ipc("waiting"))?;
-            }
-        }
-    }
-
-    /// A well-formed request frame (for building variations of it).
-    pub fn request_frame(
-        worker_id: &str,
-        idle: bool,
-        previous: Option<&[u8]>,
-    ) -> (FrameHeader, Vec<u8>) {
-        protocol::RequestRef {
-            worker_id,
-            idle,
-            previous,
-        }
-        .encode()
-        .expect("valid worker id")
-    }
 }

@@ -1,14 +1,12 @@
 //! End-to-end tests of the sweep bus with real processes and real iceoryx2.
 //!
-//! The test process plays the coordinator through `indoor_coordinator::bus` (a dev-dependency of
-//! this crate) and spawns real `indoor-worker` processes. They live in the worker crate because
-//! only a package's own integration tests get `CARGO_BIN_EXE_<bin>`, which makes cargo build the
-//! worker binary before the tests and tells them its path.
+//! The test process plays the coordinator through `indoor_bus`'s server side and spawns real
+//! `indoor-worker` processes.
 //!
 //! Every test uses its own sweep id, hence its own iceoryx2 namespace (file prefix), and removes
 //! the sweep's files at the end.
 //!
-//! The measurement is an ignored test: `cargo test -p indoor-worker --test bus -- --ignored
+//! The measurement is an ignored test: `cargo test -p indoor-tests --test bus -- --ignored
 //! --nocapture bench`.
 
 use std::collections::{HashMap, HashSet};
@@ -17,15 +15,15 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
-use indoor::protocol::{self, FrameHeader, MessageKind, PROTOCOL_VERSION, ProtocolError, ReplyRef};
-use indoor_coordinator::bus::{
-    BusError, BusOptions, CoordinatorBus, Incoming, NodeLiveness, PendingRequest, list_nodes,
-    purge_sweep_files,
-    raw::{RawClient, request_frame},
-    sweep_config,
+use indoor_bus::frame::{
+    self, FrameHeader, MessageKind, PROTOCOL_VERSION, ProtocolError, ReplyRef,
 };
-
-const WORKER: &str = env!("CARGO_BIN_EXE_indoor-worker");
+use indoor_bus::names;
+use indoor_bus::raw::{RawClient, request_frame};
+use indoor_bus::{
+    BusError, BusOptions, CoordinatorBus, Incoming, NodeLiveness, PendingRequest, list_nodes,
+    purge_sweep_files, sweep_config,
+};
 
 /// A unique sweep id whose files are removed on drop.
 struct Sweep(String);
@@ -61,7 +59,7 @@ impl Drop for Sweep {
 /// (apparent size, resident bytes) of the sweep's files in /dev/shm.
 fn shm_usage(sweep: &Sweep) -> (u64, u64) {
     use std::os::unix::fs::MetadataExt;
-    let prefix = protocol::shm_prefix(&sweep.0);
+    let prefix = names::shm_prefix(&sweep.0);
     let mut total = (0, 0);
     for entry in std::fs::read_dir("/dev/shm").unwrap().flatten() {
         // Another test's files may vanish between the listing and the look: only ours count.
@@ -82,7 +80,7 @@ struct Worker {
 
 impl Worker {
     fn spawn(sweep: &Sweep, id: &str, extra: &[&str]) -> Worker {
-        let child = Command::new(WORKER)
+        let child = Command::new(indoor_tests::worker())
             .args([
                 "--sweep",
                 &sweep.0,
@@ -368,9 +366,9 @@ fn coordinator_sigkill_is_noticed_and_a_new_coordinator_takes_over() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    wait_for_node(&sweep, protocol::COORDINATOR_NODE_NAME);
+    wait_for_node(&sweep, names::COORDINATOR_NODE_NAME);
     let w = Worker::spawn(&sweep, "survivor", &[]);
-    wait_for_node(&sweep, &protocol::worker_node_name("survivor"));
+    wait_for_node(&sweep, &names::worker_node_name("survivor"));
     std::thread::sleep(Duration::from_millis(300)); // its request is held now
     signal(coordinator.id(), "-KILL");
     coordinator.wait().unwrap();
@@ -469,7 +467,7 @@ fn invalid_requests_are_refused_and_the_sweep_completes() {
         let answers = raw_thread.join().unwrap();
         for (answer, reason) in answers.iter().zip(&dispatch.rejections) {
             let (h, p) = answer.as_ref().expect("a refused request is answered");
-            match protocol::decode_reply(h, p).unwrap() {
+            match frame::decode_reply(h, p).unwrap() {
                 ReplyRef::Refused(text) => {
                     assert!(text.contains(&reason.to_string()), "{text} vs {reason}")
                 }
@@ -757,7 +755,7 @@ fn bench() {
     let t = Instant::now();
     let mut x = 0;
     for _ in 0..100 {
-        x ^= protocol::crc32c(std::hint::black_box(&job));
+        x ^= crc32c::crc32c(std::hint::black_box(&job));
     }
     std::hint::black_box(x);
     eprintln!("crc32c of 1 MiB: {:?}", t.elapsed() / 100);

@@ -1,6 +1,5 @@
 //! End-to-end tests of the `indoor` command line: each test runs the real binary in a child
-//! process. (This file belongs to the `indoor-coordinator` package, see its Cargo.toml, so
-//! that Cargo builds the binary first.)
+//! process.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -15,7 +14,7 @@ struct Run {
 }
 
 fn indoor(args: &[&str]) -> Run {
-    let out = Command::new(env!("CARGO_BIN_EXE_indoor"))
+    let out = Command::new(indoor_tests::indoor())
         .args(args)
         .env_remove("RUST_BACKTRACE")
         .output()
@@ -39,15 +38,10 @@ fn json(args: &[&str]) -> Value {
 
 /// A fresh scratch directory for one test.
 fn scratch(name: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("cli-{name}"));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    indoor_tests::scratch("cli", name)
 }
 
-fn repo_file(path: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(path)
-}
+use indoor_tests::repo_file;
 
 #[test]
 fn mdp_v2_json_has_the_golden_figures() {

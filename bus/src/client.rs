@@ -1,14 +1,12 @@
-//! Worker side of the sweep bus: a client of the sweep's iceoryx2 request-response service that
+//! The worker's end of the bus: a client of the sweep's iceoryx2 request-response service that
 //! pulls work. Each request says whether the worker is idle and carries the previous job's
 //! result; the reply is the next job, `Wait`, `Shutdown` or `Refused`.
 //!
-//! The service layout is the coordinator's (`coordinator/src/bus.rs`); this side only opens what
-//! the coordinator created, requiring the same payload/header types and safe overflow off. All
-//! names come from [`indoor::protocol`].
+//! The service layout is the coordinator's ([`crate::server`]); this side only opens what the
+//! coordinator created, requiring the settings of [`crate::service`]. All names come from
+//! [`crate::names`].
 
-use std::cell::Cell;
 use std::fmt;
-use std::mem::MaybeUninit;
 use std::time::{Duration, Instant};
 
 use iceoryx2::node::NodeView;
@@ -17,23 +15,18 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use iceoryx2::service::builder::request_response::RequestResponseOpenError;
-use iceoryx2::service::port_factory::request_response::PortFactory as RequestResponseFactory;
 
-use indoor::protocol::{
-    COORDINATOR_NODE_NAME, EncodeError, FrameHeader, IdError, ProtocolError, REQUEST_EVENT, Reply,
-    RequestRef, WAKE_EVENT, decode_reply, jobs_service_name, replies_event_name,
-    requests_event_name, shm_prefix, validate_id, worker_node_name,
+use crate::frame::{FrameHeader, PROTOCOL_VERSION, Reply, RequestRef, decode_reply};
+use crate::names::{
+    COORDINATOR_NODE_NAME, REQUEST_EVENT, WAKE_EVENT, replies_event_name, requests_event_name,
+    validate_id, worker_node_name,
+};
+use crate::service::{
+    BusError, EventFactory, Ipc, JobsFactory, SIGNAL_POLL, Signals, create_node, ipc, jobs_service,
+    open_event, sweep_config,
 };
 
-/// The iceoryx2 service flavour used by the bus.
-pub type Ipc = ipc::Service;
-
-/// The longest a wait sleeps before it looks for termination signals again.
-const SIGNAL_POLL: Duration = Duration::from_millis(100);
-
 type JobsClient = Client<Ipc, [u8], FrameHeader, [u8], FrameHeader>;
-type JobsFactory = RequestResponseFactory<Ipc, [u8], FrameHeader, [u8], FrameHeader>;
-type EventFactory = iceoryx2::service::port_factory::event::PortFactory<Ipc>;
 
 /// Connection settings.
 #[derive(Debug, Clone)]
@@ -56,64 +49,8 @@ impl Default for WorkerOptions {
             connect_timeout: Duration::from_secs(30),
             initial_max_result_len: 1 << 20,
             liveness_check: Duration::from_secs(1),
-            wire_version: indoor::protocol::PROTOCOL_VERSION,
+            wire_version: PROTOCOL_VERSION,
         }
-    }
-}
-
-/// Errors of the worker bus.
-#[derive(Debug, thiserror::Error)]
-pub enum BusError {
-    /// The sweep or worker id cannot be used in iceoryx2 names.
-    #[error(transparent)]
-    Id(#[from] IdError),
-    /// No coordinator created the sweep's service in time.
-    #[error("no coordinator serves sweep {sweep_id:?} (waited {waited:?})")]
-    NoCoordinator {
-        /// The sweep.
-        sweep_id: String,
-        /// How long we waited.
-        waited: Duration,
-    },
-    /// The coordinator went away while we waited for its answer.
-    #[error("the coordinator of sweep {sweep_id:?} is gone: {detail}")]
-    CoordinatorGone {
-        /// The sweep.
-        sweep_id: String,
-        /// How we noticed.
-        detail: &'static str,
-    },
-    /// The coordinator refused our request.
-    #[error("the coordinator refused our request (sent as protocol version {version}): {reason}")]
-    Refused {
-        /// The version our request claimed.
-        version: u32,
-        /// The coordinator's reason.
-        reason: String,
-    },
-    /// The coordinator's reply failed a protocol check.
-    #[error("invalid reply from the coordinator: {0}")]
-    Protocol(#[from] ProtocolError),
-    /// A request could not be encoded.
-    #[error(transparent)]
-    Encode(#[from] EncodeError),
-    /// A second termination signal arrived while waiting.
-    #[error("interrupted by a termination signal")]
-    Interrupted,
-    /// An iceoryx2 call failed.
-    #[error("iceoryx2 failed while {context}: {detail}")]
-    Ipc {
-        /// What the bus was doing.
-        context: &'static str,
-        /// The iceoryx2 error.
-        detail: String,
-    },
-}
-
-fn ipc<E: fmt::Debug>(context: &'static str) -> impl FnOnce(E) -> BusError {
-    move |e| BusError::Ipc {
-        context,
-        detail: format!("{e:?}"),
     }
 }
 
@@ -142,7 +79,7 @@ pub struct WorkerBus {
     _requests_event: EventFactory,
     _replies_event: EventFactory,
     node: Node<Ipc>,
-    signals: Cell<u32>,
+    signals: Signals,
 }
 
 impl fmt::Debug for WorkerBus {
@@ -162,39 +99,20 @@ impl WorkerBus {
         worker_id: &str,
         options: &WorkerOptions,
     ) -> Result<Self, BusError> {
-        validate_id("sweep id", sweep_id)?;
         validate_id("worker id", worker_id)?;
-        let mut config = Config::global_config().clone();
-        config.global.prefix = FileName::new(shm_prefix(sweep_id).as_bytes())
-            .map_err(ipc("building the sweep's file prefix"))?;
-        let node = NodeBuilder::new()
-            .name(&NodeName::new(&worker_node_name(worker_id)).map_err(ipc("naming the node"))?)
-            .config(&config)
-            .create::<Ipc>()
-            .map_err(ipc("creating the worker node"))?;
-
-        let jobs_name = ServiceName::new(&jobs_service_name(sweep_id))
-            .map_err(ipc("naming the jobs service"))?;
+        let config = sweep_config(sweep_id)?;
+        let node = create_node(&config, &worker_node_name(worker_id))?;
         let started = Instant::now();
-        let signals = Cell::new(0);
+        let signals = Signals::default();
         let jobs = loop {
-            match node
-                .service_builder(&jobs_name)
-                .request_response::<[u8], [u8]>()
-                .request_user_header::<FrameHeader>()
-                .response_user_header::<FrameHeader>()
-                .enable_safe_overflow_for_requests(false)
-                .enable_safe_overflow_for_responses(false)
-                .open()
-            {
+            match jobs_service(&node, sweep_id)?.open() {
                 Ok(jobs) => break jobs,
                 Err(
                     RequestResponseOpenError::DoesNotExist
                     | RequestResponseOpenError::IsMarkedForDestruction
                     | RequestResponseOpenError::HangsInCreation,
                 ) if started.elapsed() < options.connect_timeout => {
-                    if node.wait(Duration::from_millis(20)).is_err() {
-                        signals.set(signals.get() + 1);
+                    if signals.wait(&node, Duration::from_millis(20)) {
                         return Err(BusError::Interrupted);
                     }
                 }
@@ -212,14 +130,8 @@ impl WorkerBus {
             }
         };
         // The coordinator creates both event services before the jobs service.
-        let event = |name: String| -> Result<EventFactory, BusError> {
-            node.service_builder(&ServiceName::new(&name).map_err(ipc("naming an event service"))?)
-                .event()
-                .open()
-                .map_err(ipc("opening an event service"))
-        };
-        let requests_event = event(requests_event_name(sweep_id))?;
-        let replies_event = event(replies_event_name(sweep_id))?;
+        let requests_event = open_event(&node, &requests_event_name(sweep_id))?;
+        let replies_event = open_event(&node, &replies_event_name(sweep_id))?;
         let client = jobs
             .client_builder()
             .initial_max_slice_len(options.initial_max_result_len.max(64))
@@ -266,16 +178,11 @@ impl WorkerBus {
     /// A job that runs long should call this now and then and stop early when it grows.
     pub fn termination_signals(&self) -> u32 {
         self.poll_signal();
-        self.signals.get()
+        self.signals.count()
     }
 
     fn poll_signal(&self) -> bool {
-        if self.node.wait(Duration::ZERO).is_err() {
-            self.signals.set(self.signals.get() + 1);
-            true
-        } else {
-            false
-        }
+        self.signals.poll(&self.node)
     }
 
     /// Is the coordinator's node alive? (Absent or dead both count as gone.)
@@ -307,18 +214,16 @@ impl WorkerBus {
             idle,
             previous,
         };
-        let signals_before = self.signals.get();
+        let signals_before = self.signals.count();
         let started = Instant::now();
         let pending = loop {
             let mut sample = self
                 .client
-                .loan_slice_uninit(request.encoded_len())
+                .loan_slice(request.encoded_len())
                 .map_err(ipc("loaning a request"))?;
-            let mut header = request.encode_into(zeroed(sample.payload_mut()))?;
+            let mut header = request.encode_into(sample.payload_mut())?;
             header.version = self.options.wire_version;
             *sample.user_header_mut() = header;
-            // SAFETY: `zeroed` initialized every byte.
-            let sample = unsafe { sample.assume_init() };
             let pending = sample.send().map_err(ipc("sending a request"))?;
             if pending.number_of_server_connections() > 0 {
                 break pending;
@@ -331,10 +236,8 @@ impl WorkerBus {
                     detail: "no server is connected to the jobs service",
                 });
             }
-            if self.node.wait(Duration::from_millis(20)).is_err() {
-                self.signals.set(self.signals.get() + 1);
-            }
-            if self.signals.get() >= signals_before + 2 {
+            self.signals.wait(&self.node, Duration::from_millis(20));
+            if self.signals.count() >= signals_before + 2 {
                 return Err(BusError::Interrupted);
             }
         };
@@ -371,7 +274,7 @@ impl WorkerBus {
             // Any replies event (ours or another worker's) makes us look again.
             let _ = self.replies.timed_wait(|_| {}, SIGNAL_POLL);
             self.poll_signal();
-            if self.signals.get() >= signals_before + 2 {
+            if self.signals.count() >= signals_before + 2 {
                 return Err(BusError::Interrupted);
             }
         }
@@ -410,12 +313,14 @@ impl WorkerBus {
         }
     }
 
-    /// The pull loop: asks for work, runs `run_job` on each job, returns its result with the next
-    /// request, until the coordinator answers `Shutdown`. After a termination signal the worker
-    /// finishes the job in hand, delivers it with `idle = false` and expects `Shutdown`.
+    /// The worker's pull loop: asks for work, runs `run_job` on each job and returns its result
+    /// with the next request, until the coordinator answers `Shutdown`. After a first termination
+    /// signal the job in hand finishes and is delivered with `idle = false` (the coordinator then
+    /// answers `Shutdown`); `run_job` returns `None` when a second signal made it abandon the job
+    /// (the coordinator requeues it), which ends the loop with [`BusError::Interrupted`].
     pub fn run<F>(&self, wait_timeout: Duration, mut run_job: F) -> Result<RunStats, BusError>
     where
-        F: FnMut(&[u8], &WorkerBus) -> Vec<u8>,
+        F: FnMut(&[u8], &WorkerBus) -> Option<Vec<u8>>,
     {
         let mut stats = RunStats::default();
         let mut previous: Option<Vec<u8>> = None;
@@ -423,7 +328,7 @@ impl WorkerBus {
             let idle = self.termination_signals() == 0;
             match self.exchange(idle, previous.as_deref())? {
                 Answer::Job(job) => {
-                    previous = Some(run_job(&job, self));
+                    previous = Some(run_job(&job, self).ok_or(BusError::Interrupted)?);
                     stats.jobs += 1;
                 }
                 Answer::Wait => {
@@ -444,14 +349,4 @@ pub struct RunStats {
     pub jobs: u64,
     /// `Wait` answers received.
     pub waits: u64,
-}
-
-/// Zero-fills a loaned, uninitialized byte slice and returns it as initialized bytes.
-fn zeroed(buf: &mut [MaybeUninit<u8>]) -> &mut [u8] {
-    // SAFETY: every byte is written before the slice is viewed as `[u8]`; `u8` has no invalid
-    // bit patterns and the same layout as `MaybeUninit<u8>`.
-    unsafe {
-        core::ptr::write_bytes(buf.as_mut_ptr(), 0, buf.len());
-        &mut *(buf as *mut [MaybeUninit<u8>] as *mut [u8])
-    }
 }

@@ -2,23 +2,18 @@
 //! SQLite. Faults and resumes are compared by the store's digest.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Child, Command, Output};
+use std::time::Duration;
 
-fn indoor() -> &'static str {
-    env!("CARGO_BIN_EXE_indoor")
-}
+use indoor_tests::{children, kill, quick, spawn as spawn_exe, text, wait_until};
 
-fn quick() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/quick.toml")
+fn indoor() -> PathBuf {
+    indoor_tests::indoor()
 }
 
 /// A fresh folder for one test's stores and reports.
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("indoor-sweep-test-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    indoor_tests::scratch("sweep", name)
 }
 
 /// The quick sweep shrunk to test size, stored at `store`.
@@ -40,31 +35,11 @@ fn small(store: &Path, extra: &[&str]) -> Vec<String> {
 }
 
 fn run(args: &[String]) -> Output {
-    Command::new(indoor())
-        .args(args)
-        .stdin(Stdio::null())
-        .output()
-        .unwrap()
+    indoor_tests::run(&indoor(), args)
 }
 
 fn spawn(args: &[String]) -> Child {
-    use std::os::unix::process::CommandExt;
-    Command::new(indoor())
-        .args(args)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .process_group(0)
-        .spawn()
-        .unwrap()
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "stdout:\n{}\nstderr:\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
+    spawn_exe(&indoor(), args)
 }
 
 /// The digest line of a store (the last line `indoor digest` prints).
@@ -100,40 +75,6 @@ fn done(store: &Path) -> u64 {
         .unwrap_or(0)
 }
 
-/// Sends `signal` (e.g. KILL) to a process, or to a process group if `pid` is negative.
-fn kill(pid: i32, signal: &str) {
-    let ok = Command::new("kill")
-        .args(["-s", signal, "--", &pid.to_string()])
-        .status()
-        .unwrap()
-        .success();
-    assert!(ok, "kill -s {signal} -- {pid}");
-}
-
-/// The worker processes a coordinator started.
-fn children(pid: u32) -> Vec<i32> {
-    let o = Command::new("pgrep")
-        .args(["-P", &pid.to_string()])
-        .output()
-        .unwrap();
-    String::from_utf8_lossy(&o.stdout)
-        .lines()
-        .filter_map(|l| l.trim().parse().ok())
-        .collect()
-}
-
-fn wait_until(limit: Duration, mut ok: impl FnMut() -> bool) -> bool {
-    let start = Instant::now();
-    while start.elapsed() < limit {
-        if ok() {
-            return true;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    false
-}
-
-/// Longer jobs, so that a kill lands in the middle of one.
 const SLOW: &[&str] = &[
     "--set",
     "protocol.blocks=100",
@@ -381,7 +322,7 @@ fn a_worker_of_another_protocol_version_is_refused_and_the_sweep_completes() {
         &store,
         &[&["--workers", "1", "--no-report"], SLOW].concat(),
     ));
-    let worker = Path::new(indoor()).with_file_name("indoor-worker");
+    let worker = indoor_tests::worker();
     let bad = Command::new(worker)
         .args([
             "--sweep",
@@ -439,7 +380,7 @@ fn workers_started_by_hand_serve_a_sweep() {
     let want = reference(&dir, &[]);
     let store = dir.join("h.sqlite");
     let (mut child, id, stderr) = spawn_with_id(&small(&store, &["--workers", "0", "--no-report"]));
-    let worker = Path::new(indoor()).with_file_name("indoor-worker");
+    let worker = indoor_tests::worker();
     let workers: Vec<Child> = (0..2)
         .map(|i| {
             Command::new(&worker)

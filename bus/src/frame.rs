@@ -40,6 +40,8 @@
 
 use core::fmt;
 
+use crate::names::{IdError, validate_id};
+
 use iceoryx2_bb_derive_macros::ZeroCopySend;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
@@ -51,9 +53,6 @@ pub const MAGIC: u32 = u32::from_le_bytes(*b"INDR");
 
 /// Size of [`FrameHeader`] in bytes (also the size of [`FrameHeader::to_bytes`]).
 pub const HEADER_LEN: usize = 32;
-
-/// Longest sweep or worker id accepted by [`validate_id`].
-pub const MAX_ID_LEN: usize = 48;
 
 /// The fixed header in front of every message (the iceoryx2 user header).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
@@ -70,7 +69,7 @@ pub struct FrameHeader {
     pub flags: u32,
     /// Number of payload bytes.
     pub payload_len: u64,
-    /// [`crc32c`] of the payload.
+    /// CRC-32C (Castagnoli) of the payload, by the `crc32c` crate.
     pub checksum: u32,
     /// Reserved, must be 0.
     pub reserved: u32,
@@ -103,7 +102,7 @@ impl FrameHeader {
             kind: kind as u32,
             flags: 0,
             payload_len: payload.len() as u64,
-            checksum: crc32c(payload),
+            checksum: crc32c::crc32c(payload),
             reserved: 0,
         }
     }
@@ -171,7 +170,7 @@ impl FrameHeader {
                 actual: payload.len(),
             });
         }
-        let actual = crc32c(payload);
+        let actual = crc32c::crc32c(payload);
         if actual != self.checksum {
             return Err(ProtocolError::ChecksumMismatch {
                 expected: self.checksum,
@@ -294,91 +293,6 @@ pub enum EncodeError {
         /// Bytes given.
         actual: usize,
     },
-}
-
-/// A sweep or worker id that cannot be used in service and node names.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("invalid {what} {value:?}: {reason}")]
-pub struct IdError {
-    /// "sweep id" or "worker id".
-    pub what: &'static str,
-    /// The rejected value.
-    pub value: String,
-    /// Why.
-    pub reason: &'static str,
-}
-
-/// Checks that `value` can name a sweep or a worker: 1 to [`MAX_ID_LEN`] bytes of ASCII letters,
-/// digits, `-` and `_`. (`what` is only used in the error.)
-pub fn validate_id(what: &'static str, value: &str) -> Result<(), IdError> {
-    let err = |reason| IdError {
-        what,
-        value: value.to_owned(),
-        reason,
-    };
-    if value.is_empty() {
-        return Err(err("must not be empty"));
-    }
-    if value.len() > MAX_ID_LEN {
-        return Err(err("longer than 48 bytes"));
-    }
-    if !value
-        .bytes()
-        .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_')
-    {
-        return Err(err("only ASCII letters, digits, '-' and '_' are allowed"));
-    }
-    Ok(())
-}
-
-// ---------------------------------------------------------------------------------------------
-// Names shared by both binaries (pure functions of the sweep id, so the two sides meet).
-
-/// Name of the sweep's request-response service.
-pub fn jobs_service_name(sweep_id: &str) -> String {
-    format!("indoor/{sweep_id}/jobs")
-}
-
-/// Name of the event service workers notify after sending a request.
-pub fn requests_event_name(sweep_id: &str) -> String {
-    format!("indoor/{sweep_id}/jobs/requests")
-}
-
-/// Name of the event service the coordinator notifies after replying (or to wake waiting workers).
-pub fn replies_event_name(sweep_id: &str) -> String {
-    format!("indoor/{sweep_id}/jobs/replies")
-}
-
-/// Prefix of every iceoryx2 file of the sweep (shared memory, node and service files). Each sweep
-/// gets its own iceoryx2 namespace: `Node::list` under it sees only the sweep's own nodes.
-pub fn shm_prefix(sweep_id: &str) -> String {
-    format!("indoor_{sweep_id}_")
-}
-
-/// Event id, on the requests event service, of "a request was sent".
-pub const REQUEST_EVENT: usize = 1;
-/// Event id, on the replies event service, of "a reply was sent".
-pub const REPLY_EVENT: usize = 1;
-/// Event id, on the replies event service, of "wake up and ask again" (ends a worker's sleep
-/// after a `Wait` answer).
-pub const WAKE_EVENT: usize = 2;
-
-/// Node name of the coordinator.
-pub const COORDINATOR_NODE_NAME: &str = "indoor-coordinator";
-
-/// Prefix of worker node names.
-pub const WORKER_NODE_PREFIX: &str = "indoor-worker-";
-
-/// Node name of a worker.
-pub fn worker_node_name(worker_id: &str) -> String {
-    format!("{WORKER_NODE_PREFIX}{worker_id}")
-}
-
-/// The worker id in a worker node name, if it is one.
-pub fn worker_id_of_node(node_name: &str) -> Option<&str> {
-    node_name
-        .strip_prefix(WORKER_NODE_PREFIX)
-        .filter(|id| !id.is_empty())
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -762,128 +676,18 @@ pub fn decode_payload<T: serde::de::DeserializeOwned>(
     Ok(value)
 }
 
-// ---------------------------------------------------------------------------------------------
-// CRC-32C (Castagnoli, reflected; as in iSCSI, ext4, SSE4.2 `crc32`): the SSE4.2 instruction when
-// the CPU has it (about 8 bytes a cycle), slicing-by-8 tables otherwise (about 1.5 GB/s). Both
-// give the same values.
-
-const CRC32C_POLY: u32 = 0x82F6_3B78;
-
-const CRC_TABLES: [[u32; 256]; 8] = {
-    let mut tables = [[0u32; 256]; 8];
-    let mut i = 0;
-    while i < 256 {
-        let mut c = i as u32;
-        let mut k = 0;
-        while k < 8 {
-            c = if c & 1 != 0 {
-                CRC32C_POLY ^ (c >> 1)
-            } else {
-                c >> 1
-            };
-            k += 1;
-        }
-        tables[0][i] = c;
-        i += 1;
-    }
-    let mut t = 1;
-    while t < 8 {
-        let mut i = 0;
-        while i < 256 {
-            let prev = tables[t - 1][i];
-            tables[t][i] = (prev >> 8) ^ tables[0][(prev & 0xFF) as usize];
-            i += 1;
-        }
-        t += 1;
-    }
-    tables
-};
-
-/// CRC-32C of `bytes`: `crc32c(b"123456789") == 0xE3069283`.
-pub fn crc32c(bytes: &[u8]) -> u32 {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("sse4.2") {
-            // SAFETY: the CPU supports SSE4.2 (checked just above).
-            return unsafe { crc32c_sse42(bytes) };
-        }
-    }
-    crc32c_table(bytes)
-}
-
-fn crc32c_table(bytes: &[u8]) -> u32 {
-    let t = &CRC_TABLES;
-    let mut crc = !0u32;
-    let mut chunks = bytes.chunks_exact(8);
-    for c in &mut chunks {
-        let lo = crc ^ u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
-        crc = t[7][(lo & 0xFF) as usize]
-            ^ t[6][((lo >> 8) & 0xFF) as usize]
-            ^ t[5][((lo >> 16) & 0xFF) as usize]
-            ^ t[4][(lo >> 24) as usize]
-            ^ t[3][c[4] as usize]
-            ^ t[2][c[5] as usize]
-            ^ t[1][c[6] as usize]
-            ^ t[0][c[7] as usize];
-    }
-    for &b in chunks.remainder() {
-        crc = (crc >> 8) ^ t[0][((crc ^ b as u32) & 0xFF) as usize];
-    }
-    !crc
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "sse4.2")]
-unsafe fn crc32c_sse42(bytes: &[u8]) -> u32 {
-    use std::arch::x86_64::{_mm_crc32_u8, _mm_crc32_u64};
-    let mut crc = !0u64;
-    let mut chunks = bytes.chunks_exact(8);
-    for c in &mut chunks {
-        crc = _mm_crc32_u64(crc, u64::from_le_bytes(c.try_into().unwrap()));
-    }
-    let mut crc = crc as u32;
-    for &b in chunks.remainder() {
-        crc = _mm_crc32_u8(crc, b);
-    }
-    !crc
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn crc32c_known_vectors() {
-        for f in [crc32c, crc32c_table] {
-            assert_eq!(f(b""), 0);
-            assert_eq!(f(b"123456789"), 0xE306_9283);
-            assert_eq!(f(&[0u8; 32]), 0x8A91_36AA);
-            assert_eq!(f(&[0xFFu8; 32]), 0x62A8_AB43);
-        }
-        // every length and alignment: the fast path agrees with the tables and with a bitwise
-        // reference
-        let data: Vec<u8> = (0..300u32).map(|i| (i * 31 % 251) as u8).collect();
-        let bitwise = |bytes: &[u8]| {
-            let mut crc = !0u32;
-            for &b in bytes {
-                crc ^= b as u32;
-                for _ in 0..8 {
-                    crc = if crc & 1 != 0 {
-                        CRC32C_POLY ^ (crc >> 1)
-                    } else {
-                        crc >> 1
-                    };
-                }
-            }
-            !crc
-        };
-        for start in 0..9 {
-            for end in start..data.len() {
-                let slice = &data[start..end];
-                assert_eq!(crc32c(slice), bitwise(slice));
-                assert_eq!(crc32c_table(slice), bitwise(slice));
-            }
-        }
+    fn checksum_is_crc32c_castagnoli() {
+        // The standard check values of CRC-32C: a peer written in another language that uses
+        // any CRC-32C implementation computes the same header checksums.
+        assert_eq!(crc32c::crc32c(b""), 0);
+        assert_eq!(crc32c::crc32c(b"123456789"), 0xE306_9283);
+        assert_eq!(crc32c::crc32c(&[0u8; 32]), 0x8A91_36AA);
+        assert_eq!(crc32c::crc32c(&[0xFFu8; 32]), 0x62A8_AB43);
     }
 
     #[test]
@@ -1083,25 +887,6 @@ mod tests {
                 what: "result",
                 extra: 1
             })
-        );
-    }
-
-    #[test]
-    fn ids_and_names() {
-        assert!(validate_id("sweep id", "quick-2024_01").is_ok());
-        assert!(validate_id("sweep id", "").is_err());
-        assert!(validate_id("sweep id", "a/b").is_err());
-        assert!(validate_id("sweep id", &"x".repeat(49)).is_err());
-        assert_eq!(worker_id_of_node(&worker_node_name("7")), Some("7"));
-        assert_eq!(worker_id_of_node(COORDINATOR_NODE_NAME), None);
-        assert!(
-            RequestRef {
-                worker_id: "bad id",
-                idle: true,
-                previous: None
-            }
-            .encode()
-            .is_err()
         );
     }
 }

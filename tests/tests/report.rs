@@ -19,7 +19,7 @@ use rayon::prelude::*;
 use report::{ReportInfo, write_report};
 
 fn sweep(overrides: &[&str]) -> Sweep {
-    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/quick.toml");
+    let file = indoor_tests::quick();
     let text = std::fs::read_to_string(&file).expect("configs/quick.toml");
     let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
     parse_sweep("quick.toml", &text, &overrides, &|name| {

@@ -1,0 +1,159 @@
+//! What the end-to-end tests share, written once: where the binaries and the repository's
+//! files are, scratch folders, running and spawning processes, signals, waiting.
+//!
+//! The tests run the real `indoor` and `indoor-worker` binaries. Only a package's own
+//! integration tests get `CARGO_BIN_EXE_<bin>` (and only then does `cargo test` build a
+//! package's binaries); these tests are a package of their own, so [`binary`] has Cargo build
+//! the workspace's binaries once per test process, with the test's own profile and target
+//! folder (a no-op when they are up to date), and returns their path. A test can therefore never
+//! run a stale binary.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+/// The path of a workspace binary (`indoor`, `indoor-worker`), built with the profile the tests
+/// were built with.
+pub fn binary(name: &str) -> PathBuf {
+    static PROFILE_DIR: OnceLock<PathBuf> = OnceLock::new();
+    let dir = PROFILE_DIR.get_or_init(build_binaries);
+    dir.join(format!("{name}{}", std::env::consts::EXE_SUFFIX))
+}
+
+/// Runs `cargo build --workspace --bins` for the test executable's profile and target folder;
+/// returns the profile's folder (`target/<profile>/`).
+fn build_binaries() -> PathBuf {
+    let exe = std::env::current_exe().expect("the test executable's path");
+    // target/<profile>/deps/<test>-<hash>
+    let profile_dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("the test executable is in target/<profile>/deps")
+        .to_path_buf();
+    let target_dir = profile_dir.parent().expect("target/<profile>");
+    let profile = match profile_dir.file_name().and_then(|n| n.to_str()) {
+        Some("debug") => "dev".to_string(),
+        Some(other) => other.to_string(),
+        None => panic!("cannot tell the profile of {}", exe.display()),
+    };
+    let out = Command::new(env!("CARGO"))
+        .args([
+            "build",
+            "--quiet",
+            "--workspace",
+            "--bins",
+            "--profile",
+            &profile,
+        ])
+        .arg("--manifest-path")
+        .arg(repo_file("Cargo.toml"))
+        .arg("--target-dir")
+        .arg(target_dir)
+        .stdin(Stdio::null())
+        .output()
+        .expect("cargo runs");
+    assert!(
+        out.status.success(),
+        "building the binaries failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    profile_dir
+}
+
+/// The `indoor` binary.
+pub fn indoor() -> PathBuf {
+    binary("indoor")
+}
+
+/// The `indoor-worker` binary.
+pub fn worker() -> PathBuf {
+    binary("indoor-worker")
+}
+
+/// A file of the repository, by its path from the repository's root.
+pub fn repo_file(path: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(path)
+}
+
+/// `configs/quick.toml`, the built-in default sweep.
+pub fn quick() -> PathBuf {
+    repo_file("configs/quick.toml")
+}
+
+/// A fresh, empty folder for one test (`group` and `name` keep tests of different files and
+/// concurrent test processes apart). It is left behind for a look after a failure.
+pub fn scratch(group: &str, name: &str) -> PathBuf {
+    let dir =
+        std::env::temp_dir().join(format!("indoor-test-{group}-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("a scratch folder in the temp dir");
+    dir
+}
+
+/// Runs a binary to completion with no standard input.
+pub fn run(exe: &Path, args: &[String]) -> Output {
+    Command::new(exe)
+        .args(args)
+        .stdin(Stdio::null())
+        .env_remove("RUST_BACKTRACE")
+        .output()
+        .unwrap_or_else(|e| panic!("{} runs: {e}", exe.display()))
+}
+
+/// Starts a binary in a process group of its own (so that a test can signal it and all its
+/// children at once), with its output piped.
+pub fn spawn(exe: &Path, args: &[String]) -> Child {
+    use std::os::unix::process::CommandExt;
+    Command::new(exe)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .process_group(0)
+        .spawn()
+        .unwrap_or_else(|e| panic!("{} starts: {e}", exe.display()))
+}
+
+/// Both output streams of a finished process, for assertion messages.
+pub fn text(o: &Output) -> String {
+    format!(
+        "stdout:\n{}\nstderr:\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// Sends `signal` (e.g. `KILL`, `INT`) to a process, or to a process group if `pid` is negative.
+pub fn kill(pid: i32, signal: &str) {
+    let ok = Command::new("kill")
+        .args(["-s", signal, "--", &pid.to_string()])
+        .status()
+        .expect("kill runs")
+        .success();
+    assert!(ok, "kill -s {signal} -- {pid}");
+}
+
+/// The child processes of `pid` (e.g. the workers a coordinator started).
+pub fn children(pid: u32) -> Vec<i32> {
+    let o = Command::new("pgrep")
+        .args(["-P", &pid.to_string()])
+        .output()
+        .expect("pgrep runs");
+    String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .filter_map(|l| l.trim().parse().ok())
+        .collect()
+}
+
+/// Polls `ok` every 20 ms until it holds (`true`) or `limit` has passed (`false`).
+pub fn wait_until(limit: Duration, mut ok: impl FnMut() -> bool) -> bool {
+    let start = Instant::now();
+    while start.elapsed() < limit {
+        if ok() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    false
+}
