@@ -5,6 +5,7 @@
 pub mod agents;
 pub mod analysis;
 pub mod dp;
+pub mod exit;
 pub mod explore;
 pub mod games;
 pub mod layout;

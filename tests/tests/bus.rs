@@ -15,6 +15,7 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
+use indoor::exit::Exit;
 use indoor_bus::frame::{
     self, FrameHeader, MessageKind, PROTOCOL_VERSION, ProtocolError, ReplyRef,
 };
@@ -378,7 +379,11 @@ fn coordinator_sigkill_is_noticed_and_a_new_coordinator_takes_over() {
         "worker noticed the dead coordinator after {:?}",
         killed.elapsed()
     );
-    assert_eq!(status.code(), Some(2), "{err}");
+    assert_eq!(
+        status.code(),
+        Some(Exit::NoCoordinator.code().into()),
+        "{err}"
+    );
     assert!(err.contains("dead or absent"), "{err}");
     assert!(killed.elapsed() < Duration::from_secs(5));
 
@@ -498,7 +503,7 @@ fn a_worker_with_another_protocol_version_is_refused_and_exits() {
     assert_eq!(dispatch.finished, 20);
     let (status, err) = old.wait(Duration::from_secs(10));
     eprintln!("the old worker said: {err}");
-    assert_eq!(status.code(), Some(3), "{err}");
+    assert_eq!(status.code(), Some(Exit::Refused.code().into()), "{err}");
     assert!(
         err.contains(&format!(
             "the peer speaks version {theirs}, this build speaks version {PROTOCOL_VERSION}"
@@ -646,7 +651,11 @@ fn worker_without_coordinator_gives_up() {
     let started = Instant::now();
     let w = Worker::spawn(&sweep, "alone", &["--connect-timeout", "0.5"]);
     let (status, err) = w.wait(Duration::from_secs(10));
-    assert_eq!(status.code(), Some(2), "{err}");
+    assert_eq!(
+        status.code(),
+        Some(Exit::NoCoordinator.code().into()),
+        "{err}"
+    );
     assert!(err.contains("no coordinator serves sweep"), "{err}");
     assert!(started.elapsed() < Duration::from_secs(5));
 }
@@ -665,7 +674,11 @@ fn worker_notices_the_coordinator_leaving() {
     drop(req);
     drop(bus);
     let (status, err) = w.wait(Duration::from_secs(10));
-    assert_eq!(status.code(), Some(2), "{err}");
+    assert_eq!(
+        status.code(),
+        Some(Exit::NoCoordinator.code().into()),
+        "{err}"
+    );
     assert!(err.contains("is gone"), "{err}");
 }
 

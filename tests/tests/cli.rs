@@ -373,7 +373,14 @@ fn ci_runs_the_test_command_of_the_readme() {
         ]
     );
     let ci_commands: Vec<&str> = ci.lines().filter(|l| l.starts_with("cargo ")).collect();
-    assert_eq!(ci_commands, [command]);
+    assert_eq!(
+        ci_commands,
+        [
+            "cargo fmt --all --check",
+            "cargo clippy --release --workspace --all-targets -- -D warnings",
+            command
+        ]
+    );
     assert!(ci.contains("set -euo pipefail"));
 }
 

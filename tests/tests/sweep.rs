@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output};
 use std::time::Duration;
 
+use indoor::exit::Exit;
 use indoor_tests::{children, kill, quick, spawn as spawn_exe, text, wait_until};
 
 fn indoor() -> PathBuf {
@@ -225,7 +226,12 @@ fn a_job_that_keeps_failing_is_recorded_and_the_sweep_goes_on() {
             "--worker-arg=0",
         ],
     ));
-    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert_eq!(
+        o.status.code(),
+        Some(Exit::JobsFailed.code().into()),
+        "{}",
+        text(&o)
+    );
     let s = status(&store);
     // Seed 0 sits in one job per layout: v2, v3, p1, b1, b3.
     assert!(s.contains(", 5 failed"), "{s}");
@@ -251,7 +257,12 @@ fn a_hung_worker_is_killed_when_its_lease_runs_out() {
         ],
     );
     let o = run(&args);
-    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert_eq!(
+        o.status.code(),
+        Some(Exit::JobsFailed.code().into()),
+        "{}",
+        text(&o)
+    );
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("no result within the lease"), "{err}");
     assert!(status(&store).contains(", 5 failed"));
@@ -273,7 +284,12 @@ fn a_changed_config_is_refused_with_the_keys_that_differ() {
             "protocol.max_steps=500",
         ],
     ));
-    assert_eq!(o.status.code(), Some(3), "{}", text(&o));
+    assert_eq!(
+        o.status.code(),
+        Some(Exit::ConfigChanged.code().into()),
+        "{}",
+        text(&o)
+    );
     assert!(
         String::from_utf8_lossy(&o.stderr).contains("protocol.max_steps"),
         "{}",
@@ -291,7 +307,12 @@ fn a_store_that_is_not_ours_is_never_touched() {
         let store = dir.join(name);
         std::fs::write(&store, &bytes).unwrap();
         let o = run(&small(&store, &["--workers", "1", "--no-report"]));
-        assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+        assert_eq!(
+            o.status.code(),
+            Some(Exit::BadInput.code().into()),
+            "{}",
+            text(&o)
+        );
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(err.starts_with("error: ") && err.contains(name), "{err}");
         assert_eq!(std::fs::read(&store).unwrap(), bytes, "{name} unchanged");
@@ -336,7 +357,12 @@ fn a_worker_of_another_protocol_version_is_refused_and_the_sweep_completes() {
         ])
         .output()
         .unwrap();
-    assert_eq!(bad.status.code(), Some(3), "{}", text(&bad));
+    assert_eq!(
+        bad.status.code(),
+        Some(Exit::Refused.code().into()),
+        "{}",
+        text(&bad)
+    );
     assert!(
         String::from_utf8_lossy(&bad.stderr).contains("99"),
         "{}",
@@ -422,7 +448,11 @@ fn ctrl_c_finishes_the_jobs_in_flight_and_resumes_later() {
         }
         let status = child.wait().unwrap();
         let log = rest(stderr);
-        assert_eq!(status.code(), Some(130), "{signals} signal(s): {log}");
+        assert_eq!(
+            status.code(),
+            Some(Exit::Interrupted.code().into()),
+            "{signals} signal(s): {log}"
+        );
         let expected = if signals == 1 {
             "finishing the jobs in flight"
         } else {

@@ -5,6 +5,7 @@ use std::time::{Duration, Instant};
 
 use clap::Parser;
 
+use indoor::exit::Exit;
 use indoor::plan::{Job, JobOutcome};
 use indoor::run::run_job;
 use indoor_bus::{
@@ -22,11 +23,11 @@ struct Args {
     #[arg(long)]
     worker_id: Option<String>,
     /// Seconds to wait for the coordinator to appear.
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = 30.0, value_parser = seconds)]
     connect_timeout: f64,
     /// Seconds to sleep after a `Wait` answer before asking again (a coordinator wake-up ends
     /// the sleep early).
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = seconds)]
     wait: f64,
     /// Transport tests only: answer every job with its bytes reversed (no training).
     #[arg(long, hide = true)]
@@ -49,11 +50,6 @@ struct Args {
     demo_wire_version: u32,
 }
 
-/// Exit codes.
-const EXIT_COORDINATOR_GONE: u8 = 2;
-const EXIT_REFUSED: u8 = 3;
-const EXIT_INTERRUPTED: u8 = 130;
-
 fn main() -> ExitCode {
     let args = Args::parse();
     indoor_bus::quiet_iceoryx2_logs();
@@ -69,17 +65,32 @@ fn main() -> ExitCode {
     let result = WorkerBus::connect(&args.sweep, &worker_id, &options)
         .and_then(|bus| work(&bus, &args, Duration::from_secs_f64(args.wait)));
     match result {
-        Ok(_) => ExitCode::SUCCESS,
+        Ok(_) => Exit::Success.into(),
         Err(e) => {
             eprintln!("indoor-worker {worker_id}: {e}");
-            ExitCode::from(match e {
-                BusError::NoCoordinator { .. } | BusError::CoordinatorGone { .. } => {
-                    EXIT_COORDINATOR_GONE
-                }
-                BusError::Refused { .. } | BusError::Protocol(_) => EXIT_REFUSED,
-                BusError::Interrupted => EXIT_INTERRUPTED,
-                _ => 1,
-            })
+            exit_status(&e).into()
+        }
+    }
+}
+
+/// A number of seconds: finite, from 0 to a day (a `Duration` of NaN, a negative or a huge
+/// number would panic).
+fn seconds(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(s) if (0.0..=86_400.0).contains(&s) => Ok(s),
+        _ => Err(format!("expected seconds from 0 to 86400, got {text:?}")),
+    }
+}
+
+/// The exit status of a bus error (the table of [`indoor::exit`]).
+fn exit_status(e: &BusError) -> Exit {
+    match e {
+        BusError::NoCoordinator { .. } | BusError::CoordinatorGone { .. } => Exit::NoCoordinator,
+        BusError::Refused { .. } | BusError::Protocol(_) => Exit::Refused,
+        BusError::Interrupted => Exit::Interrupted,
+        BusError::Id(_) => Exit::BadInput,
+        BusError::CoordinatorAlreadyRunning { .. } | BusError::Encode(_) | BusError::Ipc { .. } => {
+            Exit::Transport
         }
     }
 }

@@ -14,11 +14,11 @@ pub struct Table {
 }
 
 /// One field.
-pub enum F<'a> {
-    S(&'a str),
-    N(f64),
-    U(u64),
-    B(bool),
+pub enum Field<'a> {
+    Text(&'a str),
+    Number(f64),
+    Count(u64),
+    Flag(bool),
 }
 
 /// A text field, quoted when it contains a comma, a quote or a line break.
@@ -53,14 +53,14 @@ impl Table {
         t
     }
 
-    pub fn row(&mut self, fields: &[F]) {
+    pub fn row(&mut self, fields: &[Field]) {
         let cells: Vec<String> = fields
             .iter()
             .map(|f| match f {
-                F::S(s) => quote(s),
-                F::N(x) => number(*x),
-                F::U(n) => n.to_string(),
-                F::B(b) => b.to_string(),
+                Field::Text(s) => quote(s),
+                Field::Number(x) => number(*x),
+                Field::Count(n) => n.to_string(),
+                Field::Flag(b) => b.to_string(),
             })
             .collect();
         self.out.push_str(&cells.join(","));
@@ -72,8 +72,8 @@ impl Table {
     }
 }
 
-fn opt_n(x: Option<f64>) -> F<'static> {
-    F::N(x.unwrap_or(f64::NAN))
+fn opt_n(x: Option<f64>) -> Field<'static> {
+    Field::Number(x.unwrap_or(f64::NAN))
 }
 
 pub const SUMMARY_HEADER: &[&str] = &[
@@ -134,9 +134,9 @@ pub fn summary(analysis: &Analysis) -> String {
     for c in &analysis.cells {
         let kind = kind_name(c);
         let game = c.game.to_string();
-        let (lm, ls) = (mean(&c.l_final), sem(&c.l_final));
-        let (gm, gs) = (mean(&c.g_final), sem(&c.g_final));
-        let ex = c.exploration.as_ref();
+        let (l_mean, l_sem) = (mean(&c.l_final), sem(&c.l_final));
+        let (g_mean, g_sem) = (mean(&c.g_final), sem(&c.g_final));
+        let exploration = c.exploration.as_ref();
         let test = |t: &Option<indoor::stats::TTest>| {
             [
                 opt_n(t.map(|t| t.statistic)),
@@ -144,54 +144,54 @@ pub fn summary(analysis: &Analysis) -> String {
                 opt_n(t.map(|t| t.p_value)),
             ]
         };
-        let [st, sd, sp] = test(&c.student);
-        let [wt, wd, wp] = test(&c.welch);
-        let [pt, pd, pp] = test(&c.paired);
-        let r = c.regret.as_ref();
+        let [student_t, student_df, student_p] = test(&c.student);
+        let [welch_t, welch_df, welch_p] = test(&c.welch);
+        let [paired_t, paired_df, paired_p] = test(&c.paired);
+        let regret = c.regret.as_ref();
         t.row(&[
-            F::S(&c.comparison),
-            F::S(&kind),
-            F::S(&game),
-            F::S(&c.layout),
-            F::S(&c.target),
-            F::S(&c.l_train),
-            F::S(&c.g_train),
-            F::S(&c.agent),
-            F::B(c.trivial),
-            F::S(verdict_code(c.verdict)),
-            F::U(c.n_l as u64),
-            F::U(c.n_g as u64),
-            F::U(c.n_paired as u64),
-            F::N(lm),
-            F::N(ls),
-            F::N(gm),
-            F::N(gs),
-            F::N(gm - lm),
-            st,
-            sd,
-            sp,
-            F::N(c.p_holm),
-            wt,
-            wd,
-            wp,
-            pt,
-            pd,
-            pp,
-            F::N(c.hedges_g),
+            Field::Text(&c.comparison),
+            Field::Text(&kind),
+            Field::Text(&game),
+            Field::Text(&c.layout),
+            Field::Text(&c.target),
+            Field::Text(&c.l_train),
+            Field::Text(&c.g_train),
+            Field::Text(&c.agent),
+            Field::Flag(c.trivial),
+            Field::Text(verdict_code(c.verdict)),
+            Field::Count(c.n_l as u64),
+            Field::Count(c.n_g as u64),
+            Field::Count(c.n_paired as u64),
+            Field::Number(l_mean),
+            Field::Number(l_sem),
+            Field::Number(g_mean),
+            Field::Number(g_sem),
+            Field::Number(g_mean - l_mean),
+            student_t,
+            student_df,
+            student_p,
+            Field::Number(c.p_holm),
+            welch_t,
+            welch_df,
+            welch_p,
+            paired_t,
+            paired_df,
+            paired_p,
+            Field::Number(c.hedges_g),
             opt_n(c.bootstrap.map(|b| b.lower)),
             opt_n(c.bootstrap.map(|b| b.upper)),
             opt_n(c.bootstrap.map(|b| b.level)),
-            opt_n(ex.map(|e| e.by_state.d_lg)),
-            opt_n(ex.map(|e| e.by_state.d_lg_sem)),
-            opt_n(ex.map(|e| e.by_action.d_lg)),
-            opt_n(ex.map(|e| e.by_action.d_lg_sem)),
-            opt_n(r.map(|r| r.r_star)),
-            opt_n(r.map(|r| r.noise_draws as f64)),
-            opt_n(r.map(|r| r.l_regret)),
-            opt_n(r.map(|r| r.g_regret)),
-            opt_n(r.map(|r| r.ratio)),
-            F::U(c.l_truncated),
-            F::U(c.g_truncated),
+            opt_n(exploration.map(|e| e.by_state.d_lg)),
+            opt_n(exploration.map(|e| e.by_state.d_lg_sem)),
+            opt_n(exploration.map(|e| e.by_action.d_lg)),
+            opt_n(exploration.map(|e| e.by_action.d_lg_sem)),
+            opt_n(regret.map(|r| r.r_star)),
+            opt_n(regret.map(|r| r.noise_draws as f64)),
+            opt_n(regret.map(|r| r.l_regret)),
+            opt_n(regret.map(|r| r.g_regret)),
+            opt_n(regret.map(|r| r.ratio)),
+            Field::Count(c.l_truncated),
+            Field::Count(c.g_truncated),
         ]);
     }
     t.finish()
@@ -219,15 +219,15 @@ pub fn curves(sweep: &Sweep, analysis: &Analysis) -> String {
             for (i, b) in curve.iter().enumerate() {
                 let block = i as u64 + 1;
                 t.row(&[
-                    F::S(&c.comparison),
-                    F::S(&c.agent),
-                    F::S(role),
-                    F::S(&c.target),
-                    F::U(block),
-                    F::U(block * per_block),
-                    F::N(b.mean),
-                    F::N(b.sem),
-                    F::U(b.n as u64),
+                    Field::Text(&c.comparison),
+                    Field::Text(&c.agent),
+                    Field::Text(role),
+                    Field::Text(&c.target),
+                    Field::Count(block),
+                    Field::Count(block * per_block),
+                    Field::Number(b.mean),
+                    Field::Number(b.sem),
+                    Field::Count(b.n as u64),
                 ]);
             }
         }
@@ -254,15 +254,15 @@ pub fn exploration(analysis: &Analysis) -> String {
         for (measure, cov) in [("by_state", &e.by_state), ("by_action", &e.by_action)] {
             let cov: &Coverage = cov;
             t.row(&[
-                F::S(&c.comparison),
-                F::S(&c.agent),
-                F::S(measure),
-                F::N(cov.p_lg),
-                F::N(cov.p_l),
-                F::N(cov.p_g),
-                F::N(cov.d_lg),
-                F::N(cov.d_lg_sem),
-                F::U(c.n_paired as u64),
+                Field::Text(&c.comparison),
+                Field::Text(&c.agent),
+                Field::Text(measure),
+                Field::Number(cov.p_lg),
+                Field::Number(cov.p_l),
+                Field::Number(cov.p_g),
+                Field::Number(cov.d_lg),
+                Field::Number(cov.d_lg_sem),
+                Field::Count(c.n_paired as u64),
             ]);
         }
     }
@@ -286,7 +286,7 @@ mod tests {
         assert_eq!(number(f64::INFINITY), "");
         assert_eq!(number(0.1), "0.1");
         let mut t = Table::new(&["a", "b"]);
-        t.row(&[F::S("x,y"), F::N(f64::NAN)]);
+        t.row(&[Field::Text("x,y"), Field::Number(f64::NAN)]);
         assert_eq!(t.finish(), "a,b\r\n\"x,y\",\r\n");
     }
 }

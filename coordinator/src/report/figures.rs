@@ -5,7 +5,7 @@ use indoor::analysis::Grid;
 use indoor::stats::{MeanSem, Verdict};
 
 use super::fmt::{NA, num};
-use super::svg::{Anchor, Frame, Scale, Svg, c, nice_range, nice_ticks, tick_label};
+use super::svg::{Anchor, Frame, Scale, Svg, coord, nice_range, nice_ticks, tick_label};
 
 /// The colours of the two agents, as in the paper: L green, G red.
 pub const L_COLOR: &str = "#1a9641";
@@ -61,10 +61,10 @@ fn marker(svg: &mut Svg, style: usize, x: f64, y: f64, color: &str) {
         1 => svg.path(
             &format!(
                 "M{} {}l6 6M{} {}l-6 6",
-                c(x - 3.0),
-                c(y - 3.0),
-                c(x + 3.0),
-                c(y - 3.0)
+                coord(x - 3.0),
+                coord(y - 3.0),
+                coord(x + 3.0),
+                coord(y - 3.0)
             ),
             &format!(r#"stroke="{color}" stroke-width="1.4" fill="none""#),
         ),
@@ -157,16 +157,16 @@ pub fn curves_panel(
                 d.push_str(&format!(
                     "{}{} {}",
                     if k == 0 { "M" } else { "L" },
-                    c(f.x.map(x_of(i))),
-                    c(f.y.map(b.mean + b.sem))
+                    coord(f.x.map(x_of(i))),
+                    coord(f.y.map(b.mean + b.sem))
                 ));
             }
             for &i in run.iter().rev() {
                 let b = &s.curve[i];
                 d.push_str(&format!(
                     "L{} {}",
-                    c(f.x.map(x_of(i))),
-                    c(f.y.map(b.mean - b.sem))
+                    coord(f.x.map(x_of(i))),
+                    coord(f.y.map(b.mean - b.sem))
                 ));
             }
             d.push('Z');
@@ -318,11 +318,11 @@ pub fn exploration_grid(grid: &Grid, title: &str) -> String {
                     let hk = frac * row_h;
                     paths[k].push_str(&format!(
                         "M{} {}h{}v{}h{}z",
-                        c(x0),
-                        c(bottom_of - hk),
-                        c(x1 - x0),
-                        c(hk),
-                        c(x0 - x1)
+                        coord(x0),
+                        coord(bottom_of - hk),
+                        coord(x1 - x0),
+                        coord(hk),
+                        coord(x0 - x1)
                     ));
                     bottom_of -= hk;
                 }

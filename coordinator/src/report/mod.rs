@@ -9,6 +9,7 @@
 mod csv;
 mod figures;
 mod fmt;
+pub mod from_store;
 mod html;
 mod svg;
 

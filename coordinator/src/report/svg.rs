@@ -33,7 +33,7 @@ impl Anchor {
 }
 
 /// Formats a coordinate compactly (two decimals, no trailing zeros).
-pub fn c(x: f64) -> String {
+pub fn coord(x: f64) -> String {
     if !x.is_finite() {
         return "0".into();
     }
@@ -55,10 +55,10 @@ impl Svg {
         let _ = writeln!(
             self.body,
             r#"<rect x="{}" y="{}" width="{}" height="{}" {style}/>"#,
-            c(x),
-            c(y),
-            c(w.max(0.0)),
-            c(h.max(0.0))
+            coord(x),
+            coord(y),
+            coord(w.max(0.0)),
+            coord(h.max(0.0))
         );
     }
 
@@ -67,10 +67,10 @@ impl Svg {
         let _ = writeln!(
             self.body,
             r#"<rect x="{}" y="{}" width="{}" height="{}" {style}><title>{}</title></rect>"#,
-            c(x),
-            c(y),
-            c(w.max(0.0)),
-            c(h.max(0.0)),
+            coord(x),
+            coord(y),
+            coord(w.max(0.0)),
+            coord(h.max(0.0)),
             escape(title)
         );
     }
@@ -79,10 +79,10 @@ impl Svg {
         let _ = writeln!(
             self.body,
             r#"<line x1="{}" y1="{}" x2="{}" y2="{}" {style}/>"#,
-            c(x1),
-            c(y1),
-            c(x2),
-            c(y2)
+            coord(x1),
+            coord(y1),
+            coord(x2),
+            coord(y2)
         );
     }
 
@@ -92,7 +92,7 @@ impl Svg {
         }
         let pts: Vec<String> = points
             .iter()
-            .map(|&(x, y)| format!("{},{}", c(x), c(y)))
+            .map(|&(x, y)| format!("{},{}", coord(x), coord(y)))
             .collect();
         let _ = writeln!(
             self.body,
@@ -114,9 +114,9 @@ impl Svg {
                 let _ = writeln!(
                     self.body,
                     r#"<circle cx="{}" cy="{}" r="{}" {style}><title>{}</title></circle>"#,
-                    c(x),
-                    c(y),
-                    c(r),
+                    coord(x),
+                    coord(y),
+                    coord(r),
                     escape(t)
                 );
             }
@@ -124,9 +124,9 @@ impl Svg {
                 let _ = writeln!(
                     self.body,
                     r#"<circle cx="{}" cy="{}" r="{}" {style}/>"#,
-                    c(x),
-                    c(y),
-                    c(r)
+                    coord(x),
+                    coord(y),
+                    coord(r)
                 );
             }
         }
@@ -137,9 +137,9 @@ impl Svg {
         let _ = writeln!(
             self.body,
             r#"<text x="{}" y="{}" font-size="{}" text-anchor="{}" {extra}>{}</text>"#,
-            c(x),
-            c(y),
-            c(size),
+            coord(x),
+            coord(y),
+            coord(size),
             anchor.as_str(),
             escape(text)
         );
@@ -150,9 +150,9 @@ impl Svg {
         let _ = writeln!(
             self.body,
             r#"<text x="0" y="0" font-size="{}" text-anchor="middle" transform="translate({},{}) rotate(-90)">{}</text>"#,
-            c(size),
-            c(x),
-            c(y),
+            coord(size),
+            coord(x),
+            coord(y),
             escape(text)
         );
     }
@@ -165,8 +165,8 @@ impl Svg {
                 r##"role="img" aria-label="{label}" font-family="sans-serif" fill="#222">"##,
                 "\n<title>{label}</title>\n{body}</svg>\n"
             ),
-            w = c(self.width),
-            h = c(self.height),
+            w = coord(self.width),
+            h = coord(self.height),
             label = escape(label),
             body = self.body
         )
@@ -345,10 +345,10 @@ mod tests {
 
     #[test]
     fn coordinates_and_labels_are_compact() {
-        assert_eq!(c(1.0), "1");
-        assert_eq!(c(1.256), "1.26");
-        assert_eq!(c(-0.001), "0");
-        assert_eq!(c(f64::NAN), "0");
+        assert_eq!(coord(1.0), "1");
+        assert_eq!(coord(1.256), "1.26");
+        assert_eq!(coord(-0.001), "0");
+        assert_eq!(coord(f64::NAN), "0");
         assert_eq!(tick_label(0.30000000000000004), "0.3");
         assert_eq!(tick_label(1000.0), "1000");
     }

@@ -1,33 +1,16 @@
-//! `indoor report [STORE] [--out DIR]`: the browsable report of a sweep's store (also written
-//! at the end of `indoor run`). Works on a partial sweep.
+//! The report of a sweep's store: read the sweep as it was run and its results, analyse them,
+//! write the report. Used by `indoor report` and at the end of `indoor run`; works on a partial
+//! sweep.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use clap::Args;
 
 use indoor::analysis::{self, RunRecord};
 
-use crate::config::parse_sweep_file;
+use crate::report::{ReportInfo, now_utc, write_report};
 use crate::store::{Store, StoredRun};
-use crate::sweep_cmd::store_path;
-
-#[derive(Debug, Args)]
-pub struct ReportArgs {
-    /// The sweep's store (default: the store of configs/quick.toml).
-    #[arg(value_name = "STORE")]
-    pub store: Option<PathBuf>,
-    /// Output folder (default: next to the store, `<store name>-report`).
-    #[arg(long, value_name = "DIR")]
-    pub out: Option<PathBuf>,
-}
-
-pub fn report_command(args: &ReportArgs) -> Result<()> {
-    let path = store_path(&args.store)?;
-    let index = write_for_store(&path, args.out.clone())?;
-    println!("report: {}", index.display());
-    Ok(())
-}
+use crate::sweep::config::parse_sweep_file;
 
 /// The report's default folder: `runs/quick.sqlite` → `runs/quick-report`.
 pub fn default_out(store: &Path) -> PathBuf {
@@ -90,12 +73,12 @@ pub fn write_for_store(store_path: &Path, out: Option<PathBuf>) -> Result<PathBu
     let analysis = analysis::analyse(&sweep, &records, analysis::Options::default())?;
     let counts = store.counts()?;
     let out = out.unwrap_or_else(|| default_out(store_path));
-    let report_info = indoor_coordinator::report::ReportInfo {
+    let report_info = ReportInfo {
         sweep_id: info.sweep_id.clone(),
         store: store_path.display().to_string(),
         jobs_done: counts.done,
         jobs_total: counts.total(),
-        generated_at: indoor_coordinator::report::now_utc(),
+        generated_at: now_utc(),
         provenance: format!(
             "config {}{}; git {}; host {}; {}",
             info.config_path,
@@ -113,5 +96,5 @@ pub fn write_for_store(store_path: &Path, out: Option<PathBuf>) -> Result<PathBu
                 .join(", ")
         ),
     };
-    indoor_coordinator::report::write_report(&sweep, &analysis, &report_info, &out)
+    write_report(&sweep, &analysis, &report_info, &out)
 }

@@ -11,17 +11,17 @@
 
 use std::collections::{BTreeMap, VecDeque};
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 
 use indoor::plan::{Job, JobOutcome};
 use indoor_bus::frame::{PayloadError, ReplyRef, decode_payload, encode_payload};
 use indoor_bus::{CoordinatorBus, Incoming, PendingRequest};
 
-use crate::progress::Progress;
-use crate::store::{Released, Store};
+use crate::store::{Released, Store, now_ms};
+use crate::sweep::progress::Progress;
+use crate::sweep::workers::LocalWorkers;
 
 #[derive(Debug, Clone)]
 pub struct DispatchOptions {
@@ -57,27 +57,14 @@ struct Out {
     deadline: Instant,
 }
 
-struct LocalWorker {
-    id: String,
-    child: Child,
-}
-
 pub struct Dispatcher<'a> {
     store: &'a mut Store,
     bus: &'a CoordinatorBus,
     options: DispatchOptions,
     queue: VecDeque<String>,
     out: BTreeMap<String, Out>,
-    local: Vec<LocalWorker>,
-    restarts: usize,
-    spawned: usize,
+    local: LocalWorkers,
     progress: Progress,
-}
-
-fn now_ms() -> i64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_millis() as i64)
 }
 
 impl<'a> Dispatcher<'a> {
@@ -98,39 +85,27 @@ impl<'a> Dispatcher<'a> {
             .into_iter()
             .map(|(id, _)| id)
             .collect();
+        let local = LocalWorkers::new(
+            &options.worker_exe,
+            bus.sweep_id(),
+            &options.worker_args,
+            options.max_restarts,
+        );
         Ok(Dispatcher {
             store,
             bus,
             options,
             queue,
             out: BTreeMap::new(),
-            local: Vec::new(),
-            restarts: 0,
-            spawned: 0,
+            local,
             progress,
         })
-    }
-
-    fn spawn_worker(&mut self) -> Result<()> {
-        self.spawned += 1;
-        let id = format!("w{}", self.spawned);
-        let child = Command::new(&self.options.worker_exe)
-            .args(["--sweep", self.bus.sweep_id(), "--worker-id", &id])
-            .args(&self.options.worker_args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .spawn()
-            .with_context(|| {
-                format!("cannot start worker {}", self.options.worker_exe.display())
-            })?;
-        self.local.push(LocalWorker { id, child });
-        Ok(())
     }
 
     /// Runs until every job is done or failed, or a signal stops it.
     pub fn run(mut self) -> Result<Ending> {
         for _ in 0..self.options.workers {
-            self.spawn_worker()?;
+            self.local.spawn()?;
         }
         let mut last_check = Instant::now();
         let mut draining_logged = false;
@@ -139,7 +114,7 @@ impl<'a> Dispatcher<'a> {
             if signals >= 2 {
                 self.progress
                     .log("second signal: stopping now; run the same command again to resume");
-                self.kill_local();
+                self.local.kill_all();
                 return Ok(Ending::Interrupted);
             }
             let draining = signals == 1;
@@ -164,10 +139,7 @@ impl<'a> Dispatcher<'a> {
             if nothing_left || (draining && self.out.is_empty()) {
                 return self.finish(draining);
             }
-            if self.options.workers > 0
-                && self.local.is_empty()
-                && self.restarts >= self.options.max_restarts
-            {
+            if self.options.workers > 0 && self.local.is_empty() && !self.local.can_restart() {
                 self.progress
                     .log("every local worker died and the restart limit is reached: stopping");
                 return Ok(Ending::Interrupted);
@@ -324,24 +296,15 @@ impl<'a> Dispatcher<'a> {
 
     /// Child exits, vanished nodes and expired leases.
     fn check_workers(&mut self) -> Result<()> {
-        let mut exited = Vec::new();
-        for (i, w) in self.local.iter_mut().enumerate() {
-            if let Some(status) = w.child.try_wait()? {
-                exited.push((i, w.id.clone(), status));
-            }
-        }
-        for (i, id, status) in exited.into_iter().rev() {
-            self.local.remove(i);
+        for (id, status) in self.local.reap()? {
             if self.out.contains_key(&id) {
                 self.lose(&id, &format!("the process exited ({status}) holding a job"))?;
             }
             let work_left = !self.queue.is_empty() || !self.out.is_empty();
             if !status.success() && work_left && self.bus.termination_signals() == 0 {
-                if self.restarts < self.options.max_restarts {
-                    self.restarts += 1;
+                if self.local.restart()? {
                     self.progress
                         .log(&format!("worker {id} died ({status}); starting another"));
-                    self.spawn_worker()?;
                 } else {
                     self.progress.log(&format!(
                         "worker {id} died ({status}); restart limit reached"
@@ -351,11 +314,10 @@ impl<'a> Dispatcher<'a> {
         }
         // Workers not started here are watched through their iceoryx2 nodes.
         let live = self.bus.live_workers()?;
-        let local: Vec<String> = self.local.iter().map(|w| w.id.clone()).collect();
         let vanished: Vec<String> = self
             .out
             .keys()
-            .filter(|w| !local.contains(w) && !live.contains(*w))
+            .filter(|w| !self.local.contains(w) && !live.contains(*w))
             .cloned()
             .collect();
         for w in vanished {
@@ -369,9 +331,7 @@ impl<'a> Dispatcher<'a> {
             .map(|(w, _)| w.clone())
             .collect();
         for w in expired {
-            if let Some(local) = self.local.iter_mut().find(|l| l.id == w) {
-                let _ = local.child.kill(); // its exit is handled on the next check
-            }
+            self.local.kill(&w); // its exit is handled on the next check
             self.lose(
                 &w,
                 &format!(
@@ -383,13 +343,6 @@ impl<'a> Dispatcher<'a> {
         Ok(())
     }
 
-    fn kill_local(&mut self) {
-        for w in &mut self.local {
-            let _ = w.child.kill();
-            let _ = w.child.wait();
-        }
-    }
-
     /// Tells the workers to stop (they ask, get "shutdown") and waits for the local ones.
     /// Every worker still alive (local or started by hand) asks once more and is told to
     /// shut down; local ones are then waited for.
@@ -397,8 +350,7 @@ impl<'a> Dispatcher<'a> {
         let until = Instant::now() + Duration::from_secs(10);
         let mut told = std::collections::BTreeSet::new();
         loop {
-            self.local
-                .retain_mut(|w| !matches!(w.child.try_wait(), Ok(Some(_))));
+            self.local.reap()?;
             let live = self.bus.live_workers()?;
             let waiting = live.iter().any(|w| !told.contains(w));
             if (self.local.is_empty() && !waiting) || Instant::now() >= until {
@@ -414,7 +366,7 @@ impl<'a> Dispatcher<'a> {
             }
             self.bus.wake_workers()?;
         }
-        self.kill_local();
+        self.local.kill_all();
         let counts = self.store.counts()?;
         self.progress.update(counts, &[]);
         self.progress.finish();

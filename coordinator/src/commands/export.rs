@@ -7,28 +7,40 @@
 
 use std::fs::{self, File};
 use std::io::{BufWriter, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
+use clap::Args;
 use serde_json::json;
 
 use indoor::games::StateKind;
 use indoor::mdp::{ITEM_REWARD, STEP_REWARD, TERMINAL_REWARD};
 
-use crate::cli::ExportArgs;
-use crate::model::{self, Built};
+use crate::model::{self, Built, ModelArgs};
 
 /// Version of the file format described in docs/export.md.
 pub const FORMAT_VERSION: u32 = 1;
 /// Default limit on the entries of a dense noisy table (about 200 MB of CSV).
-pub const DEFAULT_MAX_DENSE: u64 = 5_000_000;
+const DEFAULT_MAX_DENSE: u64 = 5_000_000;
 
 /// A CSV field in double quotes, inner quotes doubled (RFC 4180).
 fn quoted(s: &str) -> String {
     format!("\"{}\"", s.replace('"', "\"\""))
 }
 
-pub fn export_command(args: &ExportArgs) -> Result<()> {
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Directory to write states.csv, transitions.csv and meta.json into (created if needed).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Largest noisy (dense) table to write, in entries (rows × states).
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_MAX_DENSE)]
+    pub max_entries: u64,
+}
+
+pub fn execute(args: &ExportArgs) -> Result<()> {
     let b = model::build(&args.model)?;
     let m = &b.mdp;
     let dense_entries = m.n_rows() as u64 * m.n_states() as u64;

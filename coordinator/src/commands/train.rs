@@ -87,7 +87,7 @@ fn finite(x: f64) -> Option<f64> {
     x.is_finite().then_some(x)
 }
 
-pub fn train_command(args: &TrainArgs) -> Result<()> {
+pub fn execute(args: &TrainArgs) -> Result<()> {
     let layout = load_layout(&args.layout)?;
     let agent: AgentSpec = args
         .agent

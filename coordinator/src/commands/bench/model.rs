@@ -20,7 +20,14 @@ use indoor::mdp::Mdp;
 use indoor::noise::{DeltaEnv, sample_standard};
 use indoor::seed;
 
-use crate::cli::BenchModelArgs;
+use clap::Args;
+
+#[derive(Debug, Args)]
+pub struct BenchModelArgs {
+    /// Fewer repetitions and samples (a smoke run; the figures are rougher).
+    #[arg(long)]
+    pub quick: bool,
+}
 
 struct Budget {
     min_time: Duration,
@@ -55,7 +62,7 @@ fn build(name: &str, dynamics: &str) -> Result<Mdp> {
     Mdp::build(&layout, d).map_err(|e| anyhow!(e))
 }
 
-pub fn bench_model(args: &BenchModelArgs) -> Result<()> {
+pub fn execute(args: &BenchModelArgs) -> Result<()> {
     let budget = if args.quick {
         Budget {
             min_time: Duration::from_millis(20),

@@ -1,0 +1,89 @@
+//! `indoor plan CONFIG`: what a sweep will do, and about how long it will take here.
+
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::Args;
+
+use indoor::plan::ComparisonKind;
+
+use crate::sweep::config::{load_sweep, sweep_id, sweep_path};
+use crate::sweep::estimate::estimate_seconds;
+
+#[derive(Debug, Args)]
+pub struct PlanArgs {
+    /// The sweep file (default: configs/quick.toml).
+    #[arg(value_name = "CONFIG")]
+    pub config: Option<PathBuf>,
+    /// Override a sweep-file value, e.g. --set seeds=50 --set protocol.blocks=20.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Skip the timing sample (no estimate).
+    #[arg(long)]
+    pub no_estimate: bool,
+}
+
+pub fn execute(args: &PlanArgs) -> Result<()> {
+    let path = sweep_path(&args.config);
+    let loaded = load_sweep(&path, &args.set)?;
+    let sweep = &loaded.sweep;
+    let plan = sweep.plan();
+    let mut worlds = BTreeSet::new();
+    let mut mdps = BTreeSet::new();
+    for c in &sweep.comparisons {
+        for w in [&c.target, &c.l_train, &c.g_train] {
+            worlds.insert(w.name());
+            mdps.insert(format!("{}/{}", w.layout, w.dynamics));
+        }
+    }
+    let count = |k: ComparisonKind| sweep.comparisons.iter().filter(|c| c.kind == k).count();
+    let trivial = sweep
+        .comparisons
+        .iter()
+        .filter(|c| c.l_train == c.g_train)
+        .count();
+    println!(
+        "sweep      {} (id {}, fingerprint {})",
+        path.display(),
+        sweep_id(sweep),
+        sweep.fingerprint()
+    );
+    println!("store      {}", sweep.store);
+    println!(
+        "worlds     {} ({} MDP structures; a world is an MDP at one noise level)",
+        worlds.len(),
+        mdps.len()
+    );
+    println!(
+        "comparisons {} (noise {}, semantic {}, explicit {}; {} trivial with L = G) x {} agent types",
+        sweep.comparisons.len(),
+        count(ComparisonKind::Noise),
+        count(ComparisonKind::Semantic),
+        count(ComparisonKind::Explicit),
+        trivial,
+        sweep.agents.len()
+    );
+    println!(
+        "runs       {} trainings x {} seeds = {} runs",
+        sweep.trainings().len(),
+        sweep.seeds,
+        plan.runs()
+    );
+    println!(
+        "jobs       {} (up to {} seeds each)",
+        plan.jobs.len(),
+        sweep.seeds_per_job
+    );
+    println!("episodes   {} (training and test)", plan.episodes());
+    if !args.no_estimate {
+        let (seconds, sampled) = estimate_seconds(sweep, &plan)?;
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        println!(
+            "estimate   {:.0} s on one core, about {:.0} s with {cores} workers (from {sampled} sample runs)",
+            seconds,
+            seconds / cores as f64
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,96 @@
+//! `indoor run [CONFIG]`: run a sweep with a coordinator and N worker processes, resuming where
+//! an earlier run stopped, and write its report. Exit statuses: [`indoor::exit`].
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::{Result, bail};
+use clap::Args;
+
+use indoor::exit::Exit;
+
+use crate::report::from_store::write_for_store;
+use crate::sweep::config::{load_sweep, sweep_path};
+use crate::sweep::{SweepEnd, SweepOptions, run_sweep};
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The sweep file (default: configs/quick.toml).
+    #[arg(value_name = "CONFIG")]
+    pub config: Option<PathBuf>,
+    /// Worker processes to start here (default: the number of cores); 0 waits for workers
+    /// started by hand with `indoor-worker --sweep ID`.
+    #[arg(long)]
+    pub workers: Option<usize>,
+    /// Override a sweep-file value, e.g. --set seeds=50 --set store=runs/x.sqlite.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Seconds a job may be out before its worker is presumed hung and the job requeued.
+    #[arg(long, default_value_t = 900.0)]
+    pub lease_seconds: f64,
+    /// Failed attempts after which a job is recorded as failed.
+    #[arg(long, default_value_t = 3)]
+    pub max_attempts: u32,
+    /// Give the jobs that failed in an earlier run another set of attempts.
+    #[arg(long)]
+    pub retry_failed: bool,
+    /// Do not write the report at the end.
+    #[arg(long)]
+    pub no_report: bool,
+    /// Test only: an argument passed to every worker started here.
+    #[arg(long = "worker-arg", hide = true, allow_hyphen_values = true)]
+    pub worker_args: Vec<String>,
+}
+
+pub fn execute(args: &RunArgs) -> Result<Exit> {
+    let path = sweep_path(&args.config);
+    let loaded = load_sweep(&path, &args.set)?;
+    let store = loaded.sweep.store.clone();
+    if !(args.lease_seconds.is_finite() && args.lease_seconds > 0.0) {
+        bail!(
+            "--lease-seconds must be a positive number of seconds, got {}",
+            args.lease_seconds
+        );
+    }
+    let options = SweepOptions {
+        workers: args
+            .workers
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+        lease: Duration::from_secs_f64(args.lease_seconds.clamp(1.0, 365.0 * 86_400.0)),
+        max_attempts: args.max_attempts,
+        retry_failed: args.retry_failed,
+        worker_args: args.worker_args.clone(),
+    };
+    let counts = match run_sweep(&path, &loaded, &options)? {
+        SweepEnd::ConfigChanged { differing_keys } => {
+            eprintln!(
+                "the store {store} holds a sweep with another configuration; keys that differ: {}. Name a new store (--set store=...) to start afresh",
+                differing_keys.join(", ")
+            );
+            return Ok(Exit::ConfigChanged);
+        }
+        SweepEnd::Dispatched(counts) => counts,
+    };
+    eprintln!(
+        "jobs: {} done, {} failed, {} left",
+        counts.done,
+        counts.failed,
+        counts.pending + counts.leased
+    );
+    if !args.no_report && counts.done > 0 {
+        let out = write_for_store(Path::new(&store), None)?;
+        println!("report: {}", out.display());
+    }
+    if counts.pending + counts.leased > 0 {
+        eprintln!("interrupted: run the same command again to resume");
+        return Ok(Exit::Interrupted);
+    }
+    if counts.failed > 0 {
+        eprintln!(
+            "{} jobs failed; `indoor status {store}` shows why",
+            counts.failed
+        );
+        return Ok(Exit::JobsFailed);
+    }
+    Ok(Exit::Success)
+}

@@ -1,0 +1,65 @@
+//! `indoor status [STORE]`: a sweep's progress from its store (while it runs or after): jobs by
+//! state, leases, failures; `--check` also checks the database file for damage.
+
+use anyhow::Result;
+use clap::Args;
+
+use crate::commands::StoreArgs;
+use crate::store::Store;
+
+#[derive(Debug, Args)]
+pub struct StatusArgs {
+    #[command(flatten)]
+    pub store: StoreArgs,
+    /// Also check the whole database file for damage (SQLite integrity check).
+    #[arg(long)]
+    pub check: bool,
+}
+
+pub fn execute(args: &StatusArgs) -> Result<()> {
+    let path = args.store.path()?;
+    let store = Store::open_read_only(&path)?;
+    if args.check {
+        store.check_integrity()?;
+        println!("integrity ok");
+    }
+    let info = store.sweep_info()?;
+    let counts = store.counts()?;
+    println!("store    {}", path.display());
+    println!(
+        "sweep    {} from {} (fingerprint {})",
+        info.sweep_id, info.config_path, info.fingerprint
+    );
+    println!(
+        "state    {}",
+        match info.finished_at_ms {
+            Some(_) => "finished",
+            None if counts.leased > 0 => "running (or interrupted with jobs out)",
+            None => "not finished",
+        }
+    );
+    println!(
+        "jobs     {} in all: {} done, {} leased, {} pending, {} failed",
+        counts.total(),
+        counts.done,
+        counts.leased,
+        counts.pending,
+        counts.failed
+    );
+    for lease in store.leases()? {
+        println!(
+            "  leased {} to {} (attempts before: {})",
+            lease.job_id, lease.worker, lease.attempts
+        );
+    }
+    for f in store.failed_jobs()? {
+        println!(
+            "  failed {} ({}, {} attempts): {}",
+            f.job_id,
+            f.layout,
+            f.attempts,
+            f.error.as_deref().unwrap_or("no error recorded")
+        );
+    }
+    Ok(())
+}

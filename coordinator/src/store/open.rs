@@ -1,0 +1,381 @@
+//! Making, opening and checking a store. A new store is built under a temporary name and
+//! linked into place only when complete; an existing file is inspected read-only before any
+//! write; one writer at a time holds the lock.
+
+use super::*;
+
+impl Store {
+    /// Opens the store at `path` for writing, making it if there is no file. An existing
+    /// store of the same sweep (same fingerprint) is resumed; a different sweep is refused
+    /// with the keys that differ. A file that is not a store of this schema version, or is
+    /// damaged, is refused and left as it was. Only one writer at a time: a second gets
+    /// `Locked`.
+    pub fn create_or_open(path: impl AsRef<Path>, init: &SweepInit) -> Result<(Store, Opened)> {
+        let path = path.as_ref().to_path_buf();
+        let created = match fs::symlink_metadata(&path) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => create(&path, init)?,
+            Err(e) => return Err(StoreError::Io { path, source: e }),
+            Ok(_) => false,
+        };
+        let info = {
+            // A full page check before resuming (about 1 s per GB): damage is found now, by
+            // a read-only connection, not by the writer halfway through the sweep.
+            let conn = inspect(&path)?;
+            if !created {
+                quick_check(&conn, &path, None)?;
+            }
+            read_sweep(&conn, &path)?
+        };
+        if info.fingerprint != init.fingerprint {
+            let mut differing = differing_keys(&info.flat, &init.flat);
+            if differing.is_empty() {
+                differing.push("fingerprint".into());
+            }
+            return Err(StoreError::ConfigChanged {
+                differing_keys: differing,
+            });
+        }
+        let lock = lock(&path)?;
+        let conn = Connection::open_with_flags(
+            &path,
+            OpenFlags::SQLITE_OPEN_READ_WRITE | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+        )
+        .at(&path)?;
+        conn.busy_timeout(BUSY_TIMEOUT).at(&path)?;
+        let mode: String = conn
+            .pragma_update_and_check(None, "journal_mode", "WAL", |r| r.get(0))
+            .at(&path)?;
+        if !mode.eq_ignore_ascii_case("wal") {
+            return Err(StoreError::Io {
+                path: path.clone(),
+                source: std::io::Error::other(format!(
+                    "journal_mode is {mode}: WAL could not be set"
+                )),
+            });
+        }
+        conn.pragma_update(None, "synchronous", "FULL").at(&path)?;
+        conn.pragma_update(None, "foreign_keys", true).at(&path)?;
+        let mut store = Store {
+            conn,
+            path,
+            read_only: false,
+            _lock: Some(lock),
+        };
+        let opened = if created {
+            Opened::Created
+        } else {
+            Opened::Resumed
+        };
+        store.start_session(init, opened)?;
+        Ok((store, opened))
+    }
+
+    /// Opens a store for reading only (status, digest, report); works while the
+    /// coordinator writes it.
+    pub fn open_read_only(path: impl AsRef<Path>) -> Result<Store> {
+        let path = path.as_ref().to_path_buf();
+        let conn = inspect(&path)?;
+        conn.pragma_update(None, "query_only", true).at(&path)?;
+        Ok(Store {
+            conn,
+            path,
+            read_only: true,
+            _lock: None,
+        })
+    }
+
+    fn start_session(&mut self, init: &SweepInit, opened: Opened) -> Result<()> {
+        let path = self.path.clone();
+        let tx = self
+            .conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .at(&path)?;
+        tx.execute(
+            "INSERT INTO sessions (opened, started_at_ms, host, pid, git_commit, versions)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+            params![
+                match opened {
+                    Opened::Created => "created",
+                    Opened::Resumed => "resumed",
+                },
+                now_ms(),
+                init.host,
+                std::process::id(),
+                init.git_commit,
+                json(&init.versions),
+            ],
+        )
+        .at(&path)?;
+        if opened == Opened::Resumed {
+            tx.execute("UPDATE sweep SET finished_at_ms = NULL", [])
+                .at(&path)?;
+        }
+        tx.commit().at(&path)
+    }
+
+    /// A full `PRAGMA quick_check` of the file (reads every page, about 1 s per GB).
+    /// `create_or_open` does it before resuming; `open_read_only` checks only the header
+    /// and the small tables.
+    pub fn check_integrity(&self) -> Result<()> {
+        quick_check(&self.conn, &self.path, None)
+    }
+}
+
+/// Builds a new store under a temporary name beside `path` and links it into place, so
+/// that a crash never leaves a half-made store at `path`. Returns false if another
+/// process made one there first (ours is dropped and theirs is opened).
+fn create(path: &Path, init: &SweepInit) -> Result<bool> {
+    let io = |source| StoreError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    fs::create_dir_all(&dir).map_err(io)?;
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "store".into());
+    let nanos = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
+    let tmp = dir.join(format!(".{name}.creating-{}-{nanos}", std::process::id()));
+    let cleanup = |tmp: &Path| {
+        for suffix in ["", "-wal", "-shm", "-journal"] {
+            let _ = fs::remove_file(sibling(tmp, suffix));
+        }
+    };
+    let built = build(&tmp, init);
+    if let Err(e) = built {
+        cleanup(&tmp);
+        return Err(e);
+    }
+    let linked = fs::hard_link(&tmp, path);
+    cleanup(&tmp);
+    match linked {
+        Ok(()) => {
+            if let Ok(d) = File::open(&dir) {
+                let _ = d.sync_all();
+            }
+            Ok(true)
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(false),
+        Err(e) => Err(io(e)),
+    }
+}
+
+fn build(tmp: &Path, init: &SweepInit) -> Result<()> {
+    let mut conn = Connection::open_with_flags(
+        tmp,
+        OpenFlags::SQLITE_OPEN_READ_WRITE
+            | OpenFlags::SQLITE_OPEN_CREATE
+            | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+    )
+    .at(tmp)?;
+    conn.pragma_update(None, "application_id", APPLICATION_ID)
+        .at(tmp)?;
+    conn.pragma_update(None, "user_version", SCHEMA_VERSION)
+        .at(tmp)?;
+    let _: String = conn
+        .pragma_update_and_check(None, "journal_mode", "WAL", |r| r.get(0))
+        .at(tmp)?;
+    conn.pragma_update(None, "synchronous", "FULL").at(tmp)?;
+    let tx = conn.transaction().at(tmp)?;
+    tx.execute_batch(schema::SCHEMA_SQL).at(tmp)?;
+    for (k, v) in [
+        ("format", "indoor sweep store".to_string()),
+        ("schema_version", SCHEMA_VERSION.to_string()),
+        (
+            "created_by",
+            format!("indoor {}", env!("CARGO_PKG_VERSION")),
+        ),
+        ("docs", "docs/store.md".to_string()),
+    ] {
+        tx.execute(
+            "INSERT INTO meta (key, value) VALUES (?1, ?2)",
+            params![k, v],
+        )
+        .at(tmp)?;
+    }
+    tx.execute(
+        "INSERT INTO sweep (id, sweep_id, config_path, config_text, overrides, fingerprint,
+            flat_config, git_commit, versions, host, started_at_ms, finished_at_ms)
+         VALUES (1, ?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, NULL)",
+        params![
+            init.sweep_id,
+            init.config_path,
+            init.config_text,
+            json(&init.overrides),
+            init.fingerprint,
+            json(&init.flat),
+            init.git_commit,
+            json(&init.versions),
+            init.host,
+            now_ms(),
+        ],
+    )
+    .at(tmp)?;
+    for (i, c) in init.comparisons.iter().enumerate() {
+        tx.execute(
+            "INSERT INTO comparisons (ordinal, name, kind, target, l_train, g_train)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+            params![i as i64, c.name, c.kind, c.target, c.l_train, c.g_train],
+        )
+        .at(tmp)?;
+    }
+    tx.commit().at(tmp)?;
+    conn.close().map_err(|(_, e)| sql_error(tmp, e))?;
+    File::open(tmp)
+        .and_then(|f| f.sync_all())
+        .map_err(|source| StoreError::Io {
+            path: tmp.to_path_buf(),
+            source,
+        })
+}
+
+/// Checks an existing file without writing to it: the header by plain reads, then,
+/// through a read-only connection, the pragmas, the tables and the small tables' pages.
+/// Returns that connection.
+fn inspect(path: &Path) -> Result<Connection> {
+    schema::check_header(path)?;
+    let conn = Connection::open_with_flags(
+        path,
+        OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+    )
+    .at(path)?;
+    conn.busy_timeout(BUSY_TIMEOUT).at(path)?;
+    let app: i32 = conn
+        .pragma_query_value(None, "application_id", |r| r.get(0))
+        .at(path)?;
+    if app != APPLICATION_ID {
+        return Err(StoreError::NotOurs {
+            path: path.to_path_buf(),
+            reason: format!("application_id {app:#010x}"),
+        });
+    }
+    let version: u32 = conn
+        .pragma_query_value(None, "user_version", |r| r.get(0))
+        .at(path)?;
+    if version != SCHEMA_VERSION {
+        return Err(StoreError::SchemaVersion {
+            path: path.to_path_buf(),
+            found: version,
+            expected: SCHEMA_VERSION,
+        });
+    }
+    let names: Vec<String> = {
+        let mut stmt = conn
+            .prepare("SELECT name FROM sqlite_master WHERE type IN ('table', 'view')")
+            .at(path)?;
+        stmt.query_map([], |r| r.get(0))
+            .at(path)?
+            .collect::<rusqlite::Result<_>>()
+            .at(path)?
+    };
+    for object in schema::OBJECTS {
+        if !names.iter().any(|n| n == object) {
+            return Err(StoreError::Corrupt {
+                path: path.to_path_buf(),
+                reason: format!("the table {object} is missing"),
+            });
+        }
+    }
+    for table in schema::SMALL_TABLES {
+        quick_check(&conn, path, Some(table))?;
+    }
+    Ok(conn)
+}
+
+fn quick_check(conn: &Connection, path: &Path, table: Option<&str>) -> Result<()> {
+    let sql = match table {
+        Some(t) => format!("PRAGMA quick_check({t})"),
+        None => "PRAGMA quick_check".into(),
+    };
+    let mut stmt = conn.prepare(&sql).at(path)?;
+    let problems: Vec<String> = stmt
+        .query_map([], |r| r.get(0))
+        .at(path)?
+        .collect::<rusqlite::Result<_>>()
+        .at(path)?;
+    if problems.len() == 1 && problems[0] == "ok" {
+        return Ok(());
+    }
+    Err(StoreError::Corrupt {
+        path: path.to_path_buf(),
+        reason: problems.join("; "),
+    })
+}
+
+pub(super) fn read_sweep(conn: &Connection, path: &Path) -> Result<SweepInfo> {
+    let corrupt = |reason: String| StoreError::Corrupt {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let row = conn
+        .query_row(
+            "SELECT sweep_id, config_path, config_text, overrides, fingerprint, flat_config,
+                    git_commit, versions, host, started_at_ms, finished_at_ms
+             FROM sweep WHERE id = 1",
+            [],
+            |r| {
+                Ok((
+                    SweepInfo {
+                        sweep_id: r.get(0)?,
+                        config_path: r.get(1)?,
+                        config_text: r.get(2)?,
+                        overrides: Vec::new(),
+                        fingerprint: r.get(4)?,
+                        flat: BTreeMap::new(),
+                        git_commit: r.get(6)?,
+                        versions: BTreeMap::new(),
+                        host: r.get(8)?,
+                        started_at_ms: r.get(9)?,
+                        finished_at_ms: r.get(10)?,
+                    },
+                    r.get::<_, String>(3)?,
+                    r.get::<_, String>(5)?,
+                    r.get::<_, String>(7)?,
+                ))
+            },
+        )
+        .optional()
+        .at(path)?;
+    let Some((mut info, overrides, flat, versions)) = row else {
+        return Err(corrupt("the sweep row is missing".into()));
+    };
+    info.overrides =
+        serde_json::from_str(&overrides).map_err(|e| corrupt(format!("sweep.overrides: {e}")))?;
+    info.flat =
+        serde_json::from_str(&flat).map_err(|e| corrupt(format!("sweep.flat_config: {e}")))?;
+    info.versions =
+        serde_json::from_str(&versions).map_err(|e| corrupt(format!("sweep.versions: {e}")))?;
+    Ok(info)
+}
+
+/// The writer's lock: an exclusive advisory lock on `STORE.lock`, held while the store is
+/// open for writing and let go by the kernel if the process dies.
+fn lock(path: &Path) -> Result<File> {
+    let lock_path = sibling(path, ".lock");
+    let file = OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&lock_path)
+        .map_err(|source| StoreError::Io {
+            path: lock_path.clone(),
+            source,
+        })?;
+    match file.try_lock() {
+        Ok(()) => Ok(file),
+        Err(std::fs::TryLockError::WouldBlock) => Err(StoreError::Locked {
+            path: path.to_path_buf(),
+            lock: lock_path,
+        }),
+        Err(std::fs::TryLockError::Error(source)) => Err(StoreError::Io {
+            path: lock_path,
+            source,
+        }),
+    }
+}

@@ -1,0 +1,321 @@
+//! Results: a job becomes done in the same transaction that writes its checked results; runs
+//! are read back in canonical order for the report and the digest.
+
+use super::*;
+
+impl Store {
+    /// Writes a job's results and marks it done, in one transaction. `specs` are the job's
+    /// runs (as decoded from its spec), `results` one per run in the same order. Returns
+    /// false, writing nothing, if the job is done already (a duplicate). Results that do
+    /// not fit the job are rejected with `BadResult` and nothing is written.
+    pub fn complete(
+        &mut self,
+        job_id: &str,
+        specs: &[RunSpec],
+        results: &[RunResult],
+        seconds: f64,
+    ) -> Result<bool> {
+        self.writable()?;
+        check_results(job_id, specs, results)?;
+        let path = self.path.clone();
+        let bad = |reason: String| StoreError::BadResult {
+            job_id: job_id.into(),
+            reason,
+        };
+        let tx = self
+            .conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .at(&path)?;
+        let row: Option<(String, i64)> = tx
+            .query_row(
+                "SELECT state, n_runs FROM jobs WHERE job_id = ?1",
+                [job_id],
+                |r| Ok((r.get(0)?, r.get(1)?)),
+            )
+            .optional()
+            .at(&path)?;
+        let Some((state, n_runs)) = row else {
+            return Err(StoreError::UnknownJob(job_id.into()));
+        };
+        if state == "done" {
+            return Ok(false);
+        }
+        if n_runs != specs.len() as i64 {
+            return Err(bad(format!(
+                "{} runs, the stored job has {n_runs}",
+                specs.len()
+            )));
+        }
+        {
+            let mut run_stmt = tx
+                .prepare_cached(
+                    "INSERT INTO runs (job_id, run_index, train_world, train_layout,
+                        train_dynamics, train_sigma, agent, seed, run_identity, train_returns,
+                        train_truncated, visited_states_len, visited_states_count,
+                        visited_states, taken_rows_len, taken_rows_count, taken_rows, steps)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14,
+                        ?15, ?16, ?17, ?18)",
+                )
+                .at(&path)?;
+            let mut target_stmt = tx
+                .prepare_cached(
+                    "INSERT INTO run_targets (job_id, run_index, target_index, target,
+                        target_layout, target_dynamics, target_sigma, blocks, curve, truncated)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
+                )
+                .at(&path)?;
+            for (i, (spec, result)) in specs.iter().zip(results).enumerate() {
+                let len = |b: &BitSet| to_i64(b.len as u64, "bitset length").map_err(bad);
+                run_stmt
+                    .execute(params![
+                        job_id,
+                        i as i64,
+                        spec.train.name(),
+                        spec.train.layout,
+                        spec.train.dynamics.to_string(),
+                        spec.train.sigma,
+                        spec.agent.name(),
+                        to_i64(spec.seed, "seed").map_err(bad)?,
+                        format!("{:016x}", spec.identity()),
+                        blob::f32_blob(&result.train_returns),
+                        result.train_truncated,
+                        len(&result.visited_states)?,
+                        result.visited_states.count() as i64,
+                        blob::u64_blob(&result.visited_states.words),
+                        len(&result.taken_rows)?,
+                        result.taken_rows.count() as i64,
+                        blob::u64_blob(&result.taken_rows.words),
+                        to_i64(result.steps, "steps").map_err(bad)?,
+                    ])
+                    .at(&path)?;
+                for (t, (world, curve)) in spec.targets.iter().zip(&result.targets).enumerate() {
+                    target_stmt
+                        .execute(params![
+                            job_id,
+                            i as i64,
+                            t as i64,
+                            curve.target,
+                            world.layout,
+                            world.dynamics.to_string(),
+                            world.sigma,
+                            curve.scores.len() as i64,
+                            blob::f32_blob(&curve.scores),
+                            curve.truncated,
+                        ])
+                        .at(&path)?;
+                }
+            }
+        }
+        tx.execute(
+            "UPDATE jobs SET state = 'done', lease_deadline_ms = NULL, finished_at_ms = ?2,
+                    seconds = ?3
+             WHERE job_id = ?1",
+            params![job_id, now_ms(), seconds],
+        )
+        .at(&path)?;
+        tx.commit().at(&path)?;
+        Ok(true)
+    }
+
+    /// Calls `f` on every stored run in canonical order (job ordinal, run index), one at a
+    /// time, so a large store need not fit in memory.
+    pub fn for_each_run(&self, mut f: impl FnMut(StoredRun) -> Result<()>) -> Result<()> {
+        let path = &self.path;
+        let corrupt = |reason: String| StoreError::Corrupt {
+            path: path.clone(),
+            reason,
+        };
+        let mut runs = self
+            .conn
+            .prepare(
+                "SELECT r.job_id, j.ordinal, r.run_index, r.train_world, r.train_layout,
+                        r.train_dynamics, r.train_sigma, r.agent, r.seed, r.run_identity,
+                        r.train_returns, r.train_truncated, r.visited_states_len,
+                        r.visited_states, r.taken_rows_len, r.taken_rows, r.steps
+                 FROM runs r JOIN jobs j ON j.job_id = r.job_id
+                 ORDER BY j.ordinal, r.run_index",
+            )
+            .at(path)?;
+        let mut targets = self
+            .conn
+            .prepare(
+                "SELECT t.job_id, t.run_index, t.target, t.curve, t.truncated
+                 FROM run_targets t JOIN jobs j ON j.job_id = t.job_id
+                 ORDER BY j.ordinal, t.run_index, t.target_index",
+            )
+            .at(path)?;
+        type TargetRow = (String, u32, String, Vec<u8>, u32);
+        let mut targets = targets
+            .query_map([], |r| {
+                Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?))
+            })
+            .at(path)?
+            .peekable();
+        let mut rows = runs.query([]).at(path)?;
+        while let Some(r) = rows.next().at(path)? {
+            let get_bits = |len_col: usize, blob_col: usize| -> Result<BitSet> {
+                let len: i64 = r.get(len_col).at(path)?;
+                let words =
+                    blob::u64s(&r.get::<_, Vec<u8>>(blob_col).at(path)?).map_err(corrupt)?;
+                if words.len() != (len as usize).div_ceil(64) {
+                    return Err(corrupt(format!(
+                        "a bitset of length {len} with {} words",
+                        words.len()
+                    )));
+                }
+                Ok(BitSet {
+                    len: len as usize,
+                    words,
+                })
+            };
+            let identity: String = r.get(9).at(path)?;
+            let mut run = StoredRun {
+                job_id: r.get(0).at(path)?,
+                job_ordinal: r.get::<_, i64>(1).at(path)? as u64,
+                run_index: r.get(2).at(path)?,
+                train_world: r.get(3).at(path)?,
+                train_layout: r.get(4).at(path)?,
+                train_dynamics: r.get(5).at(path)?,
+                train_sigma: r.get(6).at(path)?,
+                agent: r.get(7).at(path)?,
+                seed: r.get::<_, i64>(8).at(path)? as u64,
+                identity: u64::from_str_radix(&identity, 16)
+                    .map_err(|_| corrupt(format!("run identity {identity:?}")))?,
+                train_returns: blob::f32s(&r.get::<_, Vec<u8>>(10).at(path)?).map_err(corrupt)?,
+                train_truncated: r.get(11).at(path)?,
+                visited_states: get_bits(12, 13)?,
+                taken_rows: get_bits(14, 15)?,
+                steps: r.get::<_, i64>(16).at(path)? as u64,
+                targets: Vec::new(),
+            };
+            loop {
+                match targets.peek() {
+                    Some(Ok((job, index, ..))) if *job == run.job_id && *index == run.run_index => {
+                    }
+                    Some(Err(_)) => {
+                        return Err(sql_error(path, targets.next().unwrap().unwrap_err()));
+                    }
+                    _ => break,
+                }
+                let (_, _, target, curve, truncated): TargetRow =
+                    targets.next().expect("peeked").expect("peeked");
+                run.targets.push(StoredCurve {
+                    target,
+                    scores: blob::f32s(&curve).map_err(corrupt)?,
+                    truncated,
+                });
+            }
+            f(run)?;
+        }
+        Ok(())
+    }
+
+    /// Every stored run in canonical order (job ordinal, run index).
+    pub fn load_results(&self) -> Result<Vec<StoredRun>> {
+        let mut out = Vec::new();
+        self.for_each_run(|r| {
+            out.push(r);
+            Ok(())
+        })?;
+        Ok(out)
+    }
+
+    /// One blake3 hash (hex) over every stored result value, in canonical order (job id,
+    /// run index, target index), with a type tag and length per value: the same for the
+    /// same sweep however it was executed (no timing, worker or attempt column enters).
+    pub fn digest(&self) -> Result<String> {
+        let mut h = blake3::Hasher::new();
+        h.update(b"indoor-store-digest\0");
+        h.update(&SCHEMA_VERSION.to_le_bytes());
+        for (table, columns, order) in [
+            ("runs", schema::RUN_COLUMNS, "job_id, run_index"),
+            (
+                "run_targets",
+                schema::TARGET_COLUMNS,
+                "job_id, run_index, target_index",
+            ),
+        ] {
+            h.update(table.as_bytes());
+            h.update(b"\0");
+            let sql = format!(
+                "SELECT {} FROM {table} ORDER BY {order}",
+                columns.join(", ")
+            );
+            let mut stmt = self.conn.prepare(&sql).at(&self.path)?;
+            let mut rows = stmt.query([]).at(&self.path)?;
+            let mut n: u64 = 0;
+            while let Some(row) = rows.next().at(&self.path)? {
+                for i in 0..columns.len() {
+                    blob::hash_value(&mut h, row.get_ref(i).at(&self.path)?);
+                }
+                n += 1;
+            }
+            h.update(&n.to_le_bytes());
+        }
+        Ok(h.finalize().to_hex().to_string())
+    }
+}
+
+/// A result that does not fit its job is refused before anything is written.
+fn check_results(job_id: &str, specs: &[RunSpec], results: &[RunResult]) -> Result<()> {
+    let bad = |reason: String| StoreError::BadResult {
+        job_id: job_id.into(),
+        reason,
+    };
+    if indoor::plan::job_id(specs) != job_id {
+        return Err(bad("the runs given are not this job's".into()));
+    }
+    if specs.len() != results.len() {
+        return Err(bad(format!(
+            "{} results for {} runs",
+            results.len(),
+            specs.len()
+        )));
+    }
+    for (i, (spec, result)) in specs.iter().zip(results).enumerate() {
+        if result.targets.len() != spec.targets.len() {
+            return Err(bad(format!(
+                "run {i}: {} target curves for {} targets",
+                result.targets.len(),
+                spec.targets.len()
+            )));
+        }
+        for (world, curve) in spec.targets.iter().zip(&result.targets) {
+            if curve.target != world.name() {
+                return Err(bad(format!(
+                    "run {i}: curve for {:?} where {:?} was expected",
+                    curve.target,
+                    world.name()
+                )));
+            }
+            if curve.scores.len() != spec.protocol.blocks {
+                return Err(bad(format!(
+                    "run {i}: target {}: {} scores for {} blocks",
+                    curve.target,
+                    curve.scores.len(),
+                    spec.protocol.blocks
+                )));
+            }
+        }
+        let episodes = spec.protocol.blocks * spec.protocol.train_episodes_per_block;
+        if result.train_returns.len() != episodes {
+            return Err(bad(format!(
+                "run {i}: {} training returns for {episodes} episodes",
+                result.train_returns.len()
+            )));
+        }
+        for (b, what) in [
+            (&result.visited_states, "visited states"),
+            (&result.taken_rows, "taken rows"),
+        ] {
+            if b.words.len() != b.len.div_ceil(64) {
+                return Err(bad(format!(
+                    "run {i}: {what}: {} words for {} bits",
+                    b.words.len(),
+                    b.len
+                )));
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,163 @@
+//! Running a sweep on this machine: the coordinator's side of `indoor run`.
+//!
+//! | module | what |
+//! |---|---|
+//! | [`config`] | reading a sweep file: its text, `--set` overrides, layout files; the sweep id |
+//! | [`dispatch`] | the event loop: queue, leases, faults, signals; the only writer of the store |
+//! | [`workers`] | the local worker processes: start, restart, reap, kill |
+//! | [`progress`] | the progress bar (TTY) or log lines (not a TTY) |
+//! | [`estimate`] | a time estimate from a timing sample |
+//!
+//! [`run_sweep`] ties them together: open (or resume) the store, queue the plan's jobs, open the
+//! bus, dispatch until done or interrupted.
+
+pub mod config;
+pub mod dispatch;
+pub mod estimate;
+pub mod progress;
+pub mod workers;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+
+use indoor_bus::{BusOptions, CoordinatorBus, purge_sweep_files};
+
+use crate::store::{JobCounts, Opened, Store, StoreError, SweepInit};
+use config::{LoadedSweep, sweep_id};
+use dispatch::{DispatchOptions, Dispatcher, Ending};
+use progress::Progress;
+
+/// How to run a sweep here.
+#[derive(Debug, Clone)]
+pub struct SweepOptions {
+    /// Local worker processes (0: wait for workers started by hand).
+    pub workers: usize,
+    /// How long a job may be out before its worker is presumed hung.
+    pub lease: Duration,
+    /// Failed attempts after which a job is recorded as failed.
+    pub max_attempts: u32,
+    /// Give the failed jobs of an earlier run another set of attempts.
+    pub retry_failed: bool,
+    /// Extra arguments for every local worker (tests inject faults this way).
+    pub worker_args: Vec<String>,
+}
+
+/// How a sweep run ended.
+#[derive(Debug)]
+pub enum SweepEnd {
+    /// The store holds a sweep of another configuration; nothing was run.
+    ConfigChanged { differing_keys: Vec<String> },
+    /// Dispatching ended (done, with failures, or interrupted: see the counts).
+    Dispatched(JobCounts),
+}
+
+/// Runs (or resumes) the sweep of `config_path` with the store its file names.
+pub fn run_sweep(
+    config_path: &Path,
+    loaded: &LoadedSweep,
+    options: &SweepOptions,
+) -> Result<SweepEnd> {
+    let sweep = &loaded.sweep;
+    let id = sweep_id(sweep);
+    let exe = if options.workers > 0 {
+        workers::worker_exe()?
+    } else {
+        PathBuf::new()
+    };
+    if let Some(dir) = Path::new(&sweep.store)
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+    {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create the store's folder {}", dir.display()))?;
+    }
+    let mut init = SweepInit::new(
+        &id,
+        &config_path.display().to_string(),
+        &loaded.text,
+        &loaded.overrides,
+        sweep,
+    );
+    init.git_commit = git_commit();
+    init.versions = versions();
+    let (mut store, opened) = match Store::create_or_open(&sweep.store, &init) {
+        Ok(x) => x,
+        Err(StoreError::ConfigChanged { differing_keys, .. }) => {
+            return Ok(SweepEnd::ConfigChanged { differing_keys });
+        }
+        Err(e) => return Err(e.into()),
+    };
+    let plan = sweep.plan();
+    store.insert_jobs(&plan.jobs)?;
+    if options.retry_failed {
+        let n = store.requeue_failed()?;
+        eprintln!("{n} failed jobs back in the queue");
+    }
+    let counts = store.counts()?;
+    let bus = CoordinatorBus::open(
+        &id,
+        &BusOptions {
+            max_workers: options.workers.max(64),
+            ..BusOptions::default()
+        },
+    )?;
+    eprintln!(
+        "sweep {id}: {} jobs, {} runs ({}), store {}{}",
+        counts.total(),
+        plan.runs(),
+        if opened == Opened::Created {
+            "new".to_string()
+        } else {
+            format!("resuming, {} done", counts.done)
+        },
+        sweep.store,
+        if options.workers == 0 {
+            format!("; start workers with: indoor-worker --sweep {id}")
+        } else {
+            format!("; {} workers", options.workers)
+        }
+    );
+    let progress = Progress::new(counts.total(), counts.done + counts.failed);
+    let dispatch = DispatchOptions {
+        workers: options.workers,
+        worker_exe: exe,
+        lease: options.lease,
+        max_attempts: options.max_attempts.max(1),
+        worker_args: options.worker_args.clone(),
+        max_restarts: 4 * options.workers.max(1),
+    };
+    let ending = Dispatcher::new(&mut store, &bus, dispatch, progress)?.run();
+    let _ = bus.close();
+    let _ = purge_sweep_files(&id);
+    match ending? {
+        Ending::Done | Ending::FailedJobs(_) => store.finish_sweep()?,
+        Ending::Interrupted => {}
+    }
+    Ok(SweepEnd::Dispatched(store.counts()?))
+}
+
+/// The versions recorded with a sweep (its provenance).
+fn versions() -> BTreeMap<String, String> {
+    [
+        ("indoor", env!("CARGO_PKG_VERSION")),
+        ("iceoryx2", "0.10.0"),
+        ("rusqlite-bundled-sqlite", rusqlite::version()),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v.to_string()))
+    .collect()
+}
+
+/// The commit of the working directory's repository, if there is one.
+fn git_commit() -> Option<String> {
+    let out = std::process::Command::new("git")
+        .args(["rev-parse", "HEAD"])
+        .output()
+        .ok()?;
+    out.status
+        .success()
+        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+}

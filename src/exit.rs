@@ -1,0 +1,85 @@
+//! The exit statuses of both binaries, `indoor` and `indoor-worker`: one table, so that a
+//! number means the same thing whichever process returned it (a script or a Slurm job can
+//! act on it without knowing which one ran).
+//!
+//! | code | name | meaning |
+//! |---|---|---|
+//! | 0 | [`Exit::Success`] | done: every job done (`indoor run`), or the command did what it was asked |
+//! | 1 | [`Exit::JobsFailed`] | `indoor run` finished, but some jobs failed `--max-attempts` times (`indoor status` says why) |
+//! | 2 | [`Exit::BadInput`] | bad input: usage, config, layout, a store that is not ours or is damaged (never overwritten); nothing was changed |
+//! | 3 | [`Exit::ConfigChanged`] | `indoor run`: the store holds a sweep of another configuration (the differing keys are listed) |
+//! | 4 | [`Exit::NoCoordinator`] | `indoor-worker`: no coordinator serves the sweep, or it went away |
+//! | 5 | [`Exit::Refused`] | `indoor-worker`: the coordinator refused it (another protocol version, a bad frame) |
+//! | 6 | [`Exit::Transport`] | `indoor-worker`: a shared-memory (iceoryx2) call failed |
+//! | 101 | | a panic: a defect of ours, please report it |
+//! | 130 | [`Exit::Interrupted`] | stopped by a signal (Ctrl-C); `indoor run` resumes when run again |
+
+/// An exit status of `indoor` or `indoor-worker` (see the module's table).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Exit {
+    Success,
+    JobsFailed,
+    BadInput,
+    ConfigChanged,
+    NoCoordinator,
+    Refused,
+    Transport,
+    Interrupted,
+}
+
+impl Exit {
+    /// Every status, in the table's order.
+    pub const ALL: [Exit; 8] = [
+        Exit::Success,
+        Exit::JobsFailed,
+        Exit::BadInput,
+        Exit::ConfigChanged,
+        Exit::NoCoordinator,
+        Exit::Refused,
+        Exit::Transport,
+        Exit::Interrupted,
+    ];
+
+    /// The process exit status.
+    pub fn code(self) -> u8 {
+        match self {
+            Exit::Success => 0,
+            Exit::JobsFailed => 1,
+            Exit::BadInput => 2,
+            Exit::ConfigChanged => 3,
+            Exit::NoCoordinator => 4,
+            Exit::Refused => 5,
+            Exit::Transport => 6,
+            Exit::Interrupted => 130,
+        }
+    }
+}
+
+impl From<Exit> for std::process::ExitCode {
+    fn from(exit: Exit) -> std::process::ExitCode {
+        std::process::ExitCode::from(exit.code())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn codes_are_distinct_and_match_the_table() {
+        let codes: Vec<u8> = Exit::ALL.iter().map(|e| e.code()).collect();
+        let mut unique = codes.clone();
+        unique.sort();
+        unique.dedup();
+        assert_eq!(unique.len(), codes.len(), "{codes:?}");
+        // The table in the module docs lists exactly these codes, in this order.
+        let doc = include_str!("exit.rs");
+        let rows: Vec<u8> = doc
+            .lines()
+            .filter_map(|l| l.strip_prefix("//! | "))
+            .filter_map(|l| l.split(' ').next()?.parse().ok())
+            .filter(|&c| c != 101)
+            .collect();
+        assert_eq!(rows, codes);
+    }
+}
