@@ -9,7 +9,7 @@
 use std::collections::HashMap;
 use std::collections::hash_map::Entry;
 
-use crate::games::{Dynamics, Game, GameError, StateCode, StateKind};
+use crate::games::{Dynamics, Game, GameError, Physics, StateCode, StateKind};
 use crate::layout::{GameKind, Layout};
 use crate::seed::stable_hash;
 
@@ -27,11 +27,15 @@ pub const MAX_STATES: usize = 20_000_000;
 /// A finite MDP with its states' identities.
 #[derive(Debug, Clone)]
 pub struct Mdp {
-    /// `layout/dynamics`, e.g. `v2/directional:0.3`.
+    /// `layout/dynamics`, e.g. `v2/directional:0.3`; `layout/dynamics/authors` under the
+    /// authors' physics.
     pub name: String,
     pub game: Game,
     pub dynamics: Dynamics,
-    /// A stable 64-bit identity of (layout cells, dynamics): the same on every machine.
+    /// The physics the game follows (`Exact` for PacMan whatever was asked for).
+    pub physics: Physics,
+    /// A stable 64-bit identity of (layout cells, dynamics, physics where it applies): the
+    /// same on every machine.
     pub identity: u64,
     pub kind: Vec<StateKind>,
     /// Food or bricks left in each state.
@@ -49,7 +53,18 @@ pub struct Mdp {
 impl Mdp {
     /// Builds the MDP of `layout` under `dynamics` by enumerating all reachable states.
     pub fn build(layout: &Layout, dynamics: Dynamics) -> Result<Mdp, GameError> {
-        let game = Game::new(layout, dynamics)?;
+        Mdp::build_with_physics(layout, dynamics, Physics::Exact)
+    }
+
+    /// `build` under the given ball physics (`Physics::Authors`: SPEC 8 item 5; no effect on
+    /// PacMan). With `Physics::Exact` this is `build`, byte for byte.
+    pub fn build_with_physics(
+        layout: &Layout,
+        dynamics: Dynamics,
+        physics: Physics,
+    ) -> Result<Mdp, GameError> {
+        let game = Game::with_physics(layout, dynamics, physics)?;
+        let physics = game.physics();
         let mut index: HashMap<StateCode, u32> = HashMap::new();
         let mut code = vec![game.start()];
         index.insert(game.start(), 0);
@@ -100,11 +115,16 @@ impl Mdp {
             row_start.push(row_action.len() as u32);
             s += 1;
         }
-        let identity = mdp_identity(layout, dynamics);
+        let identity = mdp_identity_with_physics(layout, dynamics, physics);
+        let name = match physics {
+            Physics::Exact => format!("{}/{}", layout.name, dynamics),
+            Physics::Authors => format!("{}/{}/authors", layout.name, dynamics),
+        };
         let mut mdp = Mdp {
-            name: format!("{}/{}", layout.name, dynamics),
+            name,
             game,
             dynamics,
+            physics,
             identity,
             kind,
             items,
@@ -213,4 +233,19 @@ pub fn mdp_identity(layout: &Layout, dynamics: Dynamics) -> u64 {
     }
     bytes.extend_from_slice(format!("|{}x{}|{}", layout.width, layout.height, dynamics).as_bytes());
     stable_hash(&bytes)
+}
+
+/// `mdp_identity` with the physics: the same value for `Exact` (and for PacMan, which the
+/// physics does not change), another one for the authors' Pong and Breakout, so that their
+/// noise draws are their own.
+pub fn mdp_identity_with_physics(layout: &Layout, dynamics: Dynamics, physics: Physics) -> u64 {
+    let base = mdp_identity(layout, dynamics);
+    match (physics, layout.game) {
+        (Physics::Exact, _) | (_, GameKind::Pacman) => base,
+        (Physics::Authors, _) => {
+            let mut bytes = base.to_le_bytes().to_vec();
+            bytes.extend_from_slice(b"|physics=authors");
+            stable_hash(&bytes)
+        }
+    }
 }

@@ -18,8 +18,8 @@ use crate::games::{StateCode, StateKind};
 use crate::layout::{Layout, LayoutError, Pos};
 
 pub const ACTIONS: &[&str] = &["West", "East", "Stop"];
-const WEST: u8 = 0;
-const EAST: u8 = 1;
+pub(crate) const WEST: u8 = 0;
+pub(crate) const EAST: u8 = 1;
 pub const BRICK_WIDTH: usize = 3;
 const MAX_BRICKS: usize = 64;
 
@@ -28,25 +28,27 @@ pub struct Breakout {
     width: usize,
     walls: Vec<bool>,
     /// For each cell, the brick covering it.
-    brick_at: Vec<Option<u8>>,
+    pub(crate) brick_at: Vec<Option<u8>>,
     /// Each brick's leftmost cell.
-    bricks: Vec<Pos>,
-    paddle_row: u8,
+    pub(crate) bricks: Vec<Pos>,
+    pub(crate) paddle_row: u8,
     start: StateCode,
 }
 
+/// The state encoding, shared with the authors' Breakout (`games::authors::breakout`), so
+/// that the same paddle, ball and bricks have the same code under both physics.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct State {
-    paddle_left: u8,
-    x: u8,
-    y: u8,
-    dx: i8,
-    dy: i8,
-    bricks: u64,
+pub(crate) struct State {
+    pub(crate) paddle_left: u8,
+    pub(crate) x: u8,
+    pub(crate) y: u8,
+    pub(crate) dx: i8,
+    pub(crate) dy: i8,
+    pub(crate) bricks: u64,
 }
 
 impl State {
-    fn pack(self) -> StateCode {
+    pub(crate) fn pack(self) -> StateCode {
         self.paddle_left as u128
             | (self.x as u128) << 8
             | (self.y as u128) << 16
@@ -54,7 +56,7 @@ impl State {
             | ((self.dy + 1) as u128) << 32
             | (self.bricks as u128) << 40
     }
-    fn unpack(s: StateCode) -> State {
+    pub(crate) fn unpack(s: StateCode) -> State {
         State {
             paddle_left: s as u8,
             x: (s >> 8) as u8,

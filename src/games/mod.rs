@@ -4,6 +4,7 @@
 //! give the same code to the same positions and contents, so agents can be matched across
 //! them (SPEC 5.3).
 
+pub mod authors;
 pub mod breakout;
 pub mod pacman;
 pub mod pong;
@@ -15,6 +16,7 @@ use thiserror::Error;
 
 use crate::layout::{GameKind, Layout, LayoutError};
 
+pub use authors::{AuthorsBreakout, AuthorsPong};
 pub use breakout::Breakout;
 pub use pacman::Pacman;
 pub use pong::Pong;
@@ -167,6 +169,46 @@ pub fn experiment_dynamics(game: GameKind) -> &'static [&'static str] {
     }
 }
 
+/// Whose ball physics Pong and Breakout follow (SPEC 8 item 5). PacMan is the same under
+/// both: `Authors` on a PacMan layout has no effect (the game, its MDP and its identity are
+/// those of `Exact`).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum Physics {
+    /// Our documented physics (docs/games.md), the default.
+    #[default]
+    Exact,
+    /// The authors' physics as their enumerator builds it (`games::authors`).
+    Authors,
+}
+
+/// A physics name that is neither `exact` nor `authors`.
+#[derive(Debug, Clone, Error, PartialEq)]
+#[error("unknown physics {0:?}: expected exact or authors")]
+pub struct PhysicsError(pub String);
+
+impl FromStr for Physics {
+    type Err = PhysicsError;
+    fn from_str(text: &str) -> Result<Self, PhysicsError> {
+        match text {
+            "exact" => Ok(Physics::Exact),
+            "authors" => Ok(Physics::Authors),
+            _ => Err(PhysicsError(text.into())),
+        }
+    }
+}
+
+impl fmt::Display for Physics {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Physics::Exact => "exact",
+            Physics::Authors => "authors",
+        })
+    }
+}
+
 /// Why a game could not be built from a layout and a dynamics.
 #[derive(Debug, Clone, Error, PartialEq)]
 pub enum GameError {
@@ -186,6 +228,10 @@ pub enum Game {
     Pacman(Pacman),
     Pong(Pong),
     Breakout(Breakout),
+    /// Pong under the authors' physics (`Physics::Authors`).
+    AuthorsPong(AuthorsPong),
+    /// Breakout under the authors' physics (`Physics::Authors`).
+    AuthorsBreakout(AuthorsBreakout),
 }
 
 /// Calls the same method on whichever game this is.
@@ -195,34 +241,75 @@ macro_rules! each_game {
             Game::Pacman($g) => $body,
             Game::Pong($g) => $body,
             Game::Breakout($g) => $body,
+            Game::AuthorsPong($g) => $body,
+            Game::AuthorsBreakout($g) => $body,
         }
     };
 }
 
 impl Game {
+    /// The game of `layout` under `dynamics` with our exact physics (`Physics::Exact`).
     pub fn new(layout: &Layout, dynamics: Dynamics) -> Result<Game, GameError> {
+        Game::with_physics(layout, dynamics, Physics::Exact)
+    }
+
+    /// The game of `layout` under `dynamics` with the given ball physics. `Physics::Authors`
+    /// gives `AuthorsPong` / `AuthorsBreakout` for Pong and Breakout layouts, and has no
+    /// effect on PacMan layouts (PacMan is the same in both). A layout the authors' physics
+    /// cannot take (e.g. the agent's Pong paddle on the left, Breakout bricks not aligned to
+    /// their groups of 3) is a `GameError::Layout` saying why.
+    pub fn with_physics(
+        layout: &Layout,
+        dynamics: Dynamics,
+        physics: Physics,
+    ) -> Result<Game, GameError> {
         dynamics.check_fits(layout.game)?;
-        Ok(match layout.game {
-            GameKind::Pacman => Game::Pacman(Pacman::from_layout(layout, dynamics)?),
-            GameKind::Pong => Game::Pong(Pong::from_layout(layout, dynamics)?),
-            GameKind::Breakout => Game::Breakout(Breakout::from_layout(layout)?),
+        Ok(match (layout.game, physics) {
+            (GameKind::Pacman, _) => Game::Pacman(Pacman::from_layout(layout, dynamics)?),
+            (GameKind::Pong, Physics::Exact) => Game::Pong(Pong::from_layout(layout, dynamics)?),
+            (GameKind::Pong, Physics::Authors) => {
+                Game::AuthorsPong(AuthorsPong::from_layout(layout, dynamics)?)
+            }
+            (GameKind::Breakout, Physics::Exact) => Game::Breakout(Breakout::from_layout(layout)?),
+            (GameKind::Breakout, Physics::Authors) => {
+                Game::AuthorsBreakout(AuthorsBreakout::from_layout(layout)?)
+            }
         })
     }
 
     pub fn kind(&self) -> GameKind {
         match self {
             Game::Pacman(_) => GameKind::Pacman,
-            Game::Pong(_) => GameKind::Pong,
-            Game::Breakout(_) => GameKind::Breakout,
+            Game::Pong(_) | Game::AuthorsPong(_) => GameKind::Pong,
+            Game::Breakout(_) | Game::AuthorsBreakout(_) => GameKind::Breakout,
         }
     }
 
-    /// Names of all actions of the game; an action is an index into this list.
-    pub fn action_names(&self) -> &'static [&'static str] {
+    /// The physics this game follows: `Exact` for PacMan whatever was asked for.
+    pub fn physics(&self) -> Physics {
         match self {
-            Game::Pacman(_) => pacman::ACTIONS,
-            Game::Pong(_) => pong::ACTIONS,
-            Game::Breakout(_) => breakout::ACTIONS,
+            Game::AuthorsPong(_) | Game::AuthorsBreakout(_) => Physics::Authors,
+            _ => Physics::Exact,
+        }
+    }
+
+    /// Names of all actions of the game; an action is an index into this list. The
+    /// authors' variants keep our names and meanings (see `games::authors`).
+    pub fn action_names(&self) -> &'static [&'static str] {
+        match self.kind() {
+            GameKind::Pacman => pacman::ACTIONS,
+            GameKind::Pong => pong::ACTIONS,
+            GameKind::Breakout => breakout::ACTIONS,
+        }
+    }
+
+    /// What a learner that sees only the picture keys its values by: for Pong (either
+    /// physics) the state without the ball's direction (`pong::picture`), for the other
+    /// games the state itself.
+    pub fn observation_key(&self, s: StateCode) -> StateCode {
+        match self.kind() {
+            GameKind::Pong => pong::picture(s),
+            _ => s,
         }
     }
 

@@ -17,34 +17,47 @@ use crate::games::{Dynamics, StateCode, StateKind, chase_distribution};
 use crate::layout::{Layout, LayoutError, Pos};
 
 pub const ACTIONS: &[&str] = &["Up", "Down", "Stop"];
-const UP: u8 = 0;
-const DOWN: u8 = 1;
-const STOP: u8 = 2;
+pub(crate) const UP: u8 = 0;
+pub(crate) const DOWN: u8 = 1;
+pub(crate) const STOP: u8 = 2;
 pub const PADDLE_HEIGHT: u8 = 3;
 
 #[derive(Debug, Clone)]
 pub struct Pong {
-    agent_col: u8,
-    computer_col: u8,
+    pub(crate) agent_col: u8,
+    pub(crate) computer_col: u8,
     /// Rows the ball and paddles may use: first and last non-wall row.
     top_row: u8,
     bottom_row: u8,
     start: StateCode,
-    computer: Dynamics,
+    pub(crate) computer: Dynamics,
 }
 
+/// The state encoding, shared with the authors' Pong (`games::authors::pong`), so that the
+/// same paddles, ball cell and direction have the same code under both physics.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct State {
-    agent_top: u8,
-    computer_top: u8,
-    x: u8,
-    y: u8,
-    dx: i8,
-    dy: i8,
+pub(crate) struct State {
+    pub(crate) agent_top: u8,
+    pub(crate) computer_top: u8,
+    pub(crate) x: u8,
+    pub(crate) y: u8,
+    pub(crate) dx: i8,
+    pub(crate) dy: i8,
+}
+
+/// Bits of a code that hold the ball's direction (dx at bit 32, dy at bit 40).
+const DIRECTION_BITS: StateCode = 0xFFFF << 32;
+
+/// The state's picture: its code with the ball's direction removed (set to zero bits), so
+/// that states which differ only in the ball's direction share one key. The authors' Pong
+/// learners key their Q values this way (SPEC 8 item 6). Valid for both physics, which
+/// share the encoding.
+pub fn picture(code: StateCode) -> StateCode {
+    code & !DIRECTION_BITS
 }
 
 impl State {
-    fn pack(self) -> StateCode {
+    pub(crate) fn pack(self) -> StateCode {
         self.agent_top as u128
             | (self.computer_top as u128) << 8
             | (self.x as u128) << 16
@@ -52,7 +65,7 @@ impl State {
             | ((self.dx + 1) as u128) << 32
             | ((self.dy + 1) as u128) << 40
     }
-    fn unpack(s: StateCode) -> State {
+    pub(crate) fn unpack(s: StateCode) -> State {
         State {
             agent_top: s as u8,
             computer_top: (s >> 8) as u8,
@@ -170,7 +183,7 @@ impl Pong {
     }
 
     /// Up, Down or Stop for a paddle whose top is at `top`, in action order.
-    fn paddle_moves(&self, top: u8) -> impl Iterator<Item = u8> + '_ {
+    pub(crate) fn paddle_moves(&self, top: u8) -> impl Iterator<Item = u8> + '_ {
         [UP, DOWN, STOP].into_iter().filter(move |&m| match m {
             UP => top > self.top_row,
             DOWN => top + PADDLE_HEIGHT - 1 < self.bottom_row,
@@ -178,7 +191,7 @@ impl Pong {
         })
     }
 
-    fn moved(top: u8, m: u8) -> u8 {
+    pub(crate) fn moved(top: u8, m: u8) -> u8 {
         match m {
             UP => top - 1,
             DOWN => top + 1,
