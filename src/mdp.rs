@@ -32,8 +32,6 @@ pub struct Mdp {
     pub name: String,
     pub game: Game,
     pub dynamics: Dynamics,
-    /// The physics the game follows (`Exact` for PacMan whatever was asked for).
-    pub physics: Physics,
     /// A stable 64-bit identity of (layout cells, dynamics, physics where it applies): the
     /// same on every machine.
     pub identity: u64,
@@ -124,7 +122,6 @@ impl Mdp {
             name,
             game,
             dynamics,
-            physics,
             identity,
             kind,
             items,
@@ -149,6 +146,13 @@ impl Mdp {
 
     pub fn game_kind(&self) -> GameKind {
         self.game.kind()
+    }
+
+    /// The physics the game follows (`Exact` for PacMan whatever was asked for). Read from
+    /// the game rather than stored, so that an `Mdp` written out field by field (a test's
+    /// hand-made MDP) needs nothing new.
+    pub fn physics(&self) -> Physics {
+        self.game.physics()
     }
 
     pub fn n_states(&self) -> usize {

@@ -163,7 +163,7 @@ fn every_authors_table_is_a_proper_mdp() {
     for &(name, dynamics, _) in THEIR_TABLES {
         let m = authors(name, dynamics);
         check_invariants(&m);
-        assert_eq!(m.physics, Physics::Authors);
+        assert_eq!(m.physics(), Physics::Authors);
         assert_eq!(m.name, format!("{name}/{dynamics}/authors"));
         // Enumeration is deterministic.
         let again = authors(name, dynamics);
@@ -547,7 +547,7 @@ fn exact_physics_is_untouched() {
         let d = Dynamics::default_for(l.game);
         let plain = Mdp::build(&l, d).unwrap();
         let exact = Mdp::build_with_physics(&l, d, Physics::Exact).unwrap();
-        assert_eq!(plain.physics, Physics::Exact);
+        assert_eq!(plain.physics(), Physics::Exact);
         assert_eq!(plain.name, exact.name);
         assert_eq!(plain.identity, mdp_identity(&l, d));
         assert_eq!(plain.identity, exact.identity);
@@ -559,12 +559,12 @@ fn exact_physics_is_untouched() {
         let theirs = Mdp::build_with_physics(&l, d, Physics::Authors).unwrap();
         if l.game == indoor::layout::GameKind::Pacman {
             // The physics does not apply to PacMan: same game, same MDP, same identity.
-            assert_eq!(theirs.physics, Physics::Exact);
+            assert_eq!(theirs.physics(), Physics::Exact);
             assert_eq!(theirs.identity, plain.identity);
             assert_eq!((&theirs.code, &theirs.next), (&plain.code, &plain.next));
             assert_eq!(theirs.name, plain.name);
         } else {
-            assert_eq!(theirs.physics, Physics::Authors);
+            assert_eq!(theirs.physics(), Physics::Authors);
             assert_ne!(theirs.identity, plain.identity, "{name}: its own noise");
             assert_ne!(theirs.n_states(), plain.n_states());
             // The same encoding: the start state has the same code under both.
