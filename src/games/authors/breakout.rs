@@ -35,7 +35,7 @@ impl AuthorsBreakout {
         if let Some(b) = exact
             .bricks
             .iter()
-            .find(|b| (b.col as usize - 1) % BRICK_WIDTH != 0)
+            .find(|b| !(b.col as usize - 1).is_multiple_of(BRICK_WIDTH))
         {
             return Err(layout.error_at(
                 *b,
