@@ -18,77 +18,95 @@ use std::sync::Arc;
 use rand::RngExt;
 use rand_distr::{Distribution, StandardNormal};
 
+use crate::jump::PacmanJump;
 use crate::mdp::Mdp;
 use crate::seed::{self, stream};
 
 /// Number of states whose noise values are regenerated together.
 pub const BLOCK: usize = 32;
 
-/// One draw of |z|, z ~ Normal(0, 1), for every (row, state) of an MDP, kept as sums only.
-/// δ = σ·z, so one unit draw serves every σ of the same (MDP, seed): the σ levels of a
-/// target are common-random-number variants of each other.
-#[derive(Debug, Clone)]
-pub struct UnitNoise {
-    pub seed: u64,
+/// How a unit normal variate z becomes a noise value: |z| (the authors' code and our
+/// default, SPEC 4) or max(z, 0) (`signed-noise`, SPEC 8.9: the paper's signed δ with the
+/// negative entries clipped at 0 before normalising). Both read the same z, so a clipped
+/// δ-environment shares its positive entries with the |δ| one of the same (MDP, seed).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Sign {
+    #[default]
+    Abs,
+    Clipped,
+}
+
+impl Sign {
+    #[inline]
+    fn apply(self, z: f64) -> f64 {
+        match self {
+            Sign::Abs => z.abs(),
+            Sign::Clipped => z.max(0.0),
+        }
+    }
+}
+
+/// The counter-based generator of one draw: the values of row r, block b come from a
+/// generator seeded with (key, r, b), so any block can be regenerated on its own.
+#[derive(Debug, Clone, Copy)]
+struct Blocks {
     key: u64,
     n_states: usize,
     n_blocks: usize,
-    /// Σ_j |z(r, j)| per row.
-    row_sum: Vec<f64>,
-    /// Per row, the sum of |z| up to the end of each block (`n_blocks` values a row).
-    block_cum: Vec<f64>,
+    sign: Sign,
 }
 
-impl UnitNoise {
-    /// Draws the unit noise of `mdp` for `seed`: one normal variate per (row, state).
-    pub fn new(mdp: &Mdp, seed: u64) -> UnitNoise {
-        let n_states = mdp.n_states();
-        let n_blocks = n_states.div_ceil(BLOCK);
-        let mut unit = UnitNoise {
-            seed,
-            key: seed::derive(&[stream::NOISE, mdp.identity, seed]),
+impl Blocks {
+    fn new(key: u64, n_states: usize, sign: Sign) -> Blocks {
+        Blocks {
+            key,
             n_states,
-            n_blocks,
-            row_sum: Vec::with_capacity(mdp.n_rows()),
-            block_cum: Vec::with_capacity(mdp.n_rows() * n_blocks),
-        };
-        let mut values = [0.0; BLOCK];
-        for r in 0..mdp.n_rows() {
-            let mut total = 0.0;
-            for b in 0..n_blocks {
-                let len = unit.block_values(r, b, &mut values);
-                total += values[..len].iter().sum::<f64>();
-                unit.block_cum.push(total);
-            }
-            unit.row_sum.push(total);
+            n_blocks: n_states.div_ceil(BLOCK),
+            sign,
         }
-        unit
     }
 
-    /// Fills `out` with |z(r, j)| for the states j of block `b`; returns how many.
-    fn block_values(&self, r: usize, b: usize, out: &mut [f64; BLOCK]) -> usize {
+    /// Fills `out` with the unit noise values of the states of block `b`; returns how many.
+    fn values(&self, r: usize, b: usize, out: &mut [f64; BLOCK]) -> usize {
         let len = BLOCK.min(self.n_states - b * BLOCK);
         let mut rng = seed::rng(&[self.key, r as u64, b as u64]);
         for v in out[..len].iter_mut() {
             let z: f64 = StandardNormal.sample(&mut rng);
-            *v = z.abs();
+            *v = self.sign.apply(z);
         }
         len
     }
 
-    /// The state j with Σ_{i<j} |z_i| ≤ v < Σ_{i≤j} |z_i| in row r, for v in [0, row sum).
-    /// The block's values are drawn one by one and the scan stops at the state: on average
-    /// half a block is regenerated.
-    fn locate(&self, r: usize, v: f64) -> usize {
-        let cum = &self.block_cum[r * self.n_blocks..(r + 1) * self.n_blocks];
-        let b = cum.partition_point(|&c| c <= v).min(self.n_blocks - 1);
+    /// Writes the running sum at the end of every block of row r into `cum` (`n_blocks`
+    /// values); returns the row's total. Cost: one normal variate per state.
+    fn cumulate(&self, r: usize, cum: &mut [f64]) -> f64 {
+        let mut values = [0.0; BLOCK];
+        let mut total = 0.0;
+        for (b, c) in cum.iter_mut().enumerate() {
+            let len = self.values(r, b, &mut values);
+            total += values[..len].iter().sum::<f64>();
+            *c = total;
+        }
+        total
+    }
+
+    /// The state j with Σ_{i<j} x_i ≤ v < Σ_{i≤j} x_i in row r, for v in [0, row sum], given
+    /// the row's block sums `cum`. The block's values are drawn one by one and the scan stops
+    /// at the state: on average half a block is regenerated.
+    fn locate(&self, cum: &[f64], r: usize, v: f64) -> usize {
+        let mut b = cum.partition_point(|&c| c <= v);
+        if b == self.n_blocks {
+            // v is the row's total (rounding): the last block that has mass. (With |z| that
+            // is the last block; clipped noise can leave whole blocks at 0.)
+            b = cum.partition_point(|&c| c < cum[self.n_blocks - 1]);
+        }
         let mut rest = v - if b == 0 { 0.0 } else { cum[b - 1] };
         let len = BLOCK.min(self.n_states - b * BLOCK);
         let mut rng = seed::rng(&[self.key, r as u64, b as u64]);
         let mut last_with_mass = 0;
         for j in 0..len {
             let z: f64 = StandardNormal.sample(&mut rng);
-            let x = z.abs();
+            let x = self.sign.apply(z);
             if rest < x {
                 return b * BLOCK + j;
             }
@@ -99,6 +117,55 @@ impl UnitNoise {
         }
         // Rounding put v at the very end of the block: the last state with noise mass.
         b * BLOCK + last_with_mass
+    }
+}
+
+/// One draw of |z| (or max(z, 0)), z ~ Normal(0, 1), for every (row, state) of an MDP, kept
+/// as sums only. δ = σ·z, so one unit draw serves every σ of the same (MDP, seed): the σ
+/// levels of a target are common-random-number variants of each other.
+#[derive(Debug, Clone)]
+pub struct UnitNoise {
+    pub seed: u64,
+    blocks: Blocks,
+    /// Σ_j x(r, j) per row.
+    row_sum: Vec<f64>,
+    /// Per row, the sum of x up to the end of each block (`n_blocks` values a row).
+    block_cum: Vec<f64>,
+}
+
+impl UnitNoise {
+    /// Draws the unit noise |z| of `mdp` for `seed`: one normal variate per (row, state).
+    pub fn new(mdp: &Mdp, seed: u64) -> UnitNoise {
+        UnitNoise::with_sign(mdp, seed, Sign::Abs)
+    }
+
+    /// The unit noise of `mdp` for `seed` with the values made positive by `sign`.
+    pub fn with_sign(mdp: &Mdp, seed: u64, sign: Sign) -> UnitNoise {
+        let key = seed::derive(&[stream::NOISE, mdp.identity, seed]);
+        let blocks = Blocks::new(key, mdp.n_states(), sign);
+        let n_blocks = blocks.n_blocks;
+        let mut block_cum = vec![0.0; mdp.n_rows() * n_blocks];
+        let row_sum = block_cum
+            .chunks_exact_mut(n_blocks)
+            .enumerate()
+            .map(|(r, cum)| blocks.cumulate(r, cum))
+            .collect();
+        UnitNoise {
+            seed,
+            blocks,
+            row_sum,
+            block_cum,
+        }
+    }
+
+    pub fn sign(&self) -> Sign {
+        self.blocks.sign
+    }
+
+    fn locate(&self, r: usize, v: f64) -> usize {
+        let n_blocks = self.blocks.n_blocks;
+        let cum = &self.block_cum[r * n_blocks..(r + 1) * n_blocks];
+        self.blocks.locate(cum, r, v)
     }
 }
 
@@ -140,27 +207,21 @@ impl DeltaEnv {
         self.sigma * self.unit.row_sum[r]
     }
 
-    /// All |δ(r, j)| of a row, j = 0 .. n (for brute-force checks and dynamic programming).
+    pub fn sign(&self) -> Sign {
+        self.unit.sign()
+    }
+
+    /// All noise values of a row, j = 0 .. n: |δ(r, j)|, or max(δ(r, j), 0) for clipped
+    /// noise (for brute-force checks and dynamic programming).
     pub fn abs_delta_row(&self, r: usize, out: &mut Vec<f64>) {
-        out.clear();
-        let mut values = [0.0; BLOCK];
-        for b in 0..self.unit.n_blocks {
-            let len = self.unit.block_values(r, b, &mut values);
-            out.extend(values[..len].iter().map(|z| self.sigma * z));
-        }
+        noise_row(&self.unit.blocks, self.sigma, r, out);
     }
 
     /// The whole distribution T_δ(.|r) as a dense vector (brute force, for tests).
     pub fn dense_row(&self, mdp: &Mdp, r: usize) -> Vec<f64> {
         let mut row = Vec::new();
         self.abs_delta_row(r, &mut row);
-        let n = self.unit.n_states as f64;
-        for e in mdp.entries(r) {
-            row[mdp.next[e] as usize] += n * mdp.prob[e];
-        }
-        let z = n + self.row_noise(r);
-        row.iter_mut().for_each(|x| *x /= z);
-        row
+        normalise_dense(mdp, r, row)
     }
 
     /// Samples the next state of row `r` from T_δ exactly: u uniform on [0, n + σΣ|z|);
@@ -168,13 +229,167 @@ impl DeltaEnv {
     /// (u - n)/σ.
     #[inline]
     pub fn sample(&self, mdp: &Mdp, r: usize, rng: &mut seed::Rng) -> usize {
-        let n = self.unit.n_states as f64;
+        let n = self.unit.blocks.n_states as f64;
         let u = rng.random::<f64>() * (n + self.row_noise(r));
         if u < n {
             return sample_standard(mdp, r, u / n);
         }
         self.unit
             .locate(r, ((u - n) / self.sigma).min(self.unit.row_sum[r]))
+    }
+}
+
+/// σ times the unit noise values of row r, all states (brute force).
+fn noise_row(blocks: &Blocks, sigma: f64, r: usize, out: &mut Vec<f64>) {
+    out.clear();
+    let mut values = [0.0; BLOCK];
+    for b in 0..blocks.n_blocks {
+        let len = blocks.values(r, b, &mut values);
+        out.extend(values[..len].iter().map(|z| sigma * z));
+    }
+}
+
+/// (n·p + noise) / (n + Σ noise) from a row's noise values.
+fn normalise_dense(mdp: &Mdp, r: usize, mut row: Vec<f64>) -> Vec<f64> {
+    let n = row.len() as f64;
+    let total: f64 = row.iter().sum();
+    for e in mdp.entries(r) {
+        row[mdp.next[e] as usize] += n * mdp.prob[e];
+    }
+    let z = n + total;
+    row.iter_mut().for_each(|x| *x /= z);
+    row
+}
+
+/// Which episode a per-episode δ draw belongs to (`noise-per-episode`, SPEC 8.8).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    Train = 0,
+    Test = 1,
+}
+
+/// A fresh δ draw for every episode (`noise-per-episode`, SPEC 8.8), exact and lazy.
+///
+/// The draw of an episode is the unit draw of the key (MDP identity, noise seed, phase,
+/// episode index): a pure function of those, so two agents of seed k on the same target
+/// face the same draw in the same episode. Rebuilding a whole [`UnitNoise`] per episode would
+/// cost one normal variate per (row, state) of the MDP (816 × 466 = 380 k on v3, 2.3 M on
+/// Pong p2) for an episode of a few hundred steps. Instead the row sums and block sums of a
+/// row are computed the first time the episode takes that row, and stamped with the
+/// episode: the cost is one variate per state for each *distinct* row an episode takes
+/// (plus, as for the fixed draw, half a block per noisy sample). That is the least an exact
+/// sampler can do: the normaliser n + Σ_j |δ(r, j)| of a row needs every one of its values.
+/// Memory: the same per-row sums as a [`UnitNoise`], reused across episodes.
+#[derive(Debug)]
+pub struct EpisodeNoise {
+    pub sigma: f64,
+    pub seed: u64,
+    mdp_identity: u64,
+    sign: Sign,
+    n_rows: usize,
+    rows: std::cell::RefCell<EpisodeRows>,
+}
+
+#[derive(Debug)]
+struct EpisodeRows {
+    blocks: Blocks,
+    /// The current episode; a row is valid for it when `stamp[r] == epoch`.
+    epoch: u32,
+    stamp: Vec<u32>,
+    row_sum: Vec<f64>,
+    block_cum: Vec<f64>,
+}
+
+impl EpisodeNoise {
+    /// The per-episode noise of `mdp` at `sigma` for noise seed `seed`. No variate is drawn
+    /// until [`EpisodeNoise::begin`] names an episode and a row is taken.
+    pub fn new(mdp: &Mdp, sigma: f64, sign: Sign, seed: u64) -> Result<EpisodeNoise, NoiseError> {
+        if !(sigma.is_finite() && sigma >= 0.0) {
+            return Err(NoiseError::BadSigma(sigma));
+        }
+        let blocks = Blocks::new(0, mdp.n_states(), sign);
+        Ok(EpisodeNoise {
+            sigma,
+            seed,
+            mdp_identity: mdp.identity,
+            sign,
+            n_rows: mdp.n_rows(),
+            rows: std::cell::RefCell::new(EpisodeRows {
+                blocks,
+                epoch: 0,
+                stamp: vec![0; mdp.n_rows()],
+                row_sum: vec![0.0; mdp.n_rows()],
+                block_cum: vec![0.0; mdp.n_rows() * blocks.n_blocks],
+            }),
+        })
+    }
+
+    /// The key of the draw of one episode.
+    pub fn episode_key(&self, phase: Phase, index: u64) -> u64 {
+        seed::derive(&[
+            stream::NOISE,
+            self.mdp_identity,
+            self.seed,
+            stream::EPISODE,
+            phase as u64,
+            index,
+        ])
+    }
+
+    /// Starts an episode: from now on the draw is that of (phase, index).
+    pub fn begin(&self, phase: Phase, index: u64) {
+        let mut rows = self.rows.borrow_mut();
+        rows.blocks.key = self.episode_key(phase, index);
+        rows.epoch = rows.epoch.wrapping_add(1);
+        if rows.epoch == 0 {
+            // After 2^32 episodes a stale stamp could look current: start over.
+            rows.stamp.iter_mut().for_each(|s| *s = 0);
+            rows.epoch = 1;
+        }
+    }
+
+    /// The noise values of row r in the current episode (brute force, for tests).
+    pub fn noise_row(&self, r: usize, out: &mut Vec<f64>) {
+        noise_row(&self.rows.borrow().blocks, self.sigma, r, out);
+    }
+
+    /// T_δ(.|r) of the current episode as a dense vector (brute force, for tests).
+    pub fn dense_row(&self, mdp: &Mdp, r: usize) -> Vec<f64> {
+        let mut row = Vec::new();
+        self.noise_row(r, &mut row);
+        normalise_dense(mdp, r, row)
+    }
+
+    /// Samples the next state of row `r` from the current episode's T_δ exactly, as
+    /// [`DeltaEnv::sample`] does.
+    #[inline]
+    pub fn sample(&self, mdp: &Mdp, r: usize, rng: &mut seed::Rng) -> usize {
+        debug_assert!(r < self.n_rows);
+        let mut guard = self.rows.borrow_mut();
+        let rows = &mut *guard;
+        assert!(
+            rows.epoch > 0,
+            "EpisodeNoise::begin names the episode first"
+        );
+        let n_blocks = rows.blocks.n_blocks;
+        if rows.stamp[r] != rows.epoch {
+            let blocks = rows.blocks;
+            rows.row_sum[r] =
+                blocks.cumulate(r, &mut rows.block_cum[r * n_blocks..(r + 1) * n_blocks]);
+            rows.stamp[r] = rows.epoch;
+        }
+        let n = rows.blocks.n_states as f64;
+        let u = rng.random::<f64>() * (n + self.sigma * rows.row_sum[r]);
+        if u < n {
+            return sample_standard(mdp, r, u / n);
+        }
+        let cum = &rows.block_cum[r * n_blocks..(r + 1) * n_blocks];
+        rows.blocks
+            .locate(cum, r, ((u - n) / self.sigma).min(rows.row_sum[r]))
+    }
+
+    pub fn sign(&self) -> Sign {
+        self.sign
     }
 }
 
@@ -191,22 +406,77 @@ pub fn sample_standard(mdp: &Mdp, r: usize, mut x: f64) -> usize {
     unreachable!("a live row has at least one successor")
 }
 
+/// Where a noisy world's δ comes from.
+#[derive(Debug, Clone, Copy)]
+pub enum Draw<'a> {
+    /// One draw for all episodes (SPEC 4).
+    Fixed(&'a DeltaEnv),
+    /// A fresh draw for every episode (SPEC 8.8).
+    PerEpisode(&'a EpisodeNoise),
+}
+
+/// The noise of a world: the δ draw, and how a noisy jump plays.
+#[derive(Debug, Clone, Copy)]
+pub struct Noise<'a> {
+    pub draw: Draw<'a>,
+    /// `Some` for PacMan under `jump` (SPEC 8.1); else the game moves to s' as a whole.
+    pub jump: Option<&'a PacmanJump>,
+}
+
+impl<'a> Noise<'a> {
+    /// One draw for every episode; jumps move to s' as a whole (the default).
+    pub fn fixed(env: &'a DeltaEnv) -> Noise<'a> {
+        Noise {
+            draw: Draw::Fixed(env),
+            jump: None,
+        }
+    }
+
+    #[inline]
+    fn sample(&self, mdp: &Mdp, r: usize, rng: &mut seed::Rng) -> usize {
+        match self.draw {
+            Draw::Fixed(env) => env.sample(mdp, r, rng),
+            Draw::PerEpisode(env) => env.sample(mdp, r, rng),
+        }
+    }
+}
+
 /// A training or test world: an MDP and, if noisy, its δ draw.
 #[derive(Debug, Clone, Copy)]
 pub struct World<'a> {
     pub mdp: &'a Mdp,
-    pub noise: Option<&'a DeltaEnv>,
+    pub noise: Option<Noise<'a>>,
 }
 
 impl World<'_> {
-    /// One step from row `r`: the next state and its reward r(s, s').
+    /// One step from row `r` of state `s`: (next state, reward, whether the episode ends).
+    /// The episode ends when the next state is terminal, except under `jump`, where a jump
+    /// can end it in a state the table has as live (SPEC 8.1, [`PacmanJump::play`]).
     #[inline]
-    pub fn step(&self, s: usize, r: usize, rng: &mut seed::Rng) -> (usize, f64) {
+    pub fn play(&self, s: usize, r: usize, rng: &mut seed::Rng) -> (usize, f64, bool) {
         let next = match self.noise {
             None => sample_standard(self.mdp, r, rng.random::<f64>()),
-            Some(env) => env.sample(self.mdp, r, rng),
+            Some(noise) => {
+                let next = noise.sample(self.mdp, r, rng);
+                if let Some(jump) = noise.jump {
+                    return jump.play(self.mdp, s, next);
+                }
+                next
+            }
         };
-        (next, self.mdp.reward_of(s, next))
+        (
+            next,
+            self.mdp.reward_of(s, next),
+            self.mdp.kind[next].is_terminal(),
+        )
+    }
+
+    /// One step from row `r`: the next state and its reward r(s, s') ([`World::play`]
+    /// without the end flag).
+    #[inline]
+    pub fn step(&self, s: usize, r: usize, rng: &mut seed::Rng) -> (usize, f64) {
+        let (next, reward, _) = self.play(s, r, rng);
+        (next, reward)
     }
 }
 

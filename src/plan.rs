@@ -605,6 +605,7 @@ impl Sweep {
                             protocol: self.protocol,
                             sweep_seed: self.sweep_seed,
                             seed,
+                            fidelity: crate::fidelity::Fidelity::EXACT,
                         });
                     }
                 }

@@ -9,12 +9,19 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
-use crate::agents::{AgentSpec, Algorithm, BitSet, Episode, Streams, Trace, qlearning, sarsa};
+use crate::agents::{
+    AgentSpec, Algorithm, BitSet, Episode, EpisodeOutcome, Keyed, Streams, Trace, qlearning, sarsa,
+    sarsa_authors,
+};
 use crate::explore::greedy;
-use crate::games::{Dynamics, GameError};
-use crate::layout::{Layout, LayoutError};
+use crate::fidelity::{Fidelity, NO_STEP_CAP, Variant, pong_picture};
+use crate::games::{Dynamics, GameError, StateCode};
+use crate::jump::PacmanJump;
+use crate::layout::{GameKind, Layout, LayoutError};
 use crate::mdp::Mdp;
-use crate::noise::{DeltaEnv, NoiseError, UnitNoise, World};
+use crate::noise::{
+    DeltaEnv, Draw, EpisodeNoise, Noise, NoiseError, Phase, Sign, UnitNoise, World,
+};
 use crate::seed::{self, stream};
 
 /// A world to train or test in: a layout, the game's dynamics, and a noise level.
@@ -34,10 +41,36 @@ impl WorldSpec {
         format!("{}/{}/{}", self.layout, self.dynamics, self.sigma)
     }
 
-    /// The world's MDP, without the noise.
-    fn mdp_key(&self) -> (String, String) {
-        (self.layout_text.clone(), self.dynamics.to_string())
+    /// The world's MDP, without the noise, as the fidelity builds it: the cells, the
+    /// dynamics the MDP is built with (`teleport-noop` builds `random` for `teleporting:P`)
+    /// and whether the authors' physics is used.
+    fn mdp_key(&self, fidelity: Fidelity) -> MdpKey {
+        (
+            self.layout_text.clone(),
+            model_dynamics(self.dynamics, fidelity).to_string(),
+            fidelity.contains(Variant::Physics),
+        )
     }
+}
+
+/// What identifies a built MDP in [`Worlds`]: (layout text, dynamics built, authors' physics).
+type MdpKey = (String, String, bool);
+
+/// The dynamics an MDP is built with: the world's, except that under `teleport-noop` the
+/// teleporting ghost is the random one (SPEC 8.4: the authors' teleport option is a no-op).
+/// The world keeps its own name, so the run identity and the curve names stay distinct.
+fn model_dynamics(dynamics: Dynamics, fidelity: Fidelity) -> Dynamics {
+    match dynamics {
+        Dynamics::Teleporting(_) if fidelity.contains(Variant::TeleportNoop) => Dynamics::Random,
+        d => d,
+    }
+}
+
+/// The one place where an MDP is built from a world under a fidelity.
+fn build_mdp(layout: &Layout, dynamics: Dynamics, fidelity: Fidelity) -> Result<Mdp, GameError> {
+    let dynamics = model_dynamics(dynamics, fidelity);
+    // physics: connected when branch physics lands
+    Mdp::build(layout, dynamics)
 }
 
 /// The seed of the δ draws of seed k in a sweep: every noisy world of seed k is drawn from it
@@ -80,24 +113,64 @@ pub struct RunSpec {
     pub sweep_seed: u64,
     /// The seed index k (0 .. seeds).
     pub seed: u64,
+    /// Which of the authors' variants (SPEC 8) the run uses; the default is exact. Only the
+    /// variants that act on the run's game and algorithm count ([`RunSpec::effective_fidelity`]).
+    #[serde(default)]
+    pub fidelity: Fidelity,
 }
 
 impl RunSpec {
     /// A stable identity of the run's training: what its streams are derived from. The
-    /// targets are not part of it, so a run tested on more targets trains identically.
+    /// targets are not part of it, so a run tested on more targets trains identically
+    /// (except under `sarsa-test-learning`, where tests change the training: there the
+    /// target is part of it).
+    ///
+    /// The effective fidelity enters only when it is not exact, so exact runs keep the
+    /// identity (and so the streams and results) they had before the variants existed.
     pub fn identity(&self) -> u64 {
-        let bytes = bincode::serde::encode_to_vec(
-            (
-                &self.train,
-                &self.agent,
-                &self.protocol,
-                self.sweep_seed,
-                self.seed,
-            ),
-            bincode::config::standard(),
-        )
+        let fidelity = self.effective_fidelity();
+        let config = bincode::config::standard();
+        let mut protocol = self.protocol;
+        if fidelity.contains(Variant::NoStepCap) {
+            // The requested cap does not act: runs that differ only in it are the same run.
+            protocol.max_steps = NO_STEP_CAP;
+        }
+        let core = (
+            &self.train,
+            &self.agent,
+            &protocol,
+            self.sweep_seed,
+            self.seed,
+        );
+        let bytes = if fidelity.is_exact() {
+            bincode::serde::encode_to_vec(core, config)
+        } else if fidelity.contains(Variant::SarsaTestLearning) {
+            bincode::serde::encode_to_vec((core, fidelity.to_string(), &self.targets), config)
+        } else {
+            bincode::serde::encode_to_vec((core, fidelity.to_string()), config)
+        }
         .expect("encoding plain data cannot fail");
         seed::stable_hash(&bytes)
+    }
+
+    /// The game of the training layout (`None` if the layout does not parse).
+    pub fn game(&self) -> Option<GameKind> {
+        Layout::parse(&self.train.layout, &self.train.layout_text)
+            .ok()
+            .map(|l| l.game)
+    }
+
+    /// The variants of `fidelity` that act on this run's game and algorithm: what the run
+    /// uses and what enters its identity. (A layout that does not parse keeps the requested
+    /// set: such a run fails in [`Worlds::prepare`] anyway.)
+    pub fn effective_fidelity(&self) -> Fidelity {
+        if self.fidelity.is_exact() {
+            return Fidelity::EXACT;
+        }
+        match self.game() {
+            Some(game) => self.fidelity.effective(game, self.agent.algorithm),
+            None => self.fidelity,
+        }
     }
 
     /// The seed of the δ draw of a noisy world in this run (shared by L and G of seed k).
@@ -153,17 +226,26 @@ pub enum RunError {
     NoTargets,
     #[error("world {0} was not prepared")]
     NotPrepared(String),
+    #[error(
+        "sarsa-test-learning: a run learns during its tests, so it is tested on one target (the authors train one agent per target), got {0} targets"
+    )]
+    TestLearningTargets(usize),
 }
 
 /// The models a set of runs needs, each built once: MDPs, δ-environments, and the row
-/// matching between a training MDP and a target MDP.
+/// matching between a training MDP and a target MDP (and, under the variants, the PacMan
+/// jump rules and the aliased Q keys).
 #[derive(Default)]
 pub struct Worlds {
-    mdps: HashMap<(String, String), Arc<Mdp>>,
-    /// One unit draw per (MDP, noise seed), shared by every σ.
-    units: HashMap<((String, String), u64), Arc<UnitNoise>>,
-    noise: HashMap<((String, String), u64, u64), Arc<DeltaEnv>>,
-    row_maps: HashMap<((String, String), (String, String)), Arc<Vec<Option<u32>>>>,
+    mdps: HashMap<MdpKey, Arc<Mdp>>,
+    /// One unit draw per (MDP, noise seed, sign), shared by every σ.
+    units: HashMap<(MdpKey, u64, Sign), Arc<UnitNoise>>,
+    noise: HashMap<(MdpKey, u64, u64, Sign), Arc<DeltaEnv>>,
+    /// Target rows → training Q entries, per (training MDP, target MDP, aliased).
+    row_maps: HashMap<(MdpKey, MdpKey, bool), Arc<Vec<Option<u32>>>>,
+    jumps: HashMap<MdpKey, Arc<PacmanJump>>,
+    /// Per state of a Pong MDP, the first row of the first state with the same picture.
+    aliases: HashMap<MdpKey, Arc<Vec<u32>>>,
 }
 
 impl Worlds {
@@ -173,62 +255,138 @@ impl Worlds {
 
     /// Builds whatever `spec` needs that is not built yet.
     pub fn prepare(&mut self, spec: &RunSpec) -> Result<(), RunError> {
-        validate(spec)?;
+        let fidelity = spec.effective_fidelity();
+        validate(spec, fidelity)?;
+        let sign = noise_sign(fidelity);
         for w in std::iter::once(&spec.train).chain(&spec.targets) {
-            let key = w.mdp_key();
+            let key = w.mdp_key(fidelity);
             if !self.mdps.contains_key(&key) {
                 let layout = Layout::parse(&w.layout, &w.layout_text)?;
-                self.mdps
-                    .insert(key.clone(), Arc::new(Mdp::build(&layout, w.dynamics)?));
+                let mdp = build_mdp(&layout, w.dynamics, fidelity)?;
+                self.mdps.insert(key.clone(), Arc::new(mdp));
             }
-            if w.sigma > 0.0 {
-                let nkey = (key.clone(), w.sigma.to_bits(), spec.noise_seed());
-                if !self.noise.contains_key(&nkey) {
-                    let unit = self
-                        .units
-                        .entry((key.clone(), spec.noise_seed()))
-                        .or_insert_with(|| {
-                            Arc::new(UnitNoise::new(&self.mdps[&key], spec.noise_seed()))
-                        });
-                    self.noise
-                        .insert(nkey, Arc::new(DeltaEnv::scaled(unit.clone(), w.sigma)?));
-                }
-            } else if w.sigma < 0.0 || !w.sigma.is_finite() {
+            if w.sigma < 0.0 || !w.sigma.is_finite() {
                 return Err(NoiseError::BadSigma(w.sigma).into());
             }
+            if w.sigma == 0.0 {
+                continue;
+            }
+            if fidelity.contains(Variant::Jump) && !self.jumps.contains_key(&key) {
+                if let Some(jump) = PacmanJump::new(&self.mdps[&key]) {
+                    self.jumps.insert(key.clone(), Arc::new(jump));
+                }
+            }
+            // Per-episode noise is drawn by the run itself, episode by episode.
+            if fidelity.contains(Variant::NoisePerEpisode) {
+                continue;
+            }
+            let nkey = (key.clone(), w.sigma.to_bits(), spec.noise_seed(), sign);
+            if !self.noise.contains_key(&nkey) {
+                let unit = self
+                    .units
+                    .entry((key.clone(), spec.noise_seed(), sign))
+                    .or_insert_with(|| {
+                        Arc::new(UnitNoise::with_sign(
+                            &self.mdps[&key],
+                            spec.noise_seed(),
+                            sign,
+                        ))
+                    });
+                self.noise
+                    .insert(nkey, Arc::new(DeltaEnv::scaled(unit.clone(), w.sigma)?));
+            }
         }
-        let train_key = spec.train.mdp_key();
+        let aliased = fidelity.contains(Variant::AliasedBall);
+        let train_key = spec.train.mdp_key(fidelity);
+        if aliased && !self.aliases.contains_key(&train_key) {
+            let starts = alias_starts(&self.mdps[&train_key]);
+            self.aliases.insert(train_key.clone(), Arc::new(starts));
+        }
         for t in &spec.targets {
-            let pair = (train_key.clone(), t.mdp_key());
-            if pair.0 != pair.1 && !self.row_maps.contains_key(&pair) {
-                let map = self.mdps[&pair.1].match_rows(&self.mdps[&pair.0]);
+            let pair = (train_key.clone(), t.mdp_key(fidelity), aliased);
+            if (aliased || pair.0 != pair.1) && !self.row_maps.contains_key(&pair) {
+                let (train, target) = (&self.mdps[&pair.0], &self.mdps[&pair.1]);
+                let map = if aliased {
+                    match_rows_by(target, train, pong_picture)
+                } else {
+                    target.match_rows(train)
+                };
                 self.row_maps.insert(pair, Arc::new(map));
             }
         }
         Ok(())
     }
 
-    /// The MDP of a world (prepared before).
+    /// The exact MDP of a world (prepared before).
     pub fn mdp(&self, w: &WorldSpec) -> Result<&Arc<Mdp>, RunError> {
+        self.mdp_with(w, Fidelity::EXACT)
+    }
+
+    /// The MDP of a world under an effective fidelity (prepared before).
+    pub fn mdp_with(&self, w: &WorldSpec, fidelity: Fidelity) -> Result<&Arc<Mdp>, RunError> {
         self.mdps
-            .get(&w.mdp_key())
+            .get(&w.mdp_key(fidelity))
             .ok_or_else(|| RunError::NotPrepared(w.name()))
     }
 
-    fn world<'a>(&'a self, w: &WorldSpec, noise_seed: u64) -> Result<World<'a>, RunError> {
-        let mdp = self.mdp(w)?;
-        let noise = if w.sigma > 0.0 {
-            let key = (w.mdp_key(), w.sigma.to_bits(), noise_seed);
-            Some(
-                self.noise
-                    .get(&key)
-                    .ok_or_else(|| RunError::NotPrepared(w.name()))?
-                    .as_ref(),
-            )
+    /// The per-episode noise of a noisy world under `noise-per-episode`, else `None`.
+    fn episode_noise(
+        &self,
+        w: &WorldSpec,
+        noise_seed: u64,
+        fidelity: Fidelity,
+    ) -> Result<Option<EpisodeNoise>, RunError> {
+        if w.sigma == 0.0 || !fidelity.contains(Variant::NoisePerEpisode) {
+            return Ok(None);
+        }
+        let mdp = self.mdp_with(w, fidelity)?;
+        Ok(Some(EpisodeNoise::new(
+            mdp,
+            w.sigma,
+            noise_sign(fidelity),
+            noise_seed,
+        )?))
+    }
+
+    /// The world to play in; `per_episode` is its [`Worlds::episode_noise`].
+    fn world<'a>(
+        &'a self,
+        w: &WorldSpec,
+        noise_seed: u64,
+        fidelity: Fidelity,
+        per_episode: Option<&'a EpisodeNoise>,
+    ) -> Result<World<'a>, RunError> {
+        let key = w.mdp_key(fidelity);
+        let mdp = self.mdp_with(w, fidelity)?;
+        if w.sigma == 0.0 {
+            return Ok(World { mdp, noise: None });
+        }
+        let draw = match per_episode {
+            Some(env) => Draw::PerEpisode(env),
+            None => {
+                let nkey = (
+                    key.clone(),
+                    w.sigma.to_bits(),
+                    noise_seed,
+                    noise_sign(fidelity),
+                );
+                Draw::Fixed(
+                    self.noise
+                        .get(&nkey)
+                        .ok_or_else(|| RunError::NotPrepared(w.name()))?
+                        .as_ref(),
+                )
+            }
+        };
+        let jump = if fidelity.contains(Variant::Jump) {
+            self.jumps.get(&key).map(Arc::as_ref)
         } else {
             None
         };
-        Ok(World { mdp, noise })
+        Ok(World {
+            mdp,
+            noise: Some(Noise { draw, jump }),
+        })
     }
 
     /// Drops the δ-environments (they are per seed; MDPs are kept).
@@ -238,7 +396,59 @@ impl Worlds {
     }
 }
 
-fn validate(spec: &RunSpec) -> Result<(), RunError> {
+fn noise_sign(fidelity: Fidelity) -> Sign {
+    if fidelity.contains(Variant::SignedNoise) {
+        Sign::Clipped
+    } else {
+        Sign::Abs
+    }
+}
+
+/// For each state of a Pong MDP, the first row of the first state with the same picture
+/// (`aliased-ball`, SPEC 8.6): the Q entries it shares. States of one picture have the same
+/// paddle, so the same legal actions in the same order.
+pub fn alias_starts(mdp: &Mdp) -> Vec<u32> {
+    let mut first: HashMap<StateCode, usize> = HashMap::new();
+    (0..mdp.n_states())
+        .map(|s| {
+            let c = *first.entry(pong_picture(mdp.code[s])).or_insert(s);
+            debug_assert_eq!(
+                mdp.rows(c).map(|r| mdp.row_action[r]).collect::<Vec<_>>(),
+                mdp.rows(s).map(|r| mdp.row_action[r]).collect::<Vec<_>>()
+            );
+            mdp.row_start[c]
+        })
+        .collect()
+}
+
+/// For each row of `target`, the row of `train` whose state has the same `key` (the first
+/// such state) and the same action: how an aliased learner finds a target state's Q values.
+pub fn match_rows_by(
+    target: &Mdp,
+    train: &Mdp,
+    key: impl Fn(StateCode) -> StateCode,
+) -> Vec<Option<u32>> {
+    let mut first: HashMap<StateCode, usize> = HashMap::new();
+    for (s, &c) in train.code.iter().enumerate() {
+        first.entry(key(c)).or_insert(s);
+    }
+    let mut out = Vec::with_capacity(target.n_rows());
+    for (s, &c) in target.code.iter().enumerate() {
+        let t = first.get(&key(c)).copied();
+        for r in target.rows(s) {
+            let a = target.row_action[r];
+            out.push(t.and_then(|t| {
+                train
+                    .rows(t)
+                    .find(|&r2| train.row_action[r2] == a)
+                    .map(|r2| r2 as u32)
+            }));
+        }
+    }
+    out
+}
+
+fn validate(spec: &RunSpec, fidelity: Fidelity) -> Result<(), RunError> {
     let p = &spec.protocol;
     for (value, what) in [
         (p.blocks, "block"),
@@ -262,19 +472,127 @@ fn validate(spec: &RunSpec) -> Result<(), RunError> {
             });
         }
     }
+    if fidelity.contains(Variant::SarsaTestLearning) && spec.targets.len() != 1 {
+        return Err(RunError::TestLearningTargets(spec.targets.len()));
+    }
     Ok(())
 }
 
+/// The training episode function of a run, chosen once per run.
+#[derive(Clone, Copy)]
+enum Learner {
+    QLearning,
+    Sarsa,
+    /// `sarsa-update`: the authors' second draw (SPEC 8.2).
+    SarsaAuthors,
+}
+
+impl Learner {
+    fn of(algorithm: Algorithm, fidelity: Fidelity) -> Learner {
+        match algorithm {
+            Algorithm::QLearning => Learner::QLearning,
+            Algorithm::Sarsa if fidelity.contains(Variant::SarsaUpdate) => Learner::SarsaAuthors,
+            Algorithm::Sarsa => Learner::Sarsa,
+        }
+    }
+
+    /// One episode, with the Q values of a state in its own rows or found through `keys`.
+    fn episode(
+        self,
+        keys: Option<&Keyed>,
+        q: &mut [f64],
+        ep: &Episode,
+        rng: &mut Streams,
+        trace: &mut Trace,
+    ) -> EpisodeOutcome {
+        match (self, keys) {
+            (Learner::QLearning, None) => qlearning::train_episode(q, ep, rng, trace),
+            (Learner::QLearning, Some(k)) => qlearning::train_episode_keyed(q, ep, k, rng, trace),
+            (Learner::Sarsa, None) => sarsa::train_episode(q, ep, rng, trace),
+            (Learner::Sarsa, Some(k)) => sarsa::train_episode_keyed(q, ep, k, rng, trace),
+            (Learner::SarsaAuthors, None) => sarsa_authors::train_episode(q, ep, rng, trace),
+            (Learner::SarsaAuthors, Some(k)) => {
+                sarsa_authors::train_episode_keyed(q, ep, k, rng, trace)
+            }
+        }
+    }
+}
+
+/// Where a SARSA agent that learns during its tests (`sarsa-test-learning`, SPEC 8.3) keeps
+/// the Q values of each target state: the training entries of the matching state (by
+/// identity, or by picture for an aliased learner), and for a target state the training
+/// MDP does not have, entries of its own appended after the training table, starting at 0.
+/// The authors key Q by state in a dictionary, so such a state gets an entry the first time
+/// it is met and keeps what it learns; that is what these extra entries are (and, since the
+/// training MDP never reaches such a state, they are used only on this target). Returns
+/// the start of every target state's entries and the number of extra entries.
+fn test_learning_starts(
+    target: &Mdp,
+    train_rows: usize,
+    row_map: Option<&[Option<u32>]>,
+) -> (Vec<u32>, usize) {
+    let mut extra = 0;
+    let starts = (0..target.n_states())
+        .map(|s| {
+            let rows = target.rows(s);
+            let Some(map) = row_map else {
+                return rows.start as u32;
+            };
+            match rows.clone().next().and_then(|r| map[r]) {
+                Some(first) => {
+                    // The matching state has the same actions in the same order.
+                    debug_assert!(
+                        rows.clone()
+                            .enumerate()
+                            .all(|(i, r)| map[r] == Some(first + i as u32))
+                    );
+                    first
+                }
+                None => {
+                    let start = (train_rows + extra) as u32;
+                    extra += rows.len();
+                    start
+                }
+            }
+        })
+        .collect();
+    (starts, extra)
+}
+
 /// Runs the protocol: `blocks` × (train `train_episodes_per_block` episodes, then test
-/// `test_episodes` greedy episodes on every target).
+/// `test_episodes` greedy episodes on every target), under the run's effective fidelity.
 pub fn run(spec: &RunSpec, worlds: &Worlds) -> Result<RunResult, RunError> {
-    validate(spec)?;
+    let fidelity = spec.effective_fidelity();
+    validate(spec, fidelity)?;
     let p = spec.protocol;
+    let max_steps = if fidelity.contains(Variant::NoStepCap) {
+        NO_STEP_CAP
+    } else {
+        p.max_steps
+    };
+    let learner = Learner::of(spec.agent.algorithm, fidelity);
+    let test_learning = fidelity.contains(Variant::SarsaTestLearning);
+    let aliased = fidelity.contains(Variant::AliasedBall);
     let id = spec.identity();
-    let train = worlds.world(&spec.train, spec.noise_seed())?;
-    let train_key = spec.train.mdp_key();
+    let train_noise = worlds.episode_noise(&spec.train, spec.noise_seed(), fidelity)?;
+    let train = worlds.world(
+        &spec.train,
+        spec.noise_seed(),
+        fidelity,
+        train_noise.as_ref(),
+    )?;
+    let train_key = spec.train.mdp_key(fidelity);
     let mdp = train.mdp;
-    let mut q = vec![0.0; mdp.n_rows()];
+    let alias = if aliased {
+        Some(Keyed {
+            start: worlds
+                .aliases
+                .get(&train_key)
+                .ok_or_else(|| RunError::NotPrepared(spec.train.name()))?,
+        })
+    } else {
+        None
+    };
     let mut streams = Streams {
         agent: seed::rng(&[spec.sweep_seed, stream::AGENT, id]),
         env: seed::rng(&[spec.sweep_seed, stream::ENV, id]),
@@ -286,16 +604,25 @@ pub fn run(spec: &RunSpec, worlds: &Worlds) -> Result<RunResult, RunError> {
 
     struct Target<'a> {
         world: World<'a>,
+        noise: Option<&'a EpisodeNoise>,
         row_map: Option<&'a [Option<u32>]>,
+        /// Under `sarsa-test-learning`: the Q entries of each target state.
+        learning: Option<Vec<u32>>,
         streams: Streams,
         curve: TargetCurve,
     }
+    let target_noise = spec
+        .targets
+        .iter()
+        .map(|t| worlds.episode_noise(t, spec.noise_seed(), fidelity))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut extra_rows = 0;
     let mut targets = Vec::with_capacity(spec.targets.len());
-    for t in &spec.targets {
-        let row_map = if t.mdp_key() == train_key {
+    for (t, noise) in spec.targets.iter().zip(&target_noise) {
+        let row_map = if !aliased && t.mdp_key(fidelity) == train_key {
             None
         } else {
-            let pair = (train_key.clone(), t.mdp_key());
+            let pair = (train_key.clone(), t.mdp_key(fidelity), aliased);
             Some(
                 worlds
                     .row_maps
@@ -304,10 +631,21 @@ pub fn run(spec: &RunSpec, worlds: &Worlds) -> Result<RunResult, RunError> {
                     .as_slice(),
             )
         };
+        let world = worlds.world(t, spec.noise_seed(), fidelity, noise.as_ref())?;
+        let learning = if test_learning {
+            let (starts, extra) =
+                test_learning_starts(world.mdp, mdp.n_rows() + extra_rows, row_map);
+            extra_rows += extra;
+            Some(starts)
+        } else {
+            None
+        };
         let tid = seed::stable_hash(t.name().as_bytes());
         targets.push(Target {
-            world: worlds.world(t, spec.noise_seed())?,
+            world,
+            noise: noise.as_ref(),
             row_map,
+            learning,
             streams: Streams {
                 agent: seed::rng(&[spec.sweep_seed, stream::AGENT, id, tid]),
                 env: seed::rng(&[spec.sweep_seed, stream::ENV, id, tid]),
@@ -319,33 +657,57 @@ pub fn run(spec: &RunSpec, worlds: &Worlds) -> Result<RunResult, RunError> {
             },
         });
     }
+    // Training uses the first n_rows entries; a test-learning target's own states follow.
+    let mut q = vec![0.0; mdp.n_rows() + extra_rows];
 
     let mut train_returns = Vec::with_capacity(p.blocks * p.train_episodes_per_block);
     let mut train_truncated = 0;
     let mut steps = 0u64;
     for block in 0..p.blocks {
         for e in 0..p.train_episodes_per_block {
+            let index = block * p.train_episodes_per_block + e;
+            if let Some(noise) = &train_noise {
+                noise.begin(Phase::Train, index as u64);
+            }
             let ep = Episode {
                 world: train,
                 agent: &spec.agent,
-                index: block * p.train_episodes_per_block + e,
-                max_steps: p.max_steps,
+                index,
+                max_steps,
             };
-            let out = match spec.agent.algorithm {
-                Algorithm::QLearning => {
-                    qlearning::train_episode(&mut q, &ep, &mut streams, &mut trace)
-                }
-                Algorithm::Sarsa => sarsa::train_episode(&mut q, &ep, &mut streams, &mut trace),
-            };
+            let out = learner.episode(alias.as_ref(), &mut q, &ep, &mut streams, &mut trace);
             train_returns.push(out.ret);
             train_truncated += out.truncated as u32;
             steps += out.steps as u64;
         }
         for t in &mut targets {
             let mut total = 0.0;
-            for _ in 0..p.test_episodes {
-                let (ret, n, truncated) =
-                    test_episode(&q, t.row_map, t.world, p.max_steps, &mut t.streams);
+            for j in 0..p.test_episodes {
+                if let Some(noise) = t.noise {
+                    noise.begin(Phase::Test, (block * p.test_episodes + j) as u64);
+                }
+                let (ret, n, truncated) = match &t.learning {
+                    None => test_episode(&q, t.row_map, t.world, max_steps, &mut t.streams),
+                    Some(starts) => {
+                        // Exploring as in training after the first episode (ε-greedy's ε
+                        // is that of any later episode); the trace is the training one's
+                        // only, so the test's is dropped.
+                        let ep = Episode {
+                            world: t.world,
+                            agent: &spec.agent,
+                            index: (block + 1) * p.train_episodes_per_block,
+                            max_steps,
+                        };
+                        let mut scratch = Trace {
+                            visited_states: BitSet::new(t.world.mdp.n_states()),
+                            taken_rows: BitSet::new(t.world.mdp.n_rows()),
+                        };
+                        let keys = Keyed { start: starts };
+                        let out =
+                            learner.episode(Some(&keys), &mut q, &ep, &mut t.streams, &mut scratch);
+                        (out.ret, out.steps, out.truncated)
+                    }
+                };
                 total += ret;
                 steps += n as u64;
                 t.curve.truncated += truncated as u32;
@@ -389,10 +751,10 @@ fn test_episode(
                 rows.start + greedy(&values[..n], &mut rng.agent)
             }
         };
-        let (s_next, r) = world.step(s, a, &mut rng.env);
+        let (s_next, r, done) = world.play(s, a, &mut rng.env);
         ret += r;
         s = s_next;
-        if mdp.kind[s].is_terminal() {
+        if done {
             return (ret, step, false);
         }
     }

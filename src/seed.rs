@@ -47,6 +47,7 @@ pub mod stream {
     pub const NOISE: u64 = 0x6e_6f69_7365;
     pub const AGENT: u64 = 0x61_6765_6e74;
     pub const ENV: u64 = 0x65_6e76;
+    pub const EPISODE: u64 = 0x65_7069_736f_6465;
 }
 
 #[cfg(test)]

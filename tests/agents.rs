@@ -4,6 +4,7 @@
 use indoor::agents::{AgentSpec, Algorithm, BitSet, Episode, Streams, Trace, qlearning, sarsa};
 use indoor::dp;
 use indoor::explore::{Boltzmann, EpsilonGreedy, Exploration};
+use indoor::fidelity::Fidelity;
 use indoor::games::{Dynamics, Game, StateKind};
 use indoor::layout::{Layout, builtin};
 use indoor::mdp::Mdp;
@@ -230,6 +231,7 @@ fn specs(agent: &str, seeds: u64) -> Vec<RunSpec> {
                 },
                 sweep_seed: 2024,
                 seed: k,
+                fidelity: Fidelity::EXACT,
             });
         }
     }
@@ -314,6 +316,7 @@ fn learning_beats_the_random_policy_on_pacman_v3() {
                 protocol: Protocol::default(),
                 sweep_seed: 1,
                 seed: k,
+                fidelity: Fidelity::EXACT,
             })
             .collect();
         let mut worlds = Worlds::new();

@@ -1,14 +1,21 @@
 //! Tabular learners (SPEC 5.3). A Q table is one value per row of the training MDP (a row
 //! is a legal (state, action) pair), so the Q values of state s are `q[mdp.rows(s)]`.
 //! Each learner is one file with its episode loop written out in full.
+//!
+//! A learner finds the Q values of a state through [`QKeys`]: by default ([`OwnRows`]) the
+//! state's own rows; an aliased Pong learner (SPEC 8.6) or a SARSA agent learning on a target
+//! during its tests (SPEC 8.3) looks them up elsewhere ([`Keyed`]). The learners are generic
+//! over it, so the default loop compiles to the plain row lookup.
 
 pub mod qlearning;
 pub mod sarsa;
+pub mod sarsa_authors;
 
 use std::fmt;
 use std::str::FromStr;
 
 use crate::explore::{Boltzmann, EpsilonGreedy, Exploration};
+use crate::mdp::Mdp;
 use crate::noise::World;
 use crate::seed::Rng;
 
@@ -127,6 +134,38 @@ pub struct EpisodeOutcome {
     pub steps: usize,
     /// Cut by the step cap.
     pub truncated: bool,
+}
+
+/// Where a learner keeps the Q values of a state's legal actions.
+pub trait QKeys {
+    /// The Q-table entries of the legal actions of state `s`, one per action in the MDP's
+    /// order (so offset i is the action of row `mdp.rows(s).start + i`).
+    fn rows(&self, mdp: &Mdp, s: usize) -> std::ops::Range<usize>;
+}
+
+/// Every (state, action) has its own entry: the MDP's row (the default learner).
+pub struct OwnRows;
+
+impl QKeys for OwnRows {
+    #[inline]
+    fn rows(&self, mdp: &Mdp, s: usize) -> std::ops::Range<usize> {
+        mdp.rows(s)
+    }
+}
+
+/// The entries of state s start at `start[s]`, one per legal action in the MDP's order.
+/// Several states may share entries (an aliased learner: states with one picture), and the
+/// entries may lie outside the MDP's rows (a table that extends the training one).
+pub struct Keyed<'a> {
+    pub start: &'a [u32],
+}
+
+impl QKeys for Keyed<'_> {
+    #[inline]
+    fn rows(&self, mdp: &Mdp, s: usize) -> std::ops::Range<usize> {
+        let start = self.start[s] as usize;
+        start..start + mdp.rows(s).len()
+    }
 }
 
 /// max_a Q(s, a), or 0 if s is terminal (no rows).

@@ -30,11 +30,12 @@ pub struct Pacman {
 }
 
 /// Packs (pac, ghost, food) into a code: bits 0-15 PacMan, 16-31 ghost, 32-95 food.
-fn pack(pac: u16, ghost: u16, food: u64) -> StateCode {
+pub fn pack(pac: u16, ghost: u16, food: u64) -> StateCode {
     pac as u128 | (ghost as u128) << 16 | (food as u128) << 32
 }
 
-fn unpack(s: StateCode) -> (u16, u16, u64) {
+/// (PacMan cell, ghost cell, food mask) of a code.
+pub fn unpack(s: StateCode) -> (u16, u16, u64) {
     (s as u16, (s >> 16) as u16, (s >> 32) as u64)
 }
 
@@ -107,6 +108,11 @@ impl Pacman {
 
     pub fn start(&self) -> StateCode {
         self.start
+    }
+
+    /// Whether the food mask `food` has food on `cell`.
+    pub fn food_at(&self, food: u64, cell: u16) -> bool {
+        self.food_bit[cell as usize].is_some_and(|bit| food >> bit & 1 == 1)
     }
 
     pub fn state_kind(&self, s: StateCode) -> StateKind {

@@ -1,0 +1,262 @@
+//! The authors' implementation as switchable variants (SPEC 8).
+//!
+//! Our default model is the exact one of SPEC 2-6 ([`Fidelity::EXACT`]). Each difference of
+//! the authors' published code, and each reading of the paper's text that their code does not
+//! follow, is a [`Variant`] that can be switched on by itself; a [`Fidelity`] is a set of them.
+//!
+//! | name                  | SPEC | acts on                    | what it does                                       |
+//! |-----------------------|------|----------------------------|----------------------------------------------------|
+//! | `jump`                | 8.1  | PacMan                     | a noisy jump plays through the game loop           |
+//! | `sarsa-update`        | 8.2  | SARSA                      | a second, independent draw a2 for target and memory|
+//! | `sarsa-test-learning` | 8.3  | SARSA                      | test episodes keep learning and exploring          |
+//! | `teleport-noop`       | 8.4  | PacMan                     | the teleporting ghost is the random ghost          |
+//! | `physics`             | 8.5  | Pong, Breakout             | the authors' ball physics                          |
+//! | `aliased-ball`        | 8.6  | Pong                       | Q keyed by the picture (no ball direction)         |
+//! | `no-step-cap`         | 8.7  | every game                 | a cap of [`NO_STEP_CAP`] steps (never binds)       |
+//! | `noise-per-episode`   | 8.8  | every game                 | a fresh δ draw for every episode                   |
+//! | `signed-noise`        | 8.9  | every game                 | signed δ clipped at 0 instead of \|δ\|             |
+//!
+//! Aliases: `authors` = the first seven, `paper-text` = the last two, `exact` = none.
+//!
+//! **Policy for variants that do not apply.** A sweep may run a set in which some variants do
+//! not apply to some of its cells (say `authors` on Breakout Q-learning, where only `physics`
+//! and `no-step-cap` act). They simply have no effect there: [`Fidelity::effective`] gives the
+//! subset that acts on a (game, algorithm), and that subset, not the requested set, is what
+//! a run uses and what enters its identity. So `authors` and `physics,no-step-cap` on
+//! Breakout Q-learning are the same runs (same identity, same results, stored once), and a
+//! cell whose effective set is empty is the exact run. The command line can name what is
+//! dropped with [`Fidelity::inert`] (a warning), or refuse a set that acts nowhere in a sweep.
+//!
+//! Applicability is decided per (game, algorithm), not per world: `jump`, `noise-per-episode`
+//! and `signed-noise` act only where a world is noisy, and `teleport-noop` only where a world
+//! is teleporting, but a run trained on a noise-free random world may be tested on a noisy or
+//! teleporting target, so they stay in the identity of every PacMan (resp. every) run.
+
+use std::fmt;
+use std::str::FromStr;
+
+use crate::agents::Algorithm;
+use crate::games::StateCode;
+use crate::layout::GameKind;
+
+/// The step cap of `no-step-cap`: the authors' loop has none, and a cap is still needed so
+/// that an endless greedy loop ends. One million steps is about a thousand times the longest
+/// episode a learning agent plays on the paper's layouts (a few hundred steps); a greedy loop
+/// that reaches it costs tens of milliseconds. Truncations are still counted.
+pub const NO_STEP_CAP: usize = 1_000_000;
+
+/// One switchable difference (SPEC 8), in the canonical order of the names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Variant {
+    Jump,
+    SarsaUpdate,
+    SarsaTestLearning,
+    TeleportNoop,
+    Physics,
+    AliasedBall,
+    NoStepCap,
+    NoisePerEpisode,
+    SignedNoise,
+}
+
+impl Variant {
+    /// Every variant, in the canonical order.
+    pub const ALL: [Variant; 9] = [
+        Variant::Jump,
+        Variant::SarsaUpdate,
+        Variant::SarsaTestLearning,
+        Variant::TeleportNoop,
+        Variant::Physics,
+        Variant::AliasedBall,
+        Variant::NoStepCap,
+        Variant::NoisePerEpisode,
+        Variant::SignedNoise,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::Jump => "jump",
+            Variant::SarsaUpdate => "sarsa-update",
+            Variant::SarsaTestLearning => "sarsa-test-learning",
+            Variant::TeleportNoop => "teleport-noop",
+            Variant::Physics => "physics",
+            Variant::AliasedBall => "aliased-ball",
+            Variant::NoStepCap => "no-step-cap",
+            Variant::NoisePerEpisode => "noise-per-episode",
+            Variant::SignedNoise => "signed-noise",
+        }
+    }
+
+    const fn bit(self) -> u16 {
+        1 << self as u16
+    }
+
+    /// Whether the variant changes anything for this game and learning rule.
+    pub fn applies_to(self, game: GameKind, algorithm: Algorithm) -> bool {
+        match self {
+            Variant::Jump | Variant::TeleportNoop => game == GameKind::Pacman,
+            Variant::SarsaUpdate | Variant::SarsaTestLearning => algorithm == Algorithm::Sarsa,
+            Variant::Physics => matches!(game, GameKind::Pong | GameKind::Breakout),
+            Variant::AliasedBall => game == GameKind::Pong,
+            Variant::NoStepCap | Variant::NoisePerEpisode | Variant::SignedNoise => true,
+        }
+    }
+}
+
+impl fmt::Display for Variant {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A set of [`Variant`]s; the default is [`Fidelity::EXACT`] (none).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub struct Fidelity {
+    bits: u16,
+}
+
+/// A fidelity string that does not parse.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FidelityError {
+    #[error(
+        "unknown fidelity variant {0:?}: expected exact, authors, paper-text or a comma list of jump, sarsa-update, sarsa-test-learning, teleport-noop, physics, aliased-ball, no-step-cap, noise-per-episode, signed-noise"
+    )]
+    Unknown(String),
+    #[error("fidelity {0:?}: exact means no variant and cannot be combined with others")]
+    ExactCombined(String),
+    #[error("fidelity {0:?}: an empty entry in the list")]
+    Empty(String),
+}
+
+impl Fidelity {
+    /// The exact model of SPEC 2-6.
+    pub const EXACT: Fidelity = Fidelity { bits: 0 };
+    /// What the authors' code does: SPEC 8.1-8.7.
+    pub const AUTHORS: Fidelity = Fidelity {
+        bits: Variant::Jump.bit()
+            | Variant::SarsaUpdate.bit()
+            | Variant::SarsaTestLearning.bit()
+            | Variant::TeleportNoop.bit()
+            | Variant::Physics.bit()
+            | Variant::AliasedBall.bit()
+            | Variant::NoStepCap.bit(),
+    };
+    /// Readings of the paper's text: SPEC 8.8-8.9.
+    pub const PAPER_TEXT: Fidelity = Fidelity {
+        bits: Variant::NoisePerEpisode.bit() | Variant::SignedNoise.bit(),
+    };
+
+    pub fn of(variants: &[Variant]) -> Fidelity {
+        variants.iter().fold(Fidelity::EXACT, |f, &v| f.with(v))
+    }
+
+    pub fn with(self, v: Variant) -> Fidelity {
+        Fidelity {
+            bits: self.bits | v.bit(),
+        }
+    }
+
+    pub fn contains(self, v: Variant) -> bool {
+        self.bits & v.bit() != 0
+    }
+
+    pub fn is_exact(self) -> bool {
+        self.bits == 0
+    }
+
+    /// The variants of the set, in the canonical order.
+    pub fn variants(self) -> impl Iterator<Item = Variant> {
+        Variant::ALL.into_iter().filter(move |&v| self.contains(v))
+    }
+
+    /// The variants that act on runs of this game and learning rule (see the module doc):
+    /// what a run uses and what enters its identity.
+    pub fn effective(self, game: GameKind, algorithm: Algorithm) -> Fidelity {
+        Fidelity::of(
+            &self
+                .variants()
+                .filter(|v| v.applies_to(game, algorithm))
+                .collect::<Vec<_>>(),
+        )
+    }
+
+    /// The variants of the set that have no effect on this game and learning rule.
+    pub fn inert(self, game: GameKind, algorithm: Algorithm) -> Fidelity {
+        Fidelity {
+            bits: self.bits & !self.effective(game, algorithm).bits,
+        }
+    }
+}
+
+impl fmt::Display for Fidelity {
+    /// `exact`, `authors`, `paper-text`, or the variant names in the canonical order joined
+    /// by `,` (so equal sets print equal).
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Fidelity::EXACT => f.write_str("exact"),
+            Fidelity::AUTHORS => f.write_str("authors"),
+            Fidelity::PAPER_TEXT => f.write_str("paper-text"),
+            set => {
+                let names: Vec<&str> = set.variants().map(Variant::name).collect();
+                f.write_str(&names.join(","))
+            }
+        }
+    }
+}
+
+impl FromStr for Fidelity {
+    type Err = FidelityError;
+    /// A comma list of variant names and the aliases `authors`, `paper-text` (in any order,
+    /// repeats allowed, spaces around names ignored); `exact` alone means none.
+    fn from_str(text: &str) -> Result<Fidelity, FidelityError> {
+        let mut set = Fidelity::EXACT;
+        let mut exact = false;
+        let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+        for part in &parts {
+            set = match *part {
+                "" => return Err(FidelityError::Empty(text.into())),
+                "exact" => {
+                    exact = true;
+                    set
+                }
+                "authors" => Fidelity {
+                    bits: set.bits | Fidelity::AUTHORS.bits,
+                },
+                "paper-text" => Fidelity {
+                    bits: set.bits | Fidelity::PAPER_TEXT.bits,
+                },
+                name => match Variant::ALL.iter().find(|v| v.name() == name) {
+                    Some(&v) => set.with(v),
+                    None => return Err(FidelityError::Unknown(name.into())),
+                },
+            };
+        }
+        if exact && parts.len() > 1 {
+            return Err(FidelityError::ExactCombined(text.into()));
+        }
+        Ok(set)
+    }
+}
+
+impl serde::Serialize for Fidelity {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for Fidelity {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Fidelity, D::Error> {
+        let text = String::deserialize(d)?;
+        text.parse().map_err(serde::de::Error::custom)
+    }
+}
+
+/// The picture of a Pong state: its code with the ball's direction cleared, so that states
+/// differing only in the direction share it (SPEC 8.6). `games/pong.rs` packs the state as
+/// agent paddle top (bits 0-7), computer paddle top (8-15), ball column (16-23), ball row
+/// (24-31), dx + 1 (32-39) and dy + 1 (40-47); the picture keeps bits 0-31.
+// The physics branch brings its own observation function for Pong states; the lead
+// reconciles the two (this one must then give the same classes).
+pub fn pong_picture(code: StateCode) -> StateCode {
+    code & 0xFFFF_FFFF
+}
