@@ -44,7 +44,9 @@ use iceoryx2_bb_derive_macros::ZeroCopySend;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
 /// Version of the wire protocol. Bump on any change of the payload layouts or message kinds.
-pub const PROTOCOL_VERSION: u32 = 1;
+/// 2: a job's runs carry their fidelity (SPEC 8), so the job bytes of version 1 no longer
+/// decode.
+pub const PROTOCOL_VERSION: u32 = 2;
 
 /// First field of every frame: the ASCII bytes `INDR` read as a little-endian `u32`.
 pub const MAGIC: u32 = u32::from_le_bytes(*b"INDR");
