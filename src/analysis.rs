@@ -186,14 +186,20 @@ impl Default for Options {
     }
 }
 
+/// Which MDP a world is: (layout text, dynamics).
+type MdpKey = (String, String);
+
+/// For each state and each row of a target MDP, the matching state / row of a training MDP.
+type Matching = (Vec<Option<u32>>, Vec<Option<u32>>);
+
 /// MDPs by world, and identity matchings between them, built once.
 struct Models {
-    mdps: HashMap<(String, String), Mdp>,
-    /// (target, training) → for each target state / row, the training MDP's.
-    matches: HashMap<((String, String), (String, String)), (Vec<Option<u32>>, Vec<Option<u32>>)>,
+    mdps: HashMap<MdpKey, Mdp>,
+    /// (target, training) → the matching.
+    matches: HashMap<(MdpKey, MdpKey), Matching>,
 }
 
-fn key(w: &WorldSpec) -> (String, String) {
+fn key(w: &WorldSpec) -> MdpKey {
     (w.layout_text.clone(), w.dynamics.to_string())
 }
 
@@ -476,8 +482,8 @@ fn exploration(c: &Comparison, pairs: &[(&RunRecord, &RunRecord)], models: &Mode
         let (states, rows) = &maps[side];
         let mut by_state = BitSet::new(target.n_rows());
         let mut by_action = BitSet::new(target.n_rows());
-        for s in 0..target.n_states() {
-            if states[s].is_some_and(|t| r.visited_states.contains(t as usize)) {
+        for (s, state) in states.iter().enumerate() {
+            if state.is_some_and(|t| r.visited_states.contains(t as usize)) {
                 for row in target.rows(s) {
                     by_state.insert(row);
                 }

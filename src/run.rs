@@ -56,6 +56,9 @@ impl WorldSpec {
 /// What identifies a built MDP in [`Worlds`]: (layout text, dynamics built, authors' physics).
 type MdpKey = (String, String, bool);
 
+/// A row matching: (training MDP, target MDP, matched by picture for an aliased learner).
+type RowMapKey = (MdpKey, MdpKey, bool);
+
 /// The dynamics an MDP is built with: the world's, except that under `teleport-noop` the
 /// teleporting ghost is the random one (SPEC 8.4: the authors' teleport option is a no-op).
 /// The world keeps its own name, so the run identity and the curve names stay distinct.
@@ -242,7 +245,7 @@ pub struct Worlds {
     units: HashMap<(MdpKey, u64, Sign), Arc<UnitNoise>>,
     noise: HashMap<(MdpKey, u64, u64, Sign), Arc<DeltaEnv>>,
     /// Target rows → training Q entries, per (training MDP, target MDP, aliased).
-    row_maps: HashMap<(MdpKey, MdpKey, bool), Arc<Vec<Option<u32>>>>,
+    row_maps: HashMap<RowMapKey, Arc<Vec<Option<u32>>>>,
     jumps: HashMap<MdpKey, Arc<PacmanJump>>,
     /// Per state of a Pong MDP, the first row of the first state with the same picture.
     aliases: HashMap<MdpKey, Arc<Vec<u32>>>,
@@ -271,10 +274,11 @@ impl Worlds {
             if w.sigma == 0.0 {
                 continue;
             }
-            if fidelity.contains(Variant::Jump) && !self.jumps.contains_key(&key) {
-                if let Some(jump) = PacmanJump::new(&self.mdps[&key]) {
-                    self.jumps.insert(key.clone(), Arc::new(jump));
-                }
+            if fidelity.contains(Variant::Jump)
+                && !self.jumps.contains_key(&key)
+                && let Some(jump) = PacmanJump::new(&self.mdps[&key])
+            {
+                self.jumps.insert(key.clone(), Arc::new(jump));
             }
             // Per-episode noise is drawn by the run itself, episode by episode.
             if fidelity.contains(Variant::NoisePerEpisode) {
@@ -329,8 +333,10 @@ impl Worlds {
             .ok_or_else(|| RunError::NotPrepared(w.name()))
     }
 
-    /// The per-episode noise of a noisy world under `noise-per-episode`, else `None`.
-    fn episode_noise(
+    /// The per-episode noise of a noisy world under `noise-per-episode`, else `None`. A run
+    /// makes its own (the draw changes every episode); L and G of seed k make equal ones for
+    /// the same target, since (MDP identity, noise seed) is all it depends on.
+    pub fn episode_noise(
         &self,
         w: &WorldSpec,
         noise_seed: u64,
@@ -526,7 +532,7 @@ impl Learner {
 /// it is met and keeps what it learns; that is what these extra entries are (and, since the
 /// training MDP never reaches such a state, they are used only on this target). Returns
 /// the start of every target state's entries and the number of extra entries.
-fn test_learning_starts(
+pub fn test_learning_starts(
     target: &Mdp,
     train_rows: usize,
     row_map: Option<&[Option<u32>]>,

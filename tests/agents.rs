@@ -69,12 +69,11 @@ fn q_learning_converges_to_the_dp_optimum() {
     let mdp = Mdp::build(&l, Dynamics::Random).unwrap();
     let optimum = dp::discounted(&mdp, None, 0.9, 1e-12);
     let q = train(&mdp, &agent(Algorithm::QLearning, 0.5, 0.1), 3000, 200, 7);
-    for r in 0..mdp.n_rows() {
+    assert_eq!(q.len(), mdp.n_rows());
+    for (r, (learned, optimal)) in q.iter().zip(&optimum.q).enumerate() {
         assert!(
-            (q[r] - optimum.q[r]).abs() < 0.5,
-            "row {r}: learned {} vs optimal {}",
-            q[r],
-            optimum.q[r]
+            (learned - optimal).abs() < 0.5,
+            "row {r}: learned {learned} vs optimal {optimal}"
         );
     }
 }

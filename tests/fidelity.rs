@@ -7,7 +7,7 @@ use indoor::agents::{
     AgentSpec, Algorithm, BitSet, Episode, Keyed, Streams, Trace, qlearning, sarsa, sarsa_authors,
 };
 use indoor::explore::{EpsilonGreedy, Exploration};
-use indoor::fidelity::{Fidelity, FidelityError, NO_STEP_CAP, Variant, pong_picture};
+use indoor::fidelity::{Fidelity, FidelityError, Variant, pong_picture};
 use indoor::games::pacman::{pack, unpack};
 use indoor::games::{Dynamics, Game, StateKind};
 use indoor::jump::PacmanJump;
@@ -379,7 +379,6 @@ fn no_step_cap_lifts_the_cap_and_still_counts() {
     assert_eq!(free.train_truncated, 0);
     assert_eq!(free.targets[0].truncated, 0);
     assert!(free.steps > capped.steps);
-    assert!(NO_STEP_CAP >= 1_000_000);
     // The requested cap does not act, so it is not part of the identity.
     let mut a = acting_spec(Variant::NoStepCap, "no-step-cap");
     let b = a.clone();
@@ -900,13 +899,13 @@ fn aliased_pong_learners_share_q_across_ball_directions() {
         d[..d.find(" dir=").unwrap()].to_string()
     };
     let mut shared = 0;
-    for s in 0..m.n_states() {
+    for (s, &start) in starts.iter().enumerate() {
         if m.rows(s).is_empty() {
             continue;
         }
         // The state whose rows the entries are: live states have distinct first rows.
         let c = (0..m.n_states())
-            .find(|&c| m.row_start[c] == starts[s] && !m.rows(c).is_empty())
+            .find(|&c| m.row_start[c] == start && !m.rows(c).is_empty())
             .unwrap();
         assert_eq!(pong_picture(m.code[c]), pong_picture(m.code[s]));
         assert_eq!(strip(c), strip(s));
@@ -941,9 +940,9 @@ fn aliased_pong_learners_share_q_across_ball_directions() {
         })
         .collect();
     assert!(first.len() < m.n_rows());
-    for r in 0..m.n_rows() {
+    for (r, &x) in q.iter().enumerate() {
         if !first.contains(&r) {
-            assert_eq!(q[r], 0.0, "row {r} is aliased to another entry");
+            assert_eq!(x, 0.0, "row {r} is aliased to another entry");
         }
     }
     assert!(q.iter().filter(|&&x| x != 0.0).count() > 50);
@@ -952,9 +951,16 @@ fn aliased_pong_learners_share_q_across_ball_directions() {
     let target = build("p1", "following:0.6");
     let by_picture = match_rows_by(&target, &m, pong_picture);
     let by_identity = target.match_rows(&m);
-    for r in 0..target.n_rows() {
-        if by_identity[r].is_some() {
-            assert!(by_picture[r].is_some());
+    for s in 0..target.n_states() {
+        for r in target.rows(s) {
+            if by_identity[r].is_some() {
+                assert!(by_picture[r].is_some());
+            }
+            if let Some(tr) = by_picture[r] {
+                let t = m.row_state(tr as usize);
+                assert_eq!(pong_picture(m.code[t]), pong_picture(target.code[s]));
+                assert_eq!(m.row_action[tr as usize], target.row_action[r]);
+            }
         }
     }
 }
@@ -989,9 +995,9 @@ fn test_learning_runs_on_one_target_with_its_own_entries_for_unknown_states() {
     let unmatched: usize = map.iter().filter(|m| m.is_none()).count();
     assert_eq!(extra, unmatched);
     let mut own = std::collections::HashSet::new();
-    for s in 0..target.n_states() {
+    for (s, &start) in starts.iter().enumerate() {
         for (i, r) in target.rows(s).enumerate() {
-            let entry = starts[s] as usize + i;
+            let entry = start as usize + i;
             match map[r] {
                 Some(tr) => assert_eq!(entry, tr as usize),
                 None => {
