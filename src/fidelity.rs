@@ -31,6 +31,38 @@
 //! and `signed-noise` act only where a world is noisy, and `teleport-noop` only where a world
 //! is teleporting, but a run trained on a noise-free random world may be tested on a noisy or
 //! teleporting target, so they stay in the identity of every PacMan (resp. every) run.
+//!
+//! **Where each variant lives, and the decisions it needed.**
+//! - `jump`: [`crate::jump::PacmanJump`], called by [`crate::noise::World::play`] on a
+//!   noisy PacMan step. A jump that ends the episode in steps 3-4 of SPEC 8.1 records the
+//!   enumerated state (p', g, F') when the table has it, else the sampled s'; the episode
+//!   ends either way (`play` returns an end flag, so a recorded s' that the table has as live
+//!   still ends it, and the learner bootstraps on nothing).
+//! - `sarsa-update`: [`crate::agents::sarsa_authors`], its own episode function.
+//! - `sarsa-test-learning`: the run's tests call the SARSA episode function on the target.
+//!   A target state the training MDP lacks gets Q entries of its own, appended after the
+//!   training table, starting at 0 and kept for the run (the authors' Q is a dictionary
+//!   keyed by state). Since tests then change the training, such a run has exactly one
+//!   target (the authors train one agent per target; more is
+//!   [`crate::run::RunError::TestLearningTargets`]) and its target enters its identity.
+//!   Test episodes explore with the ε of a later training episode; their visits are not
+//!   part of the run's (training) exploration counts.
+//! - `teleport-noop`: `run::build_mdp` builds `random` for a `teleporting:P` world; it is
+//!   the same MDP (and MDP identity, so the same δ draws) as the random ghost's, while the
+//!   world keeps its name in the run identity and the curves.
+//! - `physics`: stored, keyed, and routed through `run::build_mdp`; connected to the
+//!   authors' physics when the physics branch lands (until then it changes only identities).
+//! - `aliased-ball`: Q entries shared by the states of one [`pong_picture`]
+//!   (`run::alias_starts`); a target's rows are matched by picture too.
+//! - `no-step-cap`: the cap becomes [`NO_STEP_CAP`]; truncations are counted as ever, and
+//!   the requested `max_steps` leaves the identity (it does not act).
+//! - `noise-per-episode`: [`crate::noise::EpisodeNoise`]: the draw of an episode is keyed by
+//!   (MDP identity, noise seed, training/test, episode index; test episodes are numbered
+//!   block × test episodes + j), so L and G of seed k face the same draw in the same test
+//!   episode of the same target. Exact and lazy: one normal variate per state for each
+//!   distinct row an episode takes, instead of one per (row, state) per episode.
+//! - `signed-noise`: [`crate::noise::Sign::Clipped`], max(z, 0) instead of |z| from the same
+//!   z, sampled exactly as |δ| is.
 
 use std::fmt;
 use std::str::FromStr;

@@ -190,6 +190,12 @@ impl DeltaEnv {
         DeltaEnv::scaled(Arc::new(UnitNoise::new(mdp, seed)), sigma)
     }
 
+    /// [`DeltaEnv::new`] with the noise values made positive by `sign` (`Sign::Clipped` for
+    /// `signed-noise`).
+    pub fn with_sign(mdp: &Mdp, sigma: f64, seed: u64, sign: Sign) -> Result<DeltaEnv, NoiseError> {
+        DeltaEnv::scaled(Arc::new(UnitNoise::with_sign(mdp, seed, sign)), sigma)
+    }
+
     /// The δ-environment σ·z of an existing unit draw (no new variates).
     pub fn scaled(unit: Arc<UnitNoise>, sigma: f64) -> Result<DeltaEnv, NoiseError> {
         if !(sigma.is_finite() && sigma >= 0.0) {

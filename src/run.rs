@@ -666,6 +666,12 @@ pub fn run(spec: &RunSpec, worlds: &Worlds) -> Result<RunResult, RunError> {
     // Training uses the first n_rows entries; a test-learning target's own states follow.
     let mut q = vec![0.0; mdp.n_rows() + extra_rows];
 
+    // Where learning tests go: not part of the result (the trace is the training's).
+    let largest = |size: fn(&Mdp) -> usize| targets.iter().map(|t| size(t.world.mdp)).max();
+    let mut test_trace = Trace {
+        visited_states: BitSet::new(largest(Mdp::n_states).unwrap_or(0)),
+        taken_rows: BitSet::new(largest(Mdp::n_rows).unwrap_or(0)),
+    };
     let mut train_returns = Vec::with_capacity(p.blocks * p.train_episodes_per_block);
     let mut train_truncated = 0;
     let mut steps = 0u64;
@@ -696,21 +702,21 @@ pub fn run(spec: &RunSpec, worlds: &Worlds) -> Result<RunResult, RunError> {
                     None => test_episode(&q, t.row_map, t.world, max_steps, &mut t.streams),
                     Some(starts) => {
                         // Exploring as in training after the first episode (ε-greedy's ε
-                        // is that of any later episode); the trace is the training one's
-                        // only, so the test's is dropped.
+                        // is that of any later episode).
                         let ep = Episode {
                             world: t.world,
                             agent: &spec.agent,
                             index: (block + 1) * p.train_episodes_per_block,
                             max_steps,
                         };
-                        let mut scratch = Trace {
-                            visited_states: BitSet::new(t.world.mdp.n_states()),
-                            taken_rows: BitSet::new(t.world.mdp.n_rows()),
-                        };
                         let keys = Keyed { start: starts };
-                        let out =
-                            learner.episode(Some(&keys), &mut q, &ep, &mut t.streams, &mut scratch);
+                        let out = learner.episode(
+                            Some(&keys),
+                            &mut q,
+                            &ep,
+                            &mut t.streams,
+                            &mut test_trace,
+                        );
                         (out.ret, out.steps, out.truncated)
                     }
                 };
