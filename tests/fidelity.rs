@@ -715,6 +715,102 @@ fn hand_checked_jumps() {
     assert!(PacmanJump::new(&build("p1", "random")).is_none());
 }
 
+#[test]
+fn learners_end_the_episode_where_a_jump_ends_it() {
+    // One-step episodes from the start of v3 under σ = 1 with jumps: whatever the recorded
+    // state, a jump that ends the game gives the target r alone, even when the table has
+    // the recorded state as live.
+    let mdp = build("v3", "random");
+    let env = DeltaEnv::new(&mdp, 1.0, 21).unwrap();
+    let jump = PacmanJump::new(&mdp).unwrap();
+    let world = World {
+        mdp: &mdp,
+        noise: Some(Noise {
+            draw: Draw::Fixed(&env),
+            jump: Some(&jump),
+        }),
+    };
+    let (c, alpha, gamma) = (100.0, 0.5, 0.9);
+    let mut ended_live = 0;
+    for alg in [Algorithm::QLearning, Algorithm::Sarsa] {
+        let agent = uniform_agent(alg);
+        for k in 0..3000u64 {
+            let mut q = vec![c; mdp.n_rows()];
+            let mut streams = Streams {
+                agent: seed::rng(&[k, 1]),
+                env: seed::rng(&[k, 2]),
+            };
+            // Replay the agent's first draw and the step it leads to.
+            let (mut agent_rng, mut env_rng) = (streams.agent.clone(), streams.env.clone());
+            let rows = mdp.rows(0);
+            let row = rows.start + agent.exploration.choose(&q[rows], 0, &mut agent_rng);
+            let (s2, r, done) = world.play(0, row, &mut env_rng);
+            let ep = Episode {
+                world,
+                agent: &agent,
+                index: 0,
+                max_steps: 1,
+            };
+            let out = match alg {
+                Algorithm::QLearning => {
+                    qlearning::train_episode(&mut q, &ep, &mut streams, &mut trace(&mdp))
+                }
+                Algorithm::Sarsa => {
+                    sarsa::train_episode(&mut q, &ep, &mut streams, &mut trace(&mdp))
+                }
+            };
+            assert_eq!((out.ret, out.truncated), (r, !done));
+            // Q(s', ·) is c everywhere, so the bootstrap is γc unless the episode ended.
+            let next = if done { 0.0 } else { gamma * c };
+            assert_eq!(q[row], c + alpha * (r + next - c), "seed {k}");
+            if done && mdp.kind[s2] == StateKind::Live {
+                ended_live += 1;
+            }
+        }
+    }
+    // Whole Q-learning episodes, replayed step by step (ε = 1: the draws do not depend
+    // on Q): the learner stops where the jump ends the game, and its last update is r alone.
+    let agent = uniform_agent(Algorithm::QLearning);
+    for k in 0..2000u64 {
+        let mut q = vec![c; mdp.n_rows()];
+        let mut streams = Streams {
+            agent: seed::rng(&[k, 3]),
+            env: seed::rng(&[k, 4]),
+        };
+        let (mut agent_rng, mut env_rng) = (streams.agent.clone(), streams.env.clone());
+        let mut want = q.clone();
+        let (mut s, mut ret, mut steps, mut last) = (0, 0.0, 0, (0, false));
+        for step in 1..=1000 {
+            let rows = mdp.rows(s);
+            let row = rows.start + agent.exploration.choose(&want[rows], 0, &mut agent_rng);
+            let (s2, r, done) = world.play(s, row, &mut env_rng);
+            let best = mdp
+                .rows(s2)
+                .map(|x| want[x])
+                .fold(f64::NEG_INFINITY, f64::max);
+            let next = if done { 0.0 } else { gamma * best };
+            want[row] += alpha * (r + next - want[row]);
+            (s, ret, steps, last) = (s2, ret + r, step, (s2, done));
+            if done {
+                break;
+            }
+        }
+        let ep = Episode {
+            world,
+            agent: &agent,
+            index: 0,
+            max_steps: 1000,
+        };
+        let out = qlearning::train_episode(&mut q, &ep, &mut streams, &mut trace(&mdp));
+        assert_eq!((out.ret, out.steps), (ret, steps), "seed {k}");
+        assert_eq!(q, want, "seed {k}");
+        if last.1 && mdp.kind[last.0] == StateKind::Live {
+            ended_live += 1;
+        }
+    }
+    assert!(ended_live > 0, "no jump ended on a live recorded state");
+}
+
 // ---------------------------------------------------------------- noise samplers
 
 /// Chi-square critical value at p = 0.001 (Wilson-Hilferty).
