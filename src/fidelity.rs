@@ -204,12 +204,9 @@ impl Fidelity {
     /// The variants that act on runs of this game and learning rule (see the module doc):
     /// what a run uses and what enters its identity.
     pub fn effective(self, game: GameKind, algorithm: Algorithm) -> Fidelity {
-        Fidelity::of(
-            &self
-                .variants()
-                .filter(|v| v.applies_to(game, algorithm))
-                .collect::<Vec<_>>(),
-        )
+        self.variants()
+            .filter(|v| v.applies_to(game, algorithm))
+            .fold(Fidelity::EXACT, Fidelity::with)
     }
 
     /// The variants of the set that have no effect on this game and learning rule.

@@ -12,6 +12,11 @@
 //! successor by p; above, binary search finds the block and one regenerated block finds the
 //! state. Everything is a pure function of (MDP identity, σ, seed); δ = σ·z with one unit
 //! draw z per (MDP, seed).
+//!
+//! Two variants of SPEC 8 live here too: [`Sign::Clipped`] (`signed-noise`: max(δ, 0) in
+//! place of |δ|, from the same z) and [`EpisodeNoise`] (`noise-per-episode`: a fresh draw
+//! for every episode, regenerated lazily row by row). A [`World`] step plays a sampled jump
+//! through [`PacmanJump`] under `jump`.
 
 use std::sync::Arc;
 
