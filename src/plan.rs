@@ -605,6 +605,7 @@ impl Sweep {
                             protocol: self.protocol,
                             sweep_seed: self.sweep_seed,
                             seed,
+                            fidelity: crate::fidelity::Fidelity::EXACT,
                         });
                     }
                 }
@@ -669,8 +670,28 @@ fn flatten(prefix: &str, v: &serde_json::Value, out: &mut BTreeMap<String, Strin
 
 /// A job's identity: blake3 of its runs' canonical encoding (first 128 bits, hex).
 pub fn job_id(runs: &[RunSpec]) -> String {
-    let bytes =
-        bincode::serde::encode_to_vec(runs, bincode::config::standard()).expect("plain data");
+    let config = bincode::config::standard();
+    // Exact runs hash as they did before runs had a fidelity (the same bytes as the struct
+    // without that field), so the job ids, and so the stores, of exact sweeps stay as they were.
+    let bytes = if runs.iter().all(|r| r.fidelity.is_exact()) {
+        let legacy: Vec<_> = runs
+            .iter()
+            .map(|r| {
+                (
+                    &r.train,
+                    &r.targets,
+                    &r.agent,
+                    &r.protocol,
+                    r.sweep_seed,
+                    r.seed,
+                )
+            })
+            .collect();
+        bincode::serde::encode_to_vec(legacy, config)
+    } else {
+        bincode::serde::encode_to_vec(runs, config)
+    }
+    .expect("plain data");
     blake3::hash(&bytes).to_hex()[..32].to_string()
 }
 

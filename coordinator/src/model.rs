@@ -9,6 +9,8 @@ use std::time::Instant;
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
 
+use indoor::agents::Algorithm;
+use indoor::fidelity::Fidelity;
 use indoor::games::{Dynamics, GameError};
 use indoor::layout::{BUILTIN, GameKind, Layout, LayoutError, builtin};
 use indoor::mdp::Mdp;
@@ -88,6 +90,18 @@ pub fn parse_dynamics(text: Option<&str>, game: GameKind) -> Result<Dynamics> {
         None => Ok(Dynamics::default_for(game)),
         Some(t) => t.parse().map_err(|e| anyhow!("--dynamics: {e}")),
     }
+}
+
+/// `--fidelity` for a run of `algorithm` on `game`: the set named, reduced to the variants that
+/// act there (those that do not are named in a note on stderr, not an error: `authors` is
+/// meant for every game and agent).
+pub fn parse_fidelity(text: &str, game: GameKind, algorithm: Algorithm) -> Result<Fidelity> {
+    let asked: Fidelity = text.parse().map_err(|e| anyhow!("--fidelity: {e}"))?;
+    let inert = asked.inert(game, algorithm);
+    if !inert.is_exact() {
+        eprintln!("note: --fidelity {asked}: no effect on {game} {algorithm:?} agents: {inert}");
+    }
+    Ok(asked.effective(game, algorithm))
 }
 
 /// Checks --sigma: absent means 0.

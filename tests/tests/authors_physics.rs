@@ -10,7 +10,7 @@ use indoor::games::authors::Step;
 use indoor::games::{Dynamics, Game, Physics, StateCode, StateKind, pong};
 use indoor::layout::{BUILTIN, Layout, builtin};
 use indoor::mdp::{Mdp, mdp_identity};
-use indoor::noise::{DeltaEnv, World};
+use indoor::noise::{DeltaEnv, Noise, World};
 use indoor::seed;
 
 fn layout(name: &str) -> Layout {
@@ -608,7 +608,7 @@ fn noise_and_dp_work_on_the_authors_mdps() {
     let env = DeltaEnv::new(&p1, 0.5, 7).unwrap();
     let world = World {
         mdp: &p1,
-        noise: Some(&env),
+        noise: Some(Noise::fixed(&env)),
     };
     let mut rng = seed::rng(&[1, 2, 3]);
     let r = p1.rows(0).start;

@@ -10,7 +10,7 @@ use indoor::agents::AgentSpec;
 use indoor::run::{Protocol, RunSpec, WorldSpec, run_job};
 use indoor::stats;
 
-use crate::model::{load_layout, parse_dynamics};
+use crate::model::{load_layout, parse_dynamics, parse_fidelity};
 
 #[derive(Debug, Args)]
 pub struct TrainArgs {
@@ -53,6 +53,11 @@ pub struct TrainArgs {
     /// The sweep seed all random streams derive from.
     #[arg(long, default_value_t = 1)]
     pub sweep_seed: u64,
+    /// The authors' implementation variants to switch on (docs/fidelity.md): exact (none),
+    /// authors, paper-text, or a comma list of jump, sarsa-update, sarsa-test-learning,
+    /// teleport-noop, physics, aliased-ball, no-step-cap, noise-per-episode, signed-noise.
+    #[arg(long, value_name = "NAME[,NAME...]", default_value = "exact")]
+    pub fidelity: String,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -144,6 +149,7 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
     if targets.is_empty() {
         targets.push(train.clone());
     }
+    let fidelity = parse_fidelity(&args.fidelity, layout.game, agent.algorithm)?;
     let protocol = Protocol {
         blocks: args.episodes / args.block_size,
         train_episodes_per_block: args.block_size,
@@ -158,6 +164,7 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
             protocol,
             sweep_seed: args.sweep_seed,
             seed,
+            fidelity,
         })
         .collect();
     let start = std::time::Instant::now();

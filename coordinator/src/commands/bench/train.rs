@@ -8,6 +8,7 @@ use clap::Args;
 use rayon::prelude::*;
 
 use indoor::agents::AGENT_NAMES;
+use indoor::fidelity::Fidelity;
 use indoor::layout::builtin;
 use indoor::run::{Protocol, RunSpec, WorldSpec, Worlds, run};
 
@@ -76,6 +77,7 @@ pub fn execute(args: &BenchTrainArgs) -> Result<()> {
                             protocol: Protocol::default(),
                             sweep_seed: 1,
                             seed,
+                            fidelity: Fidelity::EXACT,
                         })
                         .collect()
                 };
