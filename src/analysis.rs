@@ -9,14 +9,15 @@ use std::collections::HashMap;
 
 use serde::Serialize;
 
-use crate::agents::BitSet;
+use crate::agents::{AgentSpec, BitSet};
 use crate::dp;
+use crate::fidelity::Fidelity;
 use crate::games::GameError;
 use crate::layout::{GameKind, Layout};
 use crate::mdp::Mdp;
 use crate::noise::{DeltaEnv, UnitNoise};
-use crate::plan::{Comparison, ComparisonKind, Sweep};
-use crate::run::{RunResult, RunSpec, WorldSpec, noise_seed};
+use crate::plan::{Comparison, ComparisonKind, Sweep, comparison_game};
+use crate::run::{MdpKey, RunResult, RunSpec, WorldSpec, build_mdp, noise_seed, noise_sign};
 use crate::stats::{self, BootstrapCi, BootstrapConfig, MeanSem, Spearman, TTest, Verdict};
 
 /// What one stored run contributes.
@@ -25,6 +26,8 @@ pub struct RunRecord {
     /// The training world's name (`WorldSpec::name`).
     pub train: String,
     pub agent: String,
+    /// The variants that acted on the run (its effective set).
+    pub fidelity: Fidelity,
     pub seed: u64,
     /// (target name, scores per block, truncated test episodes).
     pub curves: Vec<(String, Vec<f64>, u32)>,
@@ -39,6 +42,7 @@ impl RunRecord {
         RunRecord {
             train: spec.train.name(),
             agent: spec.agent.name().to_string(),
+            fidelity: spec.effective_fidelity(),
             seed: spec.seed,
             curves: result
                 .targets
@@ -157,8 +161,11 @@ pub struct GameCorrelation {
     pub n: usize,
 }
 
+/// The analysis of one variant set of a sweep.
 #[derive(Debug, Clone, Serialize)]
 pub struct Analysis {
+    /// The variant set (canonical name, as the sweep file names it: `exact`, `authors`, ...).
+    pub fidelity: String,
     pub cells: Vec<Cell>,
     pub d_lg_by_verdict: VerdictGroups,
     pub d_lg_by_verdict_per_game: Vec<GameVerdictGroups>,
@@ -186,85 +193,118 @@ impl Default for Options {
     }
 }
 
-/// Which MDP a world is: (layout text, dynamics).
-type MdpKey = (String, String);
-
 /// For each state and each row of a target MDP, the matching state / row of a training MDP.
 type Matching = (Vec<Option<u32>>, Vec<Option<u32>>);
 
-/// MDPs by world, and identity matchings between them, built once.
+/// MDPs by world (as a variant set builds them: `physics`, `teleport-noop`), and identity
+/// matchings between them, built once.
 struct Models {
     mdps: HashMap<MdpKey, Mdp>,
     /// (target, training) → the matching.
     matches: HashMap<(MdpKey, MdpKey), Matching>,
 }
 
-fn key(w: &WorldSpec) -> MdpKey {
-    (w.layout_text.clone(), w.dynamics.to_string())
-}
-
 impl Models {
-    /// Builds the MDPs of every world of the sweep and the matchings its comparisons need.
-    fn new(sweep: &Sweep) -> Result<Models, GameError> {
+    /// Builds the MDPs of every world of the sweep under every effective set of `fidelity`
+    /// (one per agent type), and the matchings its comparisons need.
+    fn new(sweep: &Sweep, fidelity: Fidelity) -> Result<Models, GameError> {
         let mut models = Models {
             mdps: HashMap::new(),
             matches: HashMap::new(),
         };
         for c in &sweep.comparisons {
-            for w in [&c.target, &c.l_train, &c.g_train] {
-                if let std::collections::hash_map::Entry::Vacant(slot) = models.mdps.entry(key(w)) {
-                    let layout = Layout::parse(&w.layout, &w.layout_text)?;
-                    slot.insert(Mdp::build(&layout, w.dynamics)?);
+            for agent in &sweep.agents {
+                let eff = effective(fidelity, c, agent);
+                for w in [&c.target, &c.l_train, &c.g_train] {
+                    if let std::collections::hash_map::Entry::Vacant(slot) =
+                        models.mdps.entry(w.mdp_key(eff))
+                    {
+                        let layout = Layout::parse(&w.layout, &w.layout_text)?;
+                        slot.insert(build_mdp(&layout, w.dynamics, eff)?);
+                    }
                 }
-            }
-            for train in [&c.l_train, &c.g_train] {
-                let pair = (key(&c.target), key(train));
-                if !models.matches.contains_key(&pair) {
-                    let (target, train) = (&models.mdps[&pair.0], &models.mdps[&pair.1]);
-                    let m = (target.match_states(train), target.match_rows(train));
-                    models.matches.insert(pair, m);
+                for train in [&c.l_train, &c.g_train] {
+                    let pair = (c.target.mdp_key(eff), train.mdp_key(eff));
+                    if !models.matches.contains_key(&pair) {
+                        let (target, train) = (&models.mdps[&pair.0], &models.mdps[&pair.1]);
+                        let m = (target.match_states(train), target.match_rows(train));
+                        models.matches.insert(pair, m);
+                    }
                 }
             }
         }
         Ok(models)
     }
 
-    fn get(&self, w: &WorldSpec) -> &Mdp {
-        &self.mdps[&key(w)]
+    fn get(&self, w: &WorldSpec, eff: Fidelity) -> &Mdp {
+        &self.mdps[&w.mdp_key(eff)]
     }
 }
 
-/// Analyses every comparison × agent type of the sweep from the runs present (a partial
-/// sweep gives cells with fewer seeds).
-pub fn analyse(sweep: &Sweep, runs: &[RunRecord], options: Options) -> Result<Analysis, GameError> {
-    let mut by_training: HashMap<(&str, &str), Vec<&RunRecord>> = HashMap::new();
+/// The variants of `fidelity` that act on the runs of comparison `c` with `agent`.
+fn effective(fidelity: Fidelity, c: &Comparison, agent: &AgentSpec) -> Fidelity {
+    fidelity.effective(comparison_game(c), agent.algorithm)
+}
+
+/// Analyses the sweep once per variant set it ran, in the sweep's order.
+pub fn analyse_all(
+    sweep: &Sweep,
+    runs: &[RunRecord],
+    options: Options,
+) -> Result<Vec<Analysis>, GameError> {
+    sweep
+        .fidelities
+        .iter()
+        .map(|&f| analyse(sweep, f, runs, options))
+        .collect()
+}
+
+/// Analyses every comparison × agent type of the sweep under the variant set `fidelity`,
+/// from the runs present (a partial sweep gives cells with fewer seeds). A cell's runs are
+/// those whose effective set is what `fidelity` reduces to on the cell's game and agent.
+pub fn analyse(
+    sweep: &Sweep,
+    fidelity: Fidelity,
+    runs: &[RunRecord],
+    options: Options,
+) -> Result<Analysis, GameError> {
+    let mut by_training: HashMap<(&str, &str, Fidelity), Vec<&RunRecord>> = HashMap::new();
     for r in runs {
         by_training
-            .entry((r.train.as_str(), r.agent.as_str()))
+            .entry((r.train.as_str(), r.agent.as_str(), r.fidelity))
             .or_default()
             .push(r);
     }
     for list in by_training.values_mut() {
         list.sort_by_key(|r| r.seed);
     }
-    let models = Models::new(sweep)?;
-    let mut r_star_cache: HashMap<String, (f64, usize)> = HashMap::new();
+    let models = Models::new(sweep, fidelity)?;
+    let mut r_star_cache: HashMap<(String, MdpKey, bool), (f64, usize)> = HashMap::new();
     let mut cells = Vec::new();
     for c in &sweep.comparisons {
         for agent in &sweep.agents {
             let name = agent.name();
+            let eff = effective(fidelity, c, agent);
             let empty = Vec::new();
             let (l_name, g_name) = (c.l_train.name(), c.g_train.name());
-            let l = by_training.get(&(l_name.as_str(), name)).unwrap_or(&empty);
-            let g = by_training.get(&(g_name.as_str(), name)).unwrap_or(&empty);
-            let mut cell = cell(sweep, c, name, l, g, &models, options);
+            let l = by_training
+                .get(&(l_name.as_str(), name, eff))
+                .unwrap_or(&empty);
+            let g = by_training
+                .get(&(g_name.as_str(), name, eff))
+                .unwrap_or(&empty);
+            let mut cell = cell(sweep, c, name, eff, l, g, &models, options);
             if !cell.l_curve.is_empty() && !cell.g_curve.is_empty() {
-                let target = c.target.name();
-                let (r_star, draws) = match r_star_cache.get(&target) {
+                let key = (
+                    c.target.name(),
+                    c.target.mdp_key(eff),
+                    noise_sign(eff) == crate::noise::Sign::Clipped,
+                );
+                let (r_star, draws) = match r_star_cache.get(&key) {
                     Some(&x) => x,
                     None => {
-                        let x = r_star(sweep, &c.target, &models, options.regret_noise_draws);
-                        r_star_cache.insert(target, x);
+                        let x = r_star(sweep, &c.target, eff, &models, options.regret_noise_draws);
+                        r_star_cache.insert(key, x);
                         x
                     }
                 };
@@ -351,6 +391,7 @@ pub fn analyse(sweep: &Sweep, runs: &[RunRecord], options: Options) -> Result<An
         });
     }
     Ok(Analysis {
+        fidelity: fidelity.to_string(),
         cells,
         d_lg_by_verdict_per_game: per_game,
         d_lg_by_verdict: VerdictGroups {
@@ -368,20 +409,34 @@ fn mean_of(xs: &[f64]) -> f64 {
     xs.iter().sum::<f64>() / xs.len() as f64
 }
 
+/// The runs of `runs` tested on `target`.
+fn tested<'a>(runs: &[&'a RunRecord], target: &str) -> Vec<&'a RunRecord> {
+    runs.iter()
+        .copied()
+        .filter(|r| curve_of(r, target).is_some())
+        .collect()
+}
+
 fn curve_of<'a>(r: &'a RunRecord, target: &str) -> Option<&'a (String, Vec<f64>, u32)> {
     r.curves.iter().find(|(t, _, _)| t == target)
 }
 
+#[allow(clippy::too_many_arguments)]
 fn cell(
     sweep: &Sweep,
     c: &Comparison,
     agent: &str,
+    eff: Fidelity,
     l: &[&RunRecord],
     g: &[&RunRecord],
     models: &Models,
     options: Options,
 ) -> Cell {
     let target = c.target.name();
+    // Only the runs tested on this target (under `sarsa-test-learning` a training world has
+    // one run per target and seed).
+    let (l, g) = (tested(l, &target), tested(g, &target));
+    let (l, g) = (&l[..], &g[..]);
     let curves = |runs: &[&RunRecord]| -> Vec<Vec<f64>> {
         runs.iter()
             .filter_map(|r| curve_of(r, &target))
@@ -420,13 +475,13 @@ fn cell(
     let exploration = if pairs.is_empty() {
         None
     } else {
-        Some(exploration(c, &pairs, models))
+        Some(exploration(c, eff, &pairs, models))
     };
     let (l_truncated, g_truncated) = (truncated(l), truncated(g));
     Cell {
         comparison: c.name.clone(),
         kind: c.kind,
-        game: models.get(&c.target).game_kind(),
+        game: models.get(&c.target, eff).game_kind(),
         layout: c.target.layout.clone(),
         target,
         l_train: c.l_train.name(),
@@ -475,9 +530,15 @@ fn cell(
 }
 
 /// L's and G's visited sets mapped into the target MDP's rows, per paired seed.
-fn exploration(c: &Comparison, pairs: &[(&RunRecord, &RunRecord)], models: &Models) -> Exploration {
-    let target = models.get(&c.target);
-    let maps = [&c.l_train, &c.g_train].map(|w| &models.matches[&(key(&c.target), key(w))]);
+fn exploration(
+    c: &Comparison,
+    eff: Fidelity,
+    pairs: &[(&RunRecord, &RunRecord)],
+    models: &Models,
+) -> Exploration {
+    let target = models.get(&c.target, eff);
+    let maps =
+        [&c.l_train, &c.g_train].map(|w| &models.matches[&(c.target.mdp_key(eff), w.mdp_key(eff))]);
     let rows_of = |side: usize, r: &RunRecord| -> (BitSet, BitSet) {
         let (states, rows) = &maps[side];
         let mut by_state = BitSet::new(target.n_rows());
@@ -566,8 +627,18 @@ fn overlap(l: &BitSet, g: &BitSet) -> (f64, f64, f64) {
 }
 
 /// R* of a target: for a noisy one, the mean over the δ draws of its first seeds.
-fn r_star(sweep: &Sweep, target: &WorldSpec, models: &Models, draws: usize) -> (f64, usize) {
-    let mdp = models.get(target);
+/// R* of a target under the effective set `eff`: dynamic programming on its explicit model
+/// (as `physics` and `teleport-noop` build it; δ with the sign rule of `signed-noise`). Under
+/// `jump`, `noise-per-episode` and `aliased-ball` the agents play something the explicit
+/// model does not hold (docs/fidelity.md); R* is then that of the model.
+fn r_star(
+    sweep: &Sweep,
+    target: &WorldSpec,
+    eff: Fidelity,
+    models: &Models,
+    draws: usize,
+) -> (f64, usize) {
+    let mdp = models.get(target, eff);
     let horizon = sweep.protocol.max_steps;
     if target.sigma == 0.0 {
         return (dp::undiscounted(mdp, None, horizon).v[0], 0);
@@ -575,7 +646,11 @@ fn r_star(sweep: &Sweep, target: &WorldSpec, models: &Models, draws: usize) -> (
     let draws = draws.clamp(1, sweep.seeds as usize);
     let mut total = 0.0;
     for k in 0..draws as u64 {
-        let unit = std::sync::Arc::new(UnitNoise::new(mdp, noise_seed(sweep.sweep_seed, k)));
+        let unit = std::sync::Arc::new(UnitNoise::with_sign(
+            mdp,
+            noise_seed(sweep.sweep_seed, k),
+            noise_sign(eff),
+        ));
         let env = DeltaEnv::scaled(unit, target.sigma).expect("sigma checked by the plan");
         total += dp::undiscounted(mdp, Some(&env), horizon).v[0];
     }

@@ -50,9 +50,10 @@
 //! - `teleport-noop`: `run::build_mdp` builds `random` for a `teleporting:P` world; it is
 //!   the same MDP (and MDP identity, so the same δ draws) as the random ghost's, while the
 //!   world keeps its name in the run identity and the curves.
-//! - `physics`: stored, keyed, and routed through `run::build_mdp`; connected to the
-//!   authors' physics when the physics branch lands (until then it changes only identities).
-//! - `aliased-ball`: Q entries shared by the states of one [`pong_picture`]
+//! - `physics`: `run::build_mdp` builds the MDP with [`crate::games::Physics::Authors`] (the
+//!   authors' Pong and Breakout enumerator, `games/authors/`); its MDP identity differs from
+//!   the exact one's, so its δ draws differ too.
+//! - `aliased-ball`: Q entries shared by the states of one [`crate::games::pong::picture`]
 //!   (`run::alias_starts`); a target's rows are matched by picture too.
 //! - `no-step-cap`: the cap becomes [`NO_STEP_CAP`]; truncations are counted as ever, and
 //!   the requested `max_steps` leaves the identity (it does not act).

@@ -4,6 +4,7 @@
 
 pub mod agents;
 pub mod analysis;
+pub mod claims;
 pub mod dp;
 pub mod exit;
 pub mod explore;

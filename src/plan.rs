@@ -12,7 +12,9 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::agents::AgentSpec;
+use crate::claims::{Claim, ClaimFile};
 use crate::explore::{Boltzmann, EpsilonGreedy, Exploration};
+use crate::fidelity::{Fidelity, Variant};
 use crate::games::Dynamics;
 use crate::run::{Protocol, RunResult, RunSpec, WorldSpec};
 
@@ -43,6 +45,16 @@ pub struct SweepFile {
     /// Single comparisons written out.
     #[serde(default)]
     pub comparison: Vec<ComparisonFile>,
+    /// The variant sets (SPEC 8) every comparison is run under, e.g. `["exact", "authors"]`.
+    #[serde(default = "default_fidelity")]
+    pub fidelity: Vec<String>,
+    /// The paper's claims, checked against the results in the report.
+    #[serde(default)]
+    pub claim: Vec<ClaimFile>,
+}
+
+fn default_fidelity() -> Vec<String> {
+    vec!["exact".to_string()]
 }
 
 fn default_sweep_seed() -> u64 {
@@ -179,6 +191,10 @@ pub struct Sweep {
     pub agents: Vec<AgentSpec>,
     pub protocol: Protocol,
     pub comparisons: Vec<Comparison>,
+    /// The variant sets every comparison is run under, as written (not reduced to what acts
+    /// on each cell: [`Sweep::trainings`] does that per run).
+    pub fidelities: Vec<Fidelity>,
+    pub claims: Vec<Claim>,
 }
 
 /// A batch of runs that one worker does in one go.
@@ -505,6 +521,38 @@ fn resolve(
     }
     let mut seen = std::collections::HashSet::new();
     comparisons.retain(|c| seen.insert(c.name.clone()));
+    if f.fidelity.is_empty() {
+        return Err(bad(
+            "fidelity",
+            "name at least one variant set (e.g. \"exact\")".into(),
+        ));
+    }
+    let mut fidelities = Vec::new();
+    for text in &f.fidelity {
+        let set: Fidelity = text
+            .parse()
+            .map_err(|e: crate::fidelity::FidelityError| bad("fidelity", e.to_string()))?;
+        if fidelities.contains(&set) {
+            return Err(bad(
+                "fidelity",
+                format!("{text:?} is listed twice (as {set})"),
+            ));
+        }
+        fidelities.push(set);
+    }
+    let mut claims = Vec::new();
+    for (i, c) in f.claim.iter().enumerate() {
+        let claim = c
+            .resolve(&agents)
+            .map_err(|message| bad(&format!("claim[{i}]"), message))?;
+        if claims.iter().any(|x: &Claim| x.id == claim.id) {
+            return Err(bad(
+                &format!("claim[{i}]"),
+                format!("id {:?} is used twice", claim.id),
+            ));
+        }
+        claims.push(claim);
+    }
     Ok(Sweep {
         store: f.store.clone(),
         sweep_seed: f.sweep_seed,
@@ -518,6 +566,8 @@ fn resolve(
             max_steps: p.max_steps,
         },
         comparisons,
+        fidelities,
+        claims,
     })
 }
 
@@ -546,6 +596,24 @@ fn comparison(
     }
 }
 
+/// One training of a sweep: a world, an agent type and the variants that act on it, tested
+/// on `targets`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Training {
+    pub world: WorldSpec,
+    pub agent: AgentSpec,
+    /// The effective variant set (only the variants that act on this game and agent).
+    pub fidelity: Fidelity,
+    pub targets: Vec<WorldSpec>,
+}
+
+/// The game of a comparison's layout (checked when the sweep was parsed).
+pub fn comparison_game(c: &Comparison) -> crate::layout::GameKind {
+    crate::layout::Layout::parse(&c.target.layout, &c.target.layout_text)
+        .map(|l| l.game)
+        .expect("the sweep's layouts were parsed when it was read")
+}
+
 /// The jobs of a sweep, in a deterministic order.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Plan {
@@ -553,25 +621,41 @@ pub struct Plan {
 }
 
 impl Sweep {
-    /// Every distinct training (world, agent type), with the targets it must be tested on,
-    /// in a deterministic order.
-    pub fn trainings(&self) -> Vec<(WorldSpec, AgentSpec, Vec<WorldSpec>)> {
-        let mut out: Vec<(WorldSpec, AgentSpec, Vec<WorldSpec>)> = Vec::new();
-        for agent in &self.agents {
-            for c in &self.comparisons {
-                for train in [&c.l_train, &c.g_train] {
-                    let entry = match out
-                        .iter_mut()
-                        .position(|(w, a, _)| w == train && a == agent)
-                    {
-                        Some(i) => &mut out[i],
-                        None => {
-                            out.push((train.clone(), *agent, Vec::new()));
-                            out.last_mut().expect("just pushed")
+    /// Every distinct training, with the targets it must be tested on, in a deterministic
+    /// order. A training is (world, agent type, effective variant set): a variant set that
+    /// does not act on a cell adds no runs (its runs are the exact ones, or another set's).
+    /// Under `sarsa-test-learning` the tests change the training, so each target is a
+    /// training of its own.
+    pub fn trainings(&self) -> Vec<Training> {
+        let mut out: Vec<Training> = Vec::new();
+        for &requested in &self.fidelities {
+            for agent in &self.agents {
+                for c in &self.comparisons {
+                    let game = comparison_game(c);
+                    let fidelity = requested.effective(game, agent.algorithm);
+                    let alone = fidelity.contains(Variant::SarsaTestLearning);
+                    for train in [&c.l_train, &c.g_train] {
+                        let found = out.iter().position(|t| {
+                            t.world == *train
+                                && t.agent == *agent
+                                && t.fidelity == fidelity
+                                && (!alone || t.targets == [c.target.clone()])
+                        });
+                        let entry = match found {
+                            Some(i) => &mut out[i],
+                            None => {
+                                out.push(Training {
+                                    world: train.clone(),
+                                    agent: *agent,
+                                    fidelity,
+                                    targets: Vec::new(),
+                                });
+                                out.last_mut().expect("just pushed")
+                            }
+                        };
+                        if !entry.targets.contains(&c.target) {
+                            entry.targets.push(c.target.clone());
                         }
-                    };
-                    if !entry.2.contains(&c.target) {
-                        entry.2.push(c.target.clone());
                     }
                 }
             }
@@ -583,9 +667,9 @@ impl Sweep {
     pub fn plan(&self) -> Plan {
         let trainings = self.trainings();
         let mut layouts: Vec<&str> = Vec::new();
-        for (w, _, _) in &trainings {
-            if !layouts.contains(&w.layout.as_str()) {
-                layouts.push(&w.layout);
+        for t in &trainings {
+            if !layouts.contains(&t.world.layout.as_str()) {
+                layouts.push(&t.world.layout);
             }
         }
         let mut jobs = Vec::new();
@@ -594,18 +678,16 @@ impl Sweep {
             while first < self.seeds {
                 let last = (first + self.seeds_per_job).min(self.seeds);
                 let mut runs = Vec::new();
-                for (train, agent, targets) in
-                    trainings.iter().filter(|(w, _, _)| w.layout == layout)
-                {
+                for t in trainings.iter().filter(|t| t.world.layout == layout) {
                     for seed in first..last {
                         runs.push(RunSpec {
-                            train: train.clone(),
-                            targets: targets.clone(),
-                            agent: *agent,
+                            train: t.world.clone(),
+                            targets: t.targets.clone(),
+                            agent: t.agent,
                             protocol: self.protocol,
                             sweep_seed: self.sweep_seed,
                             seed,
-                            fidelity: crate::fidelity::Fidelity::EXACT,
+                            fidelity: t.fidelity,
                         });
                     }
                 }
@@ -619,12 +701,27 @@ impl Sweep {
         Plan { jobs }
     }
 
-    /// A hash of everything that determines the results (not where they are stored).
+    /// A hash of everything that determines the results (not where they are stored, nor
+    /// the claims, which only say how to read them). A sweep run under the exact model alone
+    /// hashes as it did before sweeps had variant sets, so its stores resume unchanged.
     pub fn fingerprint(&self) -> String {
-        let mut copy = self.clone();
-        copy.store.clear();
-        let bytes =
-            bincode::serde::encode_to_vec(&copy, bincode::config::standard()).expect("plain data");
+        let config = bincode::config::standard();
+        let core = (
+            "",
+            self.sweep_seed,
+            self.seeds,
+            self.seeds_per_job,
+            &self.agents,
+            &self.protocol,
+            &self.comparisons,
+        );
+        let bytes = if self.fidelities == [Fidelity::EXACT] {
+            bincode::serde::encode_to_vec(core, config)
+        } else {
+            let sets: Vec<String> = self.fidelities.iter().map(Fidelity::to_string).collect();
+            bincode::serde::encode_to_vec((core, sets), config)
+        }
+        .expect("plain data");
         blake3::hash(&bytes).to_hex()[..32].to_string()
     }
 
@@ -633,6 +730,7 @@ impl Sweep {
         let mut out = BTreeMap::new();
         let mut copy = self.clone();
         copy.store.clear();
+        copy.claims.clear();
         let value = serde_json::to_value(&copy).expect("plain data");
         flatten("", &value, &mut out);
         out

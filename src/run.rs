@@ -45,7 +45,7 @@ impl WorldSpec {
     /// The world's MDP, without the noise, as the fidelity builds it: the cells, the
     /// dynamics the MDP is built with (`teleport-noop` builds `random` for `teleporting:P`)
     /// and whether the authors' physics is used.
-    fn mdp_key(&self, fidelity: Fidelity) -> MdpKey {
+    pub fn mdp_key(&self, fidelity: Fidelity) -> MdpKey {
         (
             self.layout_text.clone(),
             model_dynamics(self.dynamics, fidelity).to_string(),
@@ -55,7 +55,7 @@ impl WorldSpec {
 }
 
 /// What identifies a built MDP in [`Worlds`]: (layout text, dynamics built, authors' physics).
-type MdpKey = (String, String, bool);
+pub type MdpKey = (String, String, bool);
 
 /// A row matching: (training MDP, target MDP, matched by picture for an aliased learner).
 type RowMapKey = (MdpKey, MdpKey, bool);
@@ -71,7 +71,11 @@ fn model_dynamics(dynamics: Dynamics, fidelity: Fidelity) -> Dynamics {
 }
 
 /// The one place where an MDP is built from a world under a fidelity.
-fn build_mdp(layout: &Layout, dynamics: Dynamics, fidelity: Fidelity) -> Result<Mdp, GameError> {
+pub fn build_mdp(
+    layout: &Layout,
+    dynamics: Dynamics,
+    fidelity: Fidelity,
+) -> Result<Mdp, GameError> {
     let physics = if fidelity.contains(Variant::Physics) {
         Physics::Authors
     } else {
@@ -406,7 +410,8 @@ impl Worlds {
     }
 }
 
-fn noise_sign(fidelity: Fidelity) -> Sign {
+/// The sign rule of the δ values under a fidelity (`signed-noise`: clipped at 0).
+pub fn noise_sign(fidelity: Fidelity) -> Sign {
     if fidelity.contains(Variant::SignedNoise) {
         Sign::Clipped
     } else {

@@ -4,6 +4,7 @@
 use indoor::agents::BitSet;
 use indoor::analysis::{Options, RunRecord, analyse};
 use indoor::dp;
+use indoor::fidelity::Fidelity;
 use indoor::layout::{Layout, builtin};
 use indoor::mdp::Mdp;
 use indoor::plan::{Sweep, parse_sweep};
@@ -58,6 +59,7 @@ fn record(
     RunRecord {
         train: train.into(),
         agent: "qlearning-egreedy".into(),
+        fidelity: Fidelity::EXACT,
         seed,
         curves: vec![(target.into(), curve.to_vec(), 0)],
         train_truncated: 0,
@@ -99,7 +101,7 @@ fn cells_pair_seeds_test_and_measure_overlap() {
             .push((g_train.into(), vec![1.0, 2.0, 3.0 + k as f64], 0));
         runs.push(r);
     }
-    let a = analyse(&sweep, &runs, Options::default()).unwrap();
+    let a = analyse(&sweep, Fidelity::EXACT, &runs, Options::default()).unwrap();
     assert_eq!(a.cells.len(), 2);
     let c = a.cells.iter().find(|c| c.target == target).unwrap();
     assert_eq!((c.n_l, c.n_g, c.n_paired), (4, 3, 3));
@@ -155,7 +157,7 @@ fn one_seed_and_no_variance_are_undetermined_not_significant() {
         record(target, 0, target, [0.0, 0.0, 5.0], &[0], &mdp),
         record("v3/random/0", 0, target, [0.0, 0.0, 9.0], &[0], &mdp),
     ];
-    let a = analyse(&sweep, &runs, Options::default()).unwrap();
+    let a = analyse(&sweep, Fidelity::EXACT, &runs, Options::default()).unwrap();
     let c = a.cells.iter().find(|c| c.target == target).unwrap();
     assert!(c.student.is_none_or(|t| t.p_value.is_nan()));
     assert_eq!(c.verdict, Verdict::Undetermined);

@@ -13,6 +13,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use indoor::analysis::{Analysis, RunRecord, analyse};
+use indoor::fidelity::Fidelity;
 use indoor::plan::{Sweep, parse_sweep};
 use rayon::prelude::*;
 
@@ -135,7 +136,9 @@ fn check_files(dir: &Path, analysis: &Analysis) -> String {
     assert!(!external.contains(" src="), "no external images or scripts");
 
     let summary = parse_csv(&read(dir, "summary.csv"));
-    assert_eq!(summary[0].len(), 43);
+    assert_eq!(summary[0].len(), 44);
+    assert_eq!(summary[0].last().map(String::as_str), Some("fidelity"));
+    assert!(summary[1..].iter().all(|r| r.last().map(String::as_str) == Some("exact")));
     assert_eq!(summary.len(), analysis.cells.len() + 1);
     assert!(summary.iter().all(|r| r.len() == summary[0].len()));
     assert!(summary.iter().flatten().all(|f| f != "NaN" && f != "inf"));
@@ -157,7 +160,8 @@ fn check_files(dir: &Path, analysis: &Analysis) -> String {
             "episode",
             "mean",
             "sem",
-            "n"
+            "n",
+            "fidelity"
         ]
     );
     let exploration = parse_csv(&read(dir, "exploration.csv"));
@@ -169,9 +173,12 @@ fn check_files(dir: &Path, analysis: &Analysis) -> String {
     assert_eq!(exploration.len(), 2 * with + 1);
 
     let json: serde_json::Value = serde_json::from_str(&read(dir, "report.json")).expect("JSON");
-    assert_eq!(json["schema"], 1);
+    assert_eq!(json["schema"], 2);
+    assert_eq!(json["analyses"].as_array().map(Vec::len), Some(1));
+    assert_eq!(json["analyses"][0]["fidelity"], "exact");
+    assert_eq!(read(dir, "claims.csv").lines().count(), 1, "no claims: header only");
     assert_eq!(
-        json["analysis"]["cells"].as_array().map(|a| a.len()),
+        json["analyses"][0]["cells"].as_array().map(|a| a.len()),
         Some(analysis.cells.len())
     );
     assert!(json["info"]["jobs_total"].is_u64());
@@ -185,9 +192,17 @@ fn report_of_a_partial_quick_sweep_reads_in_a_browser() {
     let sweep = sweep(&["seeds=6", "seeds_per_job=3", "protocol.blocks=8"]);
     let n_jobs = sweep.plan().jobs.len();
     let (records, done, total) = run(&sweep, &|i| i != n_jobs - 1);
-    let analysis = analyse(&sweep, &records, Default::default()).expect("analysis");
+    let analysis =
+        analyse(&sweep, Fidelity::EXACT, &records, Default::default()).expect("analysis");
     let dir = out_dir("quick-partial");
-    let index = write_report(&sweep, &analysis, &info(&sweep, done, total), &dir).expect("report");
+    let index = write_report(
+        &sweep,
+        std::slice::from_ref(&analysis),
+        &[],
+        &info(&sweep, done, total),
+        &dir,
+    )
+    .expect("report");
     assert_eq!(index, dir.join("index.html"));
     let html = check_files(&dir, &analysis);
     assert!(html.contains("Partial sweep:"), "a partial sweep says so");
@@ -225,9 +240,17 @@ fn report_of_a_partial_quick_sweep_reads_in_a_browser() {
 fn report_of_the_whole_quick_sweep() {
     let sweep = sweep(&[]);
     let (records, done, total) = run(&sweep, &|_| true);
-    let analysis = analyse(&sweep, &records, Default::default()).expect("analysis");
+    let analysis =
+        analyse(&sweep, Fidelity::EXACT, &records, Default::default()).expect("analysis");
     let dir = out_dir("quick-full");
-    let index = write_report(&sweep, &analysis, &info(&sweep, done, total), &dir).expect("report");
+    let index = write_report(
+        &sweep,
+        std::slice::from_ref(&analysis),
+        &[],
+        &info(&sweep, done, total),
+        &dir,
+    )
+    .expect("report");
     let html = check_files(&dir, &analysis);
     assert!(html.contains("Complete sweep:"));
     browser_check(&index, html.matches("<svg").count());
@@ -243,7 +266,8 @@ fn one_seed_gives_na_not_zero() {
         r#"noise=[{layouts=["b3"], sigmas=[0.5]}]"#,
     ]);
     let (records, done, total) = run(&sweep, &|_| true);
-    let analysis = analyse(&sweep, &records, Default::default()).expect("analysis");
+    let analysis =
+        analyse(&sweep, Fidelity::EXACT, &records, Default::default()).expect("analysis");
     assert!(
         analysis
             .cells
@@ -251,7 +275,14 @@ fn one_seed_gives_na_not_zero() {
             .all(|c| c.student.is_none_or(|t| t.p_value.is_nan()))
     );
     let dir = out_dir("one-seed");
-    write_report(&sweep, &analysis, &info(&sweep, done, total), &dir).expect("report");
+    write_report(
+        &sweep,
+        std::slice::from_ref(&analysis),
+        &[],
+        &info(&sweep, done, total),
+        &dir,
+    )
+    .expect("report");
     let html = check_files(&dir, &analysis);
     assert!(html.contains("n/a"));
     assert!(!html.contains("p<sub>Holm</sub> = 0<"));
@@ -271,17 +302,24 @@ fn one_seed_gives_na_not_zero() {
         assert_eq!(row[sem], "");
     }
     let json: serde_json::Value = serde_json::from_str(&read(&dir, "report.json")).unwrap();
-    assert!(json["analysis"]["cells"][0]["p_holm"].is_null());
-    assert!(json["analysis"]["cells"][0]["l_curve"][0]["sem"].is_null());
+    assert!(json["analyses"][0]["cells"][0]["p_holm"].is_null());
+    assert!(json["analyses"][0]["cells"][0]["l_curve"][0]["sem"].is_null());
 }
 
 #[test]
 fn a_sweep_without_results_still_reports_and_says_so() {
     let sweep = sweep(&["seeds=2", "protocol.blocks=3"]);
-    let analysis = analyse(&sweep, &[], Default::default()).expect("analysis");
+    let analysis = analyse(&sweep, Fidelity::EXACT, &[], Default::default()).expect("analysis");
     let dir = out_dir("empty");
     let total = sweep.plan().jobs.len() as u64;
-    write_report(&sweep, &analysis, &info(&sweep, 0, total), &dir).expect("report");
+    write_report(
+        &sweep,
+        std::slice::from_ref(&analysis),
+        &[],
+        &info(&sweep, 0, total),
+        &dir,
+    )
+    .expect("report");
     let html = check_files(&dir, &analysis);
     assert!(html.contains("No results yet."));
     assert!(html.contains("no results yet"), "empty panels say so");
@@ -290,13 +328,20 @@ fn a_sweep_without_results_still_reports_and_says_so() {
 #[test]
 fn an_unwritable_output_directory_is_a_clear_error() {
     let sweep = sweep(&["seeds=1", "protocol.blocks=2"]);
-    let analysis = analyse(&sweep, &[], Default::default()).expect("analysis");
+    let analysis = analyse(&sweep, Fidelity::EXACT, &[], Default::default()).expect("analysis");
     let base = out_dir("unwritable");
     std::fs::create_dir_all(&base).unwrap();
     let file = base.join("a-file");
     std::fs::write(&file, "not a directory").unwrap();
     let target = file.join("report");
-    let err = write_report(&sweep, &analysis, &info(&sweep, 0, 1), &target).unwrap_err();
+    let err = write_report(
+        &sweep,
+        std::slice::from_ref(&analysis),
+        &[],
+        &info(&sweep, 0, 1),
+        &target,
+    )
+    .unwrap_err();
     let message = format!("{err:#}");
     assert!(
         message.contains("cannot create the report directory") && message.contains("a-file"),

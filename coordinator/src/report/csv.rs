@@ -3,6 +3,7 @@
 //! values in report.json; a NaN or infinite value is an empty field.
 
 use indoor::analysis::{Analysis, Cell, Coverage};
+use indoor::claims::ClaimRow;
 use indoor::plan::Sweep;
 
 use super::fmt::{mean, sem, verdict_code};
@@ -120,6 +121,7 @@ pub const SUMMARY_HEADER: &[&str] = &[
     "regret_ratio",
     "l_truncated",
     "g_truncated",
+    "fidelity",
 ];
 
 pub fn kind_name(c: &Cell) -> String {
@@ -129,9 +131,9 @@ pub fn kind_name(c: &Cell) -> String {
         .unwrap_or_default()
 }
 
-pub fn summary(analysis: &Analysis) -> String {
+pub fn summary(analyses: &[Analysis]) -> String {
     let mut t = Table::new(SUMMARY_HEADER);
-    for c in &analysis.cells {
+    for (analysis, c) in cells(analyses) {
         let kind = kind_name(c);
         let game = c.game.to_string();
         let (l_mean, l_sem) = (mean(&c.l_final), sem(&c.l_final));
@@ -192,6 +194,7 @@ pub fn summary(analysis: &Analysis) -> String {
             opt_n(regret.map(|r| r.ratio)),
             Field::Count(c.l_truncated),
             Field::Count(c.g_truncated),
+            Field::Text(&analysis.fidelity),
         ]);
     }
     t.finish()
@@ -207,14 +210,15 @@ pub const CURVES_HEADER: &[&str] = &[
     "mean",
     "sem",
     "n",
+    "fidelity",
 ];
 
 /// Long format: one row per (cell, role, block). `block` counts from 1; `episode` is the
 /// number of training episodes before that test, block × train_episodes_per_block.
-pub fn curves(sweep: &Sweep, analysis: &Analysis) -> String {
+pub fn curves(sweep: &Sweep, analyses: &[Analysis]) -> String {
     let per_block = sweep.protocol.train_episodes_per_block as u64;
     let mut t = Table::new(CURVES_HEADER);
-    for c in &analysis.cells {
+    for (analysis, c) in cells(analyses) {
         for (role, curve) in [("L", &c.l_curve), ("G", &c.g_curve)] {
             for (i, b) in curve.iter().enumerate() {
                 let block = i as u64 + 1;
@@ -228,6 +232,7 @@ pub fn curves(sweep: &Sweep, analysis: &Analysis) -> String {
                     Field::Number(b.mean),
                     Field::Number(b.sem),
                     Field::Count(b.n as u64),
+                    Field::Text(&analysis.fidelity),
                 ]);
             }
         }
@@ -245,11 +250,12 @@ pub const EXPLORATION_HEADER: &[&str] = &[
     "d_lg",
     "d_lg_sem",
     "n_paired",
+    "fidelity",
 ];
 
-pub fn exploration(analysis: &Analysis) -> String {
+pub fn exploration(analyses: &[Analysis]) -> String {
     let mut t = Table::new(EXPLORATION_HEADER);
-    for c in &analysis.cells {
+    for (analysis, c) in cells(analyses) {
         let Some(e) = &c.exploration else { continue };
         for (measure, cov) in [("by_state", &e.by_state), ("by_action", &e.by_action)] {
             let cov: &Coverage = cov;
@@ -263,6 +269,48 @@ pub fn exploration(analysis: &Analysis) -> String {
                 Field::Number(cov.d_lg),
                 Field::Number(cov.d_lg_sem),
                 Field::Count(c.n_paired as u64),
+                Field::Text(&analysis.fidelity),
+            ]);
+        }
+    }
+    t.finish()
+}
+
+/// Every cell of every variant set's analysis, with its analysis.
+fn cells(analyses: &[Analysis]) -> impl Iterator<Item = (&Analysis, &Cell)> {
+    analyses
+        .iter()
+        .flat_map(|a| a.cells.iter().map(move |c| (a, c)))
+}
+
+pub const CLAIMS_HEADER: &[&str] = &[
+    "claim",
+    "figure",
+    "states",
+    "fidelity",
+    "status",
+    "detail",
+    "cells",
+    "cells_meeting",
+    "made_to_hold_by",
+];
+
+/// One row per (claim, variant set).
+pub fn claims(rows: &[ClaimRow]) -> String {
+    let mut t = Table::new(CLAIMS_HEADER);
+    for row in rows {
+        let made = row.made_to_hold_by.join(" ");
+        for check in &row.checks {
+            t.row(&[
+                Field::Text(&row.claim.id),
+                Field::Text(&row.claim.figure),
+                Field::Text(row.claim.statement.name()),
+                Field::Text(&check.fidelity),
+                Field::Text(check.status.name()),
+                Field::Text(&check.detail),
+                Field::Count(check.cells.len() as u64),
+                Field::Count(check.meeting.len() as u64),
+                Field::Text(&made),
             ]);
         }
     }

@@ -24,6 +24,7 @@ fn record(r: &StoredRun) -> RunRecord {
     RunRecord {
         train: r.train_world.clone(),
         agent: r.agent.clone(),
+        fidelity: r.fidelity,
         seed: r.seed,
         curves: r
             .targets
@@ -70,7 +71,8 @@ pub fn write_for_store(store_path: &Path, out: Option<PathBuf>) -> Result<PathBu
         );
     }
     let records: Vec<RunRecord> = runs.iter().map(record).collect();
-    let analysis = analysis::analyse(&sweep, &records, analysis::Options::default())?;
+    let analyses = analysis::analyse_all(&sweep, &records, analysis::Options::default())?;
+    let claims = indoor::claims::check_all(&sweep, &analyses);
     let counts = store.counts()?;
     let out = out.unwrap_or_else(|| default_out(store_path));
     let report_info = ReportInfo {
@@ -96,5 +98,5 @@ pub fn write_for_store(store_path: &Path, out: Option<PathBuf>) -> Result<PathBu
                 .join(", ")
         ),
     };
-    write_report(&sweep, &analysis, &report_info, &out)
+    write_report(&sweep, &analyses, &claims, &report_info, &out)
 }

@@ -4,10 +4,11 @@ use std::collections::HashMap;
 use std::fmt::Write;
 
 use indoor::analysis::{Analysis, Cell};
+use indoor::claims::{ClaimRow, Status};
 use indoor::plan::{Comparison, ComparisonKind, Sweep};
 use indoor::stats::{TTest, Verdict};
 
-use super::figures::{self, BarGroup, Point, RatioBar, Role, Series};
+use super::figures::{self, BarGroup, PhaseLine, PhasePoint, Point, RatioBar, Role, Series};
 use super::fmt::{NA, df, escape, mean, num, opt, opt_p, p, pm, sem, verdict};
 use super::{REPORT_SCHEMA, ReportInfo};
 
@@ -55,7 +56,24 @@ details > summary { cursor: pointer; font-weight: 600; margin: 0.6rem 0; }
 dl.methods dt { font-weight: 600; margin-top: 0.6rem; }
 dl.methods dd { margin-left: 1.2rem; }
 nav.toc { font-size: 0.9rem; } nav.toc a { margin-right: 0.9rem; }
+nav.sets { font-size: 0.9rem; margin: 0.4rem 0; } nav.sets a, nav.sets b { margin-right: 0.7rem; }
+.c { display: inline-block; padding: 0.05rem 0.45rem; border-radius: 4px; font-weight: 600;
+  white-space: nowrap; font-size: 0.78rem; }
+.c-holds { background: #1b7837; color: #fff; } .c-partly { background: #f1b6da; color: #222; }
+.c-fails { background: #762a83; color: #fff; } .c-nodata { background: #eee; color: #666; }
+table.claims td.words { max-width: 26rem; }
 "#;
+
+/// What a page shows besides its own variant set's analysis.
+pub struct PageContext<'a> {
+    /// Every variant set of the sweep with its page file, in the sweep's order (one set: no
+    /// navigation between sets).
+    pub sets: &'a [(String, String)],
+    /// Which of `sets` this page shows.
+    pub current: usize,
+    /// The claims table (on the index page only; empty elsewhere).
+    pub claims: &'a [ClaimRow],
+}
 
 /// Where each cell of the analysis is, by (comparison, agent).
 struct Index<'a> {
@@ -178,6 +196,170 @@ fn groups<'a>(sweep: &'a Sweep, analysis: &'a Analysis) -> Vec<Group<'a>> {
     groups
 }
 
+/// Links between the pages of the variant sets, when the sweep ran more than one.
+fn variant_sets(h: &mut String, ctx: &PageContext) {
+    if ctx.sets.len() < 2 {
+        return;
+    }
+    h.push_str(r#"<nav class="sets">Variant set (docs/fidelity.md): "#);
+    for (i, (name, file)) in ctx.sets.iter().enumerate() {
+        if i == ctx.current {
+            let _ = write!(h, "<b>{}</b>", escape(name));
+        } else {
+            let _ = write!(h, r#"<a href="{}">{}</a>"#, escape(file), escape(name));
+        }
+    }
+    h.push_str("</nav>\n");
+}
+
+fn status_badge(status: Status, detail: &str) -> String {
+    let class = match status {
+        Status::Holds => "c-holds",
+        Status::Partly => "c-partly",
+        Status::Fails => "c-fails",
+        Status::NoData => "c-nodata",
+    };
+    format!(
+        r#"<span class="c {class}" title="{}">{}</span>"#,
+        escape(detail),
+        status.name()
+    )
+}
+
+/// The paper's claims: holds, partly or fails in each variant set, and what explains a change.
+fn claims(h: &mut String, ctx: &PageContext) {
+    if ctx.claims.is_empty() {
+        return;
+    }
+    h.push_str(
+        r#"<h2 id="claims">The paper's claims</h2>
+<p class="note">Each claim is checked in every variant set the sweep ran (<code>exact</code> is our model; the others switch on the authors' implementation details, docs/fidelity.md). <b>holds</b>: every covered cell meets the claim (for D<sub>LG</sub> and Spearman claims: the direction and the significance the paper reports); <b>partly</b>: some cells (or the direction without the significance); <b>fails</b>: none (or the opposite direction). Hover a badge for the counts. The last column names the single variants under which a claim that does not hold in the exact model holds.</p>
+<div class="scroll"><table class="claims"><tr><th>claim</th><th>where</th><th>the paper says</th><th>states</th>"#,
+    );
+    let sets: Vec<&str> = ctx.claims[0]
+        .checks
+        .iter()
+        .map(|c| c.fidelity.as_str())
+        .collect();
+    for set in &sets {
+        let _ = write!(h, "<th>{}</th>", escape(set));
+    }
+    h.push_str("<th>made to hold by</th></tr>\n");
+    for row in ctx.claims {
+        let _ = write!(
+            h,
+            r#"<tr><td><code>{}</code></td><td>{}</td><td class="words">{}</td><td><code>{}</code></td>"#,
+            escape(&row.claim.id),
+            escape(&row.claim.figure),
+            escape(&row.claim.text),
+            escape(row.claim.statement.name())
+        );
+        for check in &row.checks {
+            let _ = write!(h, "<td>{}</td>", status_badge(check.status, &check.detail));
+        }
+        let explained = if !row.made_to_hold_by.is_empty() {
+            row.made_to_hold_by.join(", ")
+        } else if !row.made_partly_by.is_empty() {
+            format!("partly: {}", row.made_partly_by.join(", "))
+        } else if row
+            .checks
+            .iter()
+            .any(|c| c.fidelity == "exact" && c.status != Status::Holds)
+        {
+            "no single variant".to_string()
+        } else {
+            String::new()
+        };
+        let _ = writeln!(h, "<td>{}</td></tr>", escape(&explained));
+    }
+    h.push_str("</table></div>\n");
+    h.push_str("<details><summary>The cells behind each claim</summary>\n<ul>\n");
+    for row in ctx.claims {
+        for check in &row.checks {
+            let _ = writeln!(
+                h,
+                "<li><code>{}</code> under <code>{}</code>: {} ({})</li>",
+                escape(&row.claim.id),
+                escape(&check.fidelity),
+                status_badge(check.status, &check.detail),
+                escape(&check.detail)
+            );
+        }
+    }
+    h.push_str("</ul></details>\n");
+}
+
+/// The σ phase diagram's lines, per (game, agent): for every (layout, dynamics) with noise
+/// comparisons at three or more σ, G − L at the final block against σ. Empty when no
+/// (layout, dynamics) has three σ.
+fn phase_lines(sweep: &Sweep, analysis: &Analysis) -> Vec<(String, Vec<PhaseLine>)> {
+    let mut panels: Vec<(String, Vec<PhaseLine>)> = Vec::new();
+    for c in analysis
+        .cells
+        .iter()
+        .filter(|c| c.kind == ComparisonKind::Noise)
+    {
+        let Some(comparison) = sweep.comparisons.iter().find(|x| x.name == c.comparison) else {
+            continue;
+        };
+        let title = format!("{} · {}", game_name(c), c.agent);
+        let label = format!(
+            "{} {}",
+            comparison.target.layout, comparison.target.dynamics
+        );
+        let (g, l) = (mean(&c.g_final), mean(&c.l_final));
+        let point = PhasePoint {
+            sigma: comparison.target.sigma,
+            gap: g - l,
+            lower: c.bootstrap.map_or(f64::NAN, |b| b.lower),
+            upper: c.bootstrap.map_or(f64::NAN, |b| b.upper),
+            verdict: c.verdict,
+        };
+        let panel = match panels.iter().position(|(t, _)| *t == title) {
+            Some(i) => &mut panels[i].1,
+            None => {
+                panels.push((title, Vec::new()));
+                &mut panels.last_mut().expect("just pushed").1
+            }
+        };
+        match panel.iter_mut().find(|line| line.label == label) {
+            Some(line) => line.points.push(point),
+            None => panel.push(PhaseLine {
+                label,
+                points: vec![point],
+            }),
+        }
+    }
+    for (_, lines) in &mut panels {
+        lines.retain(|l| l.points.len() >= 3);
+        for l in lines.iter_mut() {
+            l.points.sort_by(|a, b| a.sigma.total_cmp(&b.sigma));
+        }
+    }
+    panels.retain(|(_, lines)| !lines.is_empty());
+    panels
+}
+
+fn phase_diagram(h: &mut String, panels: &[(String, Vec<PhaseLine>)]) {
+    if panels.is_empty() {
+        return;
+    }
+    h.push_str(
+        r#"<h2 id="phase">σ phase diagram</h2>
+<p class="note">Where the Indoor-Training Effect starts and stops: G − L (mean final score of G minus that of L) against the target's noise level σ, with the 95 % bootstrap interval; a filled red marker is a significant G &gt; L, a filled green one L &gt; G, a hollow one no difference. One panel per game and agent type, one line per layout and dynamics.</p>
+<div class="panels">
+"#,
+    );
+    for (title, lines) in panels {
+        let _ = writeln!(
+            h,
+            "<figure>{}</figure>",
+            figures::phase_diagram(lines, title)
+        );
+    }
+    h.push_str("</div>\n");
+}
+
 fn game_name(c: &Cell) -> &'static str {
     match c.game {
         indoor::layout::GameKind::Pacman => "PacMan",
@@ -195,7 +377,7 @@ fn has_data(c: &Cell) -> bool {
     c.n_l > 0 || c.n_g > 0
 }
 
-pub fn page(sweep: &Sweep, analysis: &Analysis, info: &ReportInfo) -> String {
+pub fn page(sweep: &Sweep, analysis: &Analysis, info: &ReportInfo, ctx: &PageContext) -> String {
     let mut h = String::with_capacity(1 << 20);
     let title = format!("Indoor-Training Effect report: {}", info.sweep_id);
     let _ = write!(
@@ -207,12 +389,26 @@ pub fn page(sweep: &Sweep, analysis: &Analysis, info: &ReportInfo) -> String {
         escape(&title)
     );
     header(&mut h, sweep, analysis, info);
+    variant_sets(&mut h, ctx);
+    let phase = phase_lines(sweep, analysis);
     let _ = writeln!(
         h,
-        r##"<nav class="toc"><a href="#glance">At a glance</a><a href="#overview">Overview table</a><a href="#curves">Learning curves</a><a href="#exploration">Exploration</a><a href="#dlg">D_LG and outcome</a><a href="#regret">Regret</a><a href="#methods">Methods</a><a href="#files">Files</a></nav>"##
+        r##"<nav class="toc">{}<a href="#glance">At a glance</a><a href="#overview">Overview table</a>{}<a href="#curves">Learning curves</a><a href="#exploration">Exploration</a><a href="#dlg">D_LG and outcome</a><a href="#regret">Regret</a><a href="#methods">Methods</a><a href="#files">Files</a></nav>"##,
+        if ctx.claims.is_empty() {
+            ""
+        } else {
+            r##"<a href="#claims">Claims</a>"##
+        },
+        if phase.is_empty() {
+            ""
+        } else {
+            r##"<a href="#phase">σ phase diagram</a>"##
+        }
     );
+    claims(&mut h, ctx);
     glance(&mut h, analysis);
     overview(&mut h, sweep, analysis);
+    phase_diagram(&mut h, &phase);
     curves(&mut h, sweep, analysis);
     exploration(&mut h, analysis);
     d_lg(&mut h, analysis);

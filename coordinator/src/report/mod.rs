@@ -19,10 +19,11 @@ use anyhow::{Context, Result};
 use serde::Serialize;
 
 use indoor::analysis::Analysis;
+use indoor::claims::ClaimRow;
 use indoor::plan::Sweep;
 
-/// Version of report.json's layout.
-pub const REPORT_SCHEMA: u32 = 1;
+/// Version of report.json's layout (2: one analysis per variant set, and the claims).
+pub const REPORT_SCHEMA: u32 = 2;
 
 /// What the report says about where its numbers come from; the caller (which knows the
 /// store) fills it in.
@@ -76,34 +77,64 @@ struct ReportJson<'a> {
     schema: u32,
     info: &'a ReportInfo,
     sweep: &'a Sweep,
-    analysis: &'a Analysis,
+    /// One per variant set, in the sweep's order.
+    analyses: &'a [Analysis],
+    claims: &'a [ClaimRow],
 }
 
-/// Writes `index.html`, `summary.csv`, `curves.csv`, `exploration.csv` and `report.json`
-/// into `out_dir` (created if missing) and returns the path of `index.html`. Each file is
-/// written to a temporary name first and renamed, so a reader never sees half a file.
+/// The page of a variant set: `index.html` for the first, `fidelity-NAME.html` for the others
+/// (commas of a variant list become `+`).
+pub fn page_file(set: usize, name: &str) -> String {
+    if set == 0 {
+        "index.html".into()
+    } else {
+        format!("fidelity-{}.html", name.replace(',', "+"))
+    }
+}
+
+/// Writes the report into `out_dir` (created if missing) and returns the path of
+/// `index.html`: one page per variant set (the first is `index.html`, which also holds the
+/// claims table), `summary.csv`, `curves.csv`, `exploration.csv` (every set, with a
+/// `fidelity` column), `claims.csv` and `report.json`. Each file is written to a temporary
+/// name first and renamed, so a reader never sees half a file.
 pub fn write_report(
     sweep: &Sweep,
-    analysis: &Analysis,
+    analyses: &[Analysis],
+    claims: &[ClaimRow],
     info: &ReportInfo,
     out_dir: &Path,
 ) -> Result<PathBuf> {
+    anyhow::ensure!(!analyses.is_empty(), "a report needs at least one analysis");
     std::fs::create_dir_all(out_dir)
         .with_context(|| format!("cannot create the report directory {}", out_dir.display()))?;
     let json = serde_json::to_string_pretty(&ReportJson {
         schema: REPORT_SCHEMA,
         info,
         sweep,
-        analysis,
+        analyses,
+        claims,
     })
     .context("cannot encode report.json")?;
-    let files = [
-        ("summary.csv", csv::summary(analysis)),
-        ("curves.csv", csv::curves(sweep, analysis)),
-        ("exploration.csv", csv::exploration(analysis)),
-        ("report.json", json),
-        ("index.html", html::page(sweep, analysis, info)),
+    let mut files = vec![
+        ("summary.csv".to_string(), csv::summary(analyses)),
+        ("curves.csv".to_string(), csv::curves(sweep, analyses)),
+        ("exploration.csv".to_string(), csv::exploration(analyses)),
+        ("claims.csv".to_string(), csv::claims(claims)),
+        ("report.json".to_string(), json),
     ];
+    let sets: Vec<(String, String)> = analyses
+        .iter()
+        .enumerate()
+        .map(|(i, a)| (a.fidelity.clone(), page_file(i, &a.fidelity)))
+        .collect();
+    for (i, analysis) in analyses.iter().enumerate() {
+        let ctx = html::PageContext {
+            sets: &sets,
+            current: i,
+            claims: if i == 0 { claims } else { &[] },
+        };
+        files.push((sets[i].1.clone(), html::page(sweep, analysis, info, &ctx)));
+    }
     for (name, text) in &files {
         write_atomically(&out_dir.join(name), text.as_bytes())?;
     }

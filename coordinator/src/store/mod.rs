@@ -302,6 +302,8 @@ pub struct StoredRun {
     pub train_dynamics: String,
     pub train_sigma: f64,
     pub agent: String,
+    /// The variants that acted on the run (from its job's spec).
+    pub fidelity: indoor::fidelity::Fidelity,
     pub seed: u64,
     /// `RunSpec::identity()`.
     pub identity: u64,

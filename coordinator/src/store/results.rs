@@ -151,6 +151,13 @@ impl Store {
             })
             .at(path)?
             .peekable();
+        // The run's variant set is in its job's spec: decoded once per job (rows come job by
+        // job).
+        let mut spec = self
+            .conn
+            .prepare("SELECT spec FROM jobs WHERE job_id = ?1")
+            .at(path)?;
+        let mut job_fidelity: Option<(String, Vec<indoor::fidelity::Fidelity>)> = None;
         let mut rows = runs.query([]).at(path)?;
         while let Some(r) = rows.next().at(path)? {
             let get_bits = |len_col: usize, blob_col: usize| -> Result<BitSet> {
@@ -169,15 +176,35 @@ impl Store {
                 })
             };
             let identity: String = r.get(9).at(path)?;
+            let job_id: String = r.get(0).at(path)?;
+            let run_index: u32 = r.get(2).at(path)?;
+            if job_fidelity.as_ref().is_none_or(|(id, _)| *id != job_id) {
+                let blob: Vec<u8> = spec.query_row([&job_id], |row| row.get(0)).at(path)?;
+                let job = decode_job(&blob)
+                    .map_err(|e| corrupt(format!("the spec of job {job_id}: {e}")))?;
+                let sets = job
+                    .runs
+                    .iter()
+                    .map(|run| run.effective_fidelity())
+                    .collect();
+                job_fidelity = Some((job_id.clone(), sets));
+            }
+            let fidelity = job_fidelity
+                .as_ref()
+                .and_then(|(_, sets)| sets.get(run_index as usize).copied())
+                .ok_or_else(|| {
+                    corrupt(format!("job {job_id} has no run {run_index} in its spec"))
+                })?;
             let mut run = StoredRun {
-                job_id: r.get(0).at(path)?,
+                job_id,
                 job_ordinal: r.get::<_, i64>(1).at(path)? as u64,
-                run_index: r.get(2).at(path)?,
+                run_index,
                 train_world: r.get(3).at(path)?,
                 train_layout: r.get(4).at(path)?,
                 train_dynamics: r.get(5).at(path)?,
                 train_sigma: r.get(6).at(path)?,
                 agent: r.get(7).at(path)?,
+                fidelity,
                 seed: r.get::<_, i64>(8).at(path)? as u64,
                 identity: u64::from_str_radix(&identity, 16)
                     .map_err(|_| corrupt(format!("run identity {identity:?}")))?,

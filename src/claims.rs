@@ -1,0 +1,478 @@
+//! The paper's claims, checked against a sweep's results.
+//!
+//! A sweep file may declare claims (`[[claim]]`): an id, the paper's words and where they are
+//! (figure or section), what the claim states, and which cells it covers. The report shows,
+//! for every variant set the sweep ran, whether each claim **holds**, holds **partly** or
+//! **fails** there, and the cells behind the answer; for ablation sweeps, which single variant
+//! makes a claim hold that fails in the exact model.
+//!
+//! What a claim can state (`states = ...`):
+//!
+//! | `states` | a covered cell meets it when | holds | partly | fails |
+//! |---|---|---|---|---|
+//! | `G>L` | its verdict is G > L | every covered cell meets it | some do | none does |
+//! | `G>=L` | its verdict is G > L or no difference | every cell | some | none |
+//! | `L>G` | its verdict is L > G | every cell | some | none |
+//! | `dlg-higher-when-l-better` | (over the covered cells) mean D_LG of the L > G cells above that of the G > L cells | higher, Student t-test p < `alpha` (0.05) | higher, not significant | not higher |
+//! | `spearman-positive` | (over the covered cells) Spearman ρ between D_LG and R_G − R_L | ρ > 0, p < `alpha` (0.005) | ρ > 0, p ≥ `alpha` | ρ ≤ 0 |
+//!
+//! Verdicts are the report's (Student t-test at the final block, Holm-adjusted within the
+//! variant set, level 0.05). Cells with no data (a partial sweep) are left out; a claim with
+//! no covered cell that has data is **no data**. D_LG is the paper's state coverage count.
+
+use serde::{Deserialize, Serialize};
+
+use crate::agents::AgentSpec;
+use crate::analysis::{Analysis, Cell};
+use crate::games::Dynamics;
+use crate::layout::GameKind;
+use crate::plan::{ComparisonKind, Sweep, comparison_game};
+use crate::stats::{self, Verdict};
+
+/// A claim as written in a sweep file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClaimFile {
+    /// A short name, unique in the sweep (`fig3-pacman-v4`).
+    pub id: String,
+    /// The paper's words.
+    pub text: String,
+    /// Where the paper says it (`Fig. 3`, `Supp. Perturbation Bounds`).
+    pub figure: String,
+    /// What the claim states: `G>L`, `G>=L`, `L>G`, `dlg-higher-when-l-better`,
+    /// `spearman-positive`.
+    pub states: String,
+    /// The significance level of a D_LG or Spearman statement (default 0.05, resp. 0.005:
+    /// the levels the paper reports).
+    #[serde(default)]
+    pub alpha: Option<f64>,
+    /// Covered cells: each list, when given, restricts them (empty = all).
+    #[serde(default)]
+    pub games: Vec<String>,
+    /// `noise`, `semantic`, `explicit`.
+    #[serde(default)]
+    pub kinds: Vec<String>,
+    #[serde(default)]
+    pub layouts: Vec<String>,
+    /// The target's dynamics (`random`, `directional:0.3`, ...).
+    #[serde(default)]
+    pub dynamics: Vec<String>,
+    /// The target's σ.
+    #[serde(default)]
+    pub sigmas: Vec<f64>,
+    /// The dynamics G trains on (for semantic comparisons).
+    #[serde(default)]
+    pub g_dynamics: Vec<String>,
+    #[serde(default)]
+    pub agents: Vec<String>,
+}
+
+/// What a claim states.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Statement {
+    #[serde(rename = "G>L")]
+    GBetter,
+    #[serde(rename = "G>=L")]
+    GAtLeast,
+    #[serde(rename = "L>G")]
+    LBetter,
+    #[serde(rename = "dlg-higher-when-l-better")]
+    DlgHigherWhenLBetter,
+    #[serde(rename = "spearman-positive")]
+    SpearmanPositive,
+}
+
+impl Statement {
+    pub const ALL: [Statement; 5] = [
+        Statement::GBetter,
+        Statement::GAtLeast,
+        Statement::LBetter,
+        Statement::DlgHigherWhenLBetter,
+        Statement::SpearmanPositive,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Statement::GBetter => "G>L",
+            Statement::GAtLeast => "G>=L",
+            Statement::LBetter => "L>G",
+            Statement::DlgHigherWhenLBetter => "dlg-higher-when-l-better",
+            Statement::SpearmanPositive => "spearman-positive",
+        }
+    }
+
+    /// The level a statement's own test uses unless the claim names one.
+    fn default_alpha(self) -> f64 {
+        match self {
+            Statement::SpearmanPositive => 0.005,
+            _ => stats::ALPHA,
+        }
+    }
+}
+
+/// Which cells a claim covers (every list empty: all cells).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CellFilter {
+    pub games: Vec<GameKind>,
+    pub kinds: Vec<ComparisonKind>,
+    pub layouts: Vec<String>,
+    pub dynamics: Vec<Dynamics>,
+    pub sigmas: Vec<f64>,
+    pub g_dynamics: Vec<Dynamics>,
+    pub agents: Vec<String>,
+}
+
+/// A claim with its names resolved.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Claim {
+    pub id: String,
+    pub text: String,
+    pub figure: String,
+    pub statement: Statement,
+    pub alpha: f64,
+    pub cells: CellFilter,
+}
+
+impl ClaimFile {
+    /// Checks the claim and resolves its names; the error says what is wrong.
+    pub fn resolve(&self, agents: &[AgentSpec]) -> Result<Claim, String> {
+        if self.id.trim().is_empty() {
+            return Err("`id` must not be empty".into());
+        }
+        let statement = Statement::ALL
+            .into_iter()
+            .find(|s| s.name() == self.states)
+            .ok_or_else(|| {
+                format!(
+                    "`states` {:?}: expected one of {}",
+                    self.states,
+                    Statement::ALL.map(Statement::name).join(", ")
+                )
+            })?;
+        let alpha = self.alpha.unwrap_or(statement.default_alpha());
+        if !(alpha > 0.0 && alpha < 1.0) {
+            return Err(format!("`alpha` must be in (0, 1), got {alpha}"));
+        }
+        let games = self
+            .games
+            .iter()
+            .map(|g| match g.as_str() {
+                "pacman" => Ok(GameKind::Pacman),
+                "pong" => Ok(GameKind::Pong),
+                "breakout" => Ok(GameKind::Breakout),
+                other => Err(format!(
+                    "`games`: {other:?} is not a game (pacman, pong, breakout)"
+                )),
+            })
+            .collect::<Result<_, _>>()?;
+        let kinds = self
+            .kinds
+            .iter()
+            .map(|k| match k.as_str() {
+                "noise" => Ok(ComparisonKind::Noise),
+                "semantic" => Ok(ComparisonKind::Semantic),
+                "explicit" => Ok(ComparisonKind::Explicit),
+                other => Err(format!(
+                    "`kinds`: {other:?} is not a comparison kind (noise, semantic, explicit)"
+                )),
+            })
+            .collect::<Result<_, _>>()?;
+        let dynamics = |what: &str, list: &[String]| -> Result<Vec<Dynamics>, String> {
+            list.iter()
+                .map(|d| d.parse().map_err(|e| format!("`{what}`: {e}")))
+                .collect()
+        };
+        let known: Vec<&str> = agents.iter().map(AgentSpec::name).collect();
+        if let Some(a) = self.agents.iter().find(|a| !known.contains(&a.as_str())) {
+            return Err(format!(
+                "`agents`: {a:?} is not an agent type of this sweep ({})",
+                known.join(", ")
+            ));
+        }
+        if let Some(s) = self.sigmas.iter().find(|s| !(s.is_finite() && **s >= 0.0)) {
+            return Err(format!("`sigmas`: {s} is not a noise level"));
+        }
+        Ok(Claim {
+            id: self.id.clone(),
+            text: self.text.clone(),
+            figure: self.figure.clone(),
+            statement,
+            alpha,
+            cells: CellFilter {
+                games,
+                kinds,
+                layouts: self.layouts.clone(),
+                dynamics: dynamics("dynamics", &self.dynamics)?,
+                sigmas: self.sigmas.clone(),
+                g_dynamics: dynamics("g_dynamics", &self.g_dynamics)?,
+                agents: self.agents.clone(),
+            },
+        })
+    }
+}
+
+/// How a claim fares in one variant set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Status {
+    Holds,
+    Partly,
+    Fails,
+    NoData,
+}
+
+impl Status {
+    pub fn name(self) -> &'static str {
+        match self {
+            Status::Holds => "holds",
+            Status::Partly => "partly",
+            Status::Fails => "fails",
+            Status::NoData => "no data",
+        }
+    }
+}
+
+/// A claim checked against one variant set's analysis.
+#[derive(Debug, Clone, Serialize)]
+pub struct ClaimCheck {
+    pub id: String,
+    /// The variant set (its canonical name).
+    pub fidelity: String,
+    pub status: Status,
+    /// What was found, in words (`7 of 12 cells G > L`, `ρ = 0.31, p = 0.02, n = 40`).
+    pub detail: String,
+    /// The covered cells with data: indices into that analysis's `cells`.
+    pub cells: Vec<usize>,
+    /// Of those, the cells that meet a verdict statement (empty for D_LG and Spearman).
+    pub meeting: Vec<usize>,
+}
+
+/// Does `cell` (of `sweep`) fall under `filter`?
+fn covers(filter: &CellFilter, sweep: &Sweep, cell: &Cell) -> bool {
+    let Some(c) = sweep.comparisons.iter().find(|c| c.name == cell.comparison) else {
+        return false;
+    };
+    let within = |list_empty: bool, hit: bool| list_empty || hit;
+    within(
+        filter.games.is_empty(),
+        filter.games.contains(&comparison_game(c)),
+    ) && within(filter.kinds.is_empty(), filter.kinds.contains(&c.kind))
+        && within(
+            filter.layouts.is_empty(),
+            filter.layouts.contains(&c.target.layout),
+        )
+        && within(
+            filter.dynamics.is_empty(),
+            filter.dynamics.contains(&c.target.dynamics),
+        )
+        && within(
+            filter.sigmas.is_empty(),
+            filter.sigmas.contains(&c.target.sigma),
+        )
+        && within(
+            filter.g_dynamics.is_empty(),
+            filter.g_dynamics.contains(&c.g_train.dynamics),
+        )
+        && within(
+            filter.agents.is_empty(),
+            filter.agents.contains(&cell.agent),
+        )
+}
+
+fn has_data(cell: &Cell) -> bool {
+    !cell.l_final.is_empty() && !cell.g_final.is_empty()
+}
+
+fn d_lg(cell: &Cell) -> Option<f64> {
+    cell.exploration.as_ref().map(|e| e.by_state.d_lg)
+}
+
+fn mean(xs: &[f64]) -> f64 {
+    xs.iter().sum::<f64>() / xs.len() as f64
+}
+
+/// Checks `claim` against the analysis of one variant set of `sweep`.
+pub fn check(claim: &Claim, sweep: &Sweep, analysis: &Analysis) -> ClaimCheck {
+    let cells: Vec<usize> = (0..analysis.cells.len())
+        .filter(|&i| {
+            let c = &analysis.cells[i];
+            !c.trivial && has_data(c) && covers(&claim.cells, sweep, c)
+        })
+        .collect();
+    let of = |status, detail: String, meeting: Vec<usize>| ClaimCheck {
+        id: claim.id.clone(),
+        fidelity: analysis.fidelity.clone(),
+        status,
+        detail,
+        cells: cells.clone(),
+        meeting,
+    };
+    if cells.is_empty() {
+        return of(Status::NoData, "no covered cell has results".into(), vec![]);
+    }
+    let verdict = |i: &usize| analysis.cells[*i].verdict;
+    match claim.statement {
+        Statement::GBetter | Statement::GAtLeast | Statement::LBetter => {
+            let meets = |v: Verdict| match claim.statement {
+                Statement::GBetter => v == Verdict::GBetter,
+                Statement::GAtLeast => matches!(v, Verdict::GBetter | Verdict::NoDifference),
+                _ => v == Verdict::LBetter,
+            };
+            let meeting: Vec<usize> = cells
+                .iter()
+                .copied()
+                .filter(|i| meets(verdict(i)))
+                .collect();
+            let count = |v: Verdict| cells.iter().filter(|i| verdict(i) == v).count();
+            let detail = format!(
+                "{} of {} cells meet {} (G > L {}, L > G {}, no difference {})",
+                meeting.len(),
+                cells.len(),
+                claim.statement.name(),
+                count(Verdict::GBetter),
+                count(Verdict::LBetter),
+                count(Verdict::NoDifference),
+            );
+            let status = if meeting.len() == cells.len() {
+                Status::Holds
+            } else if meeting.is_empty() {
+                Status::Fails
+            } else {
+                Status::Partly
+            };
+            of(status, detail, meeting)
+        }
+        Statement::DlgHigherWhenLBetter => {
+            let group = |v: Verdict| -> Vec<f64> {
+                cells
+                    .iter()
+                    .filter(|i| verdict(i) == v)
+                    .filter_map(|&i| d_lg(&analysis.cells[i]))
+                    .collect()
+            };
+            let (l_better, g_better) = (group(Verdict::LBetter), group(Verdict::GBetter));
+            if l_better.is_empty() || g_better.is_empty() {
+                return of(
+                    Status::NoData,
+                    format!(
+                        "needs cells of both verdicts: {} with L > G, {} with G > L",
+                        l_better.len(),
+                        g_better.len()
+                    ),
+                    vec![],
+                );
+            }
+            let (ml, mg) = (mean(&l_better), mean(&g_better));
+            let p = stats::student_t_test(&l_better, &g_better)
+                .map(|t| t.p_value)
+                .unwrap_or(f64::NAN);
+            let detail = format!(
+                "mean D_LG {ml:.1} % where L > G (n {}) vs {mg:.1} % where G > L (n {}), t-test p = {}",
+                l_better.len(),
+                g_better.len(),
+                format_p(p)
+            );
+            let status = if ml > mg && p < claim.alpha {
+                Status::Holds
+            } else if ml > mg {
+                Status::Partly
+            } else {
+                Status::Fails
+            };
+            of(status, detail, vec![])
+        }
+        Statement::SpearmanPositive => {
+            let pairs: Vec<(f64, f64)> = cells
+                .iter()
+                .filter_map(|&i| {
+                    let c = &analysis.cells[i];
+                    Some((d_lg(c)?, mean(&c.g_final) - mean(&c.l_final)))
+                })
+                .collect();
+            let (x, y): (Vec<f64>, Vec<f64>) = pairs.into_iter().unzip();
+            match stats::spearman(&x, &y) {
+                Ok(s) if s.rho.is_finite() => {
+                    let detail = format!(
+                        "Spearman ρ(D_LG, R_G − R_L) = {:.2}, p = {}, n = {}",
+                        s.rho,
+                        format_p(s.p_value),
+                        s.n
+                    );
+                    let status = if s.rho > 0.0 && s.p_value < claim.alpha {
+                        Status::Holds
+                    } else if s.rho > 0.0 {
+                        Status::Partly
+                    } else {
+                        Status::Fails
+                    };
+                    of(status, detail, vec![])
+                }
+                _ => of(
+                    Status::NoData,
+                    format!("no correlation can be computed from {} cells", x.len()),
+                    vec![],
+                ),
+            }
+        }
+    }
+}
+
+fn format_p(p: f64) -> String {
+    if !p.is_finite() {
+        "n/a".into()
+    } else if p < 1e-4 {
+        format!("{p:.1e}")
+    } else {
+        format!("{p:.4}")
+    }
+}
+
+/// A claim across the variant sets of a sweep, with what explains a change.
+#[derive(Debug, Clone, Serialize)]
+pub struct ClaimRow {
+    pub claim: Claim,
+    /// One check per analysed variant set, in the sweep's order.
+    pub checks: Vec<ClaimCheck>,
+    /// When the claim does not hold in the exact model: the single-variant sets under which
+    /// it holds (empty: none does, or the sweep ran no single-variant set).
+    pub made_to_hold_by: Vec<String>,
+    /// The same for sets under which it holds at least partly where exact fails.
+    pub made_partly_by: Vec<String>,
+}
+
+/// Checks every claim of `sweep` against the analyses of its variant sets (one per set).
+pub fn check_all(sweep: &Sweep, analyses: &[Analysis]) -> Vec<ClaimRow> {
+    sweep
+        .claims
+        .iter()
+        .map(|claim| {
+            let checks: Vec<ClaimCheck> = analyses.iter().map(|a| check(claim, sweep, a)).collect();
+            let exact = checks
+                .iter()
+                .find(|c| c.fidelity == "exact")
+                .map(|c| c.status);
+            let single = |c: &&ClaimCheck| {
+                sweep
+                    .fidelities
+                    .iter()
+                    .any(|f| f.to_string() == c.fidelity && f.variants().count() == 1)
+            };
+            let (mut made_to_hold_by, mut made_partly_by) = (Vec::new(), Vec::new());
+            if matches!(exact, Some(Status::Fails | Status::Partly)) {
+                for c in checks.iter().filter(single) {
+                    if c.status == Status::Holds {
+                        made_to_hold_by.push(c.fidelity.clone());
+                    } else if c.status == Status::Partly && exact == Some(Status::Fails) {
+                        made_partly_by.push(c.fidelity.clone());
+                    }
+                }
+            }
+            ClaimRow {
+                claim: claim.clone(),
+                checks,
+                made_to_hold_by,
+                made_partly_by,
+            }
+        })
+        .collect()
+}
