@@ -10,11 +10,12 @@ use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
 
 use indoor::agents::Algorithm;
-use indoor::fidelity::Fidelity;
+use indoor::fidelity::{Fidelity, Variant};
 use indoor::games::{Dynamics, GameError};
 use indoor::layout::{BUILTIN, GameKind, Layout, LayoutError, builtin};
 use indoor::mdp::Mdp;
 use indoor::noise::DeltaEnv;
+use indoor::run::{build_mdp, noise_sign};
 use indoor::seed::stable_hash;
 
 /// Rows whose δ values enter the noise digest.
@@ -37,6 +38,11 @@ pub struct ModelArgs {
     /// Seed of the δ draw (with --sigma).
     #[arg(long, value_name = "K", requires = "sigma")]
     pub seed: Option<u64>,
+    /// The authors' implementation variants (docs/fidelity.md). On a model only `physics`
+    /// (Pong, Breakout), `teleport-noop` (a teleporting ghost) and `signed-noise` (with
+    /// --sigma) act; the others change how agents play or learn, and are named in a note.
+    #[arg(long, value_name = "NAME[,NAME...]", default_value = "exact")]
+    pub fidelity: String,
 }
 
 /// "bad.lay:3:5: malformed layout: what is wrong".
@@ -113,9 +119,44 @@ pub fn parse_sigma(sigma: Option<f64>) -> Result<f64> {
     Ok(s)
 }
 
+/// `--fidelity` for a model: the variants of the set that act on the explicit MDP of `game`
+/// under `dynamics` at `sigma` (the others are named in a note on stderr).
+pub fn model_fidelity(
+    text: &str,
+    game: GameKind,
+    dynamics: Dynamics,
+    sigma: f64,
+) -> Result<Fidelity> {
+    let asked: Fidelity = text.parse().map_err(|e| anyhow!("--fidelity: {e}"))?;
+    let acts = |v: Variant| match v {
+        Variant::Physics => game != GameKind::Pacman,
+        Variant::TeleportNoop => matches!(dynamics, Dynamics::Teleporting(_)),
+        Variant::SignedNoise => sigma > 0.0,
+        _ => false,
+    };
+    let acting = asked
+        .variants()
+        .filter(|&v| acts(v))
+        .fold(Fidelity::EXACT, Fidelity::with);
+    let inert: Vec<&str> = asked
+        .variants()
+        .filter(|&v| !acts(v))
+        .map(Variant::name)
+        .collect();
+    if !inert.is_empty() {
+        eprintln!(
+            "note: --fidelity {asked}: no effect on this model ({game}, {dynamics}, sigma {sigma}): {}",
+            inert.join(", ")
+        );
+    }
+    Ok(acting)
+}
+
 /// An MDP built from command-line arguments, with its δ-environment if σ > 0.
 pub struct Built {
     pub layout: Layout,
+    /// The variants that acted on the model.
+    pub fidelity: Fidelity,
     pub mdp: Mdp,
     pub env: Option<DeltaEnv>,
     pub sigma: f64,
@@ -129,8 +170,9 @@ pub fn build(args: &ModelArgs) -> Result<Built> {
     let seed = args.seed.unwrap_or(0);
     let layout = load_layout(&args.layout)?;
     let dynamics = parse_dynamics(args.dynamics.as_deref(), layout.game)?;
+    let fidelity = model_fidelity(&args.fidelity, layout.game, dynamics, sigma)?;
     let started = Instant::now();
-    let mdp = Mdp::build(&layout, dynamics).map_err(|e| match e {
+    let mdp = build_mdp(&layout, dynamics, fidelity).map_err(|e| match e {
         GameError::Layout(e) => layout_error(&e),
         GameError::Dynamics(e) => anyhow!("--dynamics: {e} (layout {})", layout.name),
         too_large @ GameError::TooManyStates { .. } => anyhow!(too_large),
@@ -138,7 +180,10 @@ pub fn build(args: &ModelArgs) -> Result<Built> {
     let build_seconds = started.elapsed().as_secs_f64();
     let started = Instant::now();
     let env = if sigma > 0.0 {
-        Some(DeltaEnv::new(&mdp, sigma, seed).map_err(|e| anyhow!("--sigma: {e}"))?)
+        Some(
+            DeltaEnv::with_sign(&mdp, sigma, seed, noise_sign(fidelity))
+                .map_err(|e| anyhow!("--sigma: {e}"))?,
+        )
     } else {
         None
     };
@@ -149,6 +194,7 @@ pub fn build(args: &ModelArgs) -> Result<Built> {
     };
     Ok(Built {
         layout,
+        fidelity,
         mdp,
         env,
         sigma,

@@ -138,7 +138,11 @@ fn check_files(dir: &Path, analysis: &Analysis) -> String {
     let summary = parse_csv(&read(dir, "summary.csv"));
     assert_eq!(summary[0].len(), 44);
     assert_eq!(summary[0].last().map(String::as_str), Some("fidelity"));
-    assert!(summary[1..].iter().all(|r| r.last().map(String::as_str) == Some("exact")));
+    assert!(
+        summary[1..]
+            .iter()
+            .all(|r| r.last().map(String::as_str) == Some("exact"))
+    );
     assert_eq!(summary.len(), analysis.cells.len() + 1);
     assert!(summary.iter().all(|r| r.len() == summary[0].len()));
     assert!(summary.iter().flatten().all(|f| f != "NaN" && f != "inf"));
@@ -176,7 +180,11 @@ fn check_files(dir: &Path, analysis: &Analysis) -> String {
     assert_eq!(json["schema"], 2);
     assert_eq!(json["analyses"].as_array().map(Vec::len), Some(1));
     assert_eq!(json["analyses"][0]["fidelity"], "exact");
-    assert_eq!(read(dir, "claims.csv").lines().count(), 1, "no claims: header only");
+    assert_eq!(
+        read(dir, "claims.csv").lines().count(),
+        1,
+        "no claims: header only"
+    );
     assert_eq!(
         json["analyses"][0]["cells"].as_array().map(|a| a.len()),
         Some(analysis.cells.len())

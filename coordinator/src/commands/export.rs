@@ -152,6 +152,7 @@ fn write_meta(b: &Built, transitions: u64, path: &Path) -> Result<()> {
         "width": b.layout.width,
         "height": b.layout.height,
         "dynamics": m.dynamics.to_string(),
+        "fidelity": b.fidelity.to_string(),
         "sigma": b.sigma,
         "seed": b.seed,
         "noise": noise,

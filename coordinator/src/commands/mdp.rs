@@ -38,6 +38,8 @@ struct MdpReport {
     width: usize,
     height: usize,
     dynamics: String,
+    /// The variants that acted on the model (`exact`: none).
+    fidelity: String,
     sigma: f64,
     seed: u64,
     noise_digest: Option<String>,
@@ -72,6 +74,7 @@ pub fn execute(args: &MdpArgs) -> Result<()> {
         width: b.layout.width,
         height: b.layout.height,
         dynamics: m.dynamics.to_string(),
+        fidelity: b.fidelity.to_string(),
         sigma: b.sigma,
         seed: b.seed,
         noise_digest: b.env.as_ref().map(|env| noise_digest(m, env)),
@@ -116,6 +119,9 @@ pub fn execute(args: &MdpArgs) -> Result<()> {
         r.layout, r.width, r.height
     )?;
     writeln!(out, "dynamics     {}", r.dynamics)?;
+    if r.fidelity != "exact" {
+        writeln!(out, "fidelity     {}", r.fidelity)?;
+    }
     writeln!(out, "noise        {noise}")?;
     writeln!(
         out,

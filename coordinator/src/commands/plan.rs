@@ -64,9 +64,17 @@ pub fn execute(args: &PlanArgs) -> Result<()> {
         trivial,
         sweep.agents.len()
     );
+    let names: Vec<String> = sweep.fidelities.iter().map(|f| f.to_string()).collect();
+    let trainings = sweep.trainings();
+    let acting = trainings.iter().filter(|t| !t.fidelity.is_exact()).count();
+    println!(
+        "variants   {} ({} of the trainings run a non-exact variant set; docs/fidelity.md)",
+        names.join(" | "),
+        acting
+    );
     println!(
         "runs       {} trainings x {} seeds = {} runs",
-        sweep.trainings().len(),
+        trainings.len(),
         sweep.seeds,
         plan.runs()
     );

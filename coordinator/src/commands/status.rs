@@ -30,6 +30,20 @@ pub fn execute(args: &StatusArgs) -> Result<()> {
         "sweep    {} from {} (fingerprint {})",
         info.sweep_id, info.config_path, info.fingerprint
     );
+    let sets: Vec<&str> = info
+        .flat
+        .iter()
+        .filter(|(k, _)| k.starts_with("fidelities["))
+        .map(|(_, v)| v.trim_matches('"'))
+        .collect();
+    println!(
+        "variants {}",
+        if sets.is_empty() {
+            "exact".to_string()
+        } else {
+            sets.join(" | ")
+        }
+    );
     println!(
         "state    {}",
         match info.finished_at_ms {
