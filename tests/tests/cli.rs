@@ -515,3 +515,66 @@ fn plan_counts_the_quick_sweep_and_estimates_its_time() {
     let seconds: f64 = estimate.split_whitespace().nth(1).unwrap().parse().unwrap();
     assert!(seconds > 0.0, "{estimate}");
 }
+
+/// Runs `indoor args` with its standard output a pipe whose reading end is already closed
+/// (as `indoor ... | head -0` ends up): every write fails with a broken pipe.
+fn with_stdout_closed(args: &[&str]) -> Run {
+    let (reader, writer) = std::io::pipe().expect("a pipe");
+    drop(reader);
+    let out = Command::new(indoor_tests::indoor())
+        .args(args)
+        .env_remove("RUST_BACKTRACE")
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .expect("the indoor binary runs");
+    Run {
+        code: out.status.code().expect("exited, not killed"),
+        stdout: String::new(),
+        stderr: String::from_utf8(out.stderr).unwrap(),
+    }
+}
+
+#[test]
+fn every_command_survives_a_closed_output() {
+    // A finished store to read from.
+    let dir = scratch("closed-output");
+    let store = dir.join("s.sqlite");
+    let quick = repo_file("configs/quick.toml");
+    let small = [
+        "--set",
+        &format!("store={}", store.display()),
+        "--set",
+        "seeds=2",
+        "--set",
+        "seeds_per_job=2",
+        "--set",
+        "protocol.blocks=3",
+    ]
+    .map(String::from);
+    let mut run_args = vec!["run".to_string(), quick.display().to_string()];
+    run_args.extend(small.iter().cloned());
+    run_args.extend(["--workers", "1", "--no-report"].map(String::from));
+    let args: Vec<&str> = run_args.iter().map(String::as_str).collect();
+    let r = indoor(&args);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    let s = store.display().to_string();
+    let out = dir.join("report").display().to_string();
+    let mut plan = vec!["plan", quick.to_str().unwrap(), "--no-estimate"];
+    let small_refs: Vec<&str> = small.iter().map(String::as_str).collect();
+    plan.extend(&small_refs);
+    for args in [
+        vec!["status", s.as_str()],
+        vec!["digest", s.as_str()],
+        vec!["report", s.as_str(), "--out", out.as_str()],
+        plan,
+        vec!["layouts"],
+        vec!["mdp", "v3"],
+        vec!["mdp", "v3", "--json"],
+        vec!["train", "v3", "--agent", "sarsa-egreedy", "--seeds", "1", "--episodes", "20"],
+    ] {
+        let r = with_stdout_closed(&args);
+        assert_eq!(r.code, 0, "indoor {args:?}: {}", r.stderr);
+        assert!(!r.stderr.contains("panicked"), "indoor {args:?}: {}", r.stderr);
+    }
+}

@@ -10,7 +10,7 @@ pub fn execute(args: &StoreArgs) -> Result<()> {
     let path = args.path()?;
     let store = Store::open_read_only(&path)?;
     let counts = store.counts()?;
-    println!("{} of {} jobs done", counts.done, counts.total());
-    println!("{}", store.digest()?);
+    say!("{} of {} jobs done", counts.done, counts.total());
+    say!("{}", store.digest()?);
     Ok(())
 }

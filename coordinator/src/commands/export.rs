@@ -60,7 +60,7 @@ pub fn execute(args: &ExportArgs) -> Result<()> {
     write_states(&b, &dir.join("states.csv"))?;
     let written = write_transitions(&b, &dir.join("transitions.csv"))?;
     write_meta(&b, written, &dir.join("meta.json"))?;
-    println!(
+    say!(
         "wrote {} states, {} transitions ({}) to {}",
         m.n_states(),
         written,

@@ -3,6 +3,16 @@
 //! ([`indoor::exit`]) or an error, which `main` prints as one line and turns into
 //! [`Exit::BadInput`].
 
+/// `println!` that hands a failed write back to the caller instead of panicking: a reader that
+/// closes the pipe early (`indoor status | head -0`) is then an `io::ErrorKind::BrokenPipe`
+/// error, which `main` treats as success.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout(), $($arg)*)?;
+    }};
+}
+
 pub mod bench;
 pub mod digest;
 pub mod export;

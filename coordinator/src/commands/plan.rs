@@ -43,19 +43,19 @@ pub fn execute(args: &PlanArgs) -> Result<()> {
         .iter()
         .filter(|c| c.l_train == c.g_train)
         .count();
-    println!(
+    say!(
         "sweep      {} (id {}, fingerprint {})",
         path.display(),
         sweep_id(sweep),
         sweep.fingerprint()
     );
-    println!("store      {}", sweep.store);
-    println!(
+    say!("store      {}", sweep.store);
+    say!(
         "worlds     {} ({} MDP structures; a world is an MDP at one noise level)",
         worlds.len(),
         mdps.len()
     );
-    println!(
+    say!(
         "comparisons {} (noise {}, semantic {}, explicit {}; {} trivial with L = G) x {} agent types",
         sweep.comparisons.len(),
         count(ComparisonKind::Noise),
@@ -67,27 +67,27 @@ pub fn execute(args: &PlanArgs) -> Result<()> {
     let names: Vec<String> = sweep.fidelities.iter().map(|f| f.to_string()).collect();
     let trainings = sweep.trainings();
     let acting = trainings.iter().filter(|t| !t.fidelity.is_exact()).count();
-    println!(
+    say!(
         "variants   {} ({} of the trainings run a non-exact variant set; docs/fidelity.md)",
         names.join(" | "),
         acting
     );
-    println!(
+    say!(
         "runs       {} trainings x {} seeds = {} runs",
         trainings.len(),
         sweep.seeds,
         plan.runs()
     );
-    println!(
+    say!(
         "jobs       {} (up to {} seeds each)",
         plan.jobs.len(),
         sweep.seeds_per_job
     );
-    println!("episodes   {} (training and test)", plan.episodes());
+    say!("episodes   {} (training and test)", plan.episodes());
     if !args.no_estimate {
         let (seconds, sampled) = estimate_seconds(sweep, &plan)?;
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        println!(
+        say!(
             "estimate   {:.0} s on one core, about {:.0} s with {cores} workers (from {sampled} sample runs)",
             seconds,
             seconds / cores as f64

@@ -20,6 +20,6 @@ pub struct ReportArgs {
 
 pub fn execute(args: &ReportArgs) -> Result<()> {
     let index = write_for_store(&args.store.path()?, args.out.clone())?;
-    println!("report: {}", index.display());
+    say!("report: {}", index.display());
     Ok(())
 }

@@ -79,7 +79,7 @@ pub fn execute(args: &RunArgs) -> Result<Exit> {
     );
     if !args.no_report && counts.done > 0 {
         let out = write_for_store(Path::new(&store), None)?;
-        println!("report: {}", out.display());
+        say!("report: {}", out.display());
     }
     if counts.pending + counts.leased > 0 {
         eprintln!("interrupted: run the same command again to resume");

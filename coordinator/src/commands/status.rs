@@ -21,12 +21,12 @@ pub fn execute(args: &StatusArgs) -> Result<()> {
     let store = Store::open_read_only(&path)?;
     if args.check {
         store.check_integrity()?;
-        println!("integrity ok");
+        say!("integrity ok");
     }
     let info = store.sweep_info()?;
     let counts = store.counts()?;
-    println!("store    {}", path.display());
-    println!(
+    say!("store    {}", path.display());
+    say!(
         "sweep    {} from {} (fingerprint {})",
         info.sweep_id, info.config_path, info.fingerprint
     );
@@ -36,7 +36,7 @@ pub fn execute(args: &StatusArgs) -> Result<()> {
         .filter(|(k, _)| k.starts_with("fidelities["))
         .map(|(_, v)| v.trim_matches('"'))
         .collect();
-    println!(
+    say!(
         "variants {}",
         if sets.is_empty() {
             "exact".to_string()
@@ -44,7 +44,7 @@ pub fn execute(args: &StatusArgs) -> Result<()> {
             sets.join(" | ")
         }
     );
-    println!(
+    say!(
         "state    {}",
         match info.finished_at_ms {
             Some(_) => "finished",
@@ -52,7 +52,7 @@ pub fn execute(args: &StatusArgs) -> Result<()> {
             None => "not finished",
         }
     );
-    println!(
+    say!(
         "jobs     {} in all: {} done, {} leased, {} pending, {} failed",
         counts.total(),
         counts.done,
@@ -61,13 +61,13 @@ pub fn execute(args: &StatusArgs) -> Result<()> {
         counts.failed
     );
     for lease in store.leases()? {
-        println!(
+        say!(
             "  leased {} to {} (attempts before: {})",
             lease.job_id, lease.worker, lease.attempts
         );
     }
     for f in store.failed_jobs()? {
-        println!(
+        say!(
             "  failed {} ({}, {} attempts): {}",
             f.job_id,
             f.layout,

@@ -208,10 +208,10 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
         targets: summaries,
     };
     if args.json {
-        println!("{}", serde_json::to_string(&summary)?);
+        say!("{}", serde_json::to_string(&summary)?);
         return Ok(());
     }
-    println!(
+    say!(
         "{} trained on {} ({} seeds, {} blocks of {} episodes): {:.2} s, {:.1} M steps/s",
         summary.agent,
         summary.train,
@@ -223,7 +223,7 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
     );
     for t in &summary.targets {
         let fmt = |x: Option<f64>| x.map_or("n/a".to_string(), |v| format!("{v:.2}"));
-        println!(
+        say!(
             "  on {:<32} final score {} ± {} (SEM){}",
             t.target,
             fmt(t.final_mean),

@@ -41,7 +41,7 @@ pub fn execute(args: &BenchSweepArgs) -> Result<()> {
     sets.push(format!("store={}", store.display()));
     let loaded = load_sweep(&config, &sets)?;
     let plan = loaded.sweep.plan();
-    println!(
+    say!(
         "sweep {}: {} jobs, {} runs, {} episodes, {workers} workers",
         config.display(),
         plan.jobs.len(),
@@ -63,7 +63,7 @@ pub fn execute(args: &BenchSweepArgs) -> Result<()> {
     if !status.success() {
         bail!("indoor run failed ({status})");
     }
-    println!("through {workers} workers (iceoryx2, SQLite): {bus_seconds:.2} s wall");
+    say!("through {workers} workers (iceoryx2, SQLite): {bus_seconds:.2} s wall");
 
     if !args.workers_only {
         let pool = rayon::ThreadPoolBuilder::new()
@@ -77,8 +77,8 @@ pub fn execute(args: &BenchSweepArgs) -> Result<()> {
                 .collect::<Result<Vec<_>, _>>()
         })?;
         let local_seconds = start.elapsed().as_secs_f64();
-        println!("in-process, {workers} threads (no bus, no store): {local_seconds:.2} s wall");
-        println!(
+        say!("in-process, {workers} threads (no bus, no store): {local_seconds:.2} s wall");
+        say!(
             "ratio {:.3}: the bus, store and processes cost {:.1} % of the wall time",
             bus_seconds / local_seconds,
             100.0 * (bus_seconds - local_seconds) / bus_seconds

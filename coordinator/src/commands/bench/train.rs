@@ -58,10 +58,10 @@ fn steps_per_second(runs: &[RunSpec], parallel: bool) -> Result<(f64, f64)> {
 
 pub fn execute(args: &BenchTrainArgs) -> Result<()> {
     let cores = rayon::current_num_threads();
-    println!(
+    say!(
         "agent steps per second (training and test episodes; MDP and δ-environment builds timed apart), {cores} cores"
     );
-    println!(
+    say!(
         "{:<20} {:<8} {:>6} {:>14} {:>10} {:>14} {:>10} {:>16}",
         "agent", "layout", "sigma", "1 thread", "ns/step", "all cores", "ns/step", "build ms/seed"
     );
@@ -83,7 +83,7 @@ pub fn execute(args: &BenchTrainArgs) -> Result<()> {
                 };
                 let (one, build) = steps_per_second(&make(args.seeds), false)?;
                 let (all, _) = steps_per_second(&make(args.seeds * cores as u64), true)?;
-                println!(
+                say!(
                     "{agent:<20} {layout:<8} {sigma:>6} {:>12.1} M {:>10.1} {:>12.1} M {:>10.1} {:>16.2}",
                     one / 1e6,
                     1e9 / one,
