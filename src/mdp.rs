@@ -21,8 +21,13 @@ pub const ITEM_REWARD: f64 = 10.0;
 pub const TERMINAL_REWARD: f64 = 500.0;
 
 /// The most states an explicit MDP may have (a user's big layout gets an error, not an
-/// exhausted machine). The paper's largest has 1825.
-pub const MAX_STATES: usize = 20_000_000;
+/// exhausted machine): about 0.5 GB at the cap. The paper's largest has 4153 (the authors'
+/// Pong p2), so this leaves a factor of 480 for layouts of one's own.
+pub const MAX_STATES: usize = 2_000_000;
+
+/// The most transition entries an explicit MDP may have (a teleporting ghost makes every row
+/// as wide as the open cells): 24 × this many bytes at the cap, about 1.2 GB.
+pub const MAX_ENTRIES: usize = 50_000_000;
 
 /// A finite MDP with its states' identities.
 #[derive(Debug, Clone)]
@@ -74,10 +79,19 @@ impl Mdp {
         let mut merged: Vec<(u32, f64)> = Vec::new();
         let mut s = 0;
         while s < code.len() {
+            // Checked as the frontier grows, so that the error comes at the cap, not after
+            // the whole (possibly astronomically large) state space was allocated.
             if code.len() > MAX_STATES {
                 return Err(GameError::TooManyStates {
                     layout: layout.name.clone(),
                     limit: MAX_STATES,
+                });
+            }
+            if next.len() > MAX_ENTRIES {
+                return Err(GameError::TooManyEntries {
+                    layout: layout.name.clone(),
+                    limit: MAX_ENTRIES,
+                    states: code.len(),
                 });
             }
             let state = code[s];

@@ -175,7 +175,7 @@ pub fn build(args: &ModelArgs) -> Result<Built> {
     let mdp = build_mdp(&layout, dynamics, fidelity).map_err(|e| match e {
         GameError::Layout(e) => layout_error(&e),
         GameError::Dynamics(e) => anyhow!("--dynamics: {e} (layout {})", layout.name),
-        too_large @ GameError::TooManyStates { .. } => anyhow!(too_large),
+        other => anyhow!(other),
     })?;
     let build_seconds = started.elapsed().as_secs_f64();
     let started = Instant::now();

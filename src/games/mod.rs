@@ -220,6 +220,16 @@ pub enum GameError {
         "{layout}: more than {limit} reachable states; the explicit MDP would not fit in memory"
     )]
     TooManyStates { layout: String, limit: usize },
+    #[error(
+        "{layout}: more than {limit} transition entries after {states} states; the explicit MDP would not fit in memory"
+    )]
+    TooManyEntries {
+        layout: String,
+        limit: usize,
+        states: usize,
+    },
+    #[error("{layout}: the layout cannot be won: {reason}")]
+    Unwinnable { layout: String, reason: String },
 }
 
 /// One game variant: a layout with its rules and dynamics.
