@@ -55,6 +55,13 @@ impl Exit {
     }
 }
 
+impl Exit {
+    /// The status of a process exit code (e.g. a Slurm job's), if it is in the table.
+    pub fn from_code(code: i32) -> Option<Exit> {
+        Exit::ALL.into_iter().find(|e| i32::from(e.code()) == code)
+    }
+}
+
 impl From<Exit> for std::process::ExitCode {
     fn from(exit: Exit) -> std::process::ExitCode {
         std::process::ExitCode::from(exit.code())
@@ -81,5 +88,9 @@ mod tests {
             .filter(|&c| c != 101)
             .collect();
         assert_eq!(rows, codes);
+        for e in Exit::ALL {
+            assert_eq!(Exit::from_code(i32::from(e.code())), Some(e));
+        }
+        assert_eq!(Exit::from_code(101), None);
     }
 }

@@ -2,10 +2,11 @@
 //! that the end-to-end tests can drive its mechanisms directly.
 //!
 //! Dependencies point one way: `main` → [`commands`] → the mechanisms ([`model`], [`sweep`],
-//! [`store`], [`report`]) → the core library `indoor` and the transport `indoor_bus`.
+//! [`store`], [`report`], [`slurm`]) → the core library `indoor` and the transport `indoor_bus`.
 
 pub mod commands;
 pub mod model;
 pub mod report;
+pub mod slurm;
 pub mod store;
 pub mod sweep;

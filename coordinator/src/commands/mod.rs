@@ -8,9 +8,11 @@ pub mod digest;
 pub mod export;
 pub mod layouts;
 pub mod mdp;
+pub mod merge;
 pub mod plan;
 pub mod report;
 pub mod run;
+pub mod slurm;
 pub mod status;
 pub mod train;
 
@@ -44,6 +46,11 @@ pub enum Command {
     Digest(StoreArgs),
     /// Write the browsable report (HTML, CSV, JSON) of a sweep's store.
     Report(report::ReportArgs),
+    /// Merge the stores of a sweep's shards (`run --shard I/N`) into one store.
+    Merge(merge::MergeArgs),
+    /// Run a sweep on a Slurm cluster: one array task per shard, then a merge.
+    #[command(subcommand)]
+    Slurm(slurm::SlurmCommand),
     /// Measure performance.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -62,6 +69,8 @@ pub fn execute(command: &Command) -> Result<Exit> {
         Command::Status(args) => done(status::execute(args)),
         Command::Digest(args) => done(digest::execute(args)),
         Command::Report(args) => done(report::execute(args)),
+        Command::Merge(args) => merge::execute(args),
+        Command::Slurm(command) => slurm::execute(command),
         Command::Bench(command) => done(bench::execute(command)),
     }
 }

@@ -1,15 +1,15 @@
 //! `indoor plan CONFIG`: what a sweep will do, and about how long it will take here.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 
-use anyhow::Result;
+use anyhow::{Result, bail};
 use clap::Args;
 
-use indoor::plan::ComparisonKind;
+use indoor::plan::{ComparisonKind, Plan, Shard, Sweep};
 
 use crate::sweep::config::{load_sweep, sweep_id, sweep_path};
-use crate::sweep::estimate::estimate_seconds;
+use crate::sweep::estimate::{estimate_per_seed, job_seconds};
 
 #[derive(Debug, Args)]
 pub struct PlanArgs {
@@ -22,9 +22,16 @@ pub struct PlanArgs {
     /// Skip the timing sample (no estimate).
     #[arg(long)]
     pub no_estimate: bool,
+    /// Also show how the jobs split into N shards (`indoor run --shard I/N`): each shard's
+    /// jobs, runs, episodes and estimated time, and the imbalance.
+    #[arg(long, value_name = "N")]
+    pub shards: Option<u32>,
 }
 
 pub fn execute(args: &PlanArgs) -> Result<()> {
+    if args.shards == Some(0) {
+        bail!("--shards 0: a sweep splits into at least 1 shard");
+    }
     let path = sweep_path(&args.config);
     let loaded = load_sweep(&path, &args.set)?;
     let sweep = &loaded.sweep;
@@ -76,14 +83,59 @@ pub fn execute(args: &PlanArgs) -> Result<()> {
         sweep.seeds_per_job
     );
     println!("episodes   {} (training and test)", plan.episodes());
-    if !args.no_estimate {
-        let (seconds, sampled) = estimate_seconds(sweep, &plan)?;
+    let per_seed = if args.no_estimate {
+        None
+    } else {
+        let (per_seed, sampled) = estimate_per_seed(sweep, &plan)?;
+        let seconds: f64 = plan.jobs.iter().map(|j| job_seconds(&per_seed, j)).sum();
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         println!(
             "estimate   {:.0} s on one core, about {:.0} s with {cores} workers (from {sampled} sample runs)",
             seconds,
             seconds / cores as f64
         );
+        Some(per_seed)
+    };
+    if let Some(count) = args.shards {
+        print_shards(sweep, &plan, count, per_seed.as_ref());
     }
     Ok(())
+}
+
+/// Each shard's share of the plan, and how far the largest is above the mean (by estimated
+/// time when there is an estimate, else by episodes).
+fn print_shards(sweep: &Sweep, plan: &Plan, count: u32, per_seed: Option<&BTreeMap<String, f64>>) {
+    println!(
+        "shards     {count} (a layout's seed blocks go round-robin over the shards; run each with --shard I/{count})"
+    );
+    let mut costs = Vec::new();
+    for index in 0..count {
+        let jobs = sweep.shard_jobs(plan, Shard { index, count });
+        let part = Plan {
+            jobs: jobs.iter().map(|(_, j)| (*j).clone()).collect(),
+        };
+        let seconds = per_seed.map(|p| part.jobs.iter().map(|j| job_seconds(p, j)).sum::<f64>());
+        let episodes = part.episodes();
+        println!(
+            "  shard {index}/{count}: {} jobs, {} runs, {} episodes{}",
+            part.jobs.len(),
+            part.runs(),
+            episodes,
+            seconds.map_or(String::new(), |s| format!(", about {s:.0} s on one core"))
+        );
+        costs.push(seconds.unwrap_or(episodes as f64));
+    }
+    let mean = costs.iter().sum::<f64>() / costs.len() as f64;
+    let max = costs.iter().copied().fold(0.0, f64::max);
+    if mean > 0.0 {
+        println!(
+            "  imbalance: the largest shard is {:.0}% above the mean ({})",
+            (max / mean - 1.0) * 100.0,
+            if per_seed.is_some() {
+                "estimated time"
+            } else {
+                "episodes"
+            }
+        );
+    }
 }

@@ -10,7 +10,9 @@ use clap::Args;
 use indoor::exit::Exit;
 
 use crate::report::from_store::write_for_store;
-use crate::sweep::config::{load_sweep, sweep_path};
+use indoor::plan::Shard;
+
+use crate::sweep::config::{load_sweep, shard_store_path, sweep_path};
 use crate::sweep::{SweepEnd, SweepOptions, run_sweep};
 
 #[derive(Debug, Args)]
@@ -37,6 +39,15 @@ pub struct RunArgs {
     /// Do not write the report at the end.
     #[arg(long)]
     pub no_report: bool,
+    /// Run one shard of the sweep: I/N with 0 <= I < N (a Slurm array task runs
+    /// `--shard $SLURM_ARRAY_TASK_ID/N`). The results go to the shard's own store; no report
+    /// (merge the shards with `indoor merge`).
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<String>,
+    /// The shard's store (default: beside the sweep's store, e.g.
+    /// runs/quick.shard-1-of-3.sqlite).
+    #[arg(long, value_name = "PATH", requires = "shard")]
+    pub shard_store: Option<PathBuf>,
     /// Test only: an argument passed to every worker started here.
     #[arg(long = "worker-arg", hide = true, allow_hyphen_values = true)]
     pub worker_args: Vec<String>,
@@ -44,7 +55,17 @@ pub struct RunArgs {
 
 pub fn execute(args: &RunArgs) -> Result<Exit> {
     let path = sweep_path(&args.config);
-    let loaded = load_sweep(&path, &args.set)?;
+    // The shard is checked before anything is read or written.
+    let shard: Option<Shard> = args.shard.as_deref().map(str::parse).transpose()?;
+    let mut loaded = load_sweep(&path, &args.set)?;
+    if let Some(shard) = shard {
+        // From here on the sweep's store is the shard's (its fingerprint ignores the store).
+        let store = args
+            .shard_store
+            .clone()
+            .unwrap_or_else(|| shard_store_path(Path::new(&loaded.sweep.store), shard));
+        loaded.sweep.store = store.display().to_string();
+    }
     let store = loaded.sweep.store.clone();
     if !(args.lease_seconds.is_finite() && args.lease_seconds > 0.0) {
         bail!(
@@ -60,8 +81,17 @@ pub fn execute(args: &RunArgs) -> Result<Exit> {
         max_attempts: args.max_attempts,
         retry_failed: args.retry_failed,
         worker_args: args.worker_args.clone(),
+        shard,
     };
     let counts = match run_sweep(&path, &loaded, &options)? {
+        SweepEnd::ConfigChanged { differing_keys } if shard.is_some() => {
+            // A shard store is named for its shard, not chosen: one of another sweep was
+            // given by mistake (bad input), not left over from an earlier config.
+            bail!(
+                "{store}: a shard store of another sweep (keys that differ: {}); the file was left untouched",
+                differing_keys.join(", ")
+            );
+        }
         SweepEnd::ConfigChanged { differing_keys } => {
             eprintln!(
                 "the store {store} holds a sweep with another configuration; keys that differ: {}. Name a new store (--set store=...) to start afresh",
@@ -77,7 +107,11 @@ pub fn execute(args: &RunArgs) -> Result<Exit> {
         counts.failed,
         counts.pending + counts.leased
     );
-    if !args.no_report && counts.done > 0 {
+    if let Some(shard) = shard {
+        eprintln!(
+            "shard {shard} of the sweep in {store}; merge the shards with `indoor merge OUT SHARD_STORE...`"
+        );
+    } else if !args.no_report && counts.done > 0 {
         let out = write_for_store(Path::new(&store), None)?;
         println!("report: {}", out.display());
     }

@@ -30,6 +30,38 @@ pub fn execute(args: &StatusArgs) -> Result<()> {
         "sweep    {} from {} (fingerprint {})",
         info.sweep_id, info.config_path, info.fingerprint
     );
+    if let Some(shard) = store.shard_info()? {
+        println!(
+            "shard    {} ({} of the sweep's {} jobs)",
+            shard.shard, shard.shard_jobs, shard.plan_jobs
+        );
+    }
+    if let Some(merged) = store.meta("merged_from")? {
+        let shards: Vec<serde_json::Value> = serde_json::from_str(&merged).unwrap_or_default();
+        let parts: Vec<String> = shards
+            .iter()
+            .map(|s| {
+                let mut hosts: Vec<&str> = s["sessions"]
+                    .as_array()
+                    .into_iter()
+                    .flatten()
+                    .filter_map(|x| x["host"].as_str())
+                    .collect();
+                hosts.dedup();
+                format!(
+                    "{} ({} sessions on {})",
+                    s["shard"].as_str().unwrap_or("?"),
+                    s["sessions"].as_array().map_or(0, Vec::len),
+                    hosts.join(", ")
+                )
+            })
+            .collect();
+        println!(
+            "merged   from {} shards: {}",
+            shards.len(),
+            parts.join("; ")
+        );
+    }
     println!(
         "state    {}",
         match info.finished_at_ms {

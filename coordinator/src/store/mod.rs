@@ -14,9 +14,11 @@
 //! | `open.rs` | making a store (temporary name, then linked into place), opening it for writing (the lock, WAL, fsync) or reading, checking it |
 //! | `queue.rs` | the job queue: inserting the plan's jobs, leases, releases, counts |
 //! | `results.rs` | results: completing a job with its results in one transaction, reading them back, the digest |
+//! | `merge.rs` | merging the stores of a sweep's shards into one store |
 //! | `schema.rs`, `blob.rs` | the tables and the blob encodings (docs/store.md) |
 
 mod blob;
+mod merge;
 mod open;
 mod queue;
 mod results;
@@ -30,10 +32,11 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use indoor::agents::BitSet;
-use indoor::plan::{ComparisonKind, Job, Sweep};
+use indoor::plan::{ComparisonKind, Job, Shard, Sweep};
 use indoor::run::{RunResult, RunSpec};
 use rusqlite::{Connection, ErrorCode, OpenFlags, OptionalExtension, TransactionBehavior, params};
 
+pub use merge::{MergeOptions, MergeSummary, merge_shards};
 pub use schema::{APPLICATION_ID, SCHEMA_VERSION};
 
 /// How long a reader or the writer waits for a lock held by the other side.
@@ -69,6 +72,16 @@ pub enum StoreError {
         list_keys(differing_keys)
     )]
     ConfigChanged { differing_keys: Vec<String> },
+    #[error("{}: {found}, but {wanted}; the file was left untouched", path.display())]
+    ShardMismatch {
+        path: PathBuf,
+        /// What the store holds ("shard 0/3 of a sweep", "a whole sweep").
+        found: String,
+        /// What was asked for.
+        wanted: String,
+    },
+    #[error("{}: cannot merge: {reason}", path.display())]
+    Merge { path: PathBuf, reason: String },
     #[error("{}: the store was opened read-only", path.display())]
     ReadOnly { path: PathBuf },
     #[error("no job {0} in the store")]
@@ -149,6 +162,28 @@ pub struct SweepInit {
     /// Crate name → version.
     pub versions: BTreeMap<String, String>,
     pub host: String,
+    /// Set when the store holds one shard of the sweep (recorded in `meta`).
+    pub shard: Option<ShardInfo>,
+}
+
+/// Which part of a sweep a shard store holds: `meta` rows `shard`, `shard_jobs` and
+/// `plan_jobs`, written when the store is made and checked on every open.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ShardInfo {
+    pub shard: Shard,
+    /// Jobs of this shard (the merge checks that they are all in the store).
+    pub shard_jobs: u64,
+    /// Jobs of the whole plan (equal in every shard of a sweep).
+    pub plan_jobs: u64,
+}
+
+impl ShardInfo {
+    fn describe(info: Option<&ShardInfo>) -> String {
+        match info {
+            Some(i) => format!("shard {} of a sweep", i.shard),
+            None => "a whole sweep (not a shard)".into(),
+        }
+    }
 }
 
 /// One comparison as the `comparisons` table holds it (world names).
@@ -197,6 +232,7 @@ impl SweepInit {
             git_commit: None,
             versions: BTreeMap::new(),
             host: host_name(),
+            shard: None,
         }
     }
 }
@@ -390,5 +426,30 @@ impl Store {
     /// The sweep row.
     pub fn sweep_info(&self) -> Result<SweepInfo> {
         open::read_sweep(&self.conn, &self.path)
+    }
+
+    /// The shard this store holds, if it is a shard store.
+    pub fn shard_info(&self) -> Result<Option<ShardInfo>> {
+        open::read_shard(&self.conn, &self.path)
+    }
+
+    /// A `meta` value (e.g. `merged_from` of a merged store).
+    pub fn meta(&self, key: &str) -> Result<Option<String>> {
+        self.conn
+            .query_row("SELECT value FROM meta WHERE key = ?1", [key], |r| r.get(0))
+            .optional()
+            .at(&self.path)
+    }
+
+    /// The sessions that wrote the store, oldest first: (opened, host, pid, started at ms).
+    pub fn sessions(&self) -> Result<Vec<(String, String, i64, i64)>> {
+        let mut stmt = self
+            .conn
+            .prepare("SELECT opened, host, pid, started_at_ms FROM sessions ORDER BY session")
+            .at(&self.path)?;
+        let rows = stmt
+            .query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)))
+            .at(&self.path)?;
+        rows.collect::<rusqlite::Result<_>>().at(&self.path)
     }
 }

@@ -24,6 +24,22 @@ impl Store {
             if !created {
                 quick_check(&conn, &path, None)?;
             }
+            let found = read_shard(&conn, &path)?;
+            if found != init.shard {
+                // Compare what identifies the shard, not the job counts: those follow from
+                // the fingerprint, checked next.
+                let same_shard = match (&found, &init.shard) {
+                    (Some(a), Some(b)) => a.shard == b.shard,
+                    _ => false,
+                };
+                if !same_shard {
+                    return Err(StoreError::ShardMismatch {
+                        path,
+                        found: format!("it holds {}", ShardInfo::describe(found.as_ref())),
+                        wanted: format!("this run is {}", ShardInfo::describe(init.shard.as_ref())),
+                    });
+                }
+            }
             read_sweep(&conn, &path)?
         };
         if info.fingerprint != init.fingerprint {
@@ -166,7 +182,7 @@ fn create(path: &Path, init: &SweepInit) -> Result<bool> {
     }
 }
 
-fn build(tmp: &Path, init: &SweepInit) -> Result<()> {
+pub(super) fn build(tmp: &Path, init: &SweepInit) -> Result<()> {
     let mut conn = Connection::open_with_flags(
         tmp,
         OpenFlags::SQLITE_OPEN_READ_WRITE
@@ -192,7 +208,15 @@ fn build(tmp: &Path, init: &SweepInit) -> Result<()> {
             format!("indoor {}", env!("CARGO_PKG_VERSION")),
         ),
         ("docs", "docs/store.md".to_string()),
-    ] {
+    ]
+    .into_iter()
+    .chain(init.shard.iter().flat_map(|s| {
+        [
+            ("shard", s.shard.to_string()),
+            ("shard_jobs", s.shard_jobs.to_string()),
+            ("plan_jobs", s.plan_jobs.to_string()),
+        ]
+    })) {
         tx.execute(
             "INSERT INTO meta (key, value) VALUES (?1, ?2)",
             params![k, v],
@@ -238,7 +262,7 @@ fn build(tmp: &Path, init: &SweepInit) -> Result<()> {
 /// Checks an existing file without writing to it: the header by plain reads, then,
 /// through a read-only connection, the pragmas, the tables and the small tables' pages.
 /// Returns that connection.
-fn inspect(path: &Path) -> Result<Connection> {
+pub(super) fn inspect(path: &Path) -> Result<Connection> {
     schema::check_header(path)?;
     let conn = Connection::open_with_flags(
         path,
@@ -288,7 +312,7 @@ fn inspect(path: &Path) -> Result<Connection> {
     Ok(conn)
 }
 
-fn quick_check(conn: &Connection, path: &Path, table: Option<&str>) -> Result<()> {
+pub(super) fn quick_check(conn: &Connection, path: &Path, table: Option<&str>) -> Result<()> {
     let sql = match table {
         Some(t) => format!("PRAGMA quick_check({t})"),
         None => "PRAGMA quick_check".into(),
@@ -378,4 +402,33 @@ fn lock(path: &Path) -> Result<File> {
             source,
         }),
     }
+}
+
+/// The `meta` rows of a shard store, or None for a whole sweep's store.
+pub(super) fn read_shard(conn: &Connection, path: &Path) -> Result<Option<ShardInfo>> {
+    let get = |key: &str| -> Result<Option<String>> {
+        conn.query_row("SELECT value FROM meta WHERE key = ?1", [key], |r| r.get(0))
+            .optional()
+            .at(path)
+    };
+    let Some(shard) = get("shard")? else {
+        return Ok(None);
+    };
+    let corrupt = |reason: String| StoreError::Corrupt {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let shard: Shard = shard
+        .parse()
+        .map_err(|e: indoor::plan::ShardError| corrupt(format!("meta: {e}")))?;
+    let count = |key: &str| -> Result<u64> {
+        get(key)?
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| corrupt(format!("meta: shard {shard} without a number {key}")))
+    };
+    Ok(Some(ShardInfo {
+        shard,
+        shard_jobs: count("shard_jobs")?,
+        plan_jobs: count("plan_jobs")?,
+    }))
 }

@@ -8,8 +8,26 @@ impl Store {
     /// (so the whole plan inserted at once gets plan order); jobs already there, in any
     /// state, are left alone. Returns how many were added.
     pub fn insert_jobs(&mut self, jobs: &[Job]) -> Result<usize> {
+        self.insert(jobs.iter().map(|j| (None, j)).collect())
+    }
+
+    /// Adds the jobs not in the store yet as pending, each with the ordinal given: a shard's
+    /// store numbers its jobs as the whole plan does, so that merged shards keep plan order.
+    pub fn insert_jobs_at(&mut self, jobs: &[(u64, &Job)]) -> Result<usize> {
+        let mut numbered = Vec::with_capacity(jobs.len());
+        for &(ordinal, job) in jobs {
+            let ordinal = to_i64(ordinal, "ordinal").map_err(|reason| StoreError::BadJob {
+                job_id: job.id.clone(),
+                reason,
+            })?;
+            numbered.push((Some(ordinal), job));
+        }
+        self.insert(numbered)
+    }
+
+    fn insert(&mut self, jobs: Vec<(Option<i64>, &Job)>) -> Result<usize> {
         self.writable()?;
-        for job in jobs {
+        for (_, job) in &jobs {
             if indoor::plan::job_id(&job.runs) != job.id {
                 return Err(StoreError::BadJob {
                     job_id: job.id.clone(),
@@ -38,21 +56,22 @@ impl Store {
                      VALUES (?1, ?2, ?3, ?4, ?5, 'pending', 0)",
                 )
                 .at(&path)?;
-            for job in jobs {
+            for (ordinal, job) in jobs {
                 if exists.exists([&job.id]).at(&path)? {
                     continue;
                 }
                 let layout = job.runs.first().map_or("", |r| r.train.layout.as_str());
+                let ordinal = ordinal.unwrap_or(next);
                 insert
                     .execute(params![
                         job.id,
-                        next,
+                        ordinal,
                         layout,
                         job.runs.len() as i64,
                         encode_job(job)
                     ])
                     .at(&path)?;
-                next += 1;
+                next = next.max(ordinal + 1);
                 added += 1;
             }
         }

@@ -916,3 +916,145 @@ fn store_timing() {
         t.elapsed()
     );
 }
+
+/// The test sweep's shard `index` of `count` in a store at `path`, its jobs completed with
+/// fake results (all of them, or only the first `done`).
+fn shard_store(path: &Path, s: &Sweep, index: u32, count: u32, done: Option<usize>) {
+    let plan = s.plan();
+    let shard = Shard { index, count };
+    let jobs = s.shard_jobs(&plan, shard);
+    let mut i = init(s, &[]);
+    i.shard = Some(ShardInfo {
+        shard,
+        shard_jobs: jobs.len() as u64,
+        plan_jobs: plan.jobs.len() as u64,
+    });
+    let (mut store, _) = Store::create_or_open(path, &i).unwrap();
+    store.insert_jobs_at(&jobs).unwrap();
+    for (_, job) in jobs.iter().take(done.unwrap_or(usize::MAX)) {
+        assert!(lease_and_complete(&mut store, job, "w"));
+    }
+    if done.is_none() {
+        store.finish_sweep().unwrap();
+    }
+}
+
+fn merge(out: &Path, shards: &[PathBuf]) -> Result<MergeSummary> {
+    merge_shards(out, shards, &MergeOptions::default(), &|f| {
+        format!("id-{f}")
+    })
+}
+
+#[test]
+fn merged_shards_have_the_digest_and_order_of_a_whole_store() {
+    let dir = TempDir::new("merge");
+    let s = sweep(&[]);
+    let whole = dir.join("whole.sqlite");
+    {
+        let (mut store, _) = open(&whole);
+        store.insert_jobs(&s.plan().jobs).unwrap();
+        for job in &s.plan().jobs {
+            assert!(lease_and_complete(&mut store, job, "w"));
+        }
+    }
+    let shards: Vec<PathBuf> = (0..3)
+        .map(|i| dir.join(&format!("shard-{i}.sqlite")))
+        .collect();
+    for (i, p) in shards.iter().enumerate() {
+        shard_store(p, &s, i as u32, 3, None);
+    }
+    let out = dir.join("merged.sqlite");
+    // Any order of the arguments.
+    let given = [shards[2].clone(), shards[0].clone(), shards[1].clone()];
+    let summary = merge(&out, &given).unwrap();
+    let whole = Store::open_read_only(&whole).unwrap();
+    assert_eq!(summary.digest, whole.digest().unwrap());
+    assert_eq!(summary.counts.done, s.plan().jobs.len() as u64);
+    let merged = Store::open_read_only(&out).unwrap();
+    assert_eq!(
+        merged.load_results().unwrap(),
+        whole.load_results().unwrap()
+    );
+    assert!(merged.shard_info().unwrap().is_none());
+    assert!(merged.sweep_info().unwrap().finished_at_ms.is_some());
+    let provenance: serde_json::Value =
+        serde_json::from_str(&merged.meta("merged_from").unwrap().unwrap()).unwrap();
+    assert_eq!(provenance.as_array().unwrap().len(), 3);
+    assert_eq!(merged.sessions().unwrap().len(), 3);
+    drop(merged);
+    // Merging again replaces the earlier merge; a store that is not a merge is never replaced.
+    assert!(merge(&out, &shards).unwrap().replaced);
+    let before = snapshot_stores(&dir.0);
+    let e = merge(&dir.join("whole.sqlite"), &shards).unwrap_err();
+    assert!(e.to_string().contains("not a merged store"), "{e}");
+    assert_eq!(snapshot_stores(&dir.0), before);
+}
+
+#[test]
+fn merge_refuses_missing_duplicate_foreign_and_unfinished_shards() {
+    let dir = TempDir::new("merge-refusals");
+    // 3 seed blocks of each of the 2 layouts: every shard gets one job of each.
+    let s = sweep(&["seeds=6"]);
+    let p: Vec<PathBuf> = (0..3).map(|i| dir.join(&format!("s{i}.sqlite"))).collect();
+    shard_store(&p[0], &s, 0, 3, None);
+    shard_store(&p[1], &s, 1, 3, Some(1));
+    shard_store(&p[2], &s, 2, 3, None);
+    let other = dir.join("other.sqlite");
+    shard_store(&other, &sweep(&["seeds=8"]), 1, 3, None);
+    let out = dir.join("out.sqlite");
+    let err = |shards: &[&PathBuf]| {
+        let shards: Vec<PathBuf> = shards.iter().map(|p| (*p).clone()).collect();
+        merge(&out, &shards).unwrap_err().to_string()
+    };
+    let e = err(&[&p[0], &p[2]]);
+    assert!(e.contains("missing shard 1/3"), "{e}");
+    let e = err(&[&p[0], &p[0], &p[1], &p[2]]);
+    assert!(e.contains("shard 0/3 given twice"), "{e}");
+    let e = err(&[&p[0], &other, &p[2]]);
+    assert!(
+        e.contains("another sweep") && e.contains("other.sqlite"),
+        "{e}"
+    );
+    let e = err(&[&p[0], &p[1], &p[2]]);
+    assert!(e.contains("unfinished") && e.contains("s1.sqlite"), "{e}");
+    assert!(!out.exists(), "nothing written");
+    let partial = merge_shards(
+        &out,
+        &p,
+        &MergeOptions {
+            allow_unfinished: true,
+        },
+        &|f| f.to_string(),
+    )
+    .unwrap();
+    assert!(partial.counts.pending > 0);
+    assert!(
+        Store::open_read_only(&out)
+            .unwrap()
+            .sweep_info()
+            .unwrap()
+            .finished_at_ms
+            .is_none()
+    );
+}
+
+#[test]
+fn a_shard_store_is_refused_to_another_shard_and_to_a_whole_run() {
+    let dir = TempDir::new("shard-identity");
+    let s = sweep(&[]);
+    let path = dir.join("s.sqlite");
+    shard_store(&path, &s, 0, 2, Some(1));
+    let before = snapshot_stores(&dir.0);
+    let mut other = init(&s, &[]);
+    other.shard = Some(ShardInfo {
+        shard: Shard { index: 1, count: 2 },
+        shard_jobs: 1,
+        plan_jobs: 1,
+    });
+    let e = Store::create_or_open(&path, &other).err().unwrap();
+    assert!(e.to_string().contains("it holds shard 0/2"), "{e}");
+    assert!(e.to_string().contains("this run is shard 1/2"), "{e}");
+    let e = Store::create_or_open(&path, &init(&s, &[])).err().unwrap();
+    assert!(matches!(e, StoreError::ShardMismatch { .. }), "{e}");
+    assert_eq!(snapshot_stores(&dir.0), before, "nothing written");
+}

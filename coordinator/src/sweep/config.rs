@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 
 use indoor::layout::builtin;
-use indoor::plan::{Sweep, parse_sweep};
+use indoor::plan::{Shard, Sweep, parse_sweep};
 
 /// The sweep file used when none is named.
 pub const DEFAULT_SWEEP: &str = "configs/quick.toml";
@@ -62,7 +62,30 @@ pub fn parse_sweep_file(path: &Path, text: &str, overrides: &[String]) -> Result
 /// A sweep's id: names its iceoryx2 services, so two sweeps (or two stores of one sweep)
 /// never meet. Derived from the fingerprint and the store path.
 pub fn sweep_id(sweep: &Sweep) -> String {
-    let store = std::path::absolute(&sweep.store).unwrap_or_else(|_| PathBuf::from(&sweep.store));
-    let text = format!("{}|{}", sweep.fingerprint(), store.display());
+    sweep_id_of(&sweep.fingerprint(), Path::new(&sweep.store))
+}
+
+/// The sweep id of a store from the sweep's fingerprint (so each shard store, and a merged
+/// store, has an id of its own: two shards on one node never share a bus).
+pub fn sweep_id_of(fingerprint: &str, store: &Path) -> String {
+    let store = std::path::absolute(store).unwrap_or_else(|_| store.to_path_buf());
+    let text = format!("{fingerprint}|{}", store.display());
     format!("s{}", &blake3::hash(text.as_bytes()).to_hex()[..15])
+}
+
+/// The default store of one shard: beside the sweep's store, `runs/quick.sqlite` →
+/// `runs/quick.shard-1-of-3.sqlite` (indices from 0, as `--shard` counts them).
+pub fn shard_store_path(store: &Path, shard: Shard) -> PathBuf {
+    let stem = store
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "store".into());
+    let ext = store
+        .extension()
+        .map(|e| format!(".{}", e.to_string_lossy()))
+        .unwrap_or_default();
+    store.with_file_name(format!(
+        "{stem}.shard-{}-of-{}{ext}",
+        shard.index, shard.count
+    ))
 }

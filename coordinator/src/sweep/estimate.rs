@@ -1,16 +1,36 @@
 //! How long a sweep will take here: a timing sample of its first seeds, scaled to all its jobs.
 
+use std::collections::BTreeMap;
 use std::time::Instant;
 
 use anyhow::Result;
 
-use indoor::plan::{Plan, Sweep};
+use indoor::plan::{Job, Plan, Sweep};
 use indoor::run::{Protocol, RunSpec, run_job};
 
 /// Times, per layout, the first job's first seeds at two short protocols, fits
 /// time = setup + blocks × per-block cost, and scales that to every job of the layout.
 /// Returns (seconds on one core, runs timed).
 pub fn estimate_seconds(sweep: &Sweep, plan: &Plan) -> Result<(f64, usize)> {
+    let (per_seed, timed) = estimate_per_seed(sweep, plan)?;
+    let total = plan.jobs.iter().map(|j| job_seconds(&per_seed, j)).sum();
+    Ok((total, timed))
+}
+
+/// Seconds one job takes on one core, from the per-layout seconds a seed of
+/// [`estimate_per_seed`].
+pub fn job_seconds(per_seed: &BTreeMap<String, f64>, job: &Job) -> f64 {
+    let seeds = job.runs.iter().map(|r| r.seed).max().unwrap_or(0) - job.runs[0].seed + 1;
+    per_seed
+        .get(&job.runs[0].train.layout)
+        .copied()
+        .unwrap_or(0.0)
+        * seeds as f64
+}
+
+/// Times, per layout, the first job's first seeds (as [`estimate_seconds`]); returns the
+/// seconds a seed of each layout takes on one core, and the runs timed.
+pub fn estimate_per_seed(sweep: &Sweep, plan: &Plan) -> Result<(BTreeMap<String, f64>, usize)> {
     const SEEDS: u64 = 2;
     // Later blocks cost more (agents that survive longer play longer episodes): fit over a
     // span that reaches past the first blocks.
@@ -25,7 +45,7 @@ pub fn estimate_seconds(sweep: &Sweep, plan: &Plan) -> Result<(f64, usize)> {
             layouts.push(l);
         }
     }
-    let (mut total, mut timed) = (0.0, 0);
+    let (mut out, mut timed) = (BTreeMap::new(), 0);
     for layout in layouts {
         let jobs: Vec<_> = plan
             .jobs
@@ -59,11 +79,7 @@ pub fn estimate_seconds(sweep: &Sweep, plan: &Plan) -> Result<(f64, usize)> {
         let setup = (t_short - per_block * short as f64).max(0.0);
         let sampled_seeds = sample.iter().map(|r| r.seed).max().unwrap_or(0) - first_seed + 1;
         let per_seed = (setup + per_block * sweep.protocol.blocks as f64) / sampled_seeds as f64;
-        let seeds: u64 = jobs
-            .iter()
-            .map(|j| j.runs.iter().map(|r| r.seed).max().unwrap_or(0) - j.runs[0].seed + 1)
-            .sum();
-        total += per_seed * seeds as f64;
+        out.insert(layout.to_string(), per_seed);
         timed += 2 * sample.len();
         eprintln!(
             "  {layout}: {} jobs, about {:.2} s a seed on one core",
@@ -71,5 +87,5 @@ pub fn estimate_seconds(sweep: &Sweep, plan: &Plan) -> Result<(f64, usize)> {
             per_seed
         );
     }
-    Ok((total, timed))
+    Ok((out, timed))
 }

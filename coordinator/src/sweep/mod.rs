@@ -25,7 +25,9 @@ use anyhow::{Context, Result};
 
 use indoor_bus::{BusOptions, CoordinatorBus, purge_sweep_files};
 
-use crate::store::{JobCounts, Opened, Store, StoreError, SweepInit};
+use indoor::plan::Shard;
+
+use crate::store::{JobCounts, Opened, ShardInfo, Store, StoreError, SweepInit};
 use config::{LoadedSweep, sweep_id};
 use dispatch::{DispatchOptions, Dispatcher, Ending};
 use progress::Progress;
@@ -43,6 +45,8 @@ pub struct SweepOptions {
     pub retry_failed: bool,
     /// Extra arguments for every local worker (tests inject faults this way).
     pub worker_args: Vec<String>,
+    /// Run only this shard's jobs (the store is then the shard's store, `sweep.store`).
+    pub shard: Option<Shard>,
 }
 
 /// How a sweep run ended.
@@ -83,6 +87,15 @@ pub fn run_sweep(
     );
     init.git_commit = git_commit();
     init.versions = versions();
+    let plan = sweep.plan();
+    let shard_jobs = options.shard.map(|shard| sweep.shard_jobs(&plan, shard));
+    if let (Some(shard), Some(jobs)) = (options.shard, &shard_jobs) {
+        init.shard = Some(ShardInfo {
+            shard,
+            shard_jobs: jobs.len() as u64,
+            plan_jobs: plan.jobs.len() as u64,
+        });
+    }
     let (mut store, opened) = match Store::create_or_open(&sweep.store, &init) {
         Ok(x) => x,
         Err(StoreError::ConfigChanged { differing_keys, .. }) => {
@@ -90,8 +103,16 @@ pub fn run_sweep(
         }
         Err(e) => return Err(e.into()),
     };
-    let plan = sweep.plan();
-    store.insert_jobs(&plan.jobs)?;
+    let runs = match &shard_jobs {
+        Some(jobs) => {
+            store.insert_jobs_at(jobs)?;
+            jobs.iter().map(|(_, j)| j.runs.len()).sum()
+        }
+        None => {
+            store.insert_jobs(&plan.jobs)?;
+            plan.runs()
+        }
+    };
     if options.retry_failed {
         let n = store.requeue_failed()?;
         eprintln!("{n} failed jobs back in the queue");
@@ -105,9 +126,12 @@ pub fn run_sweep(
         },
     )?;
     eprintln!(
-        "sweep {id}: {} jobs, {} runs ({}), store {}{}",
+        "sweep {id}{}: {} jobs, {} runs ({}), store {}{}",
+        options
+            .shard
+            .map_or(String::new(), |s| format!(" shard {s}")),
         counts.total(),
-        plan.runs(),
+        runs,
         if opened == Opened::Created {
             "new".to_string()
         } else {

@@ -1,0 +1,423 @@
+//! Merging the stores of a sweep's shards (`indoor run --shard I/N`, one a Slurm array task)
+//! into one store that `status`, `digest` and `report` read like a single-machine store.
+//!
+//! Rules: every shard of one sweep (same fingerprint, same N), each exactly once, each whole
+//! (all its planned jobs in it) and undamaged (a full integrity check), and finished (no
+//! pending or leased job) unless the caller allows otherwise. The rows of `jobs`, `runs` and
+//! `run_targets` are copied as they are: the digest hashes those values, so the merged store
+//! has the digest of the same sweep run on one machine; shards numbered their jobs as the
+//! whole plan does, so the merged jobs keep plan order. The shards' sessions are copied too,
+//! and `meta.merged_from` records every shard (store, sweep id, hosts, sessions).
+//!
+//! Crash safety as for a new store: the merged store is built under a temporary name beside
+//! OUT and renamed into place when complete. OUT may only be replaced if it is itself a merged
+//! store of the same sweep (a merge run again); anything else there is refused untouched.
+
+use super::*;
+
+/// How to merge.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct MergeOptions {
+    /// Merge shards that still have pending or leased jobs (a partial result).
+    pub allow_unfinished: bool,
+}
+
+/// What a merge made.
+#[derive(Debug, Clone)]
+pub struct MergeSummary {
+    pub shards: u32,
+    pub counts: JobCounts,
+    pub digest: String,
+    /// OUT held an earlier merge of the same sweep, now replaced.
+    pub replaced: bool,
+}
+
+struct ShardStore {
+    path: PathBuf,
+    info: SweepInfo,
+    shard: ShardInfo,
+    counts: JobCounts,
+    comparisons: Vec<ComparisonRow>,
+    sessions: Vec<(String, String, i64, i64)>,
+}
+
+/// Merges `shards` into a new store at `out`. `sweep_id` names the merged store's sweep
+/// from its fingerprint (the caller's rule, as for any store).
+pub fn merge_shards(
+    out: &Path,
+    shards: &[PathBuf],
+    options: &MergeOptions,
+    sweep_id: &dyn Fn(&str) -> String,
+) -> Result<MergeSummary> {
+    let refuse = |path: &Path, reason: String| StoreError::Merge {
+        path: path.to_path_buf(),
+        reason,
+    };
+    if shards.is_empty() {
+        return Err(refuse(out, "no shard stores given".into()));
+    }
+    let mut stores: Vec<ShardStore> = Vec::new();
+    for path in shards {
+        let store = Store::open_read_only(path)?;
+        // Every page, not only the small tables: a damaged shard must not be merged.
+        store.check_integrity()?;
+        let info = store.sweep_info()?;
+        let Some(shard) = store.shard_info()? else {
+            return Err(refuse(
+                path,
+                "not a shard store (it holds a whole sweep); merge takes the stores that `indoor run --shard I/N` wrote".into(),
+            ));
+        };
+        let counts = store.counts()?;
+        if counts.total() != shard.shard_jobs {
+            return Err(refuse(
+                path,
+                format!(
+                    "shard {} holds {} jobs, but {} are planned for it; run its `indoor run --shard {}` again to add them",
+                    shard.shard,
+                    counts.total(),
+                    shard.shard_jobs,
+                    shard.shard
+                ),
+            ));
+        }
+        stores.push(ShardStore {
+            comparisons: read_comparisons(&store)?,
+            sessions: store.sessions()?,
+            path: path.clone(),
+            info,
+            shard,
+            counts,
+        });
+    }
+    let first = &stores[0];
+    for s in &stores[1..] {
+        if s.info.fingerprint != first.info.fingerprint {
+            return Err(refuse(
+                &s.path,
+                format!(
+                    "a shard of another sweep (fingerprint {}; {} holds {})",
+                    s.info.fingerprint,
+                    first.path.display(),
+                    first.info.fingerprint
+                ),
+            ));
+        }
+        if s.shard.shard.count != first.shard.shard.count
+            || s.shard.plan_jobs != first.shard.plan_jobs
+        {
+            return Err(refuse(
+                &s.path,
+                format!(
+                    "shard {} of a {}-shard split ({} jobs), but {} is shard {} ({} jobs)",
+                    s.shard.shard,
+                    s.shard.shard.count,
+                    s.shard.plan_jobs,
+                    first.path.display(),
+                    first.shard.shard,
+                    first.shard.plan_jobs
+                ),
+            ));
+        }
+    }
+    let count = first.shard.shard.count;
+    let mut by_index: BTreeMap<u32, &ShardStore> = BTreeMap::new();
+    for s in &stores {
+        if let Some(other) = by_index.insert(s.shard.shard.index, s) {
+            return Err(refuse(
+                out,
+                format!(
+                    "shard {} given twice: {} and {}",
+                    s.shard.shard,
+                    other.path.display(),
+                    s.path.display()
+                ),
+            ));
+        }
+    }
+    let missing: Vec<String> = (0..count)
+        .filter(|i| !by_index.contains_key(i))
+        .map(|i| format!("{i}/{count}"))
+        .collect();
+    if !missing.is_empty() {
+        return Err(refuse(
+            out,
+            format!(
+                "missing shard{} {} (given: {})",
+                if missing.len() > 1 { "s" } else { "" },
+                missing.join(", "),
+                stores
+                    .iter()
+                    .map(|s| format!("{} from {}", s.shard.shard, s.path.display()))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        ));
+    }
+    let planned: u64 = stores.iter().map(|s| s.shard.shard_jobs).sum();
+    if planned != first.shard.plan_jobs {
+        return Err(refuse(
+            out,
+            format!(
+                "the shards plan {planned} jobs together, the sweep has {}",
+                first.shard.plan_jobs
+            ),
+        ));
+    }
+    if !options.allow_unfinished {
+        for s in by_index.values() {
+            let left = s.counts.pending + s.counts.leased;
+            if left > 0 {
+                return Err(refuse(
+                    &s.path,
+                    format!(
+                        "shard {} is unfinished ({} pending, {} leased of {} jobs); resume it with `indoor run CONFIG --shard {}`, or merge anyway with --allow-unfinished",
+                        s.shard.shard,
+                        s.counts.pending,
+                        s.counts.leased,
+                        s.counts.total(),
+                        s.shard.shard
+                    ),
+                ));
+            }
+        }
+    }
+    let replaced = check_out(out, &first.info.fingerprint)?;
+
+    let init = SweepInit {
+        sweep_id: sweep_id(&first.info.fingerprint),
+        config_path: first.info.config_path.clone(),
+        config_text: first.info.config_text.clone(),
+        overrides: first.info.overrides.clone(),
+        fingerprint: first.info.fingerprint.clone(),
+        flat: first.info.flat.clone(),
+        comparisons: first.comparisons.clone(),
+        git_commit: first.info.git_commit.clone(),
+        versions: first.info.versions.clone(),
+        host: host_name(),
+        shard: None,
+    };
+    let io = |path: &Path, source| StoreError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let dir = match out.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
+    let name = out
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "store".into());
+    let nanos = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
+    let tmp = dir.join(format!(".{name}.merging-{}-{nanos}", std::process::id()));
+    let remove = |p: &Path| {
+        for suffix in ["", "-wal", "-shm", "-journal"] {
+            let _ = fs::remove_file(sibling(p, suffix));
+        }
+    };
+    let ordered: Vec<&ShardStore> = by_index.values().copied().collect();
+    if let Err(e) = open::build(&tmp, &init).and_then(|()| fill(&tmp, &ordered)) {
+        remove(&tmp);
+        return Err(e);
+    }
+    if replaced {
+        // The old merged store's side files must not be read with the new file.
+        for suffix in ["-wal", "-shm"] {
+            let _ = fs::remove_file(sibling(out, suffix));
+        }
+    }
+    if let Err(e) = fs::rename(&tmp, out) {
+        remove(&tmp);
+        return Err(io(out, e));
+    }
+    if let Ok(d) = File::open(&dir) {
+        let _ = d.sync_all();
+    }
+    let merged = Store::open_read_only(out)?;
+    Ok(MergeSummary {
+        shards: count,
+        counts: merged.counts()?,
+        digest: merged.digest()?,
+        replaced,
+    })
+}
+
+/// Whether OUT holds an earlier merge of the same sweep (true: it may be replaced); false if
+/// there is no file; an error for anything else.
+fn check_out(out: &Path, fingerprint: &str) -> Result<bool> {
+    match fs::symlink_metadata(out) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(false),
+        Err(e) => {
+            return Err(StoreError::Io {
+                path: out.to_path_buf(),
+                source: e,
+            });
+        }
+        Ok(_) => {}
+    }
+    let refuse = |reason: String| StoreError::Merge {
+        path: out.to_path_buf(),
+        reason: format!("{reason}; the file was left untouched"),
+    };
+    let existing = Store::open_read_only(out)
+        .map_err(|e| refuse(format!("the output exists and is not a merged store ({e})")))?;
+    if existing.meta("merged_from")?.is_none() {
+        return Err(refuse(
+            "the output exists and is not a merged store (name a new output)".into(),
+        ));
+    }
+    if existing.sweep_info()?.fingerprint != fingerprint {
+        return Err(refuse(
+            "the output exists and holds the merge of another sweep".into(),
+        ));
+    }
+    Ok(true)
+}
+
+fn read_comparisons(store: &Store) -> Result<Vec<ComparisonRow>> {
+    let mut stmt = store
+        .conn
+        .prepare("SELECT name, kind, target, l_train, g_train FROM comparisons ORDER BY ordinal")
+        .at(&store.path)?;
+    let rows = stmt
+        .query_map([], |r| {
+            Ok(ComparisonRow {
+                name: r.get(0)?,
+                kind: r.get(1)?,
+                target: r.get(2)?,
+                l_train: r.get(3)?,
+                g_train: r.get(4)?,
+            })
+        })
+        .at(&store.path)?;
+    rows.collect::<rusqlite::Result<_>>().at(&store.path)
+}
+
+/// A path as an SQLite URI filename (`file:` with percent-escapes), so that a shard is
+/// attached read-only (`mode=ro`).
+fn uri(path: &Path) -> String {
+    let abs = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+    let mut s = String::from("file:");
+    for b in abs.as_os_str().as_encoded_bytes() {
+        match b {
+            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'.' | b'_' | b'~' | b'/' => {
+                s.push(*b as char)
+            }
+            _ => s.push_str(&format!("%{b:02X}")),
+        }
+    }
+    s.push_str("?mode=ro");
+    s
+}
+
+/// The columns of a table of the (new) store, in schema order.
+fn columns(conn: &Connection, path: &Path, table: &str) -> Result<Vec<String>> {
+    let mut stmt = conn
+        .prepare(&format!("SELECT name FROM pragma_table_info('{table}')"))
+        .at(path)?;
+    let rows = stmt.query_map([], |r| r.get(0)).at(path)?;
+    rows.collect::<rusqlite::Result<_>>().at(path)
+}
+
+/// Copies every shard's jobs, runs, targets and sessions into the new store at `tmp`, one
+/// shard (attached read-only) and one transaction at a time, then records the provenance.
+fn fill(tmp: &Path, shards: &[&ShardStore]) -> Result<()> {
+    let mut conn = Connection::open_with_flags(
+        tmp,
+        OpenFlags::SQLITE_OPEN_READ_WRITE
+            | OpenFlags::SQLITE_OPEN_URI
+            | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+    )
+    .at(tmp)?;
+    conn.busy_timeout(BUSY_TIMEOUT).at(tmp)?;
+    conn.pragma_update(None, "synchronous", "FULL").at(tmp)?;
+    let mut provenance = Vec::new();
+    for s in shards {
+        conn.execute("ATTACH DATABASE ?1 AS shard", [uri(&s.path)])
+            .map_err(|e| sql_error(&s.path, e))?;
+        let tx = conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .at(tmp)?;
+        let twice: Option<String> = tx
+            .query_row(
+                "SELECT job_id FROM shard.jobs WHERE job_id IN (SELECT job_id FROM main.jobs) LIMIT 1",
+                [],
+                |r| r.get(0),
+            )
+            .optional()
+            .at(&s.path)?;
+        if let Some(job) = twice {
+            return Err(StoreError::Merge {
+                path: s.path.clone(),
+                reason: format!("job {job} is in two of the shards given"),
+            });
+        }
+        for table in ["jobs", "runs", "run_targets"] {
+            let cols = columns(&tx, tmp, table)?.join(", ");
+            tx.execute(
+                &format!("INSERT INTO main.{table} ({cols}) SELECT {cols} FROM shard.{table}"),
+                [],
+            )
+            .at(&s.path)?;
+        }
+        tx.execute(
+            "INSERT INTO main.sessions (opened, started_at_ms, host, pid, git_commit, versions)
+             SELECT opened, started_at_ms, host, pid, git_commit, versions
+             FROM shard.sessions ORDER BY session",
+            [],
+        )
+        .at(&s.path)?;
+        tx.commit().at(tmp)?;
+        conn.execute("DETACH DATABASE shard", []).at(tmp)?;
+        provenance.push(serde_json::json!({
+            "shard": s.shard.shard.to_string(),
+            "store": s.path.display().to_string(),
+            "sweep_id": s.info.sweep_id,
+            "jobs": s.counts.total(),
+            "done": s.counts.done,
+            "failed": s.counts.failed,
+            "started_at_ms": s.info.started_at_ms,
+            "finished_at_ms": s.info.finished_at_ms,
+            "sessions": s.sessions.iter().map(|(opened, host, pid, at)| serde_json::json!({
+                "opened": opened, "host": host, "pid": pid, "started_at_ms": at,
+            })).collect::<Vec<_>>(),
+        }));
+    }
+    let finished = shards
+        .iter()
+        .all(|s| s.counts.pending + s.counts.leased == 0 && s.info.finished_at_ms.is_some());
+    let started = shards
+        .iter()
+        .map(|s| s.info.started_at_ms)
+        .min()
+        .unwrap_or_else(now_ms);
+    let tx = conn.transaction().at(tmp)?;
+    tx.execute(
+        "UPDATE sweep SET started_at_ms = ?1, finished_at_ms = ?2",
+        params![started, finished.then(now_ms)],
+    )
+    .at(tmp)?;
+    for (k, v) in [
+        ("merged_from", json(&provenance)),
+        ("merged_at_ms", now_ms().to_string()),
+        ("merged_on", host_name()),
+    ] {
+        tx.execute(
+            "INSERT INTO meta (key, value) VALUES (?1, ?2)",
+            params![k, v],
+        )
+        .at(tmp)?;
+    }
+    tx.commit().at(tmp)?;
+    conn.close().map_err(|(_, e)| sql_error(tmp, e))?;
+    File::open(tmp)
+        .and_then(|f| f.sync_all())
+        .map_err(|source| StoreError::Io {
+            path: tmp.to_path_buf(),
+            source,
+        })
+}
