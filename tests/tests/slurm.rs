@@ -1,0 +1,303 @@
+//! A sweep on a real Slurm cluster (one node on loopback: `tests/slurm/cluster.sh start`, which
+//! `.ci/run` does): `indoor slurm submit --wait` in shards, a requeued task, and the merge's
+//! refusals, compared by digest with the same sweep run on one machine.
+//!
+//! Without a cluster (no `sbatch`, or no controller answering) the cluster tests print that
+//! they skipped, except with `CI=true`, where they fail: CI must run them.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use indoor_tests::{quick, text, wait_until};
+
+fn indoor() -> PathBuf {
+    indoor_tests::indoor()
+}
+
+fn scratch(name: &str) -> PathBuf {
+    indoor_tests::scratch("slurm", name)
+}
+
+/// The cluster has 2 CPUs: one Slurm test at a time keeps each one's timing its own.
+static CLUSTER: Mutex<()> = Mutex::new(());
+
+/// Whether a Slurm cluster answers here; without one, says so (and fails under CI).
+fn cluster() -> bool {
+    let ping = Command::new("scontrol").arg("ping").output();
+    let up = Command::new("sbatch").arg("--version").output().is_ok()
+        && ping.is_ok_and(|o| String::from_utf8_lossy(&o.stdout).contains("is UP"));
+    if up {
+        return true;
+    }
+    assert!(
+        std::env::var("CI").as_deref() != Ok("true"),
+        "CI=true but no Slurm cluster answers (sbatch, scontrol ping): .ci/run starts one with tests/slurm/cluster.sh"
+    );
+    eprintln!(
+        "skipped: no Slurm cluster here (start one with `sudo tests/slurm/cluster.sh install && sudo tests/slurm/cluster.sh start`)"
+    );
+    false
+}
+
+/// The quick sweep shrunk to test size (as tests/tests/sweep.rs's `small`), stored at `store`.
+fn small(store: &str, extra: &[&str]) -> Vec<String> {
+    let mut args: Vec<String> = vec![
+        quick().display().to_string(),
+        "--set".into(),
+        format!("store={store}"),
+        "--set".into(),
+        "seeds=6".into(),
+        "--set".into(),
+        "seeds_per_job=2".into(),
+        "--set".into(),
+        "protocol.blocks=6".into(),
+    ];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    args
+}
+
+/// A sweep long enough (about 5 s a shard on one CPU) to requeue a task in the middle.
+const SLOWER: &[&str] = &["--set", "protocol.blocks=100", "--set", "seeds=60"];
+
+fn indoor_in(dir: &Path, args: &[String]) -> Output {
+    Command::new(indoor())
+        .args(args)
+        .current_dir(dir)
+        .env_remove("RUST_BACKTRACE")
+        .output()
+        .expect("indoor runs")
+}
+
+fn args(first: &[&str], rest: Vec<String>) -> Vec<String> {
+    first.iter().map(|s| s.to_string()).chain(rest).collect()
+}
+
+fn digest(dir: &Path, store: &str) -> String {
+    let o = indoor_in(dir, &args(&["digest", store], vec![]));
+    assert!(o.status.success(), "{}", text(&o));
+    String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .last()
+        .unwrap()
+        .to_string()
+}
+
+/// The digest of the sweep run on this machine, the reference every Slurm run must equal.
+fn local_digest(dir: &Path, extra: &[&str]) -> String {
+    let mut rest = extra.to_vec();
+    rest.extend(["--workers", "2", "--no-report"]);
+    let o = indoor_in(dir, &args(&["run"], small("local.sqlite", &rest)));
+    assert!(o.status.success(), "{}", text(&o));
+    digest(dir, "local.sqlite")
+}
+
+fn done_jobs(dir: &Path, store: &str) -> u64 {
+    let o = indoor_in(dir, &args(&["status", store], vec![]));
+    String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .find_map(|l| l.strip_prefix("jobs"))
+        .and_then(|l| l.split(": ").nth(1))
+        .and_then(|l| l.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0)
+}
+
+#[test]
+fn quick_sweep_in_three_shards_through_slurm_has_the_local_digest() {
+    let _one = CLUSTER.lock().unwrap_or_else(|e| e.into_inner());
+    if !cluster() {
+        return;
+    }
+    let dir = scratch("submit");
+    let want = local_digest(&dir, &[]);
+    let start = Instant::now();
+    let o = indoor_in(
+        &dir,
+        &args(
+            &["slurm", "submit"],
+            small("runs/q.sqlite", &["--shards", "3", "--wait"]),
+        ),
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    eprintln!(
+        "slurm submit --wait: {:.1} s",
+        start.elapsed().as_secs_f64()
+    );
+    assert_eq!(digest(&dir, "runs/q.sqlite"), want);
+    // The run folder holds both scripts, the logs and the record; the report was written.
+    let run_dir = dir.join("runs/q.slurm");
+    let array = std::fs::read_to_string(run_dir.join("array.sbatch")).unwrap();
+    assert!(array.contains("#SBATCH --array=0-2"), "{array}");
+    assert!(array.contains("#SBATCH --requeue"), "{array}");
+    assert!(
+        array.contains("--shard \"$((SLURM_ARRAY_TASK_ID))/3\""),
+        "{array}"
+    );
+    let merge = std::fs::read_to_string(run_dir.join("merge.sbatch")).unwrap();
+    assert!(merge.contains("#SBATCH --dependency=afterok:"), "{merge}");
+    assert!(dir.join("runs/q-report/index.html").is_file());
+    let o = indoor_in(&dir, &args(&["slurm", "status", "runs/q.slurm"], vec![]));
+    assert!(o.status.success(), "{}", text(&o));
+    let status = String::from_utf8_lossy(&o.stdout);
+    for i in 0..3 {
+        assert!(
+            status
+                .lines()
+                .any(|l| l.starts_with(&format!("shard {i}/3"))
+                    && l.contains(" 0 pending, 0 failed")),
+            "{status}"
+        );
+    }
+    assert!(status.contains("merged   "), "{status}");
+    let o = indoor_in(&dir, &args(&["status", "runs/q.sqlite"], vec![]));
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(s.contains("merged   from 3 shards"), "{s}");
+    assert!(s.contains("finished"), "{s}");
+}
+
+/// `scontrol show job -o ID` field of the first line.
+fn job_field(job: &str, key: &str) -> Option<String> {
+    let o = Command::new("scontrol")
+        .args(["show", "job", "-o", job])
+        .output()
+        .ok()?;
+    String::from_utf8_lossy(&o.stdout)
+        .split_whitespace()
+        .find_map(|w| w.strip_prefix(&format!("{key}=")).map(str::to_string))
+}
+
+#[test]
+fn a_requeued_shard_task_resumes_its_store_and_the_digest_holds() {
+    let _one = CLUSTER.lock().unwrap_or_else(|e| e.into_inner());
+    if !cluster() {
+        return;
+    }
+    let dir = scratch("requeue");
+    let want = local_digest(&dir, SLOWER);
+    let start = Instant::now();
+    let mut rest = SLOWER.to_vec();
+    rest.extend(["--shards", "3", "--wait"]);
+    let cmd = args(&["slurm", "submit"], small("runs/q.sqlite", &rest));
+    // In `dir`, so that the relative stores are the test's own.
+    let child = Command::new(indoor())
+        .args(&cmd)
+        .current_dir(&dir)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let record = dir.join("runs/q.slurm/submission.json");
+    let mut array = String::new();
+    assert!(
+        wait_until(Duration::from_secs(30), || {
+            let Ok(t) = std::fs::read_to_string(&record) else {
+                return false;
+            };
+            let v: serde_json::Value = serde_json::from_str(&t).unwrap_or_default();
+            match v["array_job"].as_str() {
+                Some(a) => {
+                    array = a.to_string();
+                    true
+                }
+                None => false,
+            }
+        }),
+        "no submission record"
+    );
+    let task = format!("{array}_1");
+    let shard = "runs/q.shard-1-of-3.sqlite";
+    // Mid-run: the task is running and has finished some of its jobs, not all.
+    let mut done_before = 0;
+    assert!(
+        wait_until(Duration::from_secs(60), || {
+            if job_field(&task, "JobState").as_deref() != Some("RUNNING") {
+                return false;
+            }
+            done_before = done_jobs(&dir, shard);
+            done_before >= 2
+        }),
+        "task {task} never ran with jobs done"
+    );
+    let o = Command::new("scontrol")
+        .args(["requeue", &task])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", text(&out));
+    eprintln!(
+        "submit --wait with a requeue: {:.1} s",
+        start.elapsed().as_secs_f64()
+    );
+    assert_eq!(job_field(&task, "Restarts").as_deref(), Some("1"));
+    assert_eq!(digest(&dir, "runs/q.sqlite"), want);
+    // The rerun resumed the shard's store with the jobs done before the requeue.
+    let log = std::fs::read_to_string(dir.join("runs/q.slurm/logs/shard-1.log")).unwrap();
+    assert!(log.contains("restart 1"), "{log}");
+    let resumed: u64 = log
+        .split("(resuming, ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("the rerun did not resume:\n{log}"));
+    assert!(resumed >= done_before, "{resumed} < {done_before}\n{log}");
+}
+
+#[test]
+fn merge_refuses_a_missing_shard_and_a_shard_of_another_sweep() {
+    // Shards run here with `indoor run --shard`, as a Slurm task would: no cluster needed.
+    let dir = scratch("merge");
+    let mut stores = Vec::new();
+    for i in 0..3 {
+        let shard = format!("{i}/3");
+        let o = indoor_in(
+            &dir,
+            &args(
+                &["run"],
+                small("q.sqlite", &["--shard", &shard, "--workers", "1"]),
+            ),
+        );
+        assert!(o.status.success(), "{}", text(&o));
+        stores.push(format!("q.shard-{i}-of-3.sqlite"));
+    }
+    let o = indoor_in(
+        &dir,
+        &args(
+            &["run"],
+            small(
+                "other.sqlite",
+                &["--set", "seeds=4", "--shard", "1/3", "--workers", "1"],
+            ),
+        ),
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let refused = |shards: &[&str], keyword: &str| {
+        let o = indoor_in(
+            &dir,
+            &args(
+                &["merge", "merged.sqlite"],
+                shards.iter().map(|s| s.to_string()).collect(),
+            ),
+        );
+        assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.contains(keyword), "{err} lacks {keyword}");
+        assert!(!dir.join("merged.sqlite").exists(), "nothing written");
+    };
+    refused(&[&stores[0], &stores[2]], "missing shard 1/3");
+    refused(
+        &[&stores[0], "other.shard-1-of-3.sqlite", &stores[2]],
+        "other.shard-1-of-3.sqlite: cannot merge: a shard of another sweep",
+    );
+    refused(
+        &[&stores[0], &stores[0], &stores[1]],
+        "shard 0/3 given twice",
+    );
+    let o = indoor_in(&dir, &args(&["merge", "merged.sqlite"], stores.clone()));
+    assert!(o.status.success(), "{}", text(&o));
+    let local = local_digest(&dir, &[]);
+    assert_eq!(digest(&dir, "merged.sqlite"), local);
+}
