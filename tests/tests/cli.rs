@@ -515,3 +515,196 @@ fn plan_counts_the_quick_sweep_and_estimates_its_time() {
     let seconds: f64 = estimate.split_whitespace().nth(1).unwrap().parse().unwrap();
     assert!(seconds > 0.0, "{estimate}");
 }
+
+#[test]
+fn bad_shards_and_slurm_input_are_one_line_and_exit_status_2() {
+    let dir = scratch("shards");
+    let quick = repo_file("configs/quick.toml");
+    let quick = quick.to_str().unwrap();
+    let store = dir.join("q.sqlite");
+    let set_store = format!("store={}", store.display());
+    for (shard, keyword) in [
+        ("3/3", "shard \"3/3\": the index must be below the count"),
+        ("0/0", "shard \"0/0\": the count N must be at least 1"),
+        ("1/0", "shard \"1/0\": the count N must be at least 1"),
+        ("one/2", "shard \"one/2\""),
+    ] {
+        assert_bad(
+            &["run", quick, "--set", &set_store, "--shard", shard],
+            keyword,
+        );
+    }
+    assert_bad(
+        &["plan", quick, "--shards", "0", "--no-estimate"],
+        "--shards 0",
+    );
+    assert!(
+        std::fs::read_dir(&dir).unwrap().next().is_none(),
+        "nothing written"
+    );
+
+    // A shard store of this sweep, then given to another sweep and to another shard.
+    let tiny = [
+        "--set",
+        "seeds=2",
+        "--set",
+        "seeds_per_job=1",
+        "--set",
+        "protocol.blocks=2",
+    ];
+    let mut first = vec![
+        "run",
+        quick,
+        "--set",
+        &set_store,
+        "--shard",
+        "0/2",
+        "--workers",
+        "1",
+    ];
+    first.extend(tiny);
+    ok(&first);
+    let shard_store = dir.join("q.shard-0-of-2.sqlite");
+    let before = std::fs::read(&shard_store).unwrap();
+    let shard_store = shard_store.to_str().unwrap();
+    let mut other = vec![
+        "run",
+        quick,
+        "--set",
+        &set_store,
+        "--shard",
+        "0/2",
+        "--workers",
+        "1",
+        "--set",
+        "seeds=3",
+    ];
+    other.extend(tiny[2..].iter());
+    assert_bad(
+        &other,
+        "a shard store of another sweep (keys that differ: seeds",
+    );
+    let mut wrong = vec![
+        "run",
+        quick,
+        "--set",
+        &set_store,
+        "--shard",
+        "1/2",
+        "--shard-store",
+        shard_store,
+        "--workers",
+        "1",
+    ];
+    wrong.extend(tiny);
+    assert_bad(
+        &wrong,
+        "it holds shard 0/2 of a sweep, but this run is shard 1/2",
+    );
+    assert_eq!(
+        std::fs::read(shard_store).unwrap(),
+        before,
+        "left untouched"
+    );
+
+    // Submitting without Slurm: no sbatch on PATH, or one whose controller does not answer.
+    let submit = |path: &str| {
+        Command::new(indoor_tests::indoor())
+            .args([
+                "slurm", "submit", quick, "--set", &set_store, "--shards", "2",
+            ])
+            .env("PATH", path)
+            .env_remove("RUST_BACKTRACE")
+            .output()
+            .unwrap()
+    };
+    let empty = dir.join("empty-bin");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o = submit(empty.to_str().unwrap());
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.starts_with("error: sbatch not found on PATH"), "{err}");
+    let fake = dir.join("fake-bin");
+    std::fs::create_dir_all(&fake).unwrap();
+    for tool in ["sbatch", "scontrol"] {
+        let p = fake.join(tool);
+        std::fs::write(
+            &p,
+            "#!/bin/sh\necho 'slurm_load_ctl_conf error: Unable to contact slurm controller' >&2\nexit 1\n",
+        )
+        .unwrap();
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o755)).unwrap();
+    }
+    let o = submit(&format!("{}:/usr/bin:/bin", fake.display()));
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("`scontrol ping` failed")
+            && err.contains("Unable to contact slurm controller"),
+        "{err}"
+    );
+    assert!(!dir.join("q.slurm").exists(), "no run folder written");
+
+    // --dry-run needs no Slurm: it writes the scripts and submits nothing.
+    let o = Command::new(indoor_tests::indoor())
+        .args([
+            "slurm",
+            "submit",
+            quick,
+            "--set",
+            &set_store,
+            "--shards",
+            "2",
+            "--dry-run",
+        ])
+        .args([
+            "--partition",
+            "long",
+            "--time",
+            "1:00:00",
+            "--cpus-per-task",
+            "4",
+        ])
+        .env("PATH", empty.to_str().unwrap())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let script = std::fs::read_to_string(dir.join("q.slurm/array.sbatch")).unwrap();
+    for line in [
+        "#SBATCH --array=0-1",
+        "#SBATCH --requeue",
+        "#SBATCH --partition=long",
+        "#SBATCH --time=1:00:00",
+        "#SBATCH --cpus-per-task=4",
+        "--shard \"$((SLURM_ARRAY_TASK_ID))/2\"",
+    ] {
+        assert!(script.contains(line), "{line} not in\n{script}");
+    }
+}
+
+#[test]
+fn plan_shows_each_shard_and_the_imbalance() {
+    let out = ok(&[
+        "plan",
+        repo_file("configs/quick.toml").to_str().unwrap(),
+        "--shards",
+        "3",
+        "--no-estimate",
+    ]);
+    let shards: Vec<&str> = out
+        .lines()
+        .filter(|l| l.trim_start().starts_with("shard "))
+        .collect();
+    assert_eq!(shards.len(), 3, "{out}");
+    // 5 layouts x 6 seed blocks of the quick sweep: 10 jobs a shard, round-robin.
+    for (i, l) in shards.iter().enumerate() {
+        assert!(l.contains(&format!("shard {i}/3: 10 jobs")), "{l}");
+    }
+    assert!(
+        out.contains("imbalance: the largest shard is 0% above the mean"),
+        "{out}"
+    );
+}
