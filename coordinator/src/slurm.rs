@@ -331,9 +331,16 @@ fn parse_job_line(line: &str) -> Option<JobState> {
 pub fn wait_for(job: &str, poll: Duration) -> Result<JobState, SlurmError> {
     loop {
         let states = job_states(job)?;
-        if let Some(s) = states.first()
-            && s.ended()
-        {
+        let Some(s) = states.first() else {
+            // Slurm keeps an ended job's record for MinJobAge (300 s by default); polled
+            // every half second, a missing record was removed some other way.
+            return Err(SlurmError::Failed {
+                command: format!("scontrol show job -o {job}"),
+                status: "no record".into(),
+                stderr: format!("Slurm has no record of job {job}"),
+            });
+        };
+        if s.ended() {
             return Ok(s.clone());
         }
         std::thread::sleep(poll);
