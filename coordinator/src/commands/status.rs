@@ -28,7 +28,9 @@ pub fn execute(args: &StatusArgs) -> Result<()> {
     say!("store    {}", path.display());
     say!(
         "sweep    {} from {} (fingerprint {})",
-        info.sweep_id, info.config_path, info.fingerprint
+        info.sweep_id,
+        info.config_path,
+        info.fingerprint
     );
     let sets: Vec<&str> = info
         .flat
@@ -44,6 +46,40 @@ pub fn execute(args: &StatusArgs) -> Result<()> {
             sets.join(" | ")
         }
     );
+    if let Some(shard) = store.shard_info()? {
+        say!(
+            "shard    {} ({} of the sweep's {} jobs)",
+            shard.shard,
+            shard.shard_jobs,
+            shard.plan_jobs
+        );
+    }
+    if let Some(merged) = store.meta("merged_from")? {
+        let shards: Vec<serde_json::Value> = serde_json::from_str(&merged).unwrap_or_default();
+        let parts: Vec<String> = shards
+            .iter()
+            .map(|s| {
+                let mut hosts: Vec<&str> = s["sessions"]
+                    .as_array()
+                    .into_iter()
+                    .flatten()
+                    .filter_map(|x| x["host"].as_str())
+                    .collect();
+                hosts.dedup();
+                format!(
+                    "{} ({} sessions on {})",
+                    s["shard"].as_str().unwrap_or("?"),
+                    s["sessions"].as_array().map_or(0, Vec::len),
+                    hosts.join(", ")
+                )
+            })
+            .collect();
+        say!(
+            "merged   from {} shards: {}",
+            shards.len(),
+            parts.join("; ")
+        );
+    }
     say!(
         "state    {}",
         match info.finished_at_ms {
@@ -63,7 +99,9 @@ pub fn execute(args: &StatusArgs) -> Result<()> {
     for lease in store.leases()? {
         say!(
             "  leased {} to {} (attempts before: {})",
-            lease.job_id, lease.worker, lease.attempts
+            lease.job_id,
+            lease.worker,
+            lease.attempts
         );
     }
     for f in store.failed_jobs()? {

@@ -63,7 +63,14 @@ pub fn execute(args: &BenchTrainArgs) -> Result<()> {
     );
     say!(
         "{:<20} {:<8} {:>6} {:>14} {:>10} {:>14} {:>10} {:>16}",
-        "agent", "layout", "sigma", "1 thread", "ns/step", "all cores", "ns/step", "build ms/seed"
+        "agent",
+        "layout",
+        "sigma",
+        "1 thread",
+        "ns/step",
+        "all cores",
+        "ns/step",
+        "build ms/seed"
     );
     for agent in AGENT_NAMES {
         for layout in ["v2", "p2", "b2"] {
