@@ -16,10 +16,17 @@ pub struct ReportArgs {
     /// Output folder (default: next to the store, `<store name>-report`).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Check the claims (`[[claim]]`) of this sweep file instead of the stored sweep's.
+    #[arg(long, value_name = "SWEEP_FILE")]
+    pub claims: Option<PathBuf>,
 }
 
 pub fn execute(args: &ReportArgs) -> Result<()> {
-    let index = write_for_store(&args.store.path()?, args.out.clone())?;
+    let index = write_for_store(
+        &args.store.path()?,
+        args.out.clone(),
+        args.claims.as_deref(),
+    )?;
     say!("report: {}", index.display());
     Ok(())
 }

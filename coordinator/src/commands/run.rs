@@ -112,7 +112,7 @@ pub fn execute(args: &RunArgs) -> Result<Exit> {
             "shard {shard} of the sweep in {store}; merge the shards with `indoor merge OUT SHARD_STORE...`"
         );
     } else if !args.no_report && counts.done > 0 {
-        let out = write_for_store(Path::new(&store), None)?;
+        let out = write_for_store(Path::new(&store), None, None)?;
         say!("report: {}", out.display());
     }
     if counts.pending + counts.leased > 0 {

@@ -44,7 +44,14 @@ fn record(r: &StoredRun) -> RunRecord {
 }
 
 /// Reads the store, analyses it and writes the report; returns the path of index.html.
-pub fn write_for_store(store_path: &Path, out: Option<PathBuf>) -> Result<PathBuf> {
+/// `claims_from` names a sweep file whose `[[claim]]` entries replace the stored sweep's (claims
+/// change no result, only how the report reads them: a store made before its sweep file
+/// declared claims can be checked against them).
+pub fn write_for_store(
+    store_path: &Path,
+    out: Option<PathBuf>,
+    claims_from: Option<&Path>,
+) -> Result<PathBuf> {
     let store = Store::open_read_only(store_path)?;
     let info = store.sweep_info()?;
     // The sweep as it was run: its file's text and overrides as stored; layouts are
@@ -62,6 +69,14 @@ pub fn write_for_store(store_path: &Path, out: Option<PathBuf>) -> Result<PathBu
             sweep.fingerprint(),
             info.fingerprint
         );
+    }
+    let mut sweep = sweep;
+    if let Some(file) = claims_from {
+        let text = std::fs::read_to_string(file)
+            .with_context(|| format!("cannot read the claims file {}", file.display()))?;
+        sweep.claims = parse_sweep_file(file, &text, &[])
+            .with_context(|| format!("reading the claims of {}", file.display()))?
+            .claims;
     }
     let runs = store.load_results()?;
     if runs.is_empty() {

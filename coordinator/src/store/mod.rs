@@ -31,9 +31,10 @@ use std::fs::{self, File, OpenOptions};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
+use indoor::agents::AgentSpec;
 use indoor::agents::BitSet;
 use indoor::plan::{ComparisonKind, Job, Shard, Sweep};
-use indoor::run::{RunResult, RunSpec};
+use indoor::run::{Protocol, RunResult, RunSpec, WorldSpec};
 use rusqlite::{Connection, ErrorCode, OpenFlags, OptionalExtension, TransactionBehavior, params};
 
 pub use merge::{MergeOptions, MergeSummary, merge_shards};
@@ -360,20 +361,77 @@ pub struct Store {
     _lock: Option<File>,
 }
 
-/// Encodes a job for the `spec` column (bincode 2, serde API, standard config).
+/// First byte of a `spec` blob whose runs carry variant sets. A bincode 2 varint never starts
+/// with 255, so no blob of the first layout (a job's id length first) starts with it.
+const SPEC_WITH_FIDELITY: u8 = 0xFF;
+
+/// Encodes a job for the `spec` column (bincode 2, serde API, standard config). A job whose
+/// runs are all exact is written as stores wrote every job before runs had a variant set
+/// (`(id, [(train, targets, agent, protocol, sweep_seed, seed)])`), so the store of an exact
+/// sweep is the same as before, and an older store reads unchanged; any other job is
+/// [`SPEC_WITH_FIDELITY`] followed by the whole `Job`.
 pub fn encode_job(job: &Job) -> Vec<u8> {
-    bincode::serde::encode_to_vec(job, bincode::config::standard()).expect("plain data")
+    let config = bincode::config::standard();
+    if job.runs.iter().all(|r| r.fidelity.is_exact()) {
+        let runs: Vec<_> = job.runs.iter().map(legacy_run).collect();
+        bincode::serde::encode_to_vec((&job.id, runs), config).expect("plain data")
+    } else {
+        let mut out = vec![SPEC_WITH_FIDELITY];
+        out.extend(bincode::serde::encode_to_vec(job, config).expect("plain data"));
+        out
+    }
 }
 
-/// Decodes a `spec` blob.
+/// A run as specs held it before runs had a variant set.
+type LegacyRun = (WorldSpec, Vec<WorldSpec>, AgentSpec, Protocol, u64, u64);
+
+fn legacy_run(r: &RunSpec) -> LegacyRun {
+    (
+        r.train.clone(),
+        r.targets.clone(),
+        r.agent,
+        r.protocol,
+        r.sweep_seed,
+        r.seed,
+    )
+}
+
+/// Decodes a `spec` blob (either layout of [`encode_job`]).
 pub fn decode_job(blob: &[u8]) -> Result<Job, String> {
-    let (job, used): (Job, usize) =
-        bincode::serde::decode_from_slice(blob, bincode::config::standard())
-            .map_err(|e| e.to_string())?;
-    if used != blob.len() {
-        return Err(format!("{} trailing bytes", blob.len() - used));
+    let config = bincode::config::standard();
+    let whole = |bytes: &[u8], used: usize| {
+        if used == bytes.len() {
+            Ok(())
+        } else {
+            Err(format!("{} trailing bytes", bytes.len() - used))
+        }
+    };
+    if let Some(rest) = blob.strip_prefix(&[SPEC_WITH_FIDELITY]) {
+        let (job, used): (Job, usize) =
+            bincode::serde::decode_from_slice(rest, config).map_err(|e| e.to_string())?;
+        whole(rest, used)?;
+        return Ok(job);
     }
-    Ok(job)
+    let ((id, runs), used): ((String, Vec<LegacyRun>), usize) =
+        bincode::serde::decode_from_slice(blob, config).map_err(|e| e.to_string())?;
+    whole(blob, used)?;
+    Ok(Job {
+        id,
+        runs: runs
+            .into_iter()
+            .map(
+                |(train, targets, agent, protocol, sweep_seed, seed)| RunSpec {
+                    train,
+                    targets,
+                    agent,
+                    protocol,
+                    sweep_seed,
+                    seed,
+                    fidelity: indoor::fidelity::Fidelity::EXACT,
+                },
+            )
+            .collect(),
+    })
 }
 
 /// The keys whose values differ between two flat configs (added, removed or changed),

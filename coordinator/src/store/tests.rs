@@ -1058,3 +1058,26 @@ fn a_shard_store_is_refused_to_another_shard_and_to_a_whole_run() {
     assert!(matches!(e, StoreError::ShardMismatch { .. }), "{e}");
     assert_eq!(snapshot_stores(&dir.0), before, "nothing written");
 }
+
+#[test]
+fn job_specs_keep_the_layout_older_stores_wrote() {
+    let exact = jobs().remove(0);
+    // An exact job is written exactly as before runs had a variant set: (id, runs without it).
+    let legacy: Vec<_> = exact.runs.iter().map(legacy_run).collect();
+    let old_bytes =
+        bincode::serde::encode_to_vec((&exact.id, legacy), bincode::config::standard()).unwrap();
+    assert_eq!(encode_job(&exact), old_bytes);
+    assert_eq!(decode_job(&old_bytes).unwrap(), exact);
+    // A job with variants round-trips through the other layout, which no old blob starts like.
+    let mut varied = exact.clone();
+    for r in &mut varied.runs {
+        r.fidelity = "physics,no-step-cap".parse().unwrap();
+    }
+    let bytes = encode_job(&varied);
+    assert_eq!(bytes[0], SPEC_WITH_FIDELITY);
+    assert_ne!(old_bytes[0], SPEC_WITH_FIDELITY);
+    assert_eq!(decode_job(&bytes).unwrap(), varied);
+    // Damage is an error, not a misread job.
+    assert!(decode_job(&bytes[..bytes.len() - 3]).is_err());
+    assert!(decode_job(&old_bytes[..old_bytes.len() / 2]).is_err());
+}
