@@ -396,26 +396,30 @@ fn legacy_run(r: &RunSpec) -> LegacyRun {
     )
 }
 
-/// Decodes a `spec` blob (either layout of [`encode_job`]).
+/// Decodes a `spec` blob (either layout of [`encode_job`]). A decoded job must have the id
+/// its runs hash to, so that no blob can be misread as another layout's job.
 pub fn decode_job(blob: &[u8]) -> Result<Job, String> {
-    let config = bincode::config::standard();
-    let whole = |bytes: &[u8], used: usize| {
-        if used == bytes.len() {
-            Ok(())
+    fn whole<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, String> {
+        let (value, used): (T, usize) =
+            bincode::serde::decode_from_slice(bytes, bincode::config::standard())
+                .map_err(|e| e.to_string())?;
+        if used != bytes.len() {
+            return Err(format!("{} trailing bytes", bytes.len() - used));
+        }
+        Ok(value)
+    }
+    let checked = |job: Job| -> Result<Job, String> {
+        let id = indoor::plan::job_id(&job.runs);
+        if id == job.id {
+            Ok(job)
         } else {
-            Err(format!("{} trailing bytes", bytes.len() - used))
+            Err(format!("its runs hash to job {id}, not to {}", job.id))
         }
     };
     if let Some(rest) = blob.strip_prefix(&[SPEC_WITH_FIDELITY]) {
-        let (job, used): (Job, usize) =
-            bincode::serde::decode_from_slice(rest, config).map_err(|e| e.to_string())?;
-        whole(rest, used)?;
-        return Ok(job);
+        return checked(whole::<Job>(rest)?);
     }
-    let ((id, runs), used): ((String, Vec<LegacyRun>), usize) =
-        bincode::serde::decode_from_slice(blob, config).map_err(|e| e.to_string())?;
-    whole(blob, used)?;
-    Ok(Job {
+    let legacy = whole::<(String, Vec<LegacyRun>)>(blob).map(|(id, runs)| Job {
         id,
         runs: runs
             .into_iter()
@@ -431,7 +435,13 @@ pub fn decode_job(blob: &[u8]) -> Result<Job, String> {
                 },
             )
             .collect(),
-    })
+    });
+    match legacy {
+        Ok(job) => checked(job),
+        // Builds of this project between commits e014691 and f68a0ff wrote jobs with variants
+        // as a whole `Job` without the mark; their stores read too.
+        Err(first) => whole::<Job>(blob).map_err(|_| first).and_then(checked),
+    }
 }
 
 /// The keys whose values differ between two flat configs (added, removed or changed),

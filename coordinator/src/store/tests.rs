@@ -1073,10 +1073,18 @@ fn job_specs_keep_the_layout_older_stores_wrote() {
     for r in &mut varied.runs {
         r.fidelity = "physics,no-step-cap".parse().unwrap();
     }
+    varied.id = indoor::plan::job_id(&varied.runs);
     let bytes = encode_job(&varied);
     assert_eq!(bytes[0], SPEC_WITH_FIDELITY);
     assert_ne!(old_bytes[0], SPEC_WITH_FIDELITY);
     assert_eq!(decode_job(&bytes).unwrap(), varied);
+    // The unmarked whole-job layout of a few development builds reads too.
+    assert_eq!(decode_job(&bytes[1..]).unwrap(), varied);
+    // A job whose runs do not hash to its id is refused, whatever the layout.
+    let mut wrong = varied.clone();
+    wrong.id = exact.id.clone();
+    let err = decode_job(&encode_job(&wrong)).unwrap_err();
+    assert!(err.contains("hash to job"), "{err}");
     // Damage is an error, not a misread job.
     assert!(decode_job(&bytes[..bytes.len() - 3]).is_err());
     assert!(decode_job(&old_bytes[..old_bytes.len() / 2]).is_err());
