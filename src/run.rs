@@ -9,7 +9,9 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
-use crate::agents::{AgentSpec, Algorithm, BitSet, Episode, Streams, Trace, qlearning, sarsa};
+use crate::agents::{
+    AgentSpec, Algorithm, BitSet, Episode, EpisodeOutcome, Streams, Trace, qlearning, sarsa,
+};
 use crate::explore::greedy;
 use crate::games::{Dynamics, GameError};
 use crate::layout::{Layout, LayoutError};
@@ -153,6 +155,8 @@ pub enum RunError {
     NoTargets,
     #[error("world {0} was not prepared")]
     NotPrepared(String),
+    #[error("agent {0} is not tabular: DQN runs are run by indoor-dqn")]
+    NotTabular(&'static str),
 }
 
 /// Which MDP a world is: (layout text, dynamics).
@@ -218,7 +222,9 @@ impl Worlds {
             .ok_or_else(|| RunError::NotPrepared(w.name()))
     }
 
-    fn world<'a>(&'a self, w: &WorldSpec, noise_seed: u64) -> Result<World<'a>, RunError> {
+    /// The world `w` as seed `noise_seed` meets it: its MDP and, if noisy, that seed's δ draw
+    /// (prepared before).
+    pub fn world<'a>(&'a self, w: &WorldSpec, noise_seed: u64) -> Result<World<'a>, RunError> {
         let mdp = self.mdp(w)?;
         let noise = if w.sigma > 0.0 {
             let key = (w.mdp_key(), w.sigma.to_bits(), noise_seed);
@@ -272,6 +278,13 @@ fn validate(spec: &RunSpec) -> Result<(), RunError> {
 /// `test_episodes` greedy episodes on every target).
 pub fn run(spec: &RunSpec, worlds: &Worlds) -> Result<RunResult, RunError> {
     validate(spec)?;
+    // The learner is chosen once, so the episode loop is the same as before DQN existed.
+    type TrainEpisode = fn(&mut [f64], &Episode, &mut Streams, &mut Trace) -> EpisodeOutcome;
+    let train_episode: TrainEpisode = match spec.agent.algorithm {
+        Algorithm::QLearning => qlearning::train_episode,
+        Algorithm::Sarsa => sarsa::train_episode,
+        Algorithm::Dqn(_) => return Err(RunError::NotTabular(spec.agent.name())),
+    };
     let p = spec.protocol;
     let id = spec.identity();
     let train = worlds.world(&spec.train, spec.noise_seed())?;
@@ -334,12 +347,7 @@ pub fn run(spec: &RunSpec, worlds: &Worlds) -> Result<RunResult, RunError> {
                 index: block * p.train_episodes_per_block + e,
                 max_steps: p.max_steps,
             };
-            let out = match spec.agent.algorithm {
-                Algorithm::QLearning => {
-                    qlearning::train_episode(&mut q, &ep, &mut streams, &mut trace)
-                }
-                Algorithm::Sarsa => sarsa::train_episode(&mut q, &ep, &mut streams, &mut trace),
-            };
+            let out = train_episode(&mut q, &ep, &mut streams, &mut trace);
             train_returns.push(out.ret);
             train_truncated += out.truncated as u32;
             steps += out.steps as u64;

@@ -13,10 +13,67 @@ use crate::noise::World;
 use crate::seed::Rng;
 
 /// The learning rule.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Algorithm {
     QLearning,
     Sarsa,
+    /// The supplement's deep Q-network (SPEC 7), run by the `indoor-dqn` crate, not by
+    /// [`crate::run::run`]. Appended last so that the encoding, and so the identity, of
+    /// every tabular spec is unchanged.
+    Dqn(DqnParams),
+}
+
+/// Every hyper-parameter of the DQN agent (SPEC 7 defaults). For a DQN [`AgentSpec`] these
+/// are the values that count: its `alpha`, `gamma` and `exploration` only mirror
+/// `learning_rate`, `gamma` and the ε schedule's ends, for displays.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct DqnParams {
+    /// Adam's step size (2e-4).
+    pub learning_rate: f64,
+    /// Discount γ (0.95).
+    pub gamma: f64,
+    /// Transitions per gradient step's minibatch (32).
+    pub batch_size: usize,
+    /// Replay memory capacity in transitions; the oldest is overwritten (100,000).
+    pub replay_capacity: usize,
+    /// Transitions stored before the first gradient step (5,000).
+    pub learning_starts: usize,
+    /// ε at the agent's first training step (1.0).
+    pub epsilon_start: f64,
+    /// ε after `epsilon_decay_steps` training steps, and from then on (0.1).
+    pub epsilon_end: f64,
+    /// Training steps over which ε falls linearly from start to end (10,000).
+    pub epsilon_decay_steps: usize,
+    /// Gradient steps between copies of the online network into the target network.
+    /// SPEC 7 is silent; the authors' PacmanDQN bootstraps on the online network itself
+    /// (period 1, in effect). We keep a real target network and copy every 1,000 gradient
+    /// steps (the order of CleanRL's and Nature-DQN-scaled defaults for a 10^5-step run).
+    pub target_update_period: usize,
+    /// Environment steps between gradient steps (1: PacmanDQN trains every step).
+    pub train_period: usize,
+    /// Use the game's rewards (SPEC 3, the default); `true` remaps a win to +100 as the
+    /// authors' PacmanDQN does (food +10, death -500, step -1 are the same).
+    pub authors_rewards: bool,
+}
+
+pub const DQN_DEFAULTS: DqnParams = DqnParams {
+    learning_rate: 2e-4,
+    gamma: 0.95,
+    batch_size: 32,
+    replay_capacity: 100_000,
+    learning_starts: 5_000,
+    epsilon_start: 1.0,
+    epsilon_end: 0.1,
+    epsilon_decay_steps: 10_000,
+    target_update_period: 1_000,
+    train_period: 1,
+    authors_rewards: false,
+};
+
+impl Default for DqnParams {
+    fn default() -> DqnParams {
+        DQN_DEFAULTS
+    }
 }
 
 /// An agent type: learning rule, exploration and step sizes.
@@ -38,6 +95,10 @@ pub const AGENT_NAMES: &[&str] = &[
     "sarsa-egreedy",
 ];
 
+/// The DQN agent types by name (run by `indoor-dqn`; kept apart from [`AGENT_NAMES`], whose
+/// agents the tabular protocol runs).
+pub const DQN_AGENT_NAMES: &[&str] = &["dqn-egreedy"];
+
 pub const DEFAULT_ALPHA: f64 = 0.05;
 pub const DEFAULT_GAMMA: f64 = 0.9;
 pub const DEFAULT_TEMPERATURE: f64 = 1.5;
@@ -46,13 +107,16 @@ pub const DEFAULT_EPSILON_LATER: f64 = 0.025;
 
 #[derive(Debug, Clone, thiserror::Error, PartialEq)]
 #[error(
-    "unknown agent {0:?}: expected one of qlearning-boltzmann, qlearning-egreedy, sarsa-boltzmann, sarsa-egreedy"
+    "unknown agent {0:?}: expected one of qlearning-boltzmann, qlearning-egreedy, sarsa-boltzmann, sarsa-egreedy, dqn-egreedy"
 )]
 pub struct UnknownAgent(pub String);
 
 impl FromStr for AgentSpec {
     type Err = UnknownAgent;
     fn from_str(name: &str) -> Result<AgentSpec, UnknownAgent> {
+        if name == "dqn-egreedy" {
+            return Ok(AgentSpec::dqn(DQN_DEFAULTS));
+        }
         let (algorithm, exploration) = name
             .split_once('-')
             .ok_or_else(|| UnknownAgent(name.into()))?;
@@ -81,6 +145,20 @@ impl FromStr for AgentSpec {
 }
 
 impl AgentSpec {
+    /// The DQN agent with these hyper-parameters; `alpha`, `gamma` and `exploration` mirror
+    /// them (see [`DqnParams`]).
+    pub fn dqn(params: DqnParams) -> AgentSpec {
+        AgentSpec {
+            algorithm: Algorithm::Dqn(params),
+            exploration: Exploration::EpsilonGreedy(EpsilonGreedy {
+                first_episode: params.epsilon_start,
+                later: params.epsilon_end,
+            }),
+            alpha: params.learning_rate,
+            gamma: params.gamma,
+        }
+    }
+
     /// The agent type's name, e.g. `sarsa-egreedy` (hyper-parameters not included).
     pub fn name(&self) -> &'static str {
         match (self.algorithm, self.exploration) {
@@ -88,6 +166,7 @@ impl AgentSpec {
             (Algorithm::QLearning, Exploration::EpsilonGreedy(_)) => "qlearning-egreedy",
             (Algorithm::Sarsa, Exploration::Boltzmann(_)) => "sarsa-boltzmann",
             (Algorithm::Sarsa, Exploration::EpsilonGreedy(_)) => "sarsa-egreedy",
+            (Algorithm::Dqn(_), _) => "dqn-egreedy",
         }
     }
 }

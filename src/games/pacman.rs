@@ -190,6 +190,17 @@ impl Pacman {
         }
     }
 
+    /// The pieces of a state as cell indices of the layout grid (row · width + col): PacMan's
+    /// cell, the ghost's, and the cells whose food remains. For observers such as DQN's
+    /// grid input, which must not depend on how a `StateCode` is packed.
+    pub fn pieces(&self, s: StateCode) -> (usize, usize, impl Iterator<Item = usize> + '_) {
+        let (pac, ghost, food) = unpack(s);
+        let left = (0..self.food_cells.len())
+            .filter(move |b| food >> b & 1 == 1)
+            .map(|b| self.food_cells[b] as usize);
+        (pac as usize, ghost as usize, left)
+    }
+
     pub fn describe(&self, s: StateCode) -> String {
         let (pac, ghost, food) = unpack(s);
         let left: Vec<String> = (0..self.food_cells.len())

@@ -56,6 +56,7 @@ fn train(
         match spec.algorithm {
             Algorithm::QLearning => qlearning::train_episode(&mut q, &ep, &mut streams, &mut trace),
             Algorithm::Sarsa => sarsa::train_episode(&mut q, &ep, &mut streams, &mut trace),
+            Algorithm::Dqn(_) => unreachable!("these tests train tabular agents only"),
         };
     }
     q
