@@ -1,0 +1,422 @@
+//! DQN with ε-greedy exploration (Mnih et al. 2015; SPEC 7), for S seeds in lockstep.
+//!
+//!   act:    a_t = a uniformly random legal action with probability ε_t,
+//!                 else argmax_{a legal in s_t} Q(o(s_t), a; θ)          (random ties)
+//!           ε_t = ε_start + (ε_end − ε_start) · min(1, t / T_ε)
+//!   store:  (s_t, a_t, r_t, s_{t+1}, terminal_{t+1}) in the replay memory D (capacity N)
+//!   learn:  every `train_period` steps once |D| ≥ `learning_starts`, a minibatch from D:
+//!           y = r + γ (1 − terminal) max_{a' legal in s'} Q(o(s'), a'; θ⁻)
+//!           θ ← Adam(θ, ∇_θ mean_minibatch (y − Q(o(s), a; θ))²)
+//!   target: θ⁻ ← θ every C gradient steps
+//!
+//! o(s) is the grid observation of state s (`obs`). Each seed has its own θ, θ⁻, Adam
+//! moments, D, random streams and δ draw; the seeds share only the tensors' leading
+//! dimension. All seeds start together and take one step per tick, so t (and with it ε and
+//! whether to learn) is the same for every seed that is still training; a seed whose
+//! training is over stops acting, and its further (harmless) updates are never read.
+//!
+//! Per seed the order of events is exactly that of training it alone: act and store; learn;
+//! copy the target; if the episode ended, count it, and after every block of training
+//! episodes test greedily on every target (SPEC 5.3).
+
+use std::time::{Duration, Instant};
+
+use candle_core::{D, Device, Tensor};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use indoor::agents::{BitSet, DqnParams, Streams, Trace};
+use indoor::explore::greedy;
+use indoor::mdp::Mdp;
+use indoor::noise::World;
+use indoor::run::{Protocol, TargetCurve};
+use rand::RngExt;
+
+use crate::net::{ACTIONS, QNet, masked_max};
+use crate::obs::Observations;
+use crate::replay::{Replay, Transition};
+use crate::{DqnError, Rng};
+
+/// ε at step t.
+pub fn epsilon(p: &DqnParams, t: usize) -> f64 {
+    let progress = if p.epsilon_decay_steps == 0 {
+        1.0
+    } else {
+        (t as f64 / p.epsilon_decay_steps as f64).min(1.0)
+    };
+    p.epsilon_start + (p.epsilon_end - p.epsilon_start) * progress
+}
+
+/// The legal actions of every state of an MDP: which action each row is, as a 0/1 mask.
+#[derive(Debug, Clone)]
+pub struct Legal {
+    mask: Vec<[f32; ACTIONS]>,
+}
+
+impl Legal {
+    pub fn new(mdp: &Mdp) -> Legal {
+        let mask = (0..mdp.n_states())
+            .map(|s| {
+                let mut m = [0.0; ACTIONS];
+                for r in mdp.rows(s) {
+                    m[mdp.row_action[r] as usize] = 1.0;
+                }
+                m
+            })
+            .collect();
+        Legal { mask }
+    }
+
+    pub fn mask(&self, s: usize) -> &[f32; ACTIONS] {
+        &self.mask[s]
+    }
+}
+
+/// Chooses among the legal rows of `s` by their Q values `q` (indexed by action): greedy
+/// with random ties, or with probability `eps` uniformly at random. Returns the row.
+fn choose(mdp: &Mdp, s: usize, q: &[f32], eps: f64, rng: &mut Rng) -> usize {
+    let rows = mdp.rows(s);
+    if eps > 0.0 && rng.random::<f64>() < eps {
+        return rows.start + rng.random_range(0..rows.len());
+    }
+    let mut values = [0.0; ACTIONS];
+    for (v, r) in values.iter_mut().zip(rows.clone()) {
+        *v = q[mdp.row_action[r] as usize] as f64;
+    }
+    rows.start + greedy(&values[..rows.len()], rng)
+}
+
+/// Where the time of a run goes.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Timers {
+    /// Forward passes (acting, targets, tests), backward passes and Adam.
+    pub network: Duration,
+    /// Drawing minibatches and assembling their observations.
+    pub replay: Duration,
+    /// Environment steps, traces and bookkeeping.
+    pub env: Duration,
+}
+
+/// A target world as one seed is tested on it.
+pub struct Target<'a> {
+    pub world: World<'a>,
+    /// Index into the trainer's target observations.
+    pub obs: usize,
+    pub streams: Streams,
+    pub curve: TargetCurve,
+}
+
+/// One seed's part of the lockstep training.
+pub struct Seed<'a> {
+    pub world: World<'a>,
+    /// Exploration and ties (`agent`), transitions (`env`): as the tabular agents.
+    pub streams: Streams,
+    pub replay_rng: Rng,
+    pub targets: Vec<Target<'a>>,
+    pub replay: Replay,
+    pub trace: Trace,
+    state: usize,
+    ret: f64,
+    episode_steps: usize,
+    episodes: usize,
+    pub train_returns: Vec<f64>,
+    pub train_truncated: u32,
+    pub steps: u64,
+    pub finished: bool,
+}
+
+impl<'a> Seed<'a> {
+    pub fn new(
+        world: World<'a>,
+        streams: Streams,
+        replay_rng: Rng,
+        targets: Vec<Target<'a>>,
+        params: &DqnParams,
+    ) -> Seed<'a> {
+        let mdp = world.mdp;
+        let mut trace = Trace {
+            visited_states: BitSet::new(mdp.n_states()),
+            taken_rows: BitSet::new(mdp.n_rows()),
+        };
+        trace.visited_states.insert(0);
+        Seed {
+            world,
+            streams,
+            replay_rng,
+            targets,
+            replay: Replay::new(params.replay_capacity),
+            trace,
+            state: 0,
+            ret: 0.0,
+            episode_steps: 0,
+            episodes: 0,
+            train_returns: Vec::new(),
+            train_truncated: 0,
+            steps: 0,
+            finished: false,
+        }
+    }
+}
+
+/// S seeds of one (training world, agent, protocol) trained in lockstep.
+pub struct Trainer<'a> {
+    pub params: DqnParams,
+    pub protocol: Protocol,
+    pub seeds: Vec<Seed<'a>>,
+    device: Device,
+    online: QNet,
+    target: QNet,
+    adam: AdamW,
+    train_obs: &'a Observations,
+    train_legal: &'a Legal,
+    target_obs: &'a [(Observations, Legal)],
+    /// Steps taken by every seed still training.
+    pub t: usize,
+    gradient_steps: usize,
+    pub timers: Timers,
+}
+
+impl<'a> Trainer<'a> {
+    /// `init_rngs[k]` draws seed k's initial θ (θ⁻ = θ).
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        params: DqnParams,
+        protocol: Protocol,
+        seeds: Vec<Seed<'a>>,
+        init_rngs: &mut [Rng],
+        train_obs: &'a Observations,
+        train_legal: &'a Legal,
+        target_obs: &'a [(Observations, Legal)],
+        device: Device,
+    ) -> Result<Trainer<'a>, DqnError> {
+        let (online, vars) = QNet::init(train_obs.grid, init_rngs, &device)?.into_vars()?;
+        let target = online.snapshot()?;
+        // Adam = AdamW without weight decay; candle's defaults β = (0.9, 0.999), ε = 1e-8.
+        let adam = AdamW::new(
+            vars,
+            ParamsAdamW {
+                lr: params.learning_rate,
+                weight_decay: 0.0,
+                ..Default::default()
+            },
+        )?;
+        Ok(Trainer {
+            params,
+            protocol,
+            seeds,
+            device,
+            online,
+            target,
+            adam,
+            train_obs,
+            train_legal,
+            target_obs,
+            t: 0,
+            gradient_steps: 0,
+            timers: Timers::default(),
+        })
+    }
+
+    pub fn done(&self) -> bool {
+        self.seeds.iter().all(|s| s.finished)
+    }
+
+    /// Seed k's Q values of the states `states` of the MDP observed by `obs`.
+    fn q_values(
+        &self,
+        net: &QNet,
+        obs: &Observations,
+        states: &[usize],
+    ) -> Result<Vec<f32>, DqnError> {
+        let n = obs.grid.len();
+        let mut x = Vec::with_capacity(states.len() * n);
+        for &s in states {
+            x.extend_from_slice(obs.get(s));
+        }
+        let g = obs.grid;
+        let x = Tensor::from_vec(
+            x,
+            (
+                net.seeds,
+                states.len() / net.seeds,
+                g.height,
+                g.width,
+                crate::obs::CHANNELS,
+            ),
+            &self.device,
+        )?;
+        Ok(net.forward(&x)?.flatten_all()?.to_vec1::<f32>()?)
+    }
+
+    /// One step of every seed still training, then learning, then the ends of episodes.
+    pub fn tick(&mut self) -> Result<(), DqnError> {
+        let clock = Instant::now();
+        let states: Vec<usize> = self.seeds.iter().map(|s| s.state).collect();
+        let q = self.q_values(&self.online, self.train_obs, &states)?;
+        self.timers.network += clock.elapsed();
+
+        let clock = Instant::now();
+        let eps = epsilon(&self.params, self.t);
+        let max_steps = self.protocol.max_steps;
+        let mut ended = Vec::new();
+        for (k, seed) in self.seeds.iter_mut().enumerate() {
+            if seed.finished {
+                continue;
+            }
+            let mdp = seed.world.mdp;
+            let s = seed.state;
+            let row = choose(
+                mdp,
+                s,
+                &q[k * ACTIONS..(k + 1) * ACTIONS],
+                eps,
+                &mut seed.streams.agent,
+            );
+            let (next, r) = seed.world.step(s, row, &mut seed.streams.env);
+            seed.trace.taken_rows.insert(row);
+            seed.trace.visited_states.insert(next);
+            let terminal = mdp.kind[next].is_terminal();
+            seed.replay.push(Transition {
+                s: s as u32,
+                action: mdp.row_action[row],
+                reward: r as f32,
+                next: next as u32,
+                terminal,
+            });
+            seed.ret += r;
+            seed.state = next;
+            seed.episode_steps += 1;
+            seed.steps += 1;
+            if terminal || seed.episode_steps == max_steps {
+                seed.train_truncated += !terminal as u32;
+                ended.push(k);
+            }
+        }
+        self.t += 1;
+        self.timers.env += clock.elapsed();
+
+        let p = self.params;
+        if self.t >= p.learning_starts && self.t.is_multiple_of(p.train_period) {
+            self.learn()?;
+            self.gradient_steps += 1;
+            if self.gradient_steps.is_multiple_of(p.target_update_period) {
+                let clock = Instant::now();
+                self.target = self.online.snapshot()?;
+                self.timers.network += clock.elapsed();
+            }
+        }
+
+        let per_block = self.protocol.train_episodes_per_block;
+        let total = self.protocol.blocks * per_block;
+        for k in ended {
+            let seed = &mut self.seeds[k];
+            seed.train_returns.push(seed.ret);
+            seed.ret = 0.0;
+            seed.state = 0;
+            seed.episode_steps = 0;
+            seed.episodes += 1;
+            if seed.episodes.is_multiple_of(per_block) {
+                self.test(k)?;
+            }
+            let seed = &mut self.seeds[k];
+            seed.finished = seed.episodes == total;
+        }
+        Ok(())
+    }
+
+    /// One gradient step of every seed on a minibatch from its own replay memory.
+    fn learn(&mut self) -> Result<(), DqnError> {
+        let clock = Instant::now();
+        let (n_seeds, batch) = (self.seeds.len(), self.params.batch_size);
+        let n = self.train_obs.grid.len();
+        let rows = n_seeds * batch;
+        let (mut x, mut x_next) = (Vec::with_capacity(rows * n), Vec::with_capacity(rows * n));
+        let (mut actions, mut rewards) = (Vec::with_capacity(rows), Vec::with_capacity(rows));
+        let (mut discount, mut legal_next) =
+            (Vec::with_capacity(rows), Vec::with_capacity(rows * ACTIONS));
+        for seed in &mut self.seeds {
+            for tr in seed.replay.sample(batch, &mut seed.replay_rng) {
+                x.extend_from_slice(self.train_obs.get(tr.s as usize));
+                x_next.extend_from_slice(self.train_obs.get(tr.next as usize));
+                actions.push(tr.action as u32);
+                rewards.push(tr.reward);
+                discount.push(if tr.terminal {
+                    0.0
+                } else {
+                    self.params.gamma as f32
+                });
+                legal_next.extend_from_slice(self.train_legal.mask(tr.next as usize));
+            }
+        }
+        let g = self.train_obs.grid;
+        let shape = (n_seeds, batch, g.height, g.width, crate::obs::CHANNELS);
+        let dev = &self.device;
+        let x = Tensor::from_vec(x, shape, dev)?;
+        let x_next = Tensor::from_vec(x_next, shape, dev)?;
+        let actions = Tensor::from_vec(actions, (n_seeds, batch, 1), dev)?;
+        let rewards = Tensor::from_vec(rewards, (n_seeds, batch), dev)?;
+        let discount = Tensor::from_vec(discount, (n_seeds, batch), dev)?;
+        let legal_next = Tensor::from_vec(legal_next, (n_seeds, batch, ACTIONS), dev)?;
+        self.timers.replay += clock.elapsed();
+
+        let clock = Instant::now();
+        // y = r + γ (1 − terminal) max_{a' legal} Q(o(s'), a'; θ⁻); θ⁻ is detached.
+        let best_next = masked_max(&self.target.forward(&x_next)?, &legal_next)?;
+        let y = (rewards + (discount * best_next)?)?.detach();
+        let q_taken = self
+            .online
+            .forward(&x)?
+            .gather(&actions, D::Minus1)?
+            .squeeze(D::Minus1)?;
+        // Each seed's mean over its minibatch; summed over seeds, each gradient is its own.
+        let loss = (q_taken - y)?.sqr()?.mean(D::Minus1)?.sum_all()?;
+        self.adam.backward_step(&loss)?;
+        self.timers.network += clock.elapsed();
+        Ok(())
+    }
+
+    /// Seed k's greedy test episodes on every target: no learning, no exploration.
+    fn test(&mut self, k: usize) -> Result<(), DqnError> {
+        let net = self.online.seed(k)?;
+        let (tests, max_steps) = (self.protocol.test_episodes, self.protocol.max_steps);
+        for j in 0..self.seeds[k].targets.len() {
+            let (obs, _) = &self.target_obs[self.seeds[k].targets[j].obs];
+            let mdp = self.seeds[k].targets[j].world.mdp;
+            // Greedy values do not change during a test: each state is evaluated once.
+            let mut cache: Vec<Option<[f32; ACTIONS]>> = vec![None; mdp.n_states()];
+            let (mut total, mut steps, mut truncated) = (0.0, 0u64, 0u32);
+            for _ in 0..tests {
+                let mut s = 0;
+                let mut ended = false;
+                for _ in 0..max_steps {
+                    let q = match cache[s] {
+                        Some(q) => q,
+                        None => {
+                            let clock = Instant::now();
+                            let v = self.q_values(&net, obs, &[s])?;
+                            self.timers.network += clock.elapsed();
+                            let q = [v[0], v[1], v[2], v[3]];
+                            cache[s] = Some(q);
+                            q
+                        }
+                    };
+                    let t = &mut self.seeds[k].targets[j];
+                    let row = choose(mdp, s, &q, 0.0, &mut t.streams.agent);
+                    let (next, r) = t.world.step(s, row, &mut t.streams.env);
+                    total += r;
+                    steps += 1;
+                    s = next;
+                    if mdp.kind[s].is_terminal() {
+                        ended = true;
+                        break;
+                    }
+                }
+                truncated += !ended as u32;
+            }
+            let seed = &mut self.seeds[k];
+            seed.steps += steps;
+            let t = &mut seed.targets[j];
+            t.curve.truncated += truncated;
+            t.curve.scores.push(total / tests as f64);
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,276 @@
+//! Jobs: runs grouped by everything but their seed, each group trained in lockstep; and the
+//! throughput bench.
+
+use std::time::Instant;
+
+use indoor::agents::{Algorithm, DqnParams, Streams};
+use indoor::games::Dynamics;
+use indoor::layout::{Layout, builtin};
+use indoor::run::{Protocol, RunResult, RunSpec, TargetCurve, WorldSpec, Worlds};
+use indoor::seed::{self, stream};
+
+use crate::dqn::{Legal, Seed, Target, Trainer};
+use crate::obs::Observations;
+use crate::{DqnError, Timers, device, validate};
+
+/// Labels of the DQN's own streams, next to the core's `agent` and `env` ones.
+const INIT: u64 = 0x69_6e69_74; // "init"
+const REPLAY: u64 = 0x72_6570_6c61_79; // "replay"
+
+/// How often (in ticks) `should_stop` is polled.
+const POLL_TICKS: usize = 256;
+
+/// Runs a job's DQN runs, the same contract as `indoor::run::run_job`: results in the job's
+/// order, `Ok(None)` if `should_stop` said stop. Runs that differ only by their seed are
+/// trained together, batched; each run's result is the same as if it were trained alone (up
+/// to the summation order of the batched products, see `net`).
+pub fn run_job(
+    runs: &[RunSpec],
+    should_stop: &dyn Fn() -> bool,
+) -> Result<Option<Vec<RunResult>>, DqnError> {
+    let mut params = Vec::with_capacity(runs.len());
+    for (index, r) in runs.iter().enumerate() {
+        match r.agent.algorithm {
+            Algorithm::Dqn(p) => {
+                validate(&p)?;
+                params.push(p);
+            }
+            _ => {
+                return Err(DqnError::NotDqn {
+                    index,
+                    agent: r.agent.name(),
+                });
+            }
+        }
+    }
+    // Group by the spec with its seed blanked.
+    let key = |r: &RunSpec| RunSpec {
+        seed: 0,
+        ..r.clone()
+    };
+    let mut groups: Vec<(RunSpec, Vec<usize>)> = Vec::new();
+    for (i, r) in runs.iter().enumerate() {
+        let k = key(r);
+        match groups.iter_mut().find(|(g, _)| *g == k) {
+            Some((_, members)) => members.push(i),
+            None => groups.push((k, vec![i])),
+        }
+    }
+    let mut results: Vec<Option<RunResult>> = vec![None; runs.len()];
+    for (_, members) in groups {
+        let specs: Vec<&RunSpec> = members.iter().map(|&i| &runs[i]).collect();
+        let Some(out) = run_group(&specs, params[members[0]], should_stop)? else {
+            return Ok(None);
+        };
+        for (i, r) in members.into_iter().zip(out) {
+            results[i] = Some(r);
+        }
+    }
+    Ok(Some(
+        results
+            .into_iter()
+            .map(|r| r.expect("every run was run"))
+            .collect(),
+    ))
+}
+
+/// Observations and legal actions of a world's MDP.
+fn observe(w: &WorldSpec, worlds: &Worlds) -> Result<(Observations, Legal), DqnError> {
+    let layout = Layout::parse(&w.layout, &w.layout_text)
+        .map_err(|e| DqnError::Layout(w.layout.clone(), e))?;
+    let mdp = worlds.mdp(w)?;
+    Ok((Observations::new(&layout, mdp)?, Legal::new(mdp)))
+}
+
+/// Trains runs that differ only by their seed, in lockstep.
+fn run_group(
+    specs: &[&RunSpec],
+    params: DqnParams,
+    should_stop: &dyn Fn() -> bool,
+) -> Result<Option<Vec<RunResult>>, DqnError> {
+    let mut worlds = Worlds::new();
+    for s in specs {
+        worlds.prepare(s)?;
+    }
+    let first = specs[0];
+    let (train_obs, train_legal) = observe(&first.train, &worlds)?;
+    let target_obs = first
+        .targets
+        .iter()
+        .map(|t| observe(t, &worlds))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut seeds = Vec::with_capacity(specs.len());
+    let mut init_rngs = Vec::with_capacity(specs.len());
+    for spec in specs {
+        let id = spec.identity();
+        let ns = spec.noise_seed();
+        let mut targets = Vec::with_capacity(spec.targets.len());
+        for (j, t) in spec.targets.iter().enumerate() {
+            let tid = seed::stable_hash(t.name().as_bytes());
+            targets.push(Target {
+                world: worlds.world(t, ns)?,
+                obs: j,
+                streams: Streams {
+                    agent: seed::rng(&[spec.sweep_seed, stream::AGENT, id, tid]),
+                    env: seed::rng(&[spec.sweep_seed, stream::ENV, id, tid]),
+                },
+                curve: TargetCurve {
+                    target: t.name(),
+                    scores: Vec::with_capacity(spec.protocol.blocks),
+                    truncated: 0,
+                },
+            });
+        }
+        seeds.push(Seed::new(
+            worlds.world(&spec.train, ns)?,
+            Streams {
+                agent: seed::rng(&[spec.sweep_seed, stream::AGENT, id]),
+                env: seed::rng(&[spec.sweep_seed, stream::ENV, id]),
+            },
+            seed::rng(&[spec.sweep_seed, stream::AGENT, id, REPLAY]),
+            targets,
+            &params,
+        ));
+        init_rngs.push(seed::rng(&[spec.sweep_seed, stream::AGENT, id, INIT]));
+    }
+    let mut trainer = Trainer::new(
+        params,
+        first.protocol,
+        seeds,
+        &mut init_rngs,
+        &train_obs,
+        &train_legal,
+        &target_obs,
+        device()?,
+    )?;
+    while !trainer.done() {
+        if trainer.t.is_multiple_of(POLL_TICKS) && should_stop() {
+            return Ok(None);
+        }
+        trainer.tick()?;
+    }
+    Ok(Some(
+        trainer
+            .seeds
+            .into_iter()
+            .map(|s| RunResult {
+                targets: s.targets.into_iter().map(|t| t.curve).collect(),
+                train_returns: s.train_returns,
+                train_truncated: s.train_truncated,
+                visited_states: s.trace.visited_states,
+                taken_rows: s.trace.taken_rows,
+                steps: s.steps,
+            })
+            .collect(),
+    ))
+}
+
+/// Throughput at one number of batched seeds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BenchRow {
+    pub seeds: usize,
+    /// Agent steps (one seed, one environment step, one gradient step) per second.
+    pub steps_per_second: f64,
+    /// Shares of the measured time.
+    pub network_share: f64,
+    pub replay_share: f64,
+    pub env_share: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct BenchReport {
+    pub layout: String,
+    /// Ticks measured per row (after a warm-up of `ticks / 10`).
+    pub ticks: usize,
+    pub rows: Vec<BenchRow>,
+}
+
+/// Measures DQN training throughput on a built-in PacMan layout (random ghost, σ = 0) for
+/// each number of batched seeds: `ticks` lockstep steps with a gradient step every step (the
+/// SPEC 7 network and minibatch; learning starts at once so every step is a learning step).
+pub fn bench(layout: &str, seed_counts: &[usize], ticks: usize) -> Result<BenchReport, DqnError> {
+    let text = builtin(layout).ok_or_else(|| DqnError::NotPacman(layout.to_string()))?;
+    let world = WorldSpec {
+        layout: layout.to_string(),
+        layout_text: text.to_string(),
+        dynamics: Dynamics::Random,
+        sigma: 0.0,
+    };
+    let params = DqnParams {
+        learning_starts: 1,
+        ..DqnParams::default()
+    };
+    // Never finishes within the measured ticks.
+    let protocol = Protocol {
+        blocks: usize::MAX / 2,
+        train_episodes_per_block: 1,
+        test_episodes: 1,
+        max_steps: 1000,
+    };
+    let mut rows = Vec::new();
+    for &n in seed_counts {
+        let specs: Vec<RunSpec> = (0..n as u64)
+            .map(|k| RunSpec {
+                train: world.clone(),
+                targets: vec![world.clone()],
+                agent: indoor::agents::AgentSpec::dqn(params),
+                protocol,
+                sweep_seed: 0,
+                seed: k,
+            })
+            .collect();
+        let mut worlds = Worlds::new();
+        worlds.prepare(&specs[0])?;
+        let (obs, legal) = observe(&world, &worlds)?;
+        let targets = [];
+        let seeds = specs
+            .iter()
+            .map(|s| {
+                Ok(Seed::new(
+                    worlds.world(&world, 0)?,
+                    Streams {
+                        agent: seed::rng(&[s.seed, stream::AGENT]),
+                        env: seed::rng(&[s.seed, stream::ENV]),
+                    },
+                    seed::rng(&[s.seed, REPLAY]),
+                    Vec::new(),
+                    &params,
+                ))
+            })
+            .collect::<Result<Vec<_>, DqnError>>()?;
+        let mut init: Vec<_> = (0..n as u64).map(|k| seed::rng(&[k, INIT])).collect();
+        let mut trainer = Trainer::new(
+            params,
+            protocol,
+            seeds,
+            &mut init,
+            &obs,
+            &legal,
+            &targets,
+            device()?,
+        )?;
+        for _ in 0..ticks / 10 + 1 {
+            trainer.tick()?;
+        }
+        trainer.timers = Timers::default();
+        let clock = Instant::now();
+        for _ in 0..ticks {
+            trainer.tick()?;
+        }
+        let wall = clock.elapsed().as_secs_f64();
+        let t = trainer.timers;
+        let total = (t.network + t.replay + t.env).as_secs_f64();
+        rows.push(BenchRow {
+            seeds: n,
+            steps_per_second: (n * ticks) as f64 / wall,
+            network_share: t.network.as_secs_f64() / total,
+            replay_share: t.replay.as_secs_f64() / total,
+            env_share: t.env.as_secs_f64() / total,
+        });
+    }
+    Ok(BenchReport {
+        layout: layout.to_string(),
+        ticks,
+        rows,
+    })
+}

@@ -1,0 +1,64 @@
+//! Experience replay: a ring of the last `capacity` transitions of one seed. A transition is
+//! stored by state indices of the training MDP, not by observations: an observation is a pure
+//! function of the state (see `obs`), so this is exact and 16 bytes a transition.
+
+use rand::RngExt;
+
+use crate::Rng;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Transition {
+    pub s: u32,
+    /// The action (0..4, North South East West), not the row.
+    pub action: u8,
+    pub reward: f32,
+    pub next: u32,
+    /// The episode ended in a terminal state (a cut by the step cap is not terminal: the
+    /// target still bootstraps on the next state).
+    pub terminal: bool,
+}
+
+#[derive(Debug, Clone)]
+pub struct Replay {
+    capacity: usize,
+    items: Vec<Transition>,
+    /// Where the next transition goes once the ring is full.
+    head: usize,
+}
+
+impl Replay {
+    pub fn new(capacity: usize) -> Replay {
+        Replay {
+            capacity,
+            items: Vec::with_capacity(capacity.min(1 << 16)),
+            head: 0,
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.items.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.items.is_empty()
+    }
+
+    pub fn push(&mut self, t: Transition) {
+        if self.items.len() < self.capacity {
+            self.items.push(t);
+        } else {
+            self.items[self.head] = t;
+            self.head = (self.head + 1) % self.capacity;
+        }
+    }
+
+    /// `n` transitions drawn uniformly, with replacement (as PacmanDQN's `random.sample` is
+    /// close to for a 10^5 memory and a batch of 32).
+    pub fn sample<'a>(
+        &'a self,
+        n: usize,
+        rng: &'a mut Rng,
+    ) -> impl Iterator<Item = &'a Transition> {
+        (0..n).map(move |_| &self.items[rng.random_range(0..self.items.len())])
+    }
+}
