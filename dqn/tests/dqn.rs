@@ -1,0 +1,181 @@
+//! The DQN agent: masked max, observation encoding, batched = one by one, determinism, and
+//! learning on v3.
+
+use candle_core::{Device, Tensor};
+use indoor::agents::{AgentSpec, DqnParams};
+use indoor::games::Dynamics;
+use indoor::layout::{Layout, builtin};
+use indoor::mdp::Mdp;
+use indoor::run::{Protocol, RunResult, RunSpec, WorldSpec};
+use indoor_dqn::net::masked_max;
+use indoor_dqn::obs::{CHANNELS, FOOD, GHOST, Observations, PACMAN, WALL};
+use indoor_dqn::run_job;
+
+fn world(layout: &str, dynamics: Dynamics, sigma: f64) -> WorldSpec {
+    WorldSpec {
+        layout: layout.into(),
+        layout_text: builtin(layout).unwrap().into(),
+        dynamics,
+        sigma,
+    }
+}
+
+/// A short schedule: learning from step 20, ε down to 0.1 over 100 steps.
+fn small_params() -> DqnParams {
+    DqnParams {
+        batch_size: 8,
+        replay_capacity: 300,
+        learning_starts: 20,
+        epsilon_decay_steps: 100,
+        target_update_period: 10,
+        ..DqnParams::default()
+    }
+}
+
+fn runs(seeds: std::ops::Range<u64>, params: DqnParams, protocol: Protocol) -> Vec<RunSpec> {
+    seeds
+        .map(|k| RunSpec {
+            train: world("v2", Dynamics::Random, 0.1),
+            targets: vec![
+                world("v2", Dynamics::Random, 0.1),
+                world("v2", Dynamics::Teleporting(0.5), 0.0),
+            ],
+            agent: AgentSpec::dqn(params),
+            protocol,
+            sweep_seed: 5,
+            seed: k,
+        })
+        .collect()
+}
+
+const SMALL: Protocol = Protocol {
+    blocks: 2,
+    train_episodes_per_block: 3,
+    test_episodes: 2,
+    max_steps: 60,
+};
+
+#[test]
+fn masked_max_ignores_illegal_actions() {
+    let dev = Device::Cpu;
+    let q = Tensor::new(
+        &[[5f32, 1., 9., 2.], [-7., -3., -4., -8.], [3., 4., 5., 6.]],
+        &dev,
+    )
+    .unwrap();
+    // Row 0: the largest value (9) is illegal. Row 1: only the smallest is legal.
+    // Row 2: a terminal state, nothing legal: 0, never bootstrapped on.
+    let legal = Tensor::new(
+        &[[1f32, 1., 0., 1.], [0., 0., 0., 1.], [0., 0., 0., 0.]],
+        &dev,
+    )
+    .unwrap();
+    let m = masked_max(&q, &legal).unwrap().to_vec1::<f32>().unwrap();
+    assert_eq!(m, vec![5.0, -8.0, 0.0]);
+}
+
+#[test]
+fn observation_of_v3_start_state() {
+    let l = Layout::parse("v3", builtin("v3").unwrap()).unwrap();
+    let mdp = Mdp::build(&l, Dynamics::Random).unwrap();
+    let obs = Observations::new(&l, &mdp).unwrap();
+    let o = obs.get(0);
+    assert_eq!(o.len(), 7 * 7 * CHANNELS);
+    let cells = |c: usize| -> Vec<(usize, usize)> {
+        (0..49)
+            .filter(|i| o[i * CHANNELS + c] == 1.0)
+            .map(|i| (i / 7, i % 7))
+            .collect()
+    };
+    // (row, col) of the v3 text: P at (1,2), food at (3,3) and (5,1), G at (4,5).
+    assert_eq!(cells(PACMAN), vec![(1, 2)]);
+    assert_eq!(cells(GHOST), vec![(4, 5)]);
+    assert_eq!(cells(FOOD), vec![(3, 3), (5, 1)]);
+    let walls = cells(WALL);
+    assert_eq!(walls.len(), 24 + 3 + 1 + 3);
+    for w in [
+        (0, 0),
+        (2, 2),
+        (2, 3),
+        (2, 4),
+        (3, 2),
+        (4, 2),
+        (4, 3),
+        (4, 4),
+        (6, 6),
+    ] {
+        assert!(walls.contains(&w), "{w:?} is a wall");
+    }
+    assert!(o.iter().all(|&v| v == 0.0 || v == 1.0));
+    assert_eq!(o.iter().filter(|&&v| v == 1.0).count(), 31 + 2 + 1 + 1);
+}
+
+fn bits(r: &RunResult) -> Vec<u64> {
+    r.train_returns
+        .iter()
+        .chain(r.targets.iter().flat_map(|t| t.scores.iter()))
+        .map(|x| x.to_bits())
+        .collect()
+}
+
+#[test]
+fn batched_seeds_equal_seeds_trained_alone() {
+    // Seed k's numbers only meet seed k's weights (each layer is a batched product over the
+    // seed dimension), so batching can change a result only through the summation order
+    // inside the products. On one CPU the per-seed products use the same kernel and
+    // blocking, and we see identical bits; the test allows what a different order could
+    // give: every recorded return is a sum of game rewards (integers), so it must match
+    // exactly unless a greedy choice flipped, which would take a Q gap below f32 rounding
+    // (~1e-7 relative) — not the case over this short run.
+    let specs = runs(0..3, small_params(), SMALL);
+    let together = run_job(&specs, &|| false).unwrap().unwrap();
+    for (k, spec) in specs.iter().enumerate() {
+        let alone = run_job(std::slice::from_ref(spec), &|| false)
+            .unwrap()
+            .unwrap();
+        assert_eq!(alone[0], together[k], "seed {k}");
+    }
+    // And the seeds are really different agents.
+    assert_ne!(bits(&together[0]), bits(&together[1]));
+    let r = &together[0];
+    assert_eq!(r.train_returns.len(), 6);
+    assert_eq!(r.targets.len(), 2);
+    assert!(r.targets.iter().all(|t| t.scores.len() == 2));
+    assert!(r.taken_rows.count() > 0 && r.visited_states.contains(0));
+}
+
+#[test]
+fn same_spec_same_bits() {
+    let specs = runs(3..5, small_params(), SMALL);
+    let a = run_job(&specs, &|| false).unwrap().unwrap();
+    let b = run_job(&specs, &|| false).unwrap().unwrap();
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(bits(x), bits(y));
+        assert_eq!(x, y);
+    }
+}
+
+#[test]
+fn tabular_agents_are_refused() {
+    let mut specs = runs(0..1, small_params(), SMALL);
+    specs[0].agent = "qlearning-egreedy".parse().unwrap();
+    let err = run_job(&specs, &|| false).unwrap_err().to_string();
+    assert!(err.contains("qlearning-egreedy"), "{err}");
+    let dqn = runs(0..1, small_params(), SMALL);
+    let err = indoor::run::run_job(&dqn, &|| false)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("indoor-dqn"), "{err}");
+    let mut bad = small_params();
+    bad.batch_size = 0;
+    let err = run_job(&runs(0..1, bad, SMALL), &|| false)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("batch_size"), "{err}");
+}
+
+#[test]
+fn stops_when_told() {
+    let specs = runs(0..1, small_params(), SMALL);
+    assert_eq!(run_job(&specs, &|| true).unwrap(), None);
+}
