@@ -14,8 +14,8 @@ use crate::obs::Observations;
 use crate::{DqnError, Timers, device, validate};
 
 /// Labels of the DQN's own streams, next to the core's `agent` and `env` ones.
-const INIT: u64 = 0x69_6e69_74; // "init"
-const REPLAY: u64 = 0x72_6570_6c61_79; // "replay"
+const INIT: u64 = 0x696e_6974; // "init"
+const REPLAY: u64 = 0x7265_706c_6179; // "replay"
 
 /// How often (in ticks) `should_stop` is polled.
 const POLL_TICKS: usize = 256;
