@@ -13,6 +13,16 @@
 //! 70 / 105 ms (and that backend is deprecated upstream). burn's new `flex` backend measured
 //! 6.3 / 9.2 ms and is the candidate to switch to once its API settles.
 //!
+//! Throughput (`bench`, v2, one thread, on the shared 2-core machine under load): 18 agent
+//! steps/s for 1 seed, 14.5 for 10 batched seeds, 10.9 for 50: a step (one environment step
+//! and one gradient step) is ~99.9 % network. Batching gives no gain on the CPU: candle's
+//! cost here is per element (the 401k-weight dense layer, its gradient, Adam), not per
+//! operation. It keeps one code path for the CPU and a GPU, where the batch is what pays.
+//!
+//! Wiring: the sweep planner (`indoor::plan`) overwrites an agent's `alpha`, `gamma` and
+//! ε with the sweep's tabular values; for DQN those fields are only mirrors, and the
+//! hyper-parameters that count are `Algorithm::Dqn(DqnParams)`.
+//!
 //! Determinism: a run's numbers are a pure function of its spec on one machine and thread
 //! count (`RAYON_NUM_THREADS`, which candle's matrix products read). Another CPU (other SIMD
 //! width, so other summation order inside the products) may give other low bits, and from
