@@ -123,8 +123,12 @@ impl Variant {
         1 << self as u16
     }
 
-    /// Whether the variant changes anything for this game and learning rule.
+    /// Whether the variant changes anything for this game and learning rule. The DQN agent
+    /// runs in the exact model only (its crate plays the exact worlds): no variant acts on it.
     pub fn applies_to(self, game: GameKind, algorithm: Algorithm) -> bool {
+        if matches!(algorithm, Algorithm::Dqn(_)) {
+            return false;
+        }
         match self {
             Variant::Jump | Variant::TeleportNoop => game == GameKind::Pacman,
             Variant::SarsaUpdate | Variant::SarsaTestLearning => algorithm == Algorithm::Sarsa,

@@ -36,6 +36,9 @@ pub struct SweepFile {
     pub protocol: ProtocolFile,
     #[serde(default)]
     pub hyper: HyperFile,
+    /// The DQN agent's hyper-parameters (SPEC 7 defaults), for `dqn-egreedy`.
+    #[serde(default)]
+    pub dqn: crate::agents::DqnParams,
     /// SPEC 5.2 noise comparisons: target = dynamics at σ, L on it, G on σ = 0.
     #[serde(default)]
     pub noise: Vec<NoiseGroup>,
@@ -390,6 +393,18 @@ fn resolve(
         let mut a: AgentSpec = name
             .parse()
             .map_err(|e: crate::agents::UnknownAgent| bad("agents", e.to_string()))?;
+        if let crate::agents::Algorithm::Dqn(_) = a.algorithm {
+            if let Some((name, expected)) = f.dqn.problem() {
+                return Err(bad(&format!("dqn.{name}"), format!("must be {expected}")));
+            }
+            // The DQN agent's own values count; alpha, gamma and ε only mirror them.
+            a = AgentSpec::dqn(f.dqn);
+            if agents.contains(&a) {
+                return Err(bad("agents", format!("{name} is listed twice")));
+            }
+            agents.push(a);
+            continue;
+        }
         a.alpha = h.alpha;
         a.gamma = h.gamma;
         a.exploration = match a.exploration {

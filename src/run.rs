@@ -241,6 +241,8 @@ pub enum RunError {
         "sarsa-test-learning: a run learns during its tests, so it is tested on one target (the authors train one agent per target), got {0} targets"
     )]
     TestLearningTargets(usize),
+    #[error("agent {0} is not tabular: DQN runs are run by indoor-dqn")]
+    NotTabular(&'static str),
 }
 
 /// The models a set of runs needs, each built once: MDPs, δ-environments, and the row
@@ -360,6 +362,16 @@ impl Worlds {
             noise_sign(fidelity),
             noise_seed,
         )?))
+    }
+
+    /// The world `w` of the exact model as seed `noise_seed` meets it: its MDP and, if noisy,
+    /// that seed's δ draw (prepared before). For learners outside this crate (`indoor-dqn`).
+    pub fn exact_world<'a>(
+        &'a self,
+        w: &WorldSpec,
+        noise_seed: u64,
+    ) -> Result<World<'a>, RunError> {
+        self.world(w, noise_seed, Fidelity::EXACT, None)
     }
 
     /// The world to play in; `per_episode` is its [`Worlds::episode_noise`].
@@ -490,6 +502,9 @@ fn validate(spec: &RunSpec, fidelity: Fidelity) -> Result<(), RunError> {
     if fidelity.contains(Variant::SarsaTestLearning) && spec.targets.len() != 1 {
         return Err(RunError::TestLearningTargets(spec.targets.len()));
     }
+    if matches!(spec.agent.algorithm, Algorithm::Dqn(_)) {
+        return Err(RunError::NotTabular(spec.agent.name()));
+    }
     Ok(())
 }
 
@@ -503,12 +518,13 @@ enum Learner {
 }
 
 impl Learner {
-    fn of(algorithm: Algorithm, fidelity: Fidelity) -> Learner {
-        match algorithm {
+    fn of(agent: &AgentSpec, fidelity: Fidelity) -> Result<Learner, RunError> {
+        Ok(match agent.algorithm {
             Algorithm::QLearning => Learner::QLearning,
             Algorithm::Sarsa if fidelity.contains(Variant::SarsaUpdate) => Learner::SarsaAuthors,
             Algorithm::Sarsa => Learner::Sarsa,
-        }
+            Algorithm::Dqn(_) => return Err(RunError::NotTabular(agent.name())),
+        })
     }
 
     /// One episode, with the Q values of a state in its own rows or found through `keys`.
@@ -585,7 +601,7 @@ pub fn run(spec: &RunSpec, worlds: &Worlds) -> Result<RunResult, RunError> {
     } else {
         p.max_steps
     };
-    let learner = Learner::of(spec.agent.algorithm, fidelity);
+    let learner = Learner::of(&spec.agent, fidelity)?;
     let test_learning = fidelity.contains(Variant::SarsaTestLearning);
     let aliased = fidelity.contains(Variant::AliasedBall);
     let id = spec.identity();

@@ -560,6 +560,7 @@ fn keyed_learners_with_their_own_rows_are_the_plain_learners() {
                         &mut trace(&mdp),
                     );
                 }
+                Algorithm::Dqn(_) => unreachable!("only tabular learners are listed"),
             }
         }
         assert_eq!(q1, q2);
@@ -759,6 +760,7 @@ fn learners_end_the_episode_where_a_jump_ends_it() {
                 Algorithm::Sarsa => {
                     sarsa::train_episode(&mut q, &ep, &mut streams, &mut trace(&mdp))
                 }
+                Algorithm::Dqn(_) => unreachable!("only tabular learners are listed"),
             };
             assert_eq!((out.ret, out.truncated), (r, !done));
             // Q(s', ·) is c everywhere, so the bootstrap is γc unless the episode ended.

@@ -7,7 +7,6 @@ use clap::Parser;
 
 use indoor::exit::Exit;
 use indoor::plan::{Job, JobOutcome};
-use indoor::run::run_job;
 use indoor_bus::{
     BusError, PROTOCOL_VERSION, WorkerBus, WorkerOptions, decode_payload, encode_payload,
 };
@@ -134,7 +133,7 @@ fn execute(bytes: &[u8], bus: &WorkerBus, args: &Args) -> Option<Vec<u8>> {
                 }
                 return None;
             } else {
-                match run_job(&job.runs, &stop) {
+                match indoor_dqn::run_any_job(&job.runs, &stop) {
                     Ok(Some(results)) => Ok(results),
                     Ok(None) => return None,
                     Err(e) => Err(e.to_string()),

@@ -7,8 +7,9 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use indoor::agents::AgentSpec;
-use indoor::run::{Protocol, RunSpec, WorldSpec, run_job};
+use indoor::run::{Protocol, RunSpec, WorldSpec};
 use indoor::stats;
+use indoor_dqn::run_any_job as run_job;
 
 use crate::model::{load_layout, parse_dynamics, parse_fidelity};
 

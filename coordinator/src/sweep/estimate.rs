@@ -6,7 +6,8 @@ use std::time::Instant;
 use anyhow::Result;
 
 use indoor::plan::{Job, Plan, Sweep};
-use indoor::run::{Protocol, RunSpec, run_job};
+use indoor::run::{Protocol, RunSpec};
+use indoor_dqn::run_any_job as run_job;
 
 /// Times, per layout, the first job's first seeds at two short protocols, fits
 /// time = setup + blocks × per-block cost, and scales that to every job of the layout.

@@ -9,7 +9,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use rayon::prelude::*;
 
-use indoor::run::run_job;
+use indoor_dqn::run_any_job as run_job;
 
 use crate::sweep::config::{load_sweep, sweep_path};
 
