@@ -2,7 +2,9 @@
 //!
 //! Every failure the user can cause (a bad layout, dynamics, σ, an unwritable directory) is
 //! reported as one line `error: ...` on stderr with [`Exit::BadInput`]; clap's usage errors
-//! exit with the same status. The exit statuses are the table of [`indoor::exit`].
+//! exit with the same status. A failure of the medium (disk full, quota, an I/O error: see
+//! [`indoor::exit::is_io_failure`]) is [`Exit::Io`] instead. The exit statuses are the table
+//! of [`indoor::exit`].
 
 use std::io::Write;
 use std::process::ExitCode;
@@ -35,9 +37,28 @@ fn main() -> ExitCode {
             // `{:#}` joins the context chain on one line: "what: why".
             let message = format!("{e:#}").replace('\n', " ");
             let _ = writeln!(std::io::stderr(), "error: {message}");
-            Exit::BadInput.into()
+            if is_io_failure(&e) {
+                Exit::Io.into()
+            } else {
+                Exit::BadInput.into()
+            }
         }
     }
+}
+
+/// Whether the error's cause is the medium failing (the disk filled up, a quota, an I/O
+/// error), from `std::io` or from SQLite (which reports a full disk as `SQLITE_FULL`).
+fn is_io_failure(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(indoor::exit::is_io_failure)
+            || c.downcast_ref::<rusqlite::Error>().is_some_and(|s| {
+                matches!(
+                    s.sqlite_error_code(),
+                    Some(rusqlite::ErrorCode::DiskFull | rusqlite::ErrorCode::SystemIoFailure)
+                )
+            })
+    })
 }
 
 fn is_broken_pipe(e: &anyhow::Error) -> bool {

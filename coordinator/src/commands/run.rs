@@ -36,6 +36,11 @@ pub struct RunArgs {
     /// Give the jobs that failed in an earlier run another set of attempts.
     #[arg(long)]
     pub retry_failed: bool,
+    /// Delete the results of jobs that no longer match their checksums (damaged in the file
+    /// after they were written; `indoor status --check` names them) and do those jobs again.
+    /// Without it, a resume refuses such a store.
+    #[arg(long)]
+    pub rerun_damaged: bool,
     /// Do not write the report at the end.
     #[arg(long)]
     pub no_report: bool,
@@ -80,6 +85,7 @@ pub fn execute(args: &RunArgs) -> Result<Exit> {
         lease: Duration::from_secs_f64(args.lease_seconds.clamp(1.0, 365.0 * 86_400.0)),
         max_attempts: args.max_attempts,
         retry_failed: args.retry_failed,
+        rerun_damaged: args.rerun_damaged,
         worker_args: args.worker_args.clone(),
         shard,
     };

@@ -1,17 +1,19 @@
 //! `indoor status [STORE]`: a sweep's progress from its store (while it runs or after): jobs by
-//! state, leases, failures; `--check` also checks the database file for damage.
+//! state, leases, failures; `--check` also checks the database file for damage, and every done
+//! job's results against their checksum (naming the damaged jobs; exit 2 if there are any).
 
 use anyhow::Result;
 use clap::Args;
 
 use crate::commands::StoreArgs;
-use crate::store::Store;
+use crate::store::{Access, Store, StoreError};
 
 #[derive(Debug, Args)]
 pub struct StatusArgs {
     #[command(flatten)]
     pub store: StoreArgs,
-    /// Also check the whole database file for damage (SQLite integrity check).
+    /// Also check the whole database file for damage (SQLite integrity check) and every done
+    /// job's results against their checksum.
     #[arg(long)]
     pub check: bool,
 }
@@ -19,9 +21,50 @@ pub struct StatusArgs {
 pub fn execute(args: &StatusArgs) -> Result<()> {
     let path = args.store.path()?;
     let store = Store::open_read_only(&path)?;
+    if store.access() == Access::Immutable {
+        say!(
+            "opened   read-only medium: the store's folder cannot be written, so it was read immutable (nothing written beside it)"
+        );
+    }
+    if store.schema_version() < 2 {
+        say!(
+            "schema   version {} (made by an older indoor, before result checksums): its results cannot be verified",
+            store.schema_version()
+        );
+    }
     if args.check {
         store.check_integrity()?;
         say!("integrity ok");
+        let check = store.verify_results()?;
+        if !check.checksums {
+            say!(
+                "checksums none in a version {} store: results not verified",
+                store.schema_version()
+            );
+        } else if check.damaged.is_empty() {
+            say!(
+                "checksums ok: the results of {} done jobs match",
+                check.verified
+            );
+        } else {
+            for d in &check.damaged {
+                say!(
+                    "  damaged {}{}: {}",
+                    d.job_id,
+                    if d.layout.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" ({})", d.layout)
+                    },
+                    d.reason
+                );
+            }
+            return Err(StoreError::Damaged {
+                path,
+                jobs: check.damaged.into_iter().map(|d| d.job_id).collect(),
+            }
+            .into());
+        }
     }
     let info = store.sweep_info()?;
     let counts = store.counts()?;

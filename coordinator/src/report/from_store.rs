@@ -1,6 +1,9 @@
 //! The report of a sweep's store: read the sweep as it was run and its results, analyse them,
 //! write the report. Used by `indoor report` and at the end of `indoor run`; works on a partial
-//! sweep.
+//! sweep. The sweep comes from the store itself (`meta.sweep`), so the report needs neither the
+//! sweep file nor its layout files, nor a particular working folder; stores made before it was
+//! recorded fall back to re-reading the stored config text (layouts resolved again, checked
+//! by the fingerprint).
 
 use std::path::{Path, PathBuf};
 
@@ -47,14 +50,17 @@ fn record(r: &StoredRun) -> RunRecord {
 pub fn write_for_store(store_path: &Path, out: Option<PathBuf>) -> Result<PathBuf> {
     let store = Store::open_read_only(store_path)?;
     let info = store.sweep_info()?;
-    // The sweep as it was run: its file's text and overrides as stored; layouts are
-    // resolved again, and the fingerprint proves they did not change.
-    let sweep = parse_sweep_file(
-        Path::new(&info.config_path),
-        &info.config_text,
-        &info.overrides,
-    )
-    .with_context(|| format!("re-reading the sweep stored in {}", store_path.display()))?;
+    let sweep = match store.stored_sweep()? {
+        Some(sweep) => sweep,
+        // An older store: the sweep file's text and overrides as stored; layouts are
+        // resolved again, and the fingerprint proves they did not change.
+        None => parse_sweep_file(
+            Path::new(&info.config_path),
+            &info.config_text,
+            &info.overrides,
+        )
+        .with_context(|| format!("re-reading the sweep stored in {}", store_path.display()))?,
+    };
     if sweep.fingerprint() != info.fingerprint {
         bail!(
             "the layouts of the sweep in {} changed since it ran (fingerprint {} now, {} then)",

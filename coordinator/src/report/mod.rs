@@ -92,11 +92,11 @@ pub fn page_file(set: usize, name: &str) -> String {
     }
 }
 
-/// Writes the report into `out_dir` (created if missing) and returns the path of
-/// `index.html`: one page per variant set (the first is `index.html`, which also holds the
-/// claims table), `summary.csv`, `curves.csv`, `exploration.csv` (every set, with a
-/// `fidelity` column), `claims.csv` and `report.json`. Each file is written to a temporary
-/// name first and renamed, so a reader never sees half a file.
+/// Writes the report as the folder `out_dir` and returns the path of `index.html`: one page per
+/// variant set (the first is `index.html`, which also holds the claims table), `summary.csv`,
+/// `curves.csv`, `exploration.csv` (every set, with a `fidelity` column), `claims.csv` and
+/// `report.json`. All or nothing ([`replace_folder`]): a previous report there stays whole
+/// until the new one is complete, and a failure (a full disk) leaves it as it was.
 pub fn write_report(
     sweep: &Sweep,
     analyses: &[Analysis],
@@ -135,22 +135,107 @@ pub fn write_report(
         };
         files.push((sets[i].1.clone(), html::page(sweep, analysis, info, &ctx)));
     }
-    for (name, text) in &files {
-        write_atomically(&out_dir.join(name), text.as_bytes())?;
-    }
+    replace_folder(out_dir, &files)?;
     Ok(out_dir.join("index.html"))
 }
 
-fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = path.with_extension(format!(
-        "{}.tmp",
-        path.extension().and_then(|e| e.to_str()).unwrap_or("")
-    ));
-    std::fs::write(&tmp, bytes).with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("cannot move {} to {}", tmp.display(), path.display())
-    })
+/// Whether a file name is one a report writes (or an older indoor's `NAME.tmp` leftover of
+/// one): only a folder of such files is replaced.
+fn is_report_file(name: &str) -> bool {
+    let name = name.strip_suffix(".tmp").unwrap_or(name);
+    matches!(
+        name,
+        "index.html"
+            | "summary.csv"
+            | "curves.csv"
+            | "exploration.csv"
+            | "claims.csv"
+            | "report.json"
+    ) || (name.starts_with("fidelity-") && name.ends_with(".html"))
+}
+
+/// Makes `out` the folder of `files`, all or nothing. They are written (and fsynced) into a
+/// fresh folder beside it, `.NAME.report-PID-...`; only when all are there is it renamed to
+/// `out`, the previous report first moved aside (`.NAME.replaced-PID-...`) and then removed.
+/// A failure while writing (a full disk) removes the new folder and leaves the old report
+/// as it was. A kill leaves at worst those two folders, each whole (and between the two
+/// renames no `out`): the next report removes them once their writer is dead. An existing
+/// `out` that holds anything but a report's files is refused untouched: it is the user's.
+fn replace_folder(out: &Path, files: &[(String, String)]) -> Result<()> {
+    use std::fs;
+    let exists = match fs::symlink_metadata(out) {
+        Ok(m) if m.is_dir() => true,
+        Ok(_) => anyhow::bail!(
+            "cannot write the report as {}: a file of that name is in the way",
+            out.display()
+        ),
+        // Missing, or a path through a file: the parent's creation below says which.
+        Err(_) => false,
+    };
+    if exists {
+        let entries = fs::read_dir(out)
+            .with_context(|| format!("cannot read the report directory {}", out.display()))?;
+        for e in entries {
+            let e =
+                e.with_context(|| format!("cannot read the report directory {}", out.display()))?;
+            let name = e.file_name().to_string_lossy().into_owned();
+            if !(e.file_type().is_ok_and(|t| t.is_file()) && is_report_file(&name)) {
+                anyhow::bail!(
+                    "the report directory {} holds {name}, which is not part of a report; the folder is replaced whole, so name an empty or new one with --out",
+                    out.display()
+                );
+            }
+        }
+    }
+    let Some(name) = out.file_name().map(|n| n.to_string_lossy().into_owned()) else {
+        anyhow::bail!("cannot write a report as {}: name a folder", out.display());
+    };
+    let parent = match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    fs::create_dir_all(&parent)
+        .with_context(|| format!("cannot create the report directory {}", parent.display()))?;
+    crate::leftovers::remove_dead(out, &["report", "replaced"]);
+    let tmp = parent.join(crate::leftovers::temp_name(&name, "report"));
+    fs::create_dir(&tmp)
+        .with_context(|| format!("cannot create the report directory {}", tmp.display()))?;
+    let written = files.iter().try_for_each(|(file, text)| {
+        let path = tmp.join(file);
+        fs::File::create(&path)
+            .and_then(|mut f| {
+                use std::io::Write;
+                f.write_all(text.as_bytes())?;
+                f.sync_all()
+            })
+            .with_context(|| format!("cannot write {}", out.join(file).display()))
+    });
+    let sync = |dir: &Path| fs::File::open(dir).and_then(|d| d.sync_all());
+    let moved = written.and_then(|()| {
+        sync(&tmp).with_context(|| format!("cannot write {}", out.display()))?;
+        if !exists {
+            return fs::rename(&tmp, out)
+                .with_context(|| format!("cannot move the new report to {}", out.display()));
+        }
+        let aside = parent.join(crate::leftovers::temp_name(&name, "replaced"));
+        fs::rename(out, &aside)
+            .with_context(|| format!("cannot move the old report {} aside", out.display()))?;
+        if let Err(e) = fs::rename(&tmp, out) {
+            // Put the old one back: the user keeps a whole report.
+            let _ = fs::rename(&aside, out);
+            return Err(e)
+                .with_context(|| format!("cannot move the new report to {}", out.display()));
+        }
+        // The new report is in place; the old one is only a leftover now.
+        let _ = fs::remove_dir_all(&aside);
+        Ok(())
+    });
+    if let Err(e) = moved {
+        let _ = fs::remove_dir_all(&tmp);
+        return Err(e);
+    }
+    let _ = sync(&parent);
+    Ok(())
 }
 
 #[cfg(test)]

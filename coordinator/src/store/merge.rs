@@ -3,10 +3,12 @@
 //!
 //! Rules: every shard of one sweep (same fingerprint, same N), each exactly once, each whole
 //! (all its planned jobs in it) and undamaged (a full integrity check), and finished (no
-//! pending or leased job) unless the caller allows otherwise. The rows of `jobs`, `runs` and
-//! `run_targets` are copied as they are: the digest hashes those values, so the merged store
-//! has the digest of the same sweep run on one machine; shards numbered their jobs as the
-//! whole plan does, so the merged jobs keep plan order. The shards' sessions are copied too,
+//! pending or leased job) unless the caller allows otherwise, its results matching their
+//! checksums. The rows of `jobs`, `runs` and `run_targets` are copied as they are: the digest
+//! hashes those values, so the merged store has the digest of the same sweep run on one
+//! machine; shards numbered their jobs as the whole plan does, so the merged jobs keep plan
+//! order. The checksums are carried over (they were just verified); a shard of schema version
+//! 1 has none, and its done jobs' checksums are computed from the copied rows. The shards' sessions are copied too,
 //! and `meta.merged_from` records every shard (store, sweep id, hosts, sessions).
 //!
 //! Crash safety as for a new store: the merged store is built under a temporary name beside
@@ -59,8 +61,10 @@ pub fn merge_shards(
     let mut stores: Vec<ShardStore> = Vec::new();
     for path in shards {
         let store = Store::open_read_only(path)?;
-        // Every page, not only the small tables: a damaged shard must not be merged.
+        // Every page, not only the small tables, and every result against its checksum: a
+        // damaged shard must not be merged.
         store.check_integrity()?;
+        store.ensure_undamaged()?;
         let info = store.sweep_info()?;
         let Some(shard) = store.shard_info()? else {
             return Err(refuse(
@@ -183,6 +187,16 @@ pub fn merge_shards(
         }
     }
     let replaced = check_out(out, &first.info.fingerprint)?;
+    open::remove_dead_leftovers(out);
+    // The resolved sweep, from the first shard that recorded it (shards of older stores
+    // did not: the merged store then falls back to its config as they do).
+    let mut sweep_json = None;
+    for s in by_index.values() {
+        if let Some(j) = Store::open_read_only(&s.path)?.meta("sweep")? {
+            sweep_json = Some(j);
+            break;
+        }
+    }
 
     let init = SweepInit {
         sweep_id: sweep_id(&first.info.fingerprint),
@@ -196,6 +210,7 @@ pub fn merge_shards(
         versions: first.info.versions.clone(),
         host: host_name(),
         shard: None,
+        sweep_json,
     };
     let io = |path: &Path, source| StoreError::Io {
         path: path.to_path_buf(),
@@ -210,10 +225,7 @@ pub fn merge_shards(
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "store".into());
-    let nanos = SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.subsec_nanos());
-    let tmp = dir.join(format!(".{name}.merging-{}-{nanos}", std::process::id()));
+    let tmp = dir.join(crate::leftovers::temp_name(&name, "merging"));
     let remove = |p: &Path| {
         for suffix in ["", "-wal", "-shm", "-journal"] {
             let _ = fs::remove_file(sibling(p, suffix));
@@ -297,27 +309,12 @@ fn read_comparisons(store: &Store) -> Result<Vec<ComparisonRow>> {
     rows.collect::<rusqlite::Result<_>>().at(&store.path)
 }
 
-/// A path as an SQLite URI filename (`file:` with percent-escapes), so that a shard is
-/// attached read-only (`mode=ro`).
-fn uri(path: &Path) -> String {
-    let abs = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
-    let mut s = String::from("file:");
-    for b in abs.as_os_str().as_encoded_bytes() {
-        match b {
-            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'.' | b'_' | b'~' | b'/' => {
-                s.push(*b as char)
-            }
-            _ => s.push_str(&format!("%{b:02X}")),
-        }
-    }
-    s.push_str("?mode=ro");
-    s
-}
-
-/// The columns of a table of the (new) store, in schema order.
-fn columns(conn: &Connection, path: &Path, table: &str) -> Result<Vec<String>> {
+/// The columns of a table of a database (`main`, `shard`), in schema order.
+fn columns(conn: &Connection, path: &Path, schema: &str, table: &str) -> Result<Vec<String>> {
     let mut stmt = conn
-        .prepare(&format!("SELECT name FROM pragma_table_info('{table}')"))
+        .prepare(&format!(
+            "SELECT name FROM pragma_table_info('{table}', '{schema}')"
+        ))
         .at(path)?;
     let rows = stmt.query_map([], |r| r.get(0)).at(path)?;
     rows.collect::<rusqlite::Result<_>>().at(path)
@@ -337,7 +334,7 @@ fn fill(tmp: &Path, shards: &[&ShardStore]) -> Result<()> {
     conn.pragma_update(None, "synchronous", "FULL").at(tmp)?;
     let mut provenance = Vec::new();
     for s in shards {
-        conn.execute("ATTACH DATABASE ?1 AS shard", [uri(&s.path)])
+        conn.execute("ATTACH DATABASE ?1 AS shard", [uri(&s.path, "mode=ro")])
             .map_err(|e| sql_error(&s.path, e))?;
         let tx = conn
             .transaction_with_behavior(TransactionBehavior::Immediate)
@@ -357,12 +354,37 @@ fn fill(tmp: &Path, shards: &[&ShardStore]) -> Result<()> {
             });
         }
         for table in ["jobs", "runs", "run_targets"] {
-            let cols = columns(&tx, tmp, table)?.join(", ");
+            // The columns both have: a version 1 shard's `jobs` lacks `results_checksum`.
+            let theirs = columns(&tx, &s.path, "shard", table)?;
+            let cols = columns(&tx, tmp, "main", table)?
+                .into_iter()
+                .filter(|c| theirs.contains(c))
+                .collect::<Vec<_>>()
+                .join(", ");
             tx.execute(
                 &format!("INSERT INTO main.{table} ({cols}) SELECT {cols} FROM shard.{table}"),
                 [],
             )
             .at(&s.path)?;
+        }
+        let unsummed: Vec<String> = {
+            let mut stmt = tx
+                .prepare(
+                    "SELECT job_id FROM main.jobs WHERE state = 'done' AND results_checksum IS NULL",
+                )
+                .at(tmp)?;
+            stmt.query_map([], |r| r.get(0))
+                .at(tmp)?
+                .collect::<rusqlite::Result<_>>()
+                .at(tmp)?
+        };
+        for job_id in unsummed {
+            let checksum = results::job_checksum(&tx, tmp, &job_id)?;
+            tx.execute(
+                "UPDATE main.jobs SET results_checksum = ?2 WHERE job_id = ?1",
+                params![job_id, checksum],
+            )
+            .at(tmp)?;
         }
         tx.execute(
             "INSERT INTO main.sessions (opened, started_at_ms, host, pid, git_commit, versions)

@@ -4,9 +4,11 @@
 //!
 //! Crash safety rests on three rules. A new store is built under a temporary name and
 //! linked into place only when complete, so a file at the store's path is either a whole
-//! store or not ours. A job becomes done in the same transaction that writes its results,
-//! and every commit is fsynced (`synchronous = FULL`). A file that is not ours, of another
-//! schema version, or damaged is refused before anything is written to it.
+//! store or not ours. A job becomes done in the same transaction that writes its results
+//! and their checksum, and every commit is fsynced (`synchronous = FULL`). A file that is
+//! not ours, of another schema version, or damaged is refused before anything is written to
+//! it; results that no longer match their checksum (damage SQLite cannot see) are named and
+//! never used.
 
 //! | module | what |
 //! |---|---|
@@ -27,7 +29,7 @@ mod schema;
 mod tests;
 
 use std::collections::BTreeMap;
-use std::fs::{self, File, OpenOptions};
+use std::fs::{self, File};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
@@ -37,7 +39,7 @@ use indoor::run::{RunResult, RunSpec};
 use rusqlite::{Connection, ErrorCode, OpenFlags, OptionalExtension, TransactionBehavior, params};
 
 pub use merge::{MergeOptions, MergeSummary, merge_shards};
-pub use schema::{APPLICATION_ID, SCHEMA_VERSION};
+pub use schema::{APPLICATION_ID, OLDEST_READABLE_VERSION, SCHEMA_VERSION};
 
 /// How long a reader or the writer waits for a lock held by the other side.
 const BUSY_TIMEOUT: Duration = Duration::from_secs(10);
@@ -58,14 +60,39 @@ pub enum StoreError {
         found: u32,
         expected: u32,
     },
+    #[error(
+        "{}: a store of schema version {found}, made by an older indoor (without result checksums): status, digest and report read it, but this indoor writes only version {expected} stores; finish the sweep with the indoor that made it, or name a new store (--set store=PATH); the file was left untouched",
+        path.display()
+    )]
+    OldSchema {
+        path: PathBuf,
+        found: u32,
+        expected: u32,
+    },
     #[error("{}: the store is corrupted: {reason}", path.display())]
     Corrupt { path: PathBuf, reason: String },
     #[error(
-        "{}: another coordinator is writing this store (it holds {})",
+        "{}: {} job(s) whose stored results do not match their checksum (damaged after they were written): {}; `indoor run CONFIG --rerun-damaged` (with the store's --set store=...) deletes their results and does them again",
         path.display(),
-        lock.display()
+        jobs.len(),
+        list_keys(jobs)
     )]
-    Locked { path: PathBuf, lock: PathBuf },
+    Damaged {
+        path: PathBuf,
+        /// The damaged jobs' ids, in plan order.
+        jobs: Vec<String>,
+    },
+    #[error(
+        "{}: another coordinator is writing this store (it holds the lock on the file itself, whichever name it opened it by: the same path, a hard link or a symlink)",
+        path.display()
+    )]
+    Locked { path: PathBuf },
+    #[error(
+        "{}: the store's folder cannot be written (read-only medium) and a write-ahead log with changes not yet in the store is beside it ({}), which SQLite cannot read there; copy the store with its -wal file to a writable folder",
+        path.display(),
+        wal.display()
+    )]
+    UnreadableWal { path: PathBuf, wal: PathBuf },
     #[error(
         "the sweep config differs from the one this store was made for ({} key(s) differ: {}); run the original config to resume, or name a new store (--set store=PATH)",
         differing_keys.len(),
@@ -164,6 +191,10 @@ pub struct SweepInit {
     pub host: String,
     /// Set when the store holds one shard of the sweep (recorded in `meta`).
     pub shard: Option<ShardInfo>,
+    /// The resolved sweep (`Sweep` as JSON, layouts' texts included), recorded in `meta` so
+    /// that the store alone makes its report, from any folder, whatever became of the sweep
+    /// and layout files.
+    pub sweep_json: Option<String>,
 }
 
 /// Which part of a sweep a shard store holds: `meta` rows `shard`, `shard_jobs` and
@@ -233,6 +264,7 @@ impl SweepInit {
             versions: BTreeMap::new(),
             host: host_name(),
             shard: None,
+            sweep_json: Some(json(sweep)),
         }
     }
 }
@@ -261,6 +293,14 @@ pub struct SweepInfo {
     pub host: String,
     pub started_at_ms: i64,
     pub finished_at_ms: Option<i64>,
+}
+
+/// What resuming a store may do to its existing results.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ResumeOptions {
+    /// Open a store whose results do not all match their checksums (to redo those jobs)
+    /// instead of refusing it.
+    pub rerun_damaged: bool,
 }
 
 /// How `create_or_open` found the store.
@@ -351,12 +391,47 @@ pub struct StoredRun {
     pub targets: Vec<StoredCurve>,
 }
 
+/// A done job whose results cannot be trusted (see [`Store::verify_results`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DamagedJob {
+    pub job_id: String,
+    /// None for results of a job id the `jobs` table does not hold.
+    pub ordinal: Option<u64>,
+    pub layout: String,
+    pub reason: String,
+}
+
+/// What [`Store::verify_results`] found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResultCheck {
+    /// False for a store of schema version 1, which has no checksums: nothing was verified.
+    pub checksums: bool,
+    /// Done jobs whose results matched their checksum.
+    pub verified: u64,
+    /// In plan order (results of unknown jobs last).
+    pub damaged: Vec<DamagedJob>,
+}
+
+/// How a reader got at the store's file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Access {
+    /// Read-write (the coordinator).
+    Write,
+    /// Read-only, with SQLite's usual locking (readers follow a running sweep).
+    Read,
+    /// On a read-only medium where SQLite cannot make the store's `-shm` file: opened
+    /// `immutable=1` (no locking, no write-ahead log: there is none to read).
+    Immutable,
+}
+
 /// The sweep store. Methods that write need a store from `create_or_open`.
 pub struct Store {
     // Field order is drop order: the connection closes before the lock is let go.
     conn: Connection,
     path: PathBuf,
-    read_only: bool,
+    access: Access,
+    /// The file's schema version (1: no result checksums; read only).
+    version: u32,
     _lock: Option<File>,
 }
 
@@ -415,14 +490,78 @@ fn json<T: serde::Serialize>(v: &T) -> String {
     serde_json::to_string(v).expect("plain data")
 }
 
+/// A path as an SQLite URI filename (`file:` with percent-escapes) with the given query
+/// (`mode=ro`, `immutable=1`).
+fn uri(path: &Path, query: &str) -> String {
+    let abs = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+    let mut s = String::from("file:");
+    for b in abs.as_os_str().as_encoded_bytes() {
+        match b {
+            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'.' | b'_' | b'~' | b'/' => {
+                s.push(*b as char)
+            }
+            _ => s.push_str(&format!("%{b:02X}")),
+        }
+    }
+    s.push('?');
+    s.push_str(query);
+    s
+}
+
 impl Store {
     fn writable(&self) -> Result<()> {
-        if self.read_only {
+        if self.access != Access::Write {
             return Err(StoreError::ReadOnly {
                 path: self.path.clone(),
             });
         }
         Ok(())
+    }
+
+    /// How the file was opened.
+    pub fn access(&self) -> Access {
+        self.access
+    }
+
+    /// The file's schema version.
+    pub fn schema_version(&self) -> u32 {
+        self.version
+    }
+
+    /// Runs `f` in one read transaction (one snapshot of the file, so that a sweep being
+    /// written meanwhile cannot show a job as pending in one query and its results in the
+    /// next), unless a transaction is open already.
+    fn snapshot<T>(&self, f: impl FnOnce() -> Result<T>) -> Result<T> {
+        if !self.conn.is_autocommit() {
+            return f();
+        }
+        self.conn.execute_batch("BEGIN").at(&self.path)?;
+        let out = f();
+        // A read transaction: ending it cannot lose anything.
+        let _ = self.conn.execute_batch("ROLLBACK");
+        out
+    }
+
+    /// The resolved sweep the store was made for (`meta.sweep`), checked against the sweep
+    /// row's fingerprint; None for a store made before it was recorded.
+    pub fn stored_sweep(&self) -> Result<Option<Sweep>> {
+        let Some(text) = self.meta("sweep")? else {
+            return Ok(None);
+        };
+        let corrupt = |reason: String| StoreError::Corrupt {
+            path: self.path.clone(),
+            reason,
+        };
+        let sweep: Sweep = serde_json::from_str(&text)
+            .map_err(|e| corrupt(format!("meta.sweep is not a sweep: {e}")))?;
+        let fingerprint = self.sweep_info()?.fingerprint;
+        // Both: the fingerprint proves the results' sweep, the text everything else (claims).
+        if sweep.fingerprint() != fingerprint || json(&sweep) != text {
+            return Err(corrupt(format!(
+                "meta.sweep does not read back as the sweep of fingerprint {fingerprint}"
+            )));
+        }
+        Ok(Some(sweep))
     }
 
     /// The sweep row.

@@ -9,20 +9,50 @@ impl Store {
     /// store of the same sweep (same fingerprint) is resumed; a different sweep is refused
     /// with the keys that differ. A file that is not a store of this schema version, or is
     /// damaged, is refused and left as it was. Only one writer at a time: a second gets
-    /// `Locked`.
+    /// `Locked`. A store whose results do not match their checksums is refused (`Damaged`,
+    /// naming the jobs) and left as it was: see [`Store::create_or_open_with`] for the repair.
     pub fn create_or_open(path: impl AsRef<Path>, init: &SweepInit) -> Result<(Store, Opened)> {
+        Store::create_or_open_with(path, init, ResumeOptions::default())
+    }
+
+    /// [`Store::create_or_open`], with `resume.rerun_damaged` letting a store with damaged
+    /// results open (the caller then calls [`Store::rerun_damaged`]).
+    pub fn create_or_open_with(
+        path: impl AsRef<Path>,
+        init: &SweepInit,
+        resume: ResumeOptions,
+    ) -> Result<(Store, Opened)> {
         let path = path.as_ref().to_path_buf();
+        remove_dead_leftovers(&path);
         let created = match fs::symlink_metadata(&path) {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => create(&path, init)?,
             Err(e) => return Err(StoreError::Io { path, source: e }),
             Ok(_) => false,
         };
+        // The lock first: a second coordinator must not even read the file through another
+        // name (a hard link has its own `-wal`, which would hide the first one's changes).
+        let lock = lock(&path)?;
         let info = {
             // A full page check before resuming (about 1 s per GB): damage is found now, by
             // a read-only connection, not by the writer halfway through the sweep.
-            let conn = inspect(&path)?;
+            let (conn, version, _) = inspect(&path, false)?;
+            if version != SCHEMA_VERSION {
+                return Err(StoreError::OldSchema {
+                    path,
+                    found: version,
+                    expected: SCHEMA_VERSION,
+                });
+            }
             if !created {
                 quick_check(&conn, &path, None)?;
+                // Damage SQLite cannot see, before anything is written (no session row).
+                let damaged = results::verify(&conn, &path)?.damaged;
+                if !damaged.is_empty() && !resume.rerun_damaged {
+                    return Err(StoreError::Damaged {
+                        path,
+                        jobs: damaged.into_iter().map(|d| d.job_id).collect(),
+                    });
+                }
             }
             let found = read_shard(&conn, &path)?;
             if found != init.shard {
@@ -51,7 +81,6 @@ impl Store {
                 differing_keys: differing,
             });
         }
-        let lock = lock(&path)?;
         let conn = Connection::open_with_flags(
             &path,
             OpenFlags::SQLITE_OPEN_READ_WRITE | OpenFlags::SQLITE_OPEN_NO_MUTEX,
@@ -74,7 +103,8 @@ impl Store {
         let mut store = Store {
             conn,
             path,
-            read_only: false,
+            access: Access::Write,
+            version: SCHEMA_VERSION,
             _lock: Some(lock),
         };
         let opened = if created {
@@ -87,15 +117,17 @@ impl Store {
     }
 
     /// Opens a store for reading only (status, digest, report); works while the
-    /// coordinator writes it.
+    /// coordinator writes it, and on a read-only medium (see [`Access::Immutable`]). A store
+    /// of schema version 1 is read as before (it has no checksums to verify).
     pub fn open_read_only(path: impl AsRef<Path>) -> Result<Store> {
         let path = path.as_ref().to_path_buf();
-        let conn = inspect(&path)?;
+        let (conn, version, access) = inspect(&path, true)?;
         conn.pragma_update(None, "query_only", true).at(&path)?;
         Ok(Store {
             conn,
             path,
-            read_only: true,
+            access,
+            version,
             _lock: None,
         })
     }
@@ -154,10 +186,7 @@ fn create(path: &Path, init: &SweepInit) -> Result<bool> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "store".into());
-    let nanos = SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.subsec_nanos());
-    let tmp = dir.join(format!(".{name}.creating-{}-{nanos}", std::process::id()));
+    let tmp = dir.join(crate::leftovers::temp_name(&name, "creating"));
     let cleanup = |tmp: &Path| {
         for suffix in ["", "-wal", "-shm", "-journal"] {
             let _ = fs::remove_file(sibling(tmp, suffix));
@@ -216,7 +245,9 @@ pub(super) fn build(tmp: &Path, init: &SweepInit) -> Result<()> {
             ("shard_jobs", s.shard_jobs.to_string()),
             ("plan_jobs", s.plan_jobs.to_string()),
         ]
-    })) {
+    }))
+    .chain(init.sweep_json.iter().map(|j| ("sweep", j.clone())))
+    {
         tx.execute(
             "INSERT INTO meta (key, value) VALUES (?1, ?2)",
             params![k, v],
@@ -261,32 +292,68 @@ pub(super) fn build(tmp: &Path, init: &SweepInit) -> Result<()> {
 
 /// Checks an existing file without writing to it: the header by plain reads, then,
 /// through a read-only connection, the pragmas, the tables and the small tables' pages.
-/// Returns that connection.
-pub(super) fn inspect(path: &Path) -> Result<Connection> {
-    schema::check_header(path)?;
-    let conn = Connection::open_with_flags(
-        path,
-        OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
-    )
-    .at(path)?;
-    conn.busy_timeout(BUSY_TIMEOUT).at(path)?;
-    let app: i32 = conn
-        .pragma_query_value(None, "application_id", |r| r.get(0))
+/// Returns that connection, the file's schema version and how it was opened. With
+/// `allow_immutable`, a store on a read-only medium (SQLite cannot make its `-shm` file
+/// there) is opened `immutable=1`, which is exact only when no write-ahead log holds changes:
+/// with one, the store is refused (`UnreadableWal`) rather than read without them.
+pub(super) fn inspect(path: &Path, allow_immutable: bool) -> Result<(Connection, u32, Access)> {
+    let version = schema::check_header(path)?;
+    let open = |uri_query: Option<&str>| -> Result<Connection> {
+        let conn = match uri_query {
+            None => Connection::open_with_flags(
+                path,
+                OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+            ),
+            Some(q) => Connection::open_with_flags(
+                uri(path, q),
+                OpenFlags::SQLITE_OPEN_READ_ONLY
+                    | OpenFlags::SQLITE_OPEN_URI
+                    | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+            ),
+        }
         .at(path)?;
+        conn.busy_timeout(BUSY_TIMEOUT).at(path)?;
+        Ok(conn)
+    };
+    let app_id = |conn: &Connection| -> rusqlite::Result<i32> {
+        conn.pragma_query_value(None, "application_id", |r| r.get(0))
+    };
+    let mut conn = open(None)?;
+    let mut access = Access::Read;
+    // The first read opens the write-ahead log's index (`-shm`), which SQLite must be able
+    // to create or open for writing; on a read-only medium it cannot, and says
+    // SQLITE_CANTOPEN ("unable to open database file").
+    let app = match app_id(&conn) {
+        Err(e) if allow_immutable && e.sqlite_error_code() == Some(ErrorCode::CannotOpen) => {
+            let wal = sibling(path, "-wal");
+            if fs::metadata(&wal).is_ok_and(|m| m.len() > 0) {
+                return Err(StoreError::UnreadableWal {
+                    path: path.to_path_buf(),
+                    wal,
+                });
+            }
+            drop(conn);
+            conn = open(Some("mode=ro&immutable=1"))?;
+            access = Access::Immutable;
+            app_id(&conn).at(path)?
+        }
+        other => other.at(path)?,
+    };
     if app != APPLICATION_ID {
         return Err(StoreError::NotOurs {
             path: path.to_path_buf(),
             reason: format!("application_id {app:#010x}"),
         });
     }
-    let version: u32 = conn
+    let found: u32 = conn
         .pragma_query_value(None, "user_version", |r| r.get(0))
         .at(path)?;
-    if version != SCHEMA_VERSION {
-        return Err(StoreError::SchemaVersion {
+    if found != version {
+        // The header was read a moment ago by plain I/O; a file replaced in between is
+        // not the one checked.
+        return Err(StoreError::Corrupt {
             path: path.to_path_buf(),
-            found: version,
-            expected: SCHEMA_VERSION,
+            reason: format!("schema version {version} in the header, {found} through SQLite"),
         });
     }
     let names: Vec<String> = {
@@ -309,7 +376,7 @@ pub(super) fn inspect(path: &Path) -> Result<Connection> {
     for table in schema::SMALL_TABLES {
         quick_check(&conn, path, Some(table))?;
     }
-    Ok(conn)
+    Ok((conn, version, access))
 }
 
 pub(super) fn quick_check(conn: &Connection, path: &Path, table: Option<&str>) -> Result<()> {
@@ -378,30 +445,35 @@ pub(super) fn read_sweep(conn: &Connection, path: &Path) -> Result<SweepInfo> {
     Ok(info)
 }
 
-/// The writer's lock: an exclusive advisory lock on `STORE.lock`, held while the store is
-/// open for writing and let go by the kernel if the process dies.
+/// The writer's lock: an exclusive advisory `flock` on the store's file itself, held while
+/// the store is open for writing and let go by the kernel if the process dies. A lock on the
+/// file (its inode), not on a name beside it, so that a second coordinator reaching the same
+/// file by a hard link or a symlink meets it too. On Linux `flock` and SQLite's POSIX
+/// (`fcntl`) locks are independent, so this one neither blocks readers nor is released
+/// when SQLite closes a descriptor of the file. The file is opened read-only: locking
+/// writes nothing, not even to a file that turns out not to be ours.
 fn lock(path: &Path) -> Result<File> {
-    let lock_path = sibling(path, ".lock");
-    let file = OpenOptions::new()
-        .create(true)
-        .truncate(false)
-        .write(true)
-        .open(&lock_path)
-        .map_err(|source| StoreError::Io {
-            path: lock_path.clone(),
-            source,
-        })?;
+    let file = File::open(path).map_err(|source| StoreError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
     match file.try_lock() {
         Ok(()) => Ok(file),
         Err(std::fs::TryLockError::WouldBlock) => Err(StoreError::Locked {
             path: path.to_path_buf(),
-            lock: lock_path,
         }),
         Err(std::fs::TryLockError::Error(source)) => Err(StoreError::Io {
-            path: lock_path,
+            path: path.to_path_buf(),
             source,
         }),
     }
+}
+
+/// Removes what a killed maker of the store at `path` left beside it (`.NAME.creating-PID-...`
+/// of a new store, `.NAME.merging-PID-...` of a merge, with their side files), if the maker is
+/// provably dead ([`crate::leftovers::remove_dead`]).
+pub(super) fn remove_dead_leftovers(path: &Path) -> Vec<PathBuf> {
+    crate::leftovers::remove_dead(path, &["creating", "merging"])
 }
 
 /// The `meta` rows of a shard store, or None for a whole sweep's store.

@@ -1,5 +1,12 @@
-//! Results: a job becomes done in the same transaction that writes its checked results; runs
-//! are read back in canonical order for the report and the digest.
+//! Results: a job becomes done in the same transaction that writes its checked results and
+//! their checksum; runs are read back in canonical order for the report and the digest, after
+//! every done job's results were checked against their checksum.
+//!
+//! Why checksums: SQLite's integrity check proves the file's structure (pages, b-trees,
+//! records), not the values in it. Bytes changed inside a blob (a bad sector, a stray write, a
+//! copy gone wrong) leave a valid file whose digest and report silently change. Each done
+//! job's `jobs.results_checksum` is blake3 over its rows of `runs` and `run_targets` as the
+//! digest hashes them, so any such change is found and the job named.
 
 use super::*;
 
@@ -106,20 +113,88 @@ impl Store {
                 }
             }
         }
+        // Computed from the rows as stored (read back within the transaction), by the same
+        // code that verifies it: what is checked later is exactly what was written.
+        let checksum = job_checksum(&tx, &path, job_id)?;
         tx.execute(
             "UPDATE jobs SET state = 'done', lease_deadline_ms = NULL, finished_at_ms = ?2,
-                    seconds = ?3
+                    seconds = ?3, results_checksum = ?4
              WHERE job_id = ?1",
-            params![job_id, now_ms(), seconds],
+            params![job_id, now_ms(), seconds, checksum],
         )
         .at(&path)?;
         tx.commit().at(&path)?;
         Ok(true)
     }
 
+    /// Checks every done job's results against its checksum, and that no results are stored
+    /// for a job that is not done (or not in the store), all in one snapshot of the file. A
+    /// store of schema version 1 has no checksums: nothing is verified (`checksums` false).
+    pub fn verify_results(&self) -> Result<ResultCheck> {
+        if self.version < 2 {
+            return Ok(ResultCheck {
+                checksums: false,
+                verified: 0,
+                damaged: Vec::new(),
+            });
+        }
+        self.snapshot(|| verify(&self.conn, &self.path))
+    }
+
+    /// [`Store::verify_results`], as an error (`Damaged`, naming the jobs) if any job is
+    /// damaged: what every reader of results calls first, so damage is never used silently.
+    pub fn ensure_undamaged(&self) -> Result<ResultCheck> {
+        let check = self.verify_results()?;
+        if !check.damaged.is_empty() {
+            return Err(StoreError::Damaged {
+                path: self.path.clone(),
+                jobs: check.damaged.iter().map(|d| d.job_id.clone()).collect(),
+            });
+        }
+        Ok(check)
+    }
+
+    /// The repair of `indoor run --rerun-damaged`: every damaged job's results are deleted
+    /// and the job goes back to pending with a fresh attempt count (its `last_error` says
+    /// why); results of jobs not in the store are deleted. One transaction. Returns the
+    /// damaged jobs.
+    pub fn rerun_damaged(&mut self) -> Result<Vec<DamagedJob>> {
+        self.writable()?;
+        let path = self.path.clone();
+        let tx = self
+            .conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .at(&path)?;
+        let damaged = verify(&tx, &path)?.damaged;
+        for d in &damaged {
+            tx.execute("DELETE FROM run_targets WHERE job_id = ?1", [&d.job_id])
+                .at(&path)?;
+            tx.execute("DELETE FROM runs WHERE job_id = ?1", [&d.job_id])
+                .at(&path)?;
+            tx.execute(
+                "UPDATE jobs SET state = 'pending', attempts = 0, worker = NULL,
+                        lease_deadline_ms = NULL, finished_at_ms = NULL, seconds = NULL,
+                        results_checksum = NULL, last_error = ?2
+                 WHERE job_id = ?1",
+                params![d.job_id, format!("damaged results deleted: {}", d.reason)],
+            )
+            .at(&path)?;
+        }
+        tx.commit().at(&path)?;
+        Ok(damaged)
+    }
+
     /// Calls `f` on every stored run in canonical order (job ordinal, run index), one at a
-    /// time, so a large store need not fit in memory.
-    pub fn for_each_run(&self, mut f: impl FnMut(StoredRun) -> Result<()>) -> Result<()> {
+    /// time, so a large store need not fit in memory. The results are verified first (one
+    /// snapshot with the reading): damaged ones are an error naming their jobs.
+    pub fn for_each_run(&self, f: impl FnMut(StoredRun) -> Result<()>) -> Result<()> {
+        self.snapshot(|| {
+            self.ensure_undamaged()?;
+            self.each_run(f)
+        })
+    }
+
+    fn each_run(&self, mut f: impl FnMut(StoredRun) -> Result<()>) -> Result<()> {
         let path = &self.path;
         let corrupt = |reason: String| StoreError::Corrupt {
             path: path.clone(),
@@ -250,10 +325,19 @@ impl Store {
     /// One blake3 hash (hex) over every stored result value, in canonical order (job id,
     /// run index, target index), with a type tag and length per value: the same for the
     /// same sweep however it was executed (no timing, worker or attempt column enters).
+    /// The results are verified first (one snapshot with the hashing): damaged ones are an
+    /// error naming their jobs, never a digest.
     pub fn digest(&self) -> Result<String> {
+        self.snapshot(|| {
+            self.ensure_undamaged()?;
+            self.digest_unchecked()
+        })
+    }
+
+    fn digest_unchecked(&self) -> Result<String> {
         let mut h = blake3::Hasher::new();
         h.update(b"indoor-store-digest\0");
-        h.update(&SCHEMA_VERSION.to_le_bytes());
+        h.update(&schema::DIGEST_FORMAT.to_le_bytes());
         for (table, columns, order) in [
             ("runs", schema::RUN_COLUMNS, "job_id, run_index"),
             (
@@ -281,6 +365,132 @@ impl Store {
         }
         Ok(h.finalize().to_hex().to_string())
     }
+}
+
+/// The checksum of one job's results: blake3 (hex) over its rows of `runs` (by run index)
+/// and `run_targets` (by run and target index), every column the digest hashes, each value
+/// as the digest hashes it, with the row counts.
+pub(super) fn job_checksum(conn: &Connection, path: &Path, job_id: &str) -> Result<String> {
+    let mut h = blake3::Hasher::new();
+    h.update(b"indoor-job-results\0");
+    h.update(&(job_id.len() as u64).to_le_bytes());
+    h.update(job_id.as_bytes());
+    for (table, columns, order) in [
+        ("runs", schema::RUN_COLUMNS, "run_index"),
+        (
+            "run_targets",
+            schema::TARGET_COLUMNS,
+            "run_index, target_index",
+        ),
+    ] {
+        h.update(table.as_bytes());
+        h.update(b"\0");
+        let sql = format!(
+            "SELECT {} FROM main.{table} WHERE job_id = ?1 ORDER BY {order}",
+            columns.join(", ")
+        );
+        let mut stmt = conn.prepare_cached(&sql).at(path)?;
+        let mut rows = stmt.query([job_id]).at(path)?;
+        let mut n: u64 = 0;
+        while let Some(row) = rows.next().at(path)? {
+            for i in 0..columns.len() {
+                blob::hash_value(&mut h, row.get_ref(i).at(path)?);
+            }
+            n += 1;
+        }
+        h.update(&n.to_le_bytes());
+    }
+    Ok(h.finalize().to_hex().to_string())
+}
+
+/// The check of [`Store::verify_results`] on a connection (inside the caller's transaction).
+pub(super) fn verify(conn: &Connection, path: &Path) -> Result<ResultCheck> {
+    let mut check = ResultCheck {
+        checksums: true,
+        verified: 0,
+        damaged: Vec::new(),
+    };
+    type JobRow = (String, i64, String, String, Option<String>);
+    let jobs: Vec<JobRow> = {
+        let mut stmt = conn
+            .prepare(
+                "SELECT job_id, ordinal, layout, state, results_checksum FROM main.jobs
+                 ORDER BY ordinal",
+            )
+            .at(path)?;
+        stmt.query_map([], |r| {
+            Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?))
+        })
+        .at(path)?
+        .collect::<rusqlite::Result<_>>()
+        .at(path)?
+    };
+    let mut has_rows = conn
+        .prepare(
+            "SELECT EXISTS (SELECT 1 FROM main.runs WHERE job_id = ?1)
+                 OR EXISTS (SELECT 1 FROM main.run_targets WHERE job_id = ?1)",
+        )
+        .at(path)?;
+    for (job_id, ordinal, layout, state, stored) in jobs {
+        let reason = if state == "done" {
+            match stored {
+                None => Some("done, but without a results checksum".to_string()),
+                Some(stored) => match job_checksum(conn, path, &job_id) {
+                    Ok(c) if c == stored => None,
+                    Ok(c) => Some(format!(
+                        "its results do not match their checksum (stored {}, now {})",
+                        &stored[..stored.len().min(16)],
+                        &c[..16]
+                    )),
+                    // SQLite itself could not read the rows: damaged too, and named.
+                    Err(StoreError::Corrupt { reason, .. }) => {
+                        Some(format!("its results cannot be read: {reason}"))
+                    }
+                    Err(e) => return Err(e),
+                },
+            }
+        } else if has_rows
+            .query_row([&job_id], |r| r.get::<_, bool>(0))
+            .at(path)?
+        {
+            Some(format!("results are stored for it, but it is {state}"))
+        } else {
+            None
+        };
+        match reason {
+            None if state == "done" => check.verified += 1,
+            None => {}
+            Some(reason) => check.damaged.push(DamagedJob {
+                job_id,
+                ordinal: Some(ordinal as u64),
+                layout,
+                reason,
+            }),
+        }
+    }
+    let mut orphans = conn
+        .prepare(
+            "SELECT job_id FROM main.runs WHERE job_id NOT IN (SELECT job_id FROM main.jobs)
+             UNION
+             SELECT job_id FROM main.run_targets
+             WHERE job_id NOT IN (SELECT job_id FROM main.jobs)
+             ORDER BY job_id",
+        )
+        .at(path)?;
+    let unknown: Vec<String> = orphans
+        .query_map([], |r| r.get(0))
+        .at(path)?
+        .collect::<rusqlite::Result<_>>()
+        .at(path)?;
+    for job_id in unknown {
+        check.damaged.push(DamagedJob {
+            job_id,
+            ordinal: None,
+            layout: String::new(),
+            reason: "results of a job that is not in the store".into(),
+        });
+    }
+    Ok(check)
 }
 
 /// A result that does not fit its job is refused before anything is written.

@@ -9,9 +9,19 @@ use super::StoreError;
 /// `PRAGMA application_id` of every indoor store: "INDR" in ASCII.
 pub const APPLICATION_ID: i32 = 0x494E_4452;
 
-/// `PRAGMA user_version`: the layout of the tables below. A store of another version is
-/// refused, never migrated in place.
-pub const SCHEMA_VERSION: u32 = 1;
+/// `PRAGMA user_version`: the layout of the tables below. Version 2 added
+/// `jobs.results_checksum`. A store of version 1 is read as before (with nothing to verify its
+/// results against) but never written; any other version is refused; none is migrated in place.
+pub const SCHEMA_VERSION: u32 = 2;
+
+/// The oldest schema version this indoor reads (status, digest, report, merge).
+pub const OLDEST_READABLE_VERSION: u32 = 1;
+
+/// The digest's own format number, hashed first. It was the schema version (1) when the
+/// digest was defined and stays 1 while the digest hashes the same columns the same way: a
+/// schema change outside `runs` and `run_targets` (version 2's checksums) must not change the
+/// digest of the same results.
+pub const DIGEST_FORMAT: u32 = 1;
 
 /// Tables and views a store of this version has.
 pub const OBJECTS: &[&str] = &[
@@ -84,7 +94,8 @@ CREATE TABLE jobs (
     last_error        TEXT,
     started_at_ms     INTEGER,
     finished_at_ms    INTEGER,
-    seconds           REAL
+    seconds           REAL,
+    results_checksum  TEXT
 );
 CREATE INDEX jobs_by_state ON jobs (state, ordinal);
 
@@ -141,8 +152,10 @@ JOIN run_targets t ON t.job_id = r.job_id AND t.run_index = r.run_index
 ORDER BY j.ordinal, r.run_index, t.target_index;
 "#;
 
-/// The columns of `runs` and `run_targets` that the digest hashes, in this order: every
-/// column of both tables (a test checks that none is missing), none of them about timing.
+/// The columns of `runs` and `run_targets` that the digest (and each job's results checksum)
+/// hashes, in this order: every column of both tables (a test checks that none is missing),
+/// none of them about timing. The checksums live in `jobs`, not in these tables, so that this
+/// rule stays simple: every column of a result table is a result.
 pub const RUN_COLUMNS: &[&str] = &[
     "job_id",
     "run_index",
@@ -183,10 +196,10 @@ fn be32(b: &[u8], at: usize) -> u32 {
 }
 
 /// Reads the file's 100-byte SQLite header with plain file I/O (SQLite never sees a file
-/// that fails here) and checks: SQLite magic, indoor's application id, this schema
-/// version, and, when no write-ahead log is beside it, that the file is as long as its
-/// header says (a truncated copy is caught here).
-pub fn check_header(path: &Path) -> Result<(), StoreError> {
+/// that fails here) and checks: SQLite magic, indoor's application id, a schema version this
+/// indoor reads (returned), and, when no write-ahead log is beside it, that the file is as
+/// long as its header says (a truncated copy is caught here).
+pub fn check_header(path: &Path) -> Result<u32, StoreError> {
     let io = |source| StoreError::Io {
         path: path.to_path_buf(),
         source,
@@ -240,7 +253,7 @@ pub fn check_header(path: &Path) -> Result<(), StoreError> {
         }));
     }
     let version = be32(&header, 60);
-    if version != SCHEMA_VERSION {
+    if !(OLDEST_READABLE_VERSION..=SCHEMA_VERSION).contains(&version) {
         return Err(StoreError::SchemaVersion {
             path: path.to_path_buf(),
             found: version,
@@ -267,5 +280,5 @@ pub fn check_header(path: &Path) -> Result<(), StoreError> {
             pages
         )));
     }
-    Ok(())
+    Ok(version)
 }

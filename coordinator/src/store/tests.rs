@@ -790,7 +790,8 @@ fn creation_leaves_no_temporary_files() {
     assert!(names.iter().all(|n| n.starts_with("s.sqlite")), "{names:?}");
     drop(store);
     let names: Vec<String> = snapshot(&dir.0).into_keys().collect();
-    assert_eq!(names, ["s.sqlite", "s.sqlite.lock"]);
+    // The writer's lock is on the file itself: no lock file beside it.
+    assert_eq!(names, ["s.sqlite"]);
     // The file itself says what it is.
     let header = fs::read(&path).unwrap();
     assert_eq!(&header[68..72], &APPLICATION_ID.to_be_bytes());
@@ -1057,4 +1058,255 @@ fn a_shard_store_is_refused_to_another_shard_and_to_a_whole_run() {
     let e = Store::create_or_open(&path, &init(&s, &[])).err().unwrap();
     assert!(matches!(e, StoreError::ShardMismatch { .. }), "{e}");
     assert_eq!(snapshot_stores(&dir.0), before, "nothing written");
+}
+
+#[test]
+fn the_digest_of_known_results_is_unchanged() {
+    let dir = TempDir::new("golden");
+    let path = filled_store(&dir, "g.sqlite");
+    let store = Store::open_read_only(&path).unwrap();
+    assert_eq!(
+        store.digest().unwrap(),
+        "7654256b6089385e0ed8fd8a5103f44021bbdfe7cda3002987f458183389a805"
+    );
+}
+
+/// The value of one blob column of one row, changed in place through SQLite (a value SQLite
+/// sees as valid: only the checksum can tell).
+fn overwrite_blob(path: &Path, job_id: &str) {
+    let conn = Connection::open(path).unwrap();
+    let blob: Vec<u8> = conn
+        .query_row(
+            "SELECT curve FROM run_targets WHERE job_id = ?1 AND run_index = 1 AND target_index = 0",
+            [job_id],
+            |r| r.get(0),
+        )
+        .unwrap();
+    let mut changed = blob.clone();
+    changed[4..12].copy_from_slice(&[1, 2, 3, 4, 5, 6, 7, 8]);
+    assert_ne!(changed, blob);
+    conn.execute(
+        "UPDATE run_targets SET curve = ?2 WHERE job_id = ?1 AND run_index = 1 AND target_index = 0",
+        params![job_id, changed],
+    )
+    .unwrap();
+}
+
+#[test]
+fn damaged_results_are_named_refused_and_redone() {
+    let dir = TempDir::new("checksums");
+    let path = filled_store(&dir, "s.sqlite");
+    let jobs = jobs();
+    let want = Store::open_read_only(&path).unwrap().digest().unwrap();
+    {
+        let store = Store::open_read_only(&path).unwrap();
+        let check = store.verify_results().unwrap();
+        assert!(check.checksums && check.damaged.is_empty());
+        assert_eq!(check.verified, jobs.len() as u64);
+    }
+    overwrite_blob(&path, &jobs[2].id);
+    // Results of a pending job, and of a job the store does not hold.
+    {
+        let conn = Connection::open(&path).unwrap();
+        // As another program might write it: without the foreign keys' checks.
+        conn.pragma_update(None, "foreign_keys", false).unwrap();
+        conn.execute(
+            "UPDATE jobs SET state = 'pending' WHERE job_id = ?1",
+            [&jobs[3].id],
+        )
+        .unwrap();
+        conn.execute(
+            "INSERT INTO run_targets (job_id, run_index, target_index, target, target_layout,
+                target_dynamics, target_sigma, blocks, curve, truncated)
+             VALUES ('feedfeed', 0, 0, 't', 'v3', 'random', 0.5, 1, x'00000000', 0)",
+            [],
+        )
+        .unwrap();
+    }
+    let store = Store::open_read_only(&path).unwrap();
+    store.check_integrity().unwrap();
+    let damaged = store.verify_results().unwrap().damaged;
+    let ids: Vec<&str> = damaged.iter().map(|d| d.job_id.as_str()).collect();
+    assert_eq!(ids, [jobs[2].id.as_str(), jobs[3].id.as_str(), "feedfeed"]);
+    assert!(
+        damaged[0].reason.contains("checksum"),
+        "{}",
+        damaged[0].reason
+    );
+    assert!(
+        damaged[1].reason.contains("pending"),
+        "{}",
+        damaged[1].reason
+    );
+    assert_eq!(damaged[2].ordinal, None);
+    for e in [
+        store.digest().unwrap_err(),
+        store.load_results().unwrap_err(),
+    ] {
+        match &e {
+            StoreError::Damaged { jobs: named, .. } => assert_eq!(named, &ids),
+            other => panic!("expected Damaged, got {other}"),
+        }
+        assert!(e.to_string().contains("--rerun-damaged"), "{e}");
+    }
+    drop(store);
+    // A resume refuses it and writes nothing.
+    let before = snapshot_stores(&dir.0);
+    let e = Store::create_or_open(&path, &init(&sweep(&[]), &[]))
+        .err()
+        .unwrap();
+    assert!(matches!(e, StoreError::Damaged { .. }), "{e}");
+    assert_eq!(snapshot_stores(&dir.0), before);
+    // The repair: their results go, the jobs are pending again, and done again they give
+    // the digest of the undamaged store.
+    let resume = ResumeOptions {
+        rerun_damaged: true,
+    };
+    let (mut store, _) =
+        Store::create_or_open_with(&path, &init(&sweep(&[]), &[]), resume).unwrap();
+    assert_eq!(store.rerun_damaged().unwrap().len(), 3);
+    assert!(store.verify_results().unwrap().damaged.is_empty());
+    let c = store.counts().unwrap();
+    assert_eq!((c.pending, c.done), (2, jobs.len() as u64 - 2));
+    let (_, error): (String, Option<String>) = store
+        .conn
+        .query_row(
+            "SELECT state, last_error FROM jobs WHERE job_id = ?1",
+            [&jobs[2].id],
+            |r| Ok((r.get(0)?, r.get(1)?)),
+        )
+        .unwrap();
+    assert!(error.unwrap().starts_with("damaged results deleted"));
+    for job in [&jobs[2], &jobs[3]] {
+        assert!(lease_and_complete(&mut store, job, "w"));
+    }
+    assert_eq!(store.digest().unwrap(), want);
+}
+
+/// The store at `path` turned into one of schema version 1, as an older indoor made it:
+/// no `results_checksum` column, `user_version` 1.
+fn as_version_1(path: &Path) {
+    let conn = Connection::open(path).unwrap();
+    conn.execute_batch(
+        "ALTER TABLE jobs DROP COLUMN results_checksum;
+         DELETE FROM meta WHERE key = 'sweep';
+         UPDATE meta SET value = '1' WHERE key = 'schema_version';
+         PRAGMA user_version = 1;",
+    )
+    .unwrap();
+}
+
+#[test]
+fn a_version_1_store_is_read_as_before_but_not_resumed() {
+    let dir = TempDir::new("version-1");
+    let path = filled_store(&dir, "old.sqlite");
+    let (want, results) = {
+        let s = Store::open_read_only(&path).unwrap();
+        (s.digest().unwrap(), s.load_results().unwrap())
+    };
+    as_version_1(&path);
+    let store = Store::open_read_only(&path).unwrap();
+    assert_eq!(store.schema_version(), 1);
+    let check = store.verify_results().unwrap();
+    assert!(!check.checksums && check.damaged.is_empty() && check.verified == 0);
+    // The same digest: the digest's format did not change with the schema.
+    assert_eq!(store.digest().unwrap(), want);
+    assert_eq!(store.load_results().unwrap(), results);
+    assert_eq!(store.stored_sweep().unwrap(), None);
+    drop(store);
+    let before = snapshot_stores(&dir.0);
+    match Store::create_or_open(&path, &init(&sweep(&[]), &[])) {
+        Err(e @ StoreError::OldSchema { found: 1, .. }) => {
+            assert!(e.to_string().contains("version 1"), "{e}")
+        }
+        Err(other) => panic!("expected OldSchema, got {other}"),
+        Ok(_) => panic!("a version 1 store was opened for writing"),
+    }
+    assert_eq!(snapshot_stores(&dir.0), before);
+}
+
+#[test]
+fn merging_a_version_1_shard_computes_its_checksums() {
+    let dir = TempDir::new("merge-v1");
+    let s = sweep(&[]);
+    let shards: Vec<PathBuf> = (0..2)
+        .map(|i| dir.join(&format!("shard-{i}.sqlite")))
+        .collect();
+    for (i, p) in shards.iter().enumerate() {
+        shard_store(p, &s, i as u32, 2, None);
+    }
+    let want = merge(&dir.join("new.sqlite"), &shards).unwrap().digest;
+    as_version_1(&shards[1]);
+    let summary = merge(&dir.join("mixed.sqlite"), &shards).unwrap();
+    assert_eq!(summary.digest, want);
+    let merged = Store::open_read_only(dir.join("mixed.sqlite")).unwrap();
+    let check = merged.verify_results().unwrap();
+    assert_eq!(check.verified, s.plan().jobs.len() as u64);
+    // The sweep came from the shard that has it.
+    assert_eq!(merged.stored_sweep().unwrap().unwrap(), s);
+    drop(merged);
+    // A damaged shard is refused, named.
+    let plan = s.plan();
+    let first = s.shard_jobs(&plan, Shard { index: 0, count: 2 })[0]
+        .1
+        .id
+        .clone();
+    overwrite_blob(&shards[0], &first);
+    let e = merge(&dir.join("bad.sqlite"), &shards).unwrap_err();
+    assert!(matches!(e, StoreError::Damaged { .. }), "{e}");
+    assert!(e.to_string().contains("shard-0.sqlite"), "{e}");
+}
+
+#[test]
+fn the_store_keeps_the_resolved_sweep() {
+    let dir = TempDir::new("stored-sweep");
+    let s = sweep(&["hyper.alpha=0.123456789012345678"]);
+    let path = dir.join("s.sqlite");
+    drop(Store::create_or_open(&path, &init(&s, &["hyper.alpha=0.123456789012345678"])).unwrap());
+    let store = Store::open_read_only(&path).unwrap();
+    assert_eq!(store.stored_sweep().unwrap().unwrap(), s);
+    drop(store);
+    // Tampered with, it is not silently misread.
+    let conn = Connection::open(&path).unwrap();
+    let text: String = conn
+        .query_row("SELECT value FROM meta WHERE key = 'sweep'", [], |r| {
+            r.get(0)
+        })
+        .unwrap();
+    conn.execute(
+        "UPDATE meta SET value = ?1 WHERE key = 'sweep'",
+        [text.replacen("\"seeds\":4", "\"seeds\":5", 1)],
+    )
+    .unwrap();
+    drop(conn);
+    let e = Store::open_read_only(&path)
+        .unwrap()
+        .stored_sweep()
+        .unwrap_err();
+    assert!(matches!(e, StoreError::Corrupt { .. }), "{e}");
+}
+
+#[test]
+fn the_lock_holds_through_a_hard_link_and_a_symlink() {
+    let dir = TempDir::new("lock-names");
+    let path = dir.join("s.sqlite");
+    let (writer, _) = open(&path);
+    fs::create_dir_all(dir.join("elsewhere")).unwrap();
+    let hard = dir.join("elsewhere/hard.sqlite");
+    fs::hard_link(&path, &hard).unwrap();
+    let soft = dir.join("soft.sqlite");
+    std::os::unix::fs::symlink(&path, &soft).unwrap();
+    for other in [&path, &hard, &soft] {
+        match Store::create_or_open(other, &init(&sweep(&[]), &[])) {
+            Err(StoreError::Locked { .. }) => {}
+            Err(e) => panic!("{}: expected Locked, got {e}", other.display()),
+            Ok(_) => panic!("{}: a second writer", other.display()),
+        }
+        // Nothing was made beside the other name (it was not even read).
+        assert!(!sibling(other, "-wal").exists() || other == &path);
+    }
+    // Readers are not blocked by the writer's lock (a flock, not SQLite's locks).
+    assert!(Store::open_read_only(&path).unwrap().counts().is_ok());
+    drop(writer);
+    assert!(Store::create_or_open(&soft, &init(&sweep(&[]), &[])).is_ok());
 }

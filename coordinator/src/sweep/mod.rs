@@ -27,7 +27,7 @@ use indoor_bus::{BusOptions, CoordinatorBus, purge_sweep_files};
 
 use indoor::plan::Shard;
 
-use crate::store::{JobCounts, Opened, ShardInfo, Store, StoreError, SweepInit};
+use crate::store::{JobCounts, Opened, ResumeOptions, ShardInfo, Store, StoreError, SweepInit};
 use config::{LoadedSweep, sweep_id};
 use dispatch::{DispatchOptions, Dispatcher, Ending};
 use progress::Progress;
@@ -43,6 +43,9 @@ pub struct SweepOptions {
     pub max_attempts: u32,
     /// Give the failed jobs of an earlier run another set of attempts.
     pub retry_failed: bool,
+    /// Delete the results of jobs that do not match their checksums and do those jobs
+    /// again (without it, such a store is refused).
+    pub rerun_damaged: bool,
     /// Extra arguments for every local worker (tests inject faults this way).
     pub worker_args: Vec<String>,
     /// Run only this shard's jobs (the store is then the shard's store, `sweep.store`).
@@ -96,7 +99,10 @@ pub fn run_sweep(
             plan_jobs: plan.jobs.len() as u64,
         });
     }
-    let (mut store, opened) = match Store::create_or_open(&sweep.store, &init) {
+    let resume = ResumeOptions {
+        rerun_damaged: options.rerun_damaged,
+    };
+    let (mut store, opened) = match Store::create_or_open_with(&sweep.store, &init, resume) {
         Ok(x) => x,
         Err(StoreError::ConfigChanged { differing_keys, .. }) => {
             return Ok(SweepEnd::ConfigChanged { differing_keys });
@@ -113,6 +119,13 @@ pub fn run_sweep(
             plan.runs()
         }
     };
+    if options.rerun_damaged {
+        let damaged = store.rerun_damaged()?;
+        eprintln!("{} damaged jobs back in the queue", damaged.len());
+        for d in &damaged {
+            eprintln!("  job {} ({}): {}", d.job_id, d.layout, d.reason);
+        }
+    }
     if options.retry_failed {
         let n = store.requeue_failed()?;
         eprintln!("{n} failed jobs back in the queue");
