@@ -502,9 +502,6 @@ fn validate(spec: &RunSpec, fidelity: Fidelity) -> Result<(), RunError> {
     if fidelity.contains(Variant::SarsaTestLearning) && spec.targets.len() != 1 {
         return Err(RunError::TestLearningTargets(spec.targets.len()));
     }
-    if matches!(spec.agent.algorithm, Algorithm::Dqn(_)) {
-        return Err(RunError::NotTabular(spec.agent.name()));
-    }
     Ok(())
 }
 

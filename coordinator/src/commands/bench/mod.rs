@@ -1,6 +1,7 @@
 //! `indoor bench ...`: performance figures, measured, printed, never asserted (see the README's
 //! Benchmarks section).
 
+pub mod dqn;
 pub mod model;
 pub mod sweep;
 pub mod train;
@@ -16,6 +17,8 @@ pub enum BenchCommand {
     Train(train::BenchTrainArgs),
     /// A sweep through the workers and the same jobs in-process: wall times and ratio.
     Sweep(sweep::BenchSweepArgs),
+    /// DQN agent steps per second for 1, 10 and 50 batched seeds, and where the time goes.
+    Dqn(dqn::BenchDqnArgs),
 }
 
 pub fn execute(command: &BenchCommand) -> Result<()> {
@@ -23,5 +26,6 @@ pub fn execute(command: &BenchCommand) -> Result<()> {
         BenchCommand::Model(args) => model::execute(args),
         BenchCommand::Train(args) => train::execute(args),
         BenchCommand::Sweep(args) => sweep::execute(args),
+        BenchCommand::Dqn(args) => dqn::execute(args),
     }
 }
