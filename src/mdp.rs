@@ -127,6 +127,11 @@ impl Mdp {
             row_start.push(row_action.len() as u32);
             s += 1;
         }
+        // An MDP with no win is no experiment (its values only measure how long a loss
+        // takes); say which rule makes it so instead of training on it.
+        if !kind.contains(&StateKind::Win) {
+            return Err(game.unwinnable(layout, &code));
+        }
         let identity = mdp_identity_with_physics(layout, dynamics, physics);
         let name = match physics {
             Physics::Exact => format!("{}/{}", layout.name, dynamics),

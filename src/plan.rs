@@ -53,6 +53,12 @@ pub struct SweepFile {
     pub claim: Vec<ClaimFile>,
 }
 
+/// The most runs a sweep may have: 32 times the paper's protocol (156,000 runs). A run's spec
+/// is held in memory while the plan is made and stored (about 1 KB each, 2 KB for a run
+/// tested on many targets), so this keeps the plan within a few GB instead of the machine's
+/// memory; a larger study is several sweeps (or `--shard`ed stores of one).
+pub const MAX_RUNS: u64 = 5_000_000;
+
 fn default_fidelity() -> Vec<String> {
     vec!["exact".to_string()]
 }
@@ -237,10 +243,22 @@ pub fn parse_sweep(
                 message,
             })?;
         }
-        sweep = SweepFile::deserialize(table).map_err(|e| PlanError::Override {
-            file: file.into(),
-            assignment: overrides.join(" "),
-            message: e.to_string().trim_end().into(),
+        sweep = SweepFile::deserialize(table.clone()).map_err(|e| {
+            // The error is about the whole table; the override to blame is the first one
+            // after which the file no longer reads (the file alone read above).
+            let mut partial: toml::Table = toml::from_str(text).expect("read above");
+            let culprit = overrides
+                .iter()
+                .find(|assignment| {
+                    apply_override(&mut partial, assignment).expect("applied above");
+                    SweepFile::deserialize(partial.clone()).is_err()
+                })
+                .map_or_else(|| overrides.join(" "), Clone::clone);
+            PlanError::Override {
+                file: file.into(),
+                assignment: culprit,
+                message: e.to_string().trim_end().into(),
+            }
         })?;
     }
     resolve(file, &sweep, layout_text).map_err(|e| match e {
@@ -309,6 +327,13 @@ fn line_of(text: &str, key: &str) -> Option<usize> {
 /// `a.b=value`: the value is read as TOML (`50`, `0.1`, `[1, 2]`, `"x"`), else as a string.
 fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), String> {
     let (key, raw) = assignment.split_once('=').ok_or("expected key=value")?;
+    if key.trim().split('.').any(str::is_empty) {
+        return Err(if key.trim().is_empty() {
+            "expected key=value, the key is empty".to_string()
+        } else {
+            format!("the key {key:?} has an empty part")
+        });
+    }
     let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
         Ok(mut t) => t.remove("v").expect("just parsed"),
         Err(_) => toml::Value::String(raw.to_string()),
@@ -553,7 +578,7 @@ fn resolve(
         }
         claims.push(claim);
     }
-    Ok(Sweep {
+    let sweep = Sweep {
         store: f.store.clone(),
         sweep_seed: f.sweep_seed,
         seeds: f.seeds,
@@ -568,7 +593,38 @@ fn resolve(
         comparisons,
         fidelities,
         claims,
-    })
+    };
+    // Before anything is planned: `plan()` materialises every run (about 1 KB each).
+    let trainings = sweep.trainings().len() as u128;
+    let runs = trainings * u128::from(sweep.seeds);
+    if runs > u128::from(MAX_RUNS) {
+        let most_seeds = (u128::from(MAX_RUNS) / trainings.max(1)).max(1);
+        return Err(bad(
+            "seeds",
+            format!(
+                "{} seeds × {} trainings would be {} runs; a sweep may have at most {} runs, so at most {} seeds here",
+                thousands(u128::from(sweep.seeds)),
+                thousands(trainings),
+                thousands(runs),
+                thousands(u128::from(MAX_RUNS)),
+                thousands(most_seeds)
+            ),
+        ));
+    }
+    Ok(sweep)
+}
+
+/// `5000000` as `5,000,000`.
+pub fn thousands(n: u128) -> String {
+    let digits = n.to_string();
+    let mut out = String::new();
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i).is_multiple_of(3) {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
 }
 
 fn comparison(
@@ -940,5 +996,73 @@ mod shard_tests {
         let a = shard_of("p1", 0, 5, 3);
         assert_eq!(shard_of("p1", 5, 5, 3), (a + 1) % 3);
         assert_eq!(shard_of("p1", 15, 5, 3), a);
+    }
+}
+
+#[cfg(test)]
+mod limit_tests {
+    use super::*;
+
+    const SWEEP: &str = r#"
+store = "x.sqlite"
+seeds = 10
+agents = ["qlearning-boltzmann"]
+[[noise]]
+layouts = ["v2"]
+dynamics = ["random"]
+sigmas = [0.5]
+"#;
+
+    fn parse(overrides: &[&str]) -> Result<Sweep, PlanError> {
+        let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+        parse_sweep("t.toml", SWEEP, &overrides, &|name| {
+            crate::layout::builtin(name)
+                .map(str::to_string)
+                .ok_or_else(|| format!("no layout {name}"))
+        })
+    }
+
+    #[test]
+    fn too_many_runs_are_refused_before_planning_naming_the_key_and_figures() {
+        // 2 trainings (L on σ = 0.5, G on σ = 0): at most 2,500,000 seeds.
+        assert!(parse(&["seeds=2500000"]).is_ok());
+        let e = parse(&["seeds=2500001"]).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "t.toml: key `seeds` (from --set): 2,500,001 seeds × 2 trainings would be 5,000,002 runs; a sweep may have at most 5,000,000 runs, so at most 2,500,000 seeds here"
+        );
+        // The largest count TOML can write does not overflow the product.
+        let e = parse(&[&format!("seeds={}", i64::MAX)]).unwrap_err();
+        assert!(
+            e.to_string().contains("18,446,744,073,709,551,614 runs"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn an_override_error_quotes_only_the_override_to_blame() {
+        let e = parse(&["seeds=3", "=5"]).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "t.toml: --set \"=5\": expected key=value, the key is empty"
+        );
+        let e = parse(&["seeds=3", "protocol.blocks=many", "sweep_seed=2"])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("t.toml: --set \"protocol.blocks=many\": "),
+            "{e}"
+        );
+        let e = parse(&["protocol..blocks=3"]).unwrap_err().to_string();
+        assert!(e.contains("has an empty part"), "{e}");
+    }
+
+    #[test]
+    fn thousands_groups_digits() {
+        assert_eq!(thousands(0), "0");
+        assert_eq!(thousands(999), "999");
+        assert_eq!(thousands(1000), "1,000");
+        assert_eq!(thousands(156_000), "156,000");
+        assert_eq!(thousands(5_000_000), "5,000,000");
     }
 }

@@ -184,6 +184,17 @@ impl Breakout {
         self.start
     }
 
+    /// The first brick (its leftmost cell, in reading order) standing in every one of
+    /// `states`, if any.
+    pub fn brick_never_hit(&self, states: &[StateCode]) -> Option<Pos> {
+        let always = states
+            .iter()
+            .fold(u64::MAX, |m, &s| m & State::unpack(s).bricks);
+        (0..self.bricks.len())
+            .find(|&b| always >> b & 1 == 1)
+            .map(|b| self.bricks[b])
+    }
+
     fn covers(paddle_left: u8, col: u8) -> bool {
         (paddle_left..paddle_left + 3).contains(&col)
     }

@@ -14,7 +14,7 @@ use std::str::FromStr;
 
 use thiserror::Error;
 
-use crate::layout::{GameKind, Layout, LayoutError};
+use crate::layout::{GameKind, Layout, LayoutError, Pos};
 
 pub use authors::{AuthorsBreakout, AuthorsPong};
 pub use breakout::Breakout;
@@ -228,6 +228,8 @@ pub enum GameError {
         limit: usize,
         states: usize,
     },
+    /// No play can win: `layout` is the layout's name, with `:line:column` of the cell to
+    /// blame when one is (a food cell out of reach, a brick the ball never hits).
     #[error("{layout}: the layout cannot be won: {reason}")]
     Unwinnable { layout: String, reason: String },
 }
@@ -275,7 +277,17 @@ impl Game {
     ) -> Result<Game, GameError> {
         dynamics.check_fits(layout.game)?;
         Ok(match (layout.game, physics) {
-            (GameKind::Pacman, _) => Game::Pacman(Pacman::from_layout(layout, dynamics)?),
+            (GameKind::Pacman, _) => {
+                let game = Pacman::from_layout(layout, dynamics)?;
+                // Refused here, from the grid, rather than after enumerating every state.
+                if let Some((cell, reason)) = game.unreachable_food() {
+                    return Err(GameError::Unwinnable {
+                        layout: at(layout, cell),
+                        reason,
+                    });
+                }
+                Game::Pacman(game)
+            }
             (GameKind::Pong, Physics::Exact) => Game::Pong(Pong::from_layout(layout, dynamics)?),
             (GameKind::Pong, Physics::Authors) => {
                 Game::AuthorsPong(AuthorsPong::from_layout(layout, dynamics)?)
@@ -285,6 +297,54 @@ impl Game {
                 Game::AuthorsBreakout(AuthorsBreakout::from_layout(layout)?)
             }
         })
+    }
+
+    /// Why no state of `states` (all the reachable ones, none a win) wins, by the game's rules,
+    /// naming the item cell to blame when one stands in every state.
+    pub fn unwinnable(&self, layout: &Layout, states: &[StateCode]) -> GameError {
+        let (cell, reason) = match self {
+            Game::Pacman(g) => match g.food_never_eaten(states) {
+                Some(cell) => (
+                    Some(cell),
+                    format!(
+                        "no reachable state has this food eaten: with a {} ghost PacMan always loses before he gets to it (moving onto the ghost, or the ghost onto him, loses)",
+                        g.ghost()
+                    ),
+                ),
+                None => (
+                    None,
+                    "no reachable state has all the food eaten: the ghost always catches PacMan first".into(),
+                ),
+            },
+            Game::Breakout(_) | Game::AuthorsBreakout(_) => {
+                let exact = match self {
+                    Game::Breakout(g) => g,
+                    Game::AuthorsBreakout(g) => g.exact(),
+                    _ => unreachable!("matched above"),
+                };
+                match exact.brick_never_hit(states) {
+                    Some(cell) => (
+                        Some(cell),
+                        "no reachable state has this brick destroyed: the ball's paths never touch it (walls around it, or the ball's angles)".to_string(),
+                    ),
+                    None => (
+                        None,
+                        "no reachable state has every brick destroyed: the ball is always lost first".into(),
+                    ),
+                }
+            }
+            Game::Pong(_) | Game::AuthorsPong(_) => (
+                None,
+                "no reachable state has the ball past the computer's paddle: it returns every ball".into(),
+            ),
+        };
+        GameError::Unwinnable {
+            layout: match cell {
+                Some(cell) => at(layout, cell),
+                None => layout.name.clone(),
+            },
+            reason,
+        }
     }
 
     pub fn kind(&self) -> GameKind {
@@ -353,6 +413,16 @@ impl Game {
     pub fn describe(&self, s: StateCode) -> String {
         each_game!(self, g => g.describe(s))
     }
+}
+
+/// `name:line:column` of a cell of the layout (1-based, as the text is read).
+fn at(layout: &Layout, cell: Pos) -> String {
+    format!(
+        "{}:{}:{}",
+        layout.name,
+        cell.row as usize + 1,
+        cell.col as usize + 1
+    )
 }
 
 /// The move distribution of a chasing opponent (directional ghost, following paddle):

@@ -110,6 +110,53 @@ impl Pacman {
         self.start
     }
 
+    /// Why the grid alone makes the game unwinnable, with the cell to blame: PacMan walled in
+    /// (no open cell beside his), or a food cell he cannot reach over open cells (winning
+    /// needs every food eaten). The ghost is not considered here (see
+    /// [`food_never_eaten`](Self::food_never_eaten)).
+    pub fn unreachable_food(&self) -> Option<(Pos, String)> {
+        let pac = unpack(self.start).0;
+        if self.neighbours[pac as usize].iter().all(Option::is_none) {
+            return Some((
+                self.pos(pac),
+                "PacMan is walled in: no open cell is next to his, so he can never move".into(),
+            ));
+        }
+        let mut reached = vec![false; self.neighbours.len()];
+        let mut frontier = vec![pac];
+        reached[pac as usize] = true;
+        while let Some(cell) = frontier.pop() {
+            for &n in self.neighbours[cell as usize].iter().flatten() {
+                if !std::mem::replace(&mut reached[n as usize], true) {
+                    frontier.push(n);
+                }
+            }
+        }
+        let food = self.food_cells.iter().find(|&&f| !reached[f as usize])?;
+        let p = self.pos(pac);
+        Some((
+            self.pos(*food),
+            format!(
+                "this food cannot be reached from PacMan (line {}, column {}) over open cells",
+                p.row as usize + 1,
+                p.col as usize + 1
+            ),
+        ))
+    }
+
+    /// The ghost's dynamics.
+    pub fn ghost(&self) -> Dynamics {
+        self.ghost
+    }
+
+    /// The first food cell (in reading order) uneaten in every one of `states`, if any.
+    pub fn food_never_eaten(&self, states: &[StateCode]) -> Option<Pos> {
+        let always = states.iter().fold(u64::MAX, |m, &s| m & unpack(s).2);
+        (0..self.food_cells.len())
+            .find(|&b| always >> b & 1 == 1)
+            .map(|b| self.pos(self.food_cells[b]))
+    }
+
     /// Whether the food mask `food` has food on `cell`.
     pub fn food_at(&self, food: u64, cell: u16) -> bool {
         self.food_bit[cell as usize].is_some_and(|bit| food >> bit & 1 == 1)

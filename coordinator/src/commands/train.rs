@@ -12,6 +12,11 @@ use indoor::stats;
 
 use crate::model::{load_layout, parse_dynamics, parse_fidelity};
 
+/// The most seeds one `indoor train` runs: 200 times the paper's 500 per cell. Every seed's
+/// run spec and result (its learning curve per target, its visited-state sets) are held in
+/// memory until the summary is printed, so an unbounded count is an unbounded allocation.
+pub const MAX_TRAIN_SEEDS: u64 = 100_000;
+
 #[derive(Debug, Args)]
 pub struct TrainArgs {
     /// A built-in layout name or a path to a .lay file.
@@ -100,6 +105,13 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("--agent: {e}"))?;
     if args.seeds == 0 {
         bail!("--seeds must be at least 1");
+    }
+    if args.seeds > MAX_TRAIN_SEEDS {
+        bail!(
+            "--seeds {}: at most {} seeds in one `indoor train` (each seed's results are held in memory); run a sweep for more",
+            args.seeds,
+            indoor::plan::thousands(MAX_TRAIN_SEEDS.into())
+        );
     }
     if args.episodes == 0 || args.block_size == 0 || args.test_episodes == 0 || args.max_steps == 0
     {

@@ -30,6 +30,11 @@ pub struct AuthorsBreakout {
 }
 
 impl AuthorsBreakout {
+    /// Our Breakout of the same layout (same pieces and state encoding).
+    pub(crate) fn exact(&self) -> &Breakout {
+        &self.exact
+    }
+
     pub fn from_layout(layout: &Layout) -> Result<AuthorsBreakout, LayoutError> {
         let exact = Breakout::from_layout(layout)?;
         if let Some(b) = exact
