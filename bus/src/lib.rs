@@ -11,7 +11,7 @@
 //! | [`service`] | what both ends share: the jobs service settings, the sweep's iceoryx2 namespace, signal counting, [`BusError`] |
 //! | [`server`] | the coordinator's end ([`CoordinatorBus`]) |
 //! | [`client`] | the worker's end ([`WorkerBus`]) |
-//! | [`cleanup`] | listing a sweep's nodes and removing the files of a dead sweep |
+//! | [`cleanup`] | listing a sweep's nodes, removing the files of a dead sweep, finding the sweeps whose files outlived their processes |
 //! | [`raw`] | a client that sends frames as given, for transport tests |
 //!
 //! `docs/bus.md` describes the topology, the message flow and the failure cases.
@@ -25,11 +25,15 @@ pub mod raw;
 pub mod server;
 pub mod service;
 
-pub use cleanup::{NodeInfo, NodeLiveness, list_nodes, purge_sweep_files};
+pub use cleanup::{
+    NodeInfo, NodeLiveness, SweepFiles, SweepState, leftover_sweeps, list_nodes, purge_sweep_files,
+    purge_unless_live, release_sweep_files, remove_leftovers, sweeps_with_files,
+};
 pub use client::{Answer, RunStats, WorkerBus, WorkerOptions};
 pub use frame::{PROTOCOL_VERSION, PayloadError, decode_payload, encode_payload};
 pub use server::{
-    BusOptions, CleanupReport, CoordinatorBus, Incoming, PendingRequest, Rejection, WorkerNode,
+    BusOptions, CleanupReport, CoordinatorBus, Incoming, PendingRequest, Refusal, Rejection,
+    WorkerNode,
 };
 pub use service::{BusError, Ipc, SIGNAL_POLL, sweep_config};
 

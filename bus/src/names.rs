@@ -40,6 +40,21 @@ pub fn validate_id(what: &'static str, value: &str) -> Result<(), IdError> {
     Ok(())
 }
 
+/// Checks that `value` can be a sweep id: a [`validate_id`] id without `_`, because `_` ends
+/// the sweep id in the names of its files (`indoor_<id>_...`, [`shm_prefix`]): with it, one
+/// sweep's prefix could begin another's, and cleaning one would remove the other's files.
+pub fn validate_sweep_id(value: &str) -> Result<(), IdError> {
+    validate_id("sweep id", value)?;
+    if value.contains('_') {
+        return Err(IdError {
+            what: "sweep id",
+            value: value.to_owned(),
+            reason: "'_' is not allowed in a sweep id (it ends the id in the sweep's file names)",
+        });
+    }
+    Ok(())
+}
+
 /// Name of the sweep's request-response service.
 pub fn jobs_service_name(sweep_id: &str) -> String {
     format!("indoor/{sweep_id}/jobs")
@@ -58,8 +73,11 @@ pub fn replies_event_name(sweep_id: &str) -> String {
 /// Prefix of every iceoryx2 file of the sweep (shared memory, node and service files). Each sweep
 /// gets its own iceoryx2 namespace: `Node::list` under it sees only the sweep's own nodes.
 pub fn shm_prefix(sweep_id: &str) -> String {
-    format!("indoor_{sweep_id}_")
+    format!("{SHM_PREFIX_START}{sweep_id}_")
 }
+
+/// What every sweep's file names start with, before the sweep id.
+pub const SHM_PREFIX_START: &str = "indoor_";
 
 /// Event id, on the requests event service, of "a request was sent".
 pub const REQUEST_EVENT: usize = 1;
@@ -98,6 +116,9 @@ mod tests {
         assert!(validate_id("sweep id", "").is_err());
         assert!(validate_id("sweep id", "a/b").is_err());
         assert!(validate_id("sweep id", &"x".repeat(49)).is_err());
+        assert!(validate_sweep_id("s0123abc").is_ok());
+        assert!(validate_sweep_id("a_b").is_err());
+        assert!(validate_id("worker id", "a_b").is_ok());
         assert_eq!(worker_id_of_node(&worker_node_name("7")), Some("7"));
         assert_eq!(worker_id_of_node(COORDINATOR_NODE_NAME), None);
         assert!(

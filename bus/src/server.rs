@@ -22,12 +22,13 @@
 //! reported once (reading it consumes it); the bus counts them, see
 //! [`CoordinatorBus::termination_signals`].
 
-use std::cell::Cell;
-use std::collections::BTreeSet;
+use std::cell::{Cell, RefCell};
+use std::collections::{BTreeSet, HashMap};
 use std::fmt;
 use std::time::{Duration, Instant};
 
 use iceoryx2::active_request::ActiveRequest;
+use iceoryx2::identifiers::UniqueClientId;
 use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -127,21 +128,44 @@ impl fmt::Debug for PendingRequest {
     }
 }
 
-/// A request that failed a protocol check. The bus already logged it and answered the client
-/// with [`ReplyRef::Refused`] carrying the reason.
+/// Why the bus refused a request.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum Refusal {
+    /// The frame failed a protocol check.
+    #[error(transparent)]
+    Protocol(#[from] ProtocolError),
+    /// Another live connection of the sweep already uses this worker id. A worker id is one
+    /// connection (one iceoryx2 client port): with two, neither the leases nor the results
+    /// could be told apart.
+    #[error(
+        "worker id {worker_id:?} is in use by another live worker of this sweep{}; give each worker its own --worker-id",
+        pid.map(|p| format!(" (pid {p})")).unwrap_or_default()
+    )]
+    DuplicateWorkerId {
+        /// The id asked for.
+        worker_id: String,
+        /// The process that holds it, when known.
+        pid: Option<i32>,
+    },
+}
+
+/// A request the bus refused (a protocol check failed, or its worker id belongs to another
+/// live connection). The bus answered the client with [`ReplyRef::Refused`] carrying the
+/// reason; it does not log: the caller does, rate-limited (a flood of bad frames must not
+/// become a flood of lines).
 #[derive(Debug, Clone)]
 pub struct Rejection {
     /// The iceoryx2 id of the sending client port.
     pub client: String,
     /// What was wrong.
-    pub reason: ProtocolError,
+    pub reason: Refusal,
 }
 
 impl fmt::Display for Rejection {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "rejected a request from client {}: {}",
+            "refused a request from client {}: {}",
             self.client, self.reason
         )
     }
@@ -192,6 +216,9 @@ pub struct CoordinatorBus {
     node: Node<Ipc>,
     signals: Signals,
     rejected: Cell<u64>,
+    /// Which client port (connection) each worker id belongs to: the first to use an id owns
+    /// it until its port disconnects or its process dies.
+    owners: RefCell<HashMap<String, UniqueClientId>>,
 }
 
 impl fmt::Debug for CoordinatorBus {
@@ -308,6 +335,7 @@ impl CoordinatorBus {
             node,
             signals: Signals::default(),
             rejected: Cell::new(0),
+            owners: RefCell::new(HashMap::new()),
         })
     }
 
@@ -338,7 +366,8 @@ impl CoordinatorBus {
 
     /// Waits up to `timeout` for the next request. Returns `Ok(None)` on timeout and as soon as a
     /// termination signal arrives (see [`termination_signals`](Self::termination_signals)).
-    /// Invalid requests are logged to stderr, refused, and returned as [`Incoming::Rejected`].
+    /// Invalid requests, and requests under a worker id that another live connection holds,
+    /// are refused and returned as [`Incoming::Rejected`] (not logged: the caller decides).
     pub fn recv(&self, timeout: Duration) -> Result<Option<Incoming>, BusError> {
         let deadline = Instant::now() + timeout;
         loop {
@@ -368,10 +397,13 @@ impl CoordinatorBus {
     }
 
     fn accept(&self, active: JobsActiveRequest) -> Result<Incoming, BusError> {
-        let decoded = decode_request(active.user_header(), active.payload()).map(|r| {
-            let start = r.previous.map(|p| active.payload().len() - p.len());
-            (r.worker_id.to_owned(), r.idle, start)
-        });
+        let decoded = decode_request(active.user_header(), active.payload())
+            .map_err(Refusal::from)
+            .and_then(|r| {
+                self.claim(r.worker_id, active.origin())?;
+                let start = r.previous.map(|p| active.payload().len() - p.len());
+                Ok((r.worker_id.to_owned(), r.idle, start))
+            });
         match decoded {
             Ok((worker_id, idle, previous_start)) => Ok(Incoming::Request(PendingRequest {
                 active,
@@ -385,7 +417,6 @@ impl CoordinatorBus {
                     client: active.origin().to_string(),
                     reason,
                 };
-                eprintln!("indoor bus [{}]: {rejection}", self.sweep_id);
                 self.rejected.set(self.rejected.get() + 1);
                 let text = rejection.reason.to_string();
                 // The client may be gone or not speak our protocol; the refusal is best effort.
@@ -394,6 +425,61 @@ impl CoordinatorBus {
                 }
                 Ok(Incoming::Rejected(rejection))
             }
+        }
+    }
+
+    /// Gives `worker_id` to the connection `client`, unless another connection that is still
+    /// alive holds it. A holder whose port is gone (disconnected, or cleaned up after its
+    /// process died) or whose process is dead gives the id up: a worker restarted under its
+    /// old name is served.
+    fn claim(&self, worker_id: &str, client: UniqueClientId) -> Result<(), Refusal> {
+        let holder = self.owners.borrow().get(worker_id).copied();
+        match holder {
+            Some(holder) if holder == client => return Ok(()),
+            Some(holder) => {
+                if let Some(pid) = self.live_client(holder) {
+                    return Err(Refusal::DuplicateWorkerId {
+                        worker_id: worker_id.to_owned(),
+                        pid,
+                    });
+                }
+            }
+            None => {}
+        }
+        self.owners
+            .borrow_mut()
+            .insert(worker_id.to_owned(), client);
+        Ok(())
+    }
+
+    /// `Some(pid)` when the client port is still connected to the jobs service and its node's
+    /// process is alive (`Some(None)`: alive, pid unreadable); `None` when it is gone. When the
+    /// nodes cannot be listed, the holder counts as alive: refusing a newcomer is the safe
+    /// error, serving two workers under one id is not.
+    fn live_client(&self, client: UniqueClientId) -> Option<Option<i32>> {
+        let mut node = None;
+        self._jobs.dynamic_config().list_clients(|details| {
+            if details.client_id == client {
+                node = Some(details.node_id);
+                CallbackProgression::Stop
+            } else {
+                CallbackProgression::Continue
+            }
+        });
+        let node = node?;
+        let mut found: Option<Option<i32>> = None;
+        let listed = Node::<Ipc>::list(&self.config, |state| {
+            if let NodeState::Alive(view) = &state
+                && *view.id() == node
+            {
+                found = Some(view.details().as_ref().map(|d| d.process_id().value()));
+                return CallbackProgression::Stop;
+            }
+            CallbackProgression::Continue
+        });
+        match listed {
+            Ok(()) => found,
+            Err(_) => Some(None),
         }
     }
 

@@ -11,7 +11,7 @@ use iceoryx2::service::builder::request_response::Builder as RequestResponseBuil
 use iceoryx2::service::port_factory::request_response::PortFactory as RequestResponseFactory;
 
 use crate::frame::{EncodeError, FrameHeader, ProtocolError};
-use crate::names::{IdError, shm_prefix, validate_id};
+use crate::names::{IdError, shm_prefix, validate_sweep_id};
 
 /// The iceoryx2 service flavour of the bus (inter-process, single-threaded ports).
 pub type Ipc = ipc::Service;
@@ -95,7 +95,7 @@ pub(crate) fn ipc<E: fmt::Debug>(context: &'static str) -> impl FnOnce(E) -> Bus
 /// The iceoryx2 [`Config`] of a sweep: the global config with the sweep's file prefix, so that
 /// the sweep is its own namespace (`Node::list` sees only its nodes; two sweeps never meet).
 pub fn sweep_config(sweep_id: &str) -> Result<Config, BusError> {
-    validate_id("sweep id", sweep_id)?;
+    validate_sweep_id(sweep_id)?;
     let mut config = Config::global_config().clone();
     config.global.prefix = FileName::new(shm_prefix(sweep_id).as_bytes())
         .map_err(ipc("building the sweep's file prefix"))?;

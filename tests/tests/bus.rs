@@ -22,9 +22,17 @@ use indoor_bus::frame::{
 use indoor_bus::names;
 use indoor_bus::raw::{RawClient, request_frame};
 use indoor_bus::{
-    BusError, BusOptions, CoordinatorBus, Incoming, NodeLiveness, PendingRequest, list_nodes,
-    purge_sweep_files, sweep_config,
+    BusError, BusOptions, CoordinatorBus, Incoming, NodeLiveness, PendingRequest, Refusal,
+    list_nodes, purge_sweep_files, sweep_config,
 };
+
+/// The protocol error of a refusal (these tests send no duplicate worker ids).
+fn protocol(reason: Refusal) -> ProtocolError {
+    match reason {
+        Refusal::Protocol(e) => e,
+        other => panic!("refused for {other}, not a protocol error"),
+    }
+}
 
 /// A unique sweep id whose files are removed on drop.
 struct Sweep(String);
@@ -254,7 +262,7 @@ impl Dispatch {
             );
             match bus.recv(Duration::from_millis(200)).unwrap() {
                 Some(Incoming::Request(req)) => self.handle(bus, req),
-                Some(Incoming::Rejected(r)) => self.rejections.push(r.reason),
+                Some(Incoming::Rejected(r)) => self.rejections.push(protocol(r.reason)),
                 None => {}
             }
         }
@@ -465,7 +473,7 @@ fn invalid_requests_are_refused_and_the_sweep_completes() {
             );
             match bus.recv(Duration::from_millis(200)).unwrap() {
                 Some(Incoming::Request(req)) => dispatch.handle(&bus, req),
-                Some(Incoming::Rejected(r)) => dispatch.rejections.push(r.reason),
+                Some(Incoming::Rejected(r)) => dispatch.rejections.push(protocol(r.reason)),
                 None => {}
             }
         }

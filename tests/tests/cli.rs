@@ -762,6 +762,7 @@ fn every_command_survives_a_closed_output() {
         vec!["report", s.as_str(), "--out", out.as_str()],
         plan,
         vec!["layouts"],
+        vec!["clean", "--dry-run"],
         vec!["mdp", "v3"],
         vec!["mdp", "v3", "--json"],
         vec![

@@ -62,14 +62,24 @@ fn main() -> ExitCode {
         wire_version: args.demo_wire_version,
         ..WorkerOptions::default()
     };
-    let result = WorkerBus::connect(&args.sweep, &worker_id, &options)
-        .and_then(|bus| work(&bus, &args, Duration::from_secs_f64(args.wait)));
+    // The bus (and its node) is gone when this returns, also after a panic; the files of a
+    // sweep left with no node are then removed here (iceoryx2 would keep the namespace's
+    // management segment forever).
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        WorkerBus::connect(&args.sweep, &worker_id, &options)
+            .and_then(|bus| work(&bus, &args, Duration::from_secs_f64(args.wait)))
+    }));
+    if !matches!(&result, Ok(Err(BusError::Id(_)))) {
+        let _ = indoor_bus::release_sweep_files(&args.sweep);
+    }
     match result {
-        Ok(_) => Exit::Success.into(),
-        Err(e) => {
+        Ok(Ok(())) => Exit::Success.into(),
+        Ok(Err(e)) => {
             eprintln!("indoor-worker {worker_id}: {e}");
             exit_status(&e).into()
         }
+        // The panic message is printed already; exit as a panic does (101).
+        Err(panic) => std::panic::resume_unwind(panic),
     }
 }
 

@@ -14,6 +14,7 @@ macro_rules! say {
 }
 
 pub mod bench;
+pub mod clean;
 pub mod digest;
 pub mod export;
 pub mod layouts;
@@ -58,6 +59,8 @@ pub enum Command {
     Report(report::ReportArgs),
     /// Merge the stores of a sweep's shards (`run --shard I/N`) into one store.
     Merge(merge::MergeArgs),
+    /// Remove the iceoryx2 files of sweeps on this machine whose processes are all gone.
+    Clean(clean::CleanArgs),
     /// Run a sweep on a Slurm cluster: one array task per shard, then a merge.
     #[command(subcommand)]
     Slurm(slurm::SlurmCommand),
@@ -80,6 +83,7 @@ pub fn execute(command: &Command) -> Result<Exit> {
         Command::Digest(args) => done(digest::execute(args)),
         Command::Report(args) => done(report::execute(args)),
         Command::Merge(args) => merge::execute(args),
+        Command::Clean(args) => done(clean::execute(args)),
         Command::Slurm(command) => slurm::execute(command),
         Command::Bench(command) => done(bench::execute(command)),
     }

@@ -6,10 +6,18 @@
 //! Faults: a worker whose child process exits, whose iceoryx2 node disappears, or whose lease
 //! runs out loses its job back to the queue (the attempt counts); a job failing
 //! `max_attempts` times is recorded as failed and the sweep goes on without it.
+//!
+//! A result is checked against the store's job it names, not against what its sender was
+//! given: a correct result for a pending or leased job is taken whoever sends it (a worker
+//! of an earlier coordinator, one whose lease ran out). A result refused for the worker's
+//! fault (unreadable, for a job it does not hold or the sweep does not have, not fitting
+//! the job) does not count against the job's attempts: the job goes back to the queue still
+//! leased in the store (see `parked`). A worker with [`MAX_REFUSED_RESULTS`] refused results
+//! is no longer served (answered `Refused`; a local one is stopped and not replaced).
 //! Signals: the first SIGINT/SIGTERM stops handing out jobs and lets in-flight ones finish;
 //! the second stops at once. Either way, leases left behind are requeued on the next start.
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::{BTreeMap, BTreeSet, HashMap, VecDeque};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -21,7 +29,13 @@ use indoor_bus::{CoordinatorBus, Incoming, PendingRequest};
 
 use crate::store::{Released, Store, now_ms};
 use crate::sweep::progress::Progress;
+use crate::sweep::refusals::RefusalLog;
 use crate::sweep::workers::LocalWorkers;
+
+/// Results of one worker connection refused for the worker's fault after which it is no
+/// longer served. One refused result can be a fluke (a spoiled write); three in a row from
+/// one process are a broken worker, which would otherwise take and spoil job after job.
+pub const MAX_REFUSED_RESULTS: u32 = 3;
 
 #[derive(Debug, Clone)]
 pub struct DispatchOptions {
@@ -53,6 +67,8 @@ pub enum Ending {
 struct Out {
     job_id: String,
     job: Job,
+    /// The worker's connection (iceoryx2 client port) the job was given to.
+    client: String,
     since: Instant,
     deadline: Instant,
 }
@@ -62,9 +78,20 @@ pub struct Dispatcher<'a> {
     bus: &'a CoordinatorBus,
     options: DispatchOptions,
     queue: VecDeque<String>,
+    /// Jobs in `queue` that are still leased in the store: a worker's result for them was
+    /// refused for the worker's fault, and the store's only way back to pending (`release`)
+    /// would charge the job an attempt. They are handed out again without a new lease;
+    /// a coordinator that stops meanwhile leaves them leased, and the next one's
+    /// `reset_leases` makes them pending with their attempts as they were.
+    parked: BTreeSet<String>,
     out: BTreeMap<String, Out>,
     local: LocalWorkers,
     progress: Progress,
+    /// Refused results per worker connection.
+    strikes: HashMap<String, u32>,
+    /// Connections no longer served, with the reason they are told.
+    banned: HashMap<String, String>,
+    refusals: RefusalLog,
 }
 
 impl<'a> Dispatcher<'a> {
@@ -96,9 +123,13 @@ impl<'a> Dispatcher<'a> {
             bus,
             options,
             queue,
+            parked: BTreeSet::new(),
             out: BTreeMap::new(),
             local,
             progress,
+            strikes: HashMap::new(),
+            banned: HashMap::new(),
+            refusals: RefusalLog::new(Instant::now()),
         })
     }
 
@@ -127,21 +158,30 @@ impl<'a> Dispatcher<'a> {
             if let Some(incoming) = self.bus.recv(Duration::from_millis(50))? {
                 match incoming {
                     Incoming::Request(req) => self.answer(req, draining)?,
-                    Incoming::Rejected(r) => self.progress.log(&format!("{r}")),
+                    Incoming::Rejected(r) => self.log_refusal(&r.client.clone(), || r.to_string()),
                 }
             }
             if last_check.elapsed() >= Duration::from_millis(250) {
                 last_check = Instant::now();
                 self.check_workers()?;
+                if let Some(line) = self.refusals.summary(Instant::now()) {
+                    self.progress.log(&line);
+                }
                 self.progress.update(self.store.counts()?, &self.activity());
             }
             let nothing_left = self.queue.is_empty() && self.out.is_empty();
             if nothing_left || (draining && self.out.is_empty()) {
                 return self.finish(draining);
             }
-            if self.options.workers > 0 && self.local.is_empty() && !self.local.can_restart() {
-                self.progress
-                    .log("every local worker died and the restart limit is reached: stopping");
+            // Replacements are started as soon as a death is seen (`check_workers`), so no
+            // local worker left means none will come.
+            if self.options.workers > 0 && self.local.is_empty() {
+                self.progress.log(if self.local.retired() > 0 {
+                    "every local worker was stopped for sending results that were refused (see above): stopping; run the same command again to resume"
+                } else {
+                    "every local worker died and the restart limit is reached: stopping"
+                });
+                self.log_refusal_total();
                 return Ok(Ending::Interrupted);
             }
         }
@@ -161,34 +201,92 @@ impl<'a> Dispatcher<'a> {
             .collect()
     }
 
+    /// Logs a refused request, rate-limited ([`RefusalLog`]).
+    fn log_refusal(&mut self, client: &str, line: impl FnOnce() -> String) {
+        if let Some(line) = self.refusals.refused(client, line) {
+            self.progress.log(&line);
+        }
+    }
+
+    fn log_refusal_total(&self) {
+        if let Some(line) = self.refusals.total() {
+            self.progress.log(&line);
+        }
+    }
+
     /// Takes a request's outcome, then answers it.
     fn answer(&mut self, req: PendingRequest, draining: bool) -> Result<()> {
         let worker = req.worker_id().to_string();
-        if let Some(bytes) = req.previous() {
-            let outcome = decode_payload::<JobOutcome>("job outcome", bytes);
-            self.take_outcome(&worker, outcome)?;
+        let client = req.client();
+        if let Some(reason) = self.banned.get(&client).cloned() {
+            self.log_refusal(&client, || {
+                format!("worker {worker} asked again: refused ({reason})")
+            });
+            return Ok(self.bus.reply(req, ReplyRef::Refused(&reason))?);
+        }
+        if self.out.get(&worker).is_some_and(|o| o.client != client) {
+            // The bus gives a worker id to a new connection only once the old one is gone.
+            self.lose(
+                &worker,
+                "its connection is gone (the process died, another took its id)",
+            )?;
+        }
+        let fault = match req.previous() {
+            Some(bytes) => {
+                let outcome = decode_payload::<JobOutcome>("job outcome", bytes);
+                self.take_outcome(&worker, outcome)?
+            }
+            None if req.idle() && self.out.contains_key(&worker) => {
+                // The same connection asks for work while holding a job and brings no
+                // result: it dropped the job (a worker of ours never does).
+                let why = format!("worker {worker} asked for new work without returning its job");
+                let out = self.out.remove(&worker).expect("checked");
+                self.park(out, &why)?;
+                Some(why)
+            }
+            None => None,
+        };
+        if let Some(why) = fault {
+            let strikes = self.strikes.entry(client.clone()).or_insert(0);
+            *strikes += 1;
+            if *strikes >= MAX_REFUSED_RESULTS {
+                let n = *strikes;
+                let reason = format!(
+                    "this worker's results were refused {n} times (last: {why}); it is no longer served"
+                );
+                let local = self.local.contains(&worker);
+                self.progress.log(&format!(
+                    "worker {worker} refused {n} results: no longer served{}",
+                    if local {
+                        ", stopped and not replaced"
+                    } else {
+                        ""
+                    }
+                ));
+                if local {
+                    self.local.retire(&worker);
+                }
+                self.banned.insert(client, reason.clone());
+                return Ok(self.bus.reply(req, ReplyRef::Refused(&reason))?);
+            }
         }
         if draining || !req.idle() {
             return Ok(self.bus.reply(req, ReplyRef::Shutdown)?);
         }
-        if self.out.contains_key(&worker) {
-            // It asks for work while holding a job and brought no result for it: the job is
-            // lost (the worker restarted under the same name).
-            self.lose(
-                &worker,
-                "the worker asked for new work without returning its job",
-            )?;
-        }
         while let Some(job_id) = self.queue.pop_front() {
+            let parked = self.parked.remove(&job_id);
             let Some(job) = self.store.job(&job_id)? else {
                 continue;
             };
             let deadline = Instant::now() + self.options.lease;
-            if !self.store.lease(
-                &job_id,
-                &worker,
-                now_ms() + self.options.lease.as_millis() as i64,
-            )? {
+            // A parked job is leased in the store already (see `parked`).
+            if !parked
+                && !self.store.lease(
+                    &job_id,
+                    &worker,
+                    now_ms() + self.options.lease.as_millis() as i64,
+                )?
+            {
                 continue; // done or failed meanwhile
             }
             let bytes = encode_payload("job", &job)?;
@@ -197,6 +295,7 @@ impl<'a> Dispatcher<'a> {
                 Out {
                     job_id,
                     job,
+                    client,
                     since: Instant::now(),
                     deadline,
                 },
@@ -211,55 +310,130 @@ impl<'a> Dispatcher<'a> {
         Ok(self.bus.reply(req, reply)?)
     }
 
+    /// Takes the outcome `worker` sent. Returns why, when the worker is at fault (its result
+    /// was refused, or it left the job it held unanswered); `None` when the outcome was
+    /// taken, or ignored without blame (a late duplicate, a stale report of a failure).
     fn take_outcome(
         &mut self,
         worker: &str,
         outcome: Result<JobOutcome, PayloadError>,
-    ) -> Result<()> {
-        let Some(out) = self.out.remove(worker) else {
-            self.progress.log(&format!(
-                "worker {worker} returned a result for no job it holds: ignored"
-            ));
-            return Ok(());
-        };
+    ) -> Result<Option<String>> {
+        let held = self.out.remove(worker);
         let outcome = match outcome {
             Ok(o) => o,
             Err(e) => {
-                return self.requeue(
-                    out,
-                    &format!("worker {worker} sent an unreadable result: {e}"),
-                );
+                let why = format!("worker {worker} sent an unreadable result: {e}");
+                match held {
+                    Some(out) => self.park(out, &why)?,
+                    None => self.progress.log(&why),
+                }
+                return Ok(Some(why));
             }
         };
-        if outcome.job_id != out.job_id {
-            let msg = format!(
-                "worker {worker} answered job {} with a result for job {:?}",
-                out.job_id, outcome.job_id
+        let job_id = outcome.job_id.clone();
+        let (mine, other) = match held {
+            Some(out) if out.job_id == job_id => (Some(out), None),
+            Some(out) => (None, Some(out)),
+            None => (None, None),
+        };
+        let mut fault = None;
+        if let Some(out) = other {
+            let why = format!(
+                "worker {worker} holds job {} but sent a result for job {}",
+                short(&out.job_id),
+                short(&job_id)
             );
-            return self.requeue(out, &msg);
+            self.park(out, &why)?;
+            fault = Some(why);
         }
-        match outcome.results {
-            Err(error) => self.requeue(out, &format!("worker {worker}: {error}")),
-            Ok(results) => {
-                match self
-                    .store
-                    .complete(&out.job_id, &out.job.runs, &results, outcome.seconds)
-                {
-                    Ok(_) => {
-                        self.progress
-                            .job_done(out.job.runs.iter().map(episodes).sum(), outcome.seconds);
-                        Ok(())
+        let results = match outcome.results {
+            Ok(results) => results,
+            Err(error) => {
+                match mine {
+                    // The job's own failure: an attempt.
+                    Some(out) => self.requeue(out, &format!("worker {worker}: {error}"))?,
+                    None => self.progress.log(&format!(
+                        "worker {worker} reported job {} failed ({error}) but does not hold it: ignored",
+                        short(&job_id)
+                    )),
+                }
+                return Ok(fault);
+            }
+        };
+        // Which job the result is for, by the store: the sender's, one out with another
+        // worker, or one in the queue are taken; one already done or failed is ignored.
+        let runs = match &mine {
+            Some(out) => out.job.runs.clone(),
+            None => {
+                let open =
+                    self.queue.contains(&job_id) || self.out.values().any(|o| o.job_id == job_id);
+                match self.store.job(&job_id)? {
+                    None => {
+                        let why = format!(
+                            "worker {worker} sent a result for job {:?}, which this sweep does not have",
+                            job_id
+                        );
+                        self.progress.log(&why);
+                        return Ok(Some(why));
                     }
-                    Err(crate::store::StoreError::BadResult { reason, .. }) => self.requeue(
-                        out,
-                        &format!(
-                            "worker {worker} sent a result that does not fit the job: {reason}"
-                        ),
-                    ),
-                    Err(e) => Err(e.into()),
+                    Some(_) if !open => {
+                        self.progress.log(&format!(
+                            "worker {worker} sent a result for job {}, which is done or failed already: ignored",
+                            short(&job_id)
+                        ));
+                        return Ok(fault);
+                    }
+                    Some(job) => job.runs,
                 }
             }
+        };
+        match self
+            .store
+            .complete(&job_id, &runs, &results, outcome.seconds)
+        {
+            Ok(written) => {
+                if written {
+                    self.progress
+                        .job_done(runs.iter().map(episodes).sum(), outcome.seconds);
+                }
+                if mine.is_none() {
+                    if written {
+                        self.progress.log(&format!(
+                            "job {} done by worker {worker}, which this coordinator did not give it to: taken",
+                            short(&job_id)
+                        ));
+                    }
+                    // Out of the queue, or off the worker that holds it (its result will be
+                    // a duplicate).
+                    self.queue.retain(|j| *j != job_id);
+                    self.parked.remove(&job_id);
+                    self.out.retain(|_, o| o.job_id != job_id);
+                }
+                Ok(fault)
+            }
+            Err(crate::store::StoreError::BadResult { reason, .. }) => {
+                let why =
+                    format!("worker {worker} sent a result that does not fit the job: {reason}");
+                match mine {
+                    Some(out) => self.park(out, &why)?,
+                    None => self.progress.log(&why),
+                }
+                Ok(Some(why))
+            }
+            Err(e) => Err(e.into()),
         }
+    }
+
+    /// A job back to the queue for its worker's fault: no attempt is charged (see `parked`).
+    fn park(&mut self, out: Out, why: &str) -> Result<()> {
+        self.progress.log(&format!(
+            "job {} back to the queue, no attempt counted (the worker's fault): {why}",
+            short(&out.job_id)
+        ));
+        self.parked.insert(out.job_id.clone());
+        self.queue.push_front(out.job_id);
+        self.bus.wake_workers()?;
+        Ok(())
     }
 
     fn requeue(&mut self, out: Out, error: &str) -> Result<()> {
@@ -301,6 +475,10 @@ impl<'a> Dispatcher<'a> {
                 self.lose(&id, &format!("the process exited ({status}) holding a job"))?;
             }
             let work_left = !self.queue.is_empty() || !self.out.is_empty();
+            if self.local.is_retired(&id) {
+                // Stopped for its refused results: a replacement would run the same binary.
+                continue;
+            }
             if !status.success() && work_left && self.bus.termination_signals() == 0 {
                 if self.local.restart()? {
                     self.progress
@@ -356,16 +534,25 @@ impl<'a> Dispatcher<'a> {
             if (self.local.is_empty() && !waiting) || Instant::now() >= until {
                 break;
             }
-            if let Some(Incoming::Request(req)) = self.bus.recv(Duration::from_millis(50))? {
-                let worker = req.worker_id().to_string();
-                if let Some(bytes) = req.previous() {
-                    self.take_outcome(&worker, decode_payload("job outcome", bytes))?;
+            match self.bus.recv(Duration::from_millis(50))? {
+                Some(Incoming::Request(req)) => {
+                    let worker = req.worker_id().to_string();
+                    if let Some(bytes) = req.previous()
+                        && !self.banned.contains_key(&req.client())
+                    {
+                        self.take_outcome(&worker, decode_payload("job outcome", bytes))?;
+                    }
+                    self.bus.reply(req, ReplyRef::Shutdown)?;
+                    told.insert(worker);
                 }
-                self.bus.reply(req, ReplyRef::Shutdown)?;
-                told.insert(worker);
+                Some(Incoming::Rejected(r)) => {
+                    self.log_refusal(&r.client.clone(), || r.to_string())
+                }
+                None => {}
             }
             self.bus.wake_workers()?;
         }
+        self.log_refusal_total();
         self.local.kill_all();
         let counts = self.store.counts()?;
         self.progress.update(counts, &[]);

@@ -6,6 +6,7 @@
 //! | [`dispatch`] | the event loop: queue, leases, faults, signals; the only writer of the store |
 //! | [`workers`] | the local worker processes: start, restart, reap, kill |
 //! | [`progress`] | the progress bar (TTY) or log lines (not a TTY) |
+//! | [`refusals`] | the rate-limited log of refused requests |
 //! | [`estimate`] | a time estimate from a timing sample |
 //!
 //! [`run_sweep`] ties them together: open (or resume) the store, queue the plan's jobs, open the
@@ -15,6 +16,7 @@ pub mod config;
 pub mod dispatch;
 pub mod estimate;
 pub mod progress;
+pub mod refusals;
 pub mod workers;
 
 use std::collections::BTreeMap;
@@ -23,7 +25,7 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 
-use indoor_bus::{BusOptions, CoordinatorBus, purge_sweep_files};
+use indoor_bus::{BusOptions, CoordinatorBus, purge_unless_live, remove_leftovers};
 
 use indoor::plan::Shard;
 
@@ -75,8 +77,7 @@ pub fn run_sweep(
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
     {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("cannot create the store's folder {}", dir.display()))?;
+        create_store_folder(dir)?;
     }
     let mut init = SweepInit::new(
         &id,
@@ -118,6 +119,9 @@ pub fn run_sweep(
         eprintln!("{n} failed jobs back in the queue");
     }
     let counts = store.counts()?;
+    // The files of sweeps whose processes are all gone (killed sweeps, crashed workers) would
+    // stay until that very sweep is resumed, and a damaged store's sweep never is.
+    let leftovers = remove_leftovers();
     let bus = CoordinatorBus::open(
         &id,
         &BusOptions {
@@ -144,6 +148,19 @@ pub fn run_sweep(
             format!("; {} workers", options.workers)
         }
     );
+    match leftovers {
+        Ok(swept) if !swept.is_empty() => eprintln!(
+            "removed {} iceoryx2 files left by dead sweeps ({})",
+            swept.iter().map(|s| s.files).sum::<usize>(),
+            swept
+                .iter()
+                .map(|s| s.sweep_id.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        Ok(_) => {}
+        Err(e) => eprintln!("could not look for the files of dead sweeps: {e}"),
+    }
     let progress = Progress::new(counts.total(), counts.done + counts.failed);
     let dispatch = DispatchOptions {
         workers: options.workers,
@@ -155,12 +172,35 @@ pub fn run_sweep(
     };
     let ending = Dispatcher::new(&mut store, &bus, dispatch, progress)?.run();
     let _ = bus.close();
-    let _ = purge_sweep_files(&id);
+    // Killed workers' dead nodes keep the files that `close` leaves; a live worker started
+    // by hand (not gone yet) keeps them in use.
+    let _ = purge_unless_live(&id);
     match ending? {
         Ending::Done | Ending::FailedJobs(_) => store.finish_sweep()?,
         Ending::Interrupted => {}
     }
     Ok(SweepEnd::Dispatched(store.counts()?))
+}
+
+/// Creates the store's folder; when a path on the way is a file, says which (the OS only says
+/// "File exists" or "Not a directory").
+fn create_store_folder(dir: &Path) -> Result<()> {
+    let Err(e) = std::fs::create_dir_all(dir) else {
+        return Ok(());
+    };
+    let file = dir
+        .ancestors()
+        .find(|a| a.metadata().is_ok_and(|m| !m.is_dir()));
+    match file {
+        Some(file) => anyhow::bail!(
+            "cannot create the store's folder {}: {} is a file, not a folder",
+            dir.display(),
+            file.display()
+        ),
+        None => {
+            Err(e).with_context(|| format!("cannot create the store's folder {}", dir.display()))
+        }
+    }
 }
 
 /// The versions recorded with a sweep (its provenance).

@@ -1,7 +1,8 @@
 //! The worker processes a coordinator starts on its own machine: where the executable is,
-//! starting them (with ids `w1`, `w2`, ...), noticing their exits, restarting dead ones within a
-//! budget, and stopping them.
+//! starting them (with ids `w1-c<pid>`, `w2-c<pid>`, ... after the coordinator's process id),
+//! noticing their exits, restarting dead ones within a budget, and stopping them.
 
+use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 
@@ -35,6 +36,8 @@ pub struct LocalWorkers {
     spawned: usize,
     restarts: usize,
     max_restarts: usize,
+    /// Workers stopped for good (their results were refused): not replaced.
+    retired: BTreeSet<String>,
 }
 
 impl LocalWorkers {
@@ -47,13 +50,17 @@ impl LocalWorkers {
             spawned: 0,
             restarts: 0,
             max_restarts,
+            retired: BTreeSet::new(),
         }
     }
 
     /// Starts one more worker.
     pub fn spawn(&mut self) -> Result<()> {
         self.spawned += 1;
-        let id = format!("w{}", self.spawned);
+        // The coordinator's pid in the id: workers of an earlier coordinator of the sweep
+        // (killed, its workers still finishing their jobs) and workers started by hand as
+        // `w1` never share an id with ours.
+        let id = format!("w{}-c{}", self.spawned, std::process::id());
         let child = Command::new(&self.exe)
             .args(["--sweep", &self.sweep_id, "--worker-id", &id])
             .args(&self.args)
@@ -108,6 +115,22 @@ impl LocalWorkers {
         if let Some(w) = self.running.iter_mut().find(|w| w.id == id) {
             let _ = w.child.kill();
         }
+    }
+
+    /// Stops worker `id` for good: it is killed, and its exit starts no replacement.
+    pub fn retire(&mut self, id: &str) {
+        self.retired.insert(id.to_string());
+        self.kill(id);
+    }
+
+    /// Was `id` stopped for good ([`retire`](Self::retire))?
+    pub fn is_retired(&self, id: &str) -> bool {
+        self.retired.contains(id)
+    }
+
+    /// How many workers were stopped for good.
+    pub fn retired(&self) -> usize {
+        self.retired.len()
     }
 
     /// Kills and waits for every running worker.
