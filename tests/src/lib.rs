@@ -157,3 +157,50 @@ pub fn wait_until(limit: Duration, mut ok: impl FnMut() -> bool) -> bool {
     }
     false
 }
+
+/// `indoor run CONFIG` shrunk to test size (6 seeds, 2 a job, 6 blocks) with its store at
+/// `store`, then `extra` arguments: the sweep the fault tests run and compare by digest.
+pub fn small_run(config: &Path, store: &Path, extra: &[&str]) -> Vec<String> {
+    let mut args: Vec<String> = vec![
+        "run".into(),
+        config.display().to_string(),
+        "--set".into(),
+        format!("store={}", store.display()),
+        "--set".into(),
+        "seeds=6".into(),
+        "--set".into(),
+        "seeds_per_job=2".into(),
+        "--set".into(),
+        "protocol.blocks=6".into(),
+    ];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    args
+}
+
+/// The digest of a store: the last line `indoor digest` prints.
+pub fn digest(store: &Path) -> String {
+    let o = run(&indoor(), &["digest".into(), store.display().to_string()]);
+    assert!(o.status.success(), "{}", text(&o));
+    String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .last()
+        .expect("a digest line")
+        .to_string()
+}
+
+/// What `indoor status STORE` prints.
+pub fn status(store: &Path) -> String {
+    let o = run(&indoor(), &["status".into(), store.display().to_string()]);
+    String::from_utf8_lossy(&o.stdout).to_string()
+}
+
+/// Jobs done, read from `indoor status` (0 while the store cannot be read yet).
+pub fn jobs_done(store: &Path) -> u64 {
+    status(store)
+        .lines()
+        .find(|l| l.starts_with("jobs"))
+        .and_then(|l| l.split(": ").nth(1))
+        .and_then(|l| l.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0)
+}

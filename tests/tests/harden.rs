@@ -19,7 +19,9 @@ use std::time::{Duration, Instant};
 use indoor::exit::Exit;
 use indoor_bus::raw::{RawClient, request_frame};
 use indoor_bus::{NodeLiveness, list_nodes, sweep_config};
-use indoor_tests::{children, kill, quick, text, wait_until};
+use indoor_tests::{
+    children, digest, jobs_done as done, kill, quick, status as store_status, text, wait_until,
+};
 
 fn indoor() -> PathBuf {
     indoor_tests::indoor()
@@ -56,32 +58,6 @@ fn run(args: &[String]) -> Output {
 
 fn code(o: &Output) -> Option<i32> {
     o.status.code()
-}
-
-fn digest(store: &Path) -> String {
-    let o = run(&["digest".into(), store.display().to_string()]);
-    assert!(o.status.success(), "{}", text(&o));
-    String::from_utf8_lossy(&o.stdout)
-        .lines()
-        .last()
-        .unwrap()
-        .to_string()
-}
-
-fn store_status(store: &Path) -> String {
-    let o = run(&["status".into(), store.display().to_string()]);
-    String::from_utf8_lossy(&o.stdout).to_string()
-}
-
-/// Jobs done, from `indoor status`.
-fn done(store: &Path) -> u64 {
-    store_status(store)
-        .lines()
-        .find(|l| l.starts_with("jobs"))
-        .and_then(|l| l.split(": ").nth(1))
-        .and_then(|l| l.split(' ').next())
-        .and_then(|n| n.parse().ok())
-        .unwrap_or(0)
 }
 
 /// The digest of a sweep run with two local workers and no fault, computed once per test

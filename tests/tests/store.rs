@@ -13,7 +13,7 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::Duration;
 
 use indoor::exit::Exit;
-use indoor_tests::{quick, spawn, text};
+use indoor_tests::{quick, small_run as small, spawn, text};
 
 fn indoor() -> PathBuf {
     indoor_tests::indoor()
@@ -21,24 +21,6 @@ fn indoor() -> PathBuf {
 
 fn scratch(name: &str) -> PathBuf {
     indoor_tests::scratch("store", name)
-}
-
-/// The small quick sweep (as in tests/tests/sweep.rs) stored at `store`.
-fn small(config: &Path, store: &Path, extra: &[&str]) -> Vec<String> {
-    let mut args: Vec<String> = vec![
-        "run".into(),
-        config.display().to_string(),
-        "--set".into(),
-        format!("store={}", store.display()),
-        "--set".into(),
-        "seeds=6".into(),
-        "--set".into(),
-        "seeds_per_job=2".into(),
-        "--set".into(),
-        "protocol.blocks=6".into(),
-    ];
-    args.extend(extra.iter().map(|s| s.to_string()));
-    args
 }
 
 const SLOW: &[&str] = &[

@@ -6,7 +6,14 @@ use std::process::{Child, Command, Output};
 use std::time::Duration;
 
 use indoor::exit::Exit;
-use indoor_tests::{children, kill, quick, spawn as spawn_exe, text, wait_until};
+use indoor_tests::{
+    children, digest, jobs_done as done, kill, quick, spawn as spawn_exe, status, text, wait_until,
+};
+
+/// The quick sweep shrunk to test size, stored at `store`.
+fn small(store: &Path, extra: &[&str]) -> Vec<String> {
+    indoor_tests::small_run(&quick(), store, extra)
+}
 
 fn indoor() -> PathBuf {
     indoor_tests::indoor()
@@ -17,63 +24,12 @@ fn scratch(name: &str) -> PathBuf {
     indoor_tests::scratch("sweep", name)
 }
 
-/// The quick sweep shrunk to test size, stored at `store`.
-fn small(store: &Path, extra: &[&str]) -> Vec<String> {
-    let mut args: Vec<String> = vec![
-        "run".into(),
-        quick().display().to_string(),
-        "--set".into(),
-        format!("store={}", store.display()),
-        "--set".into(),
-        "seeds=6".into(),
-        "--set".into(),
-        "seeds_per_job=2".into(),
-        "--set".into(),
-        "protocol.blocks=6".into(),
-    ];
-    args.extend(extra.iter().map(|s| s.to_string()));
-    args
-}
-
 fn run(args: &[String]) -> Output {
     indoor_tests::run(&indoor(), args)
 }
 
 fn spawn(args: &[String]) -> Child {
     spawn_exe(&indoor(), args)
-}
-
-/// The digest line of a store (the last line `indoor digest` prints).
-fn digest(store: &Path) -> String {
-    let o = Command::new(indoor())
-        .args(["digest", &store.display().to_string()])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", text(&o));
-    String::from_utf8_lossy(&o.stdout)
-        .lines()
-        .last()
-        .unwrap()
-        .to_string()
-}
-
-fn status(store: &Path) -> String {
-    let o = Command::new(indoor())
-        .args(["status", &store.display().to_string()])
-        .output()
-        .unwrap();
-    String::from_utf8_lossy(&o.stdout).to_string()
-}
-
-/// Jobs done, read from `indoor status`.
-fn done(store: &Path) -> u64 {
-    status(store)
-        .lines()
-        .find(|l| l.starts_with("jobs"))
-        .and_then(|l| l.split(": ").nth(1))
-        .and_then(|l| l.split(' ').next())
-        .and_then(|n| n.parse().ok())
-        .unwrap_or(0)
 }
 
 const SLOW: &[&str] = &[
