@@ -204,3 +204,39 @@ pub fn jobs_done(store: &Path) -> u64 {
         .and_then(|n| n.parse().ok())
         .unwrap_or(0)
 }
+
+/// Chi-square critical value at p = 0.001 (Wilson-Hilferty).
+pub fn chi2_critical_001(df: usize) -> f64 {
+    let k = df as f64;
+    let z = 3.090_232;
+    k * (1.0 - 2.0 / (9.0 * k) + z * (2.0 / (9.0 * k)).sqrt()).powi(3)
+}
+
+/// Pearson's chi-square of `draws` samples (states drawn by `sample`) against the
+/// distribution `dense`, the cells with an expected count below 5 pooled into one; returns
+/// (chi-square, its critical value at p = 0.001). Asserts that no sample lands where `dense`
+/// is 0.
+pub fn chi_square(dense: &[f64], mut sample: impl FnMut() -> usize, draws: usize) -> (f64, f64) {
+    let mut counts = vec![0usize; dense.len()];
+    for _ in 0..draws {
+        let j = sample();
+        assert!(dense[j] > 0.0, "sampled state {j} has probability 0");
+        counts[j] += 1;
+    }
+    let (mut chi2, mut cells, mut pooled_obs, mut pooled_exp) = (0.0, 0, 0.0, 0.0);
+    for j in 0..dense.len() {
+        let exp = dense[j] * draws as f64;
+        if exp < 5.0 {
+            pooled_obs += counts[j] as f64;
+            pooled_exp += exp;
+        } else {
+            chi2 += (counts[j] as f64 - exp).powi(2) / exp;
+            cells += 1;
+        }
+    }
+    if pooled_exp > 0.0 {
+        chi2 += (pooled_obs - pooled_exp).powi(2) / pooled_exp;
+        cells += 1;
+    }
+    (chi2, chi2_critical_001(cells - 1))
+}

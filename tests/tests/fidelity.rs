@@ -20,6 +20,7 @@ use indoor::run::{
     test_learning_starts,
 };
 use indoor::seed;
+use indoor_tests::chi_square;
 use std::sync::Arc;
 
 fn layout(name: &str) -> Layout {
@@ -815,40 +816,6 @@ fn learners_end_the_episode_where_a_jump_ends_it() {
 }
 
 // ---------------------------------------------------------------- noise samplers
-
-/// Chi-square critical value at p = 0.001 (Wilson-Hilferty).
-fn chi2_critical_001(df: usize) -> f64 {
-    let k = df as f64;
-    let z = 3.090_232;
-    k * (1.0 - 2.0 / (9.0 * k) + z * (2.0 / (9.0 * k)).sqrt()).powi(3)
-}
-
-/// Chi-square of `draws` samples against `dense`, cells with expected count < 5 pooled;
-/// also asserts that no sample lands where `dense` is 0.
-fn chi_square(dense: &[f64], mut sample: impl FnMut() -> usize, draws: usize) -> (f64, f64) {
-    let mut counts = vec![0usize; dense.len()];
-    for _ in 0..draws {
-        let j = sample();
-        assert!(dense[j] > 0.0, "sampled state {j} has probability 0");
-        counts[j] += 1;
-    }
-    let (mut chi2, mut cells, mut pooled_obs, mut pooled_exp) = (0.0, 0, 0.0, 0.0);
-    for j in 0..dense.len() {
-        let exp = dense[j] * draws as f64;
-        if exp < 5.0 {
-            pooled_obs += counts[j] as f64;
-            pooled_exp += exp;
-        } else {
-            chi2 += (counts[j] as f64 - exp).powi(2) / exp;
-            cells += 1;
-        }
-    }
-    if pooled_exp > 0.0 {
-        chi2 += (pooled_obs - pooled_exp).powi(2) / pooled_exp;
-        cells += 1;
-    }
-    (chi2, chi2_critical_001(cells - 1))
-}
 
 #[test]
 fn signed_noise_is_clipped_and_sampled_exactly() {

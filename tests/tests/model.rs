@@ -214,13 +214,6 @@ fn dense_noisy_rows_are_distributions() {
     }
 }
 
-/// Chi-square critical value at p = 0.001 (Wilson-Hilferty).
-fn chi2_critical_001(df: usize) -> f64 {
-    let k = df as f64;
-    let z = 3.090_232;
-    k * (1.0 - 2.0 / (9.0 * k) + z * (2.0 / (9.0 * k)).sqrt()).powi(3)
-}
-
 #[test]
 fn sampler_matches_brute_force_distribution() {
     // v3: 466 states, so a row's noise spans 15 regenerated blocks.
@@ -229,32 +222,12 @@ fn sampler_matches_brute_force_distribution() {
         let env = DeltaEnv::new(&m, sigma, seed).unwrap();
         let r = 5;
         let dense = env.dense_row(&m, r);
-        let draws = 200_000;
-        let mut counts = vec![0usize; m.n_states()];
         let mut rng = seed::rng(&[99, seed]);
-        for _ in 0..draws {
-            counts[env.sample(&m, r, &mut rng)] += 1;
-        }
-        // Pool the cells with expected count < 5 into one.
-        let (mut chi2, mut cells, mut pooled_obs, mut pooled_exp) = (0.0, 0, 0.0, 0.0);
-        for j in 0..m.n_states() {
-            let exp = dense[j] * draws as f64;
-            if exp < 5.0 {
-                pooled_obs += counts[j] as f64;
-                pooled_exp += exp;
-            } else {
-                chi2 += (counts[j] as f64 - exp).powi(2) / exp;
-                cells += 1;
-            }
-        }
-        if pooled_exp > 0.0 {
-            chi2 += (pooled_obs - pooled_exp).powi(2) / pooled_exp;
-            cells += 1;
-        }
-        let crit = chi2_critical_001(cells - 1);
+        let (chi2, crit) =
+            indoor_tests::chi_square(&dense, || env.sample(&m, r, &mut rng), 200_000);
         assert!(
             chi2 < crit,
-            "sigma {sigma}: chi2 {chi2:.1} over {cells} cells, critical {crit:.1}"
+            "sigma {sigma}: chi2 {chi2:.1}, critical {crit:.1}"
         );
     }
 }

@@ -511,12 +511,7 @@ pub fn decode_job(blob: &[u8]) -> Result<Job, String> {
             )
             .collect(),
     });
-    match legacy {
-        Ok(job) => checked(job),
-        // Builds of this project between commits e014691 and f68a0ff wrote jobs with variants
-        // as a whole `Job` without the mark; their stores read too.
-        Err(first) => whole::<Job>(blob).map_err(|_| first).and_then(checked),
-    }
+    checked(legacy?)
 }
 
 /// The keys whose values differ between two flat configs (added, removed or changed),

@@ -1330,8 +1330,6 @@ fn job_specs_keep_the_layout_older_stores_wrote() {
     assert_eq!(bytes[0], SPEC_WITH_FIDELITY);
     assert_ne!(old_bytes[0], SPEC_WITH_FIDELITY);
     assert_eq!(decode_job(&bytes).unwrap(), varied);
-    // The unmarked whole-job layout of a few development builds reads too.
-    assert_eq!(decode_job(&bytes[1..]).unwrap(), varied);
     // A job whose runs do not hash to its id is refused, whatever the layout.
     let mut wrong = varied.clone();
     wrong.id = exact.id.clone();
