@@ -354,6 +354,23 @@ fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), Strin
     Ok(())
 }
 
+/// The DQN hyper-parameters of `key=value` assignments (the keys of a sweep file's `[dqn]`
+/// table, e.g. `learning_starts=500`), over the SPEC 7 defaults; for `indoor train --dqn`.
+/// The error names the assignment and what is wrong with it.
+pub fn dqn_params(assignments: &[String]) -> Result<crate::agents::DqnParams, String> {
+    let mut table = toml::Table::new();
+    for assignment in assignments {
+        apply_override(&mut table, assignment).map_err(|e| format!("{assignment:?}: {e}"))?;
+        crate::agents::DqnParams::deserialize(table.clone())
+            .map_err(|e| format!("{assignment:?}: {}", e.to_string().trim_end()))?;
+    }
+    let params = crate::agents::DqnParams::deserialize(table).expect("checked one by one");
+    match params.problem() {
+        Some((name, expected)) => Err(format!("{name} must be {expected}")),
+        None => Ok(params),
+    }
+}
+
 fn resolve(
     file: &str,
     f: &SweepFile,
@@ -1079,5 +1096,38 @@ sigmas = [0.5]
         assert_eq!(thousands(1000), "1,000");
         assert_eq!(thousands(156_000), "156,000");
         assert_eq!(thousands(5_000_000), "5,000,000");
+    }
+
+    #[test]
+    fn dqn_params_read_assignments_and_name_the_bad_one() {
+        let set = |xs: &[&str]| dqn_params(&xs.iter().map(|x| x.to_string()).collect::<Vec<_>>());
+        assert_eq!(set(&[]), Ok(crate::agents::DQN_DEFAULTS));
+        let p = set(&[
+            "learning_starts=500",
+            "epsilon_decay_steps=2000",
+            "learning_rate=1e-3",
+        ])
+        .unwrap();
+        assert_eq!(
+            (
+                p.learning_starts,
+                p.epsilon_decay_steps,
+                p.learning_rate,
+                p.batch_size
+            ),
+            (500, 2000, 1e-3, 32)
+        );
+        let e = set(&["learning_starts=500", "learning_start=5"]).unwrap_err();
+        assert!(
+            e.starts_with("\"learning_start=5\": unknown field `learning_start`"),
+            "{e}"
+        );
+        let e = set(&["batch_size=many"]).unwrap_err();
+        assert!(e.starts_with("\"batch_size=many\": "), "{e}");
+        assert_eq!(set(&["gamma=1.5"]).unwrap_err(), "gamma must be in [0, 1]");
+        assert_eq!(
+            set(&["gamma"]).unwrap_err(),
+            "\"gamma\": expected key=value"
+        );
     }
 }

@@ -25,6 +25,7 @@ use candle_core::{D, Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use indoor::agents::{BitSet, DqnParams, Streams, Trace};
 use indoor::explore::greedy;
+use indoor::games::StateKind;
 use indoor::mdp::Mdp;
 use indoor::noise::World;
 use indoor::run::{Protocol, TargetCurve};
@@ -43,6 +44,22 @@ pub fn epsilon(p: &DqnParams, t: usize) -> f64 {
         (t as f64 / p.epsilon_decay_steps as f64).min(1.0)
     };
     p.epsilon_start + (p.epsilon_end - p.epsilon_start) * progress
+}
+
+/// The reward the network learns from for a step into `next` with the game's reward `r`
+/// (SPEC 3): `r` itself, or under `authors_rewards` the authors' PacmanDQN remap (SPEC 7):
+/// +500 for a win, −500 for a loss, +10 for a step that eats food, −1 for any other step.
+/// The returns recorded in the curves are always the game's.
+pub fn learned_reward(p: &DqnParams, mdp: &Mdp, next: usize, r: f64) -> f64 {
+    if !p.authors_rewards {
+        return r;
+    }
+    match mdp.kind[next] {
+        StateKind::Win => 500.0,
+        StateKind::Lose => -500.0,
+        StateKind::Live if r > 0.0 => 10.0,
+        StateKind::Live => -1.0,
+    }
 }
 
 /// The legal actions of every state of an MDP: which action each row is, as a 0/1 mask.
@@ -277,7 +294,7 @@ impl<'a> Trainer<'a> {
             seed.replay.push(Transition {
                 s: s as u32,
                 action: mdp.row_action[row],
-                reward: r as f32,
+                reward: learned_reward(&self.params, mdp, next, r) as f32,
                 next: next as u32,
                 terminal,
             });

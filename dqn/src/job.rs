@@ -20,10 +20,6 @@ const REPLAY: u64 = 0x7265_706c_6179; // "replay"
 /// How often (in ticks) `should_stop` is polled.
 const POLL_TICKS: usize = 256;
 
-/// Runs a job's DQN runs, the same contract as `indoor::run::run_job`: results in the job's
-/// order, `Ok(None)` if `should_stop` said stop. Runs that differ only by their seed are
-/// trained together, batched; each run's result is the same as if it were trained alone (up
-/// to the summation order of the batched products, see `net`).
 /// Runs a job of any agent types: its tabular runs through `indoor::run::run_job`, its DQN
 /// runs through [`run_job`]; results in the job's order. `Ok(None)` when `should_stop` said
 /// stop. This is what the worker, `indoor train` and the time estimate call.
@@ -57,6 +53,10 @@ pub fn run_any_job(
     ))
 }
 
+/// Runs a job's DQN runs, the same contract as `indoor::run::run_job`: results in the job's
+/// order, `Ok(None)` if `should_stop` said stop. Runs that differ only by their seed are
+/// trained together, batched; each run's result is the same as if it were trained alone (up
+/// to the summation order of the batched products, see `net`).
 pub fn run_job(
     runs: &[RunSpec],
     should_stop: &dyn Fn() -> bool,

@@ -180,3 +180,42 @@ fn stops_when_told() {
     let specs = runs(0..1, small_params(), SMALL);
     assert_eq!(run_job(&specs, &|| true).unwrap(), None);
 }
+
+#[test]
+fn authors_rewards_remap_what_the_network_learns_from() {
+    use indoor::games::StateKind;
+    use indoor_dqn::dqn::learned_reward;
+    let l = Layout::parse("v3", builtin("v3").unwrap()).unwrap();
+    let mdp = Mdp::build(&l, Dynamics::Random).unwrap();
+    let authors = DqnParams {
+        authors_rewards: true,
+        ..DqnParams::default()
+    };
+    // Every standard transition of v3, by the kind of step it is.
+    let mut seen = std::collections::BTreeMap::new();
+    for s in 0..mdp.n_states() {
+        for row in mdp.rows(s) {
+            for e in mdp.entries(row) {
+                let next = mdp.next[e] as usize;
+                let r = mdp.reward_of(s, next);
+                assert_eq!(learned_reward(&DqnParams::default(), &mdp, next, r), r);
+                let kind = match mdp.kind[next] {
+                    StateKind::Win => "win",
+                    StateKind::Lose => "lose",
+                    StateKind::Live if r > 0.0 => "food",
+                    StateKind::Live => "step",
+                };
+                let game = seen
+                    .entry(kind)
+                    .or_insert((r, learned_reward(&authors, &mdp, next, r)));
+                assert_eq!(game.1, learned_reward(&authors, &mdp, next, r), "{kind}");
+            }
+        }
+    }
+    // The game's rewards (SPEC 3) and the authors' remap (SPEC 7) of each kind of step. A
+    // win eats the last food (-1 + 10 + 500), a loss may or may not eat food.
+    assert_eq!(seen["win"], (509.0, 500.0));
+    assert_eq!(seen["food"], (9.0, 10.0));
+    assert_eq!(seen["step"], (-1.0, -1.0));
+    assert_eq!(seen["lose"].1, -500.0);
+}

@@ -59,8 +59,9 @@ pub struct DqnParams {
     pub target_update_period: usize,
     /// Environment steps between gradient steps (1: PacmanDQN trains every step).
     pub train_period: usize,
-    /// Use the game's rewards (SPEC 3, the default); `true` remaps a win to +100 as the
-    /// authors' PacmanDQN does (food +10, death -500, step -1 are the same).
+    /// Learn from the game's rewards (SPEC 3, the default); `true` learns from the authors'
+    /// PacmanDQN remap of them (SPEC 7): win +500, death −500, a step that eats food +10, any
+    /// other step −1. The recorded returns stay the game's either way.
     pub authors_rewards: bool,
 }
 

@@ -476,6 +476,63 @@ fn train_refuses_bad_input() {
 }
 
 #[test]
+fn train_takes_dqn_hyper_parameters_and_names_a_bad_one() {
+    const DQN: &[&str] = &[
+        "train",
+        "v2",
+        "--agent",
+        "dqn-egreedy",
+        "--seeds",
+        "2",
+        "--episodes",
+        "4",
+        "--block-size",
+        "2",
+        "--test-episodes",
+        "1",
+        "--max-steps",
+        "30",
+    ];
+    let with = |extra: &[&'static str]| [DQN, extra].concat();
+    let v = json(&with(&[
+        "--dqn",
+        "learning_starts=16",
+        "--dqn",
+        "batch_size=8",
+        "--dqn",
+        "authors_rewards=true",
+        "--json",
+    ]));
+    assert_eq!(v["agent"], "dqn-egreedy");
+    // The given values, and SPEC 7's for the others.
+    assert_eq!(v["dqn"]["learning_starts"], 16);
+    assert_eq!(v["dqn"]["batch_size"], 8);
+    assert_eq!(v["dqn"]["authors_rewards"], true);
+    assert_eq!(v["dqn"]["replay_capacity"], 100_000);
+    assert_eq!(
+        v["targets"][0]["per_seed_final"].as_array().unwrap().len(),
+        2
+    );
+    assert_bad(
+        &with(&["--dqn", "learning_start=16"]),
+        "--dqn \"learning_start=16\": unknown field `learning_start`",
+    );
+    assert_bad(&with(&["--dqn", "batch_size=-1"]), "batch_size=-1");
+    assert_bad(&with(&["--dqn", "gamma=2"]), "gamma must be in [0, 1]");
+    assert_bad(
+        &[
+            "train",
+            "v3",
+            "--agent",
+            "sarsa-egreedy",
+            "--dqn",
+            "learning_starts=5",
+        ],
+        "DQN hyper-parameters are for --agent dqn-egreedy, not sarsa-egreedy",
+    );
+}
+
+#[test]
 fn sweep_file_errors_name_the_key_and_line() {
     let dir = scratch("sweep-file");
     let file = dir.join("bad.toml");

@@ -6,7 +6,7 @@ use clap::Args;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use indoor::agents::AgentSpec;
+use indoor::agents::{AgentSpec, Algorithm};
 use indoor::run::{Protocol, RunSpec, WorldSpec};
 use indoor::stats;
 use indoor_dqn::run_any_job as run_job;
@@ -34,9 +34,15 @@ pub struct TrainArgs {
         allow_negative_numbers = true
     )]
     pub sigma: f64,
-    /// Agent type: qlearning-boltzmann, qlearning-egreedy, sarsa-boltzmann, sarsa-egreedy.
+    /// Agent type: qlearning-boltzmann, qlearning-egreedy, sarsa-boltzmann, sarsa-egreedy,
+    /// dqn-egreedy.
     #[arg(long, value_name = "NAME")]
     pub agent: String,
+    /// A DQN hyper-parameter, KEY=VALUE with the keys of a sweep file's `[dqn]` table
+    /// (docs/sweeps.md), e.g. --dqn learning_starts=500; repeat for several. The others keep
+    /// their SPEC 7 values. For dqn-egreedy only.
+    #[arg(long = "dqn", value_name = "KEY=VALUE")]
+    pub dqn: Vec<String>,
     /// Number of seeds (runs), 0 .. N.
     #[arg(long, value_name = "N", default_value_t = 20)]
     pub seeds: u64,
@@ -85,6 +91,9 @@ struct TrainSummary {
     layout: String,
     train: String,
     agent: String,
+    /// The DQN agent's hyper-parameters, for dqn-egreedy.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    dqn: Option<indoor::agents::DqnParams>,
     seeds: u64,
     protocol: Protocol,
     seconds: f64,
@@ -100,10 +109,20 @@ fn finite(x: f64) -> Option<f64> {
 
 pub fn execute(args: &TrainArgs) -> Result<()> {
     let layout = load_layout(&args.layout)?;
-    let agent: AgentSpec = args
+    let mut agent: AgentSpec = args
         .agent
         .parse()
         .map_err(|e| anyhow::anyhow!("--agent: {e}"))?;
+    if let Algorithm::Dqn(_) = agent.algorithm {
+        let params =
+            indoor::plan::dqn_params(&args.dqn).map_err(|e| anyhow::anyhow!("--dqn {e}"))?;
+        agent = AgentSpec::dqn(params);
+    } else if let Some(first) = args.dqn.first() {
+        bail!(
+            "--dqn {first:?}: DQN hyper-parameters are for --agent dqn-egreedy, not {}",
+            agent.name()
+        );
+    }
     if args.seeds == 0 {
         bail!("--seeds must be at least 1");
     }
@@ -181,13 +200,18 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
         })
         .collect();
     let start = std::time::Instant::now();
-    // One seed a task: each builds its own δ-environments, rayon spreads them over cores.
-    let results = runs
-        .par_iter()
-        .map(|r| {
-            run_job(std::slice::from_ref(r), &|| false).map(|x| x.expect("never stopped").remove(0))
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+    let results = if let Algorithm::Dqn(_) = agent.algorithm {
+        // All seeds in one job: they train in lockstep, batched (indoor-dqn).
+        run_job(&runs, &|| false)?.expect("never stopped")
+    } else {
+        // One seed a task: each builds its own δ-environments, rayon spreads them over cores.
+        runs.par_iter()
+            .map(|r| {
+                run_job(std::slice::from_ref(r), &|| false)
+                    .map(|x| x.expect("never stopped").remove(0))
+            })
+            .collect::<Result<Vec<_>, _>>()?
+    };
     let seconds = start.elapsed().as_secs_f64();
     let steps: u64 = results.iter().map(|r| r.steps).sum();
     let mut summaries = Vec::new();
@@ -212,6 +236,10 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
         layout: layout.name.clone(),
         train: train.name(),
         agent: agent.name().into(),
+        dqn: match agent.algorithm {
+            Algorithm::Dqn(p) => Some(p),
+            _ => None,
+        },
         seeds: args.seeds,
         protocol,
         seconds,
