@@ -1,5 +1,6 @@
 //! Sweep progress on stderr: a progress bar with ETA, jobs by state, episodes per second and
-//! what each worker is doing when stderr is a terminal; plain periodic log lines otherwise.
+//! what each worker is doing when stderr is a terminal; otherwise (a Slurm or CI log) plain
+//! periodic lines with the same elapsed time and ETA.
 
 use std::cell::{Cell, RefCell};
 use std::io::IsTerminal;
@@ -12,6 +13,9 @@ use crate::store::JobCounts;
 pub struct Progress {
     bar: Option<ProgressBar>,
     start: Instant,
+    /// Jobs finished (done or failed) before this session: the ETA counts only this
+    /// session's pace, as the bar's does.
+    finished_before: u64,
     episodes: Cell<u64>,
     last_line: Cell<Instant>,
     last: RefCell<String>,
@@ -37,6 +41,7 @@ impl Progress {
         Progress {
             bar,
             start: Instant::now(),
+            finished_before: done_before,
             episodes: Cell::new(0),
             last_line: Cell::new(Instant::now() - LOG_EVERY),
             last: RefCell::new(String::new()),
@@ -80,11 +85,11 @@ impl Progress {
                 bar.set_message(format!("{jobs} | {}", workers.join(" ")));
             }
             None => {
-                let line = format!(
-                    "[{:>6.1}s] jobs {}/{}: {jobs}",
+                let line = log_line(
                     self.start.elapsed().as_secs_f64(),
-                    counts.done,
-                    counts.total()
+                    counts,
+                    self.finished_before,
+                    &jobs,
                 );
                 if self.last_line.get().elapsed() >= LOG_EVERY && *self.last.borrow() != line {
                     eprintln!("{line}");
@@ -99,5 +104,70 @@ impl Progress {
         if let Some(bar) = &self.bar {
             bar.finish_and_clear();
         }
+    }
+}
+
+/// A non-terminal progress line: `[elapsed] jobs D/T (P %), ETA E: <jobs>`. The ETA is the
+/// time the remaining jobs take at this session's pace so far (jobs finished per second of
+/// this session); unknown (`?`) until a job of this session finished.
+fn log_line(elapsed: f64, counts: JobCounts, finished_before: u64, jobs: &str) -> String {
+    let total = counts.total();
+    let finished = counts.done + counts.failed;
+    let this_session = finished.saturating_sub(finished_before);
+    let eta = if finished == total {
+        clock(0.0)
+    } else if this_session == 0 {
+        "?".to_string()
+    } else {
+        clock(elapsed * (total - finished) as f64 / this_session as f64)
+    };
+    let percent = if total == 0 {
+        100.0
+    } else {
+        100.0 * finished as f64 / total as f64
+    };
+    format!(
+        "[{}] jobs {}/{} ({percent:.0} %), ETA {eta}: {jobs}",
+        clock(elapsed),
+        counts.done,
+        total
+    )
+}
+
+/// Seconds as h:mm:ss.
+fn clock(seconds: f64) -> String {
+    let s = seconds.max(0.0).round() as u64;
+    format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn counts(done: u64, failed: u64, leased: u64, pending: u64) -> JobCounts {
+        JobCounts {
+            pending,
+            leased,
+            done,
+            failed,
+        }
+    }
+
+    #[test]
+    fn log_lines_carry_elapsed_time_and_eta_at_this_sessions_pace() {
+        // 100 jobs, 40 finished before a resume, 20 more in this session's 600 s: the other
+        // 40 take 1,200 s more.
+        assert_eq!(
+            log_line(600.0, counts(58, 2, 2, 38), 40, "x"),
+            "[0:10:00] jobs 58/100 (60 %), ETA 0:20:00: x"
+        );
+        assert_eq!(
+            log_line(3.4, counts(40, 0, 2, 58), 40, "x"),
+            "[0:00:03] jobs 40/100 (40 %), ETA ?: x"
+        );
+        assert_eq!(
+            log_line(7265.0, counts(100, 0, 0, 0), 0, "x"),
+            "[2:01:05] jobs 100/100 (100 %), ETA 0:00:00: x"
+        );
     }
 }
