@@ -474,3 +474,97 @@ fn browser_check(index: &Path, svgs_written: usize) {
     use std::io::Write;
     let _ = writeln!(std::io::stderr(), "report screenshot: {}", shot.display());
 }
+
+/// The σ phase diagram, end to end through `indoor run`: a grid of four σ on one layout
+/// gives one panel per agent type, one point per σ, and each point's G − L and 95 % interval
+/// are the summary table's; a sweep with two σ has no phase diagram.
+#[test]
+fn the_sigma_phase_diagram_draws_every_sigma_with_the_summary_values() {
+    let dir = out_dir("phase");
+    std::fs::create_dir_all(&dir).unwrap();
+    let sweep_file = |sigmas: &str| {
+        format!(
+            "store = \"{}/s.sqlite\"\nseeds = 6\nseeds_per_job = 6\n\
+             agents = [\"qlearning-egreedy\", \"sarsa-boltzmann\"]\n\
+             [protocol]\nblocks = 4\ntrain_episodes_per_block = 5\ntest_episodes = 3\n\
+             [[noise]]\nlayouts = [\"b3\"]\nsigmas = {sigmas}\n",
+            dir.display()
+        )
+    };
+    let run_sweep = |name: &str, sigmas: &str| -> PathBuf {
+        let file = dir.join(format!("{name}.toml"));
+        std::fs::write(&file, sweep_file(sigmas)).unwrap();
+        let store = dir.join(format!("{name}.sqlite"));
+        let out = indoor_tests::run(
+            &indoor_tests::indoor(),
+            &[
+                "run".into(),
+                file.display().to_string(),
+                "--workers".into(),
+                "1".into(),
+                "--set".into(),
+                format!("store={}", store.display()),
+            ],
+        );
+        assert!(out.status.success(), "{}", indoor_tests::text(&out));
+        dir.join(format!("{name}-report"))
+    };
+    let report = run_sweep("grid", "[0.0, 0.25, 0.5, 1.0]");
+    let html = read(&report, "index.html");
+    let section = &html[html.find(r#"<h2 id="phase">"#).expect("a phase diagram")..];
+    let section = &section[..section[1..].find("<h2 ").map_or(section.len(), |i| i + 1)];
+    let figures: Vec<&str> = section.split("<figure>").skip(1).collect();
+    assert_eq!(figures.len(), 2, "one panel per agent type");
+    let summary = parse_csv(&read(&report, "summary.csv"));
+    let column = |name: &str| summary[0].iter().position(|c| c == name).unwrap();
+    let (target, agent, gap, lower, upper) = (
+        column("target"),
+        column("agent"),
+        column("g_minus_l"),
+        column("bootstrap_lower"),
+        column("bootstrap_upper"),
+    );
+    for (figure, name) in figures.iter().zip(["qlearning-egreedy", "sarsa-boltzmann"]) {
+        assert!(figure.contains(&format!("Breakout · {name}")), "{figure}");
+        // Tooltips: "b3 deterministic, σ = 0.250: G − L = -170 [-396, 54.1]".
+        let tips: Vec<&str> = figure
+            .split("<title>")
+            .skip(1)
+            .filter_map(|t| t.split("</title>").next())
+            .filter(|t| t.contains("G − L ="))
+            .collect();
+        let sigmas: Vec<f64> = tips
+            .iter()
+            .map(|t| t.split("σ = ").nth(1).unwrap().split(':').next().unwrap())
+            .map(|x| x.parse().unwrap())
+            .collect();
+        assert_eq!(sigmas, [0.0, 0.25, 0.5, 1.0], "{tips:?}");
+        for (tip, sigma) in tips.iter().zip(["0", "0.25", "0.5", "1"]) {
+            let row = summary
+                .iter()
+                .find(|r| r[agent] == name && r[target] == format!("b3/deterministic/{sigma}"))
+                .unwrap_or_else(|| panic!("no summary row for {name} at σ {sigma}"));
+            let numbers: Vec<f64> = tip
+                .split("G − L = ")
+                .nth(1)
+                .unwrap()
+                .split(|c| c == '[' || c == ']' || c == ',' || c == ' ')
+                .filter_map(|x| x.parse().ok())
+                .collect();
+            assert_eq!(numbers.len(), 3, "{tip}");
+            for (drawn, col) in numbers.iter().zip([gap, lower, upper]) {
+                let value: f64 = row[col].parse().unwrap_or(f64::NAN);
+                // The tooltip rounds to 3 significant digits.
+                let close = (drawn - value).abs() <= 5e-3 * value.abs().max(1.0)
+                    || (sigma == "0" && value.is_nan());
+                assert!(
+                    close,
+                    "{tip}: {drawn} against {value} ({})",
+                    summary[0][col]
+                );
+            }
+        }
+    }
+    let two = run_sweep("two", "[0.1, 0.5]");
+    assert!(!read(&two, "index.html").contains(r#"id="phase""#));
+}
