@@ -548,7 +548,7 @@ fn the_sigma_phase_diagram_draws_every_sigma_with_the_summary_values() {
                 .split("G − L = ")
                 .nth(1)
                 .unwrap()
-                .split(|c| c == '[' || c == ']' || c == ',' || c == ' ')
+                .split(['[', ']', ',', ' '])
                 .filter_map(|x| x.parse().ok())
                 .collect();
             assert_eq!(numbers.len(), 3, "{tip}");
