@@ -105,7 +105,7 @@ pub fn parse_fidelity(text: &str, game: GameKind, algorithm: Algorithm) -> Resul
     let asked: Fidelity = text.parse().map_err(|e| anyhow!("--fidelity: {e}"))?;
     let inert = asked.inert(game, algorithm);
     if !inert.is_exact() {
-        eprintln!("note: --fidelity {asked}: no effect on {game} {algorithm:?} agents: {inert}");
+        eprintln!("note: --fidelity {asked}: no effect on {game} {algorithm} agents: {inert}");
     }
     Ok(asked.effective(game, algorithm))
 }

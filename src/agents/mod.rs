@@ -30,6 +30,17 @@ pub enum Algorithm {
     Dqn(DqnParams),
 }
 
+impl fmt::Display for Algorithm {
+    /// The rule's name: `Q-learning`, `SARSA` or `DQN` (hyper-parameters not included).
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Algorithm::QLearning => "Q-learning",
+            Algorithm::Sarsa => "SARSA",
+            Algorithm::Dqn(_) => "DQN",
+        })
+    }
+}
+
 /// Every hyper-parameter of the DQN agent (SPEC 7 defaults). For a DQN [`AgentSpec`] these
 /// are the values that count: its `alpha`, `gamma` and `exploration` only mirror
 /// `learning_rate`, `gamma` and the ε schedule's ends, for displays.

@@ -103,6 +103,16 @@ struct TrainSummary {
     targets: Vec<TargetSummary>,
 }
 
+/// Agent steps per second, in M for the tabular agents and as they are for DQN (tens a
+/// second on a CPU).
+fn rate(steps_per_second: f64) -> String {
+    if steps_per_second >= 1e5 {
+        format!("{:.1} M steps/s", steps_per_second / 1e6)
+    } else {
+        format!("{steps_per_second:.1} steps/s")
+    }
+}
+
 fn finite(x: f64) -> Option<f64> {
     x.is_finite().then_some(x)
 }
@@ -253,14 +263,14 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
         return Ok(());
     }
     say!(
-        "{} trained on {} ({} seeds, {} blocks of {} episodes): {:.2} s, {:.1} M steps/s",
+        "{} trained on {} ({} seeds, {} blocks of {} episodes): {:.2} s, {}",
         summary.agent,
         summary.train,
         args.seeds,
         protocol.blocks,
         protocol.train_episodes_per_block,
         seconds,
-        summary.steps_per_second / 1e6
+        rate(summary.steps_per_second)
     );
     for t in &summary.targets {
         let fmt = |x: Option<f64>| x.map_or("n/a".to_string(), |v| format!("{v:.2}"));
