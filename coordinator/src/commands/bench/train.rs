@@ -1,22 +1,62 @@
 //! `indoor bench train`: agent steps per second for each agent type on v2, p2 and b2,
-//! noise-free and at σ = 0.5, on one thread and on all cores.
+//! noise-free and at σ = 0.5, on one thread and on all cores, against a minimal reference
+//! loop on the same worlds.
+//!
+//! The reference loop (below) is the yardstick of the engine's per-step cost: the same
+//! learner and exploration rule, the same protocol (blocks of training episodes, each
+//! followed by greedy test episodes with random ties, the step cap) on the same MDP and the
+//! same δ-environment (its sampler is the engine's [`DeltaEnv::sample`]), with none of the
+//! engine's bookkeeping: an f32 Q table, no visitation traces, no variants, no returns kept.
+//! Its random streams are its own, so it takes other steps than the engine; the figure
+//! compared is the time per step.
 
 use std::time::Instant;
 
-use anyhow::Result;
+use anyhow::{Result, bail};
 use clap::Args;
+use rand::RngExt;
 use rayon::prelude::*;
+use serde::Serialize;
 
-use indoor::agents::AGENT_NAMES;
+use indoor::agents::{AGENT_NAMES, AgentSpec, Algorithm};
+use indoor::explore::Exploration;
 use indoor::fidelity::Fidelity;
 use indoor::layout::builtin;
+use indoor::mdp::Mdp;
+use indoor::noise::{DeltaEnv, Draw};
 use indoor::run::{Protocol, RunSpec, WorldSpec, Worlds, run};
+use indoor::seed::{self, Rng};
 
 #[derive(Debug, Args)]
 pub struct BenchTrainArgs {
     /// Seeds per measurement (single thread); the all-core figure runs this many per core.
     #[arg(long, default_value_t = 4)]
     pub seeds: u64,
+    /// Single-thread measurements per row, engine and reference alternating; the fastest of
+    /// each is reported (the least disturbed by other processes).
+    #[arg(long, default_value_t = 3)]
+    pub rounds: usize,
+    /// Print one JSON array, one object per row, instead of the table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// One row of the table.
+#[derive(Serialize)]
+struct Row {
+    agent: &'static str,
+    layout: &'static str,
+    sigma: f64,
+    /// The engine on one thread.
+    ns_per_step: f64,
+    /// The reference loop on one thread, same worlds.
+    reference_ns_per_step: f64,
+    /// `ns_per_step / reference_ns_per_step`.
+    ratio: f64,
+    /// The engine on all cores, per step and core.
+    all_cores_ns_per_step: f64,
+    /// MDP and δ-environment builds per seed (not in the step figures).
+    build_ms_per_seed: f64,
 }
 
 fn world(layout: &str, sigma: f64) -> WorldSpec {
@@ -30,49 +70,105 @@ fn world(layout: &str, sigma: f64) -> WorldSpec {
     }
 }
 
-/// Steps per second of `runs` (their MDPs and δ-environments built beforehand, not timed),
-/// on one thread or on all cores; and the seconds the builds took.
-fn steps_per_second(runs: &[RunSpec], parallel: bool) -> Result<(f64, f64)> {
+/// The worlds of `runs` (MDPs and δ-environments), built; and the seconds the builds took.
+fn prepare(runs: &[RunSpec]) -> Result<(Worlds, f64)> {
     let build = Instant::now();
     let mut worlds = Worlds::new();
     for r in runs {
         worlds.prepare(r)?;
     }
-    let build_seconds = build.elapsed().as_secs_f64();
-    let start = Instant::now();
+    Ok((worlds, build.elapsed().as_secs_f64()))
+}
+
+/// Seconds of CPU time the calling thread has used. The single-thread figures are per CPU
+/// second of that thread, so that the time it spends descheduled on a shared machine does not
+/// count (on 2 busy cores, wall-clock figures of the same loop varied by a factor of 2).
+fn thread_seconds() -> f64 {
+    let t = rustix::time::clock_gettime(rustix::time::ClockId::ThreadCPUTime);
+    t.tv_sec as f64 + 1e-9 * t.tv_nsec as f64
+}
+
+/// Nanoseconds per step of the engine's `runs`: on one thread (its CPU time), or on all cores
+/// (wall time, per core).
+fn engine_ns_per_step(runs: &[RunSpec], worlds: &Worlds, parallel: bool) -> Result<f64> {
+    let (wall, cpu) = (Instant::now(), thread_seconds());
     let steps: u64 = if parallel {
         runs.par_iter()
-            .map(|r| run(r, &worlds).map(|x| x.steps))
+            .map(|r| run(r, worlds).map(|x| x.steps))
             .collect::<Result<Vec<_>, _>>()?
             .iter()
             .sum()
     } else {
         let mut total = 0;
         for r in runs {
-            total += run(r, &worlds)?.steps;
+            total += run(r, worlds)?.steps;
         }
         total
     };
-    Ok((steps as f64 / start.elapsed().as_secs_f64(), build_seconds))
+    let seconds = if parallel {
+        rayon::current_num_threads() as f64 * wall.elapsed().as_secs_f64()
+    } else {
+        thread_seconds() - cpu
+    };
+    Ok(1e9 * seconds / steps as f64)
+}
+
+/// Nanoseconds per step (CPU time of this thread) of the reference loop on the training
+/// world of each of `runs`.
+fn reference_ns_per_step(runs: &[RunSpec], worlds: &Worlds) -> Result<f64> {
+    let mut references = Vec::with_capacity(runs.len());
+    for r in runs {
+        let world = worlds.exact_world(&r.train, r.noise_seed())?;
+        let noise = match world.noise.map(|n| n.draw) {
+            None => None,
+            Some(Draw::Fixed(env)) => Some(env),
+            Some(Draw::PerEpisode(_)) => bail!("the reference loop plays one fixed δ draw"),
+        };
+        references.push(Reference {
+            mdp: world.mdp,
+            noise,
+            agent: r.agent,
+            protocol: r.protocol,
+        });
+    }
+    let start = thread_seconds();
+    let steps: u64 = references
+        .iter()
+        .zip(runs)
+        .map(|(reference, r)| reference.run(r.seed))
+        .sum();
+    Ok(1e9 * (thread_seconds() - start) / steps as f64)
 }
 
 pub fn execute(args: &BenchTrainArgs) -> Result<()> {
+    if args.seeds == 0 || args.rounds == 0 {
+        bail!("--seeds and --rounds must be at least 1");
+    }
     let cores = rayon::current_num_threads();
-    say!(
-        "agent steps per second (training and test episodes; MDP and δ-environment builds timed apart), {cores} cores"
-    );
-    say!(
-        "{:<20} {:<8} {:>6} {:>14} {:>10} {:>14} {:>10} {:>16}",
-        "agent",
-        "layout",
-        "sigma",
-        "1 thread",
-        "ns/step",
-        "all cores",
-        "ns/step",
-        "build ms/seed"
-    );
-    for agent in AGENT_NAMES {
+    if !args.json {
+        say!(
+            "ns per agent step (training and test episodes; MDP and δ-environment builds timed apart), {cores} cores"
+        );
+        say!(
+            "1 thread: the engine per CPU second, fastest of {} rounds; reference: the bench's minimal loop on the same worlds, likewise",
+            args.rounds
+        );
+        say!(
+            "{:<20} {:<6} {:>5} {:>10} {:>10} {:>10} {:>7} {:>10} {:>10} {:>14}",
+            "agent",
+            "layout",
+            "sigma",
+            "1 thread",
+            "ns/step",
+            "reference",
+            "ratio",
+            "all cores",
+            "ns/step",
+            "build ms/seed"
+        );
+    }
+    let mut rows = Vec::new();
+    for &agent in AGENT_NAMES {
         for layout in ["v2", "p2", "b2"] {
             for sigma in [0.0, 0.5] {
                 let make = |n: u64| -> Vec<RunSpec> {
@@ -88,18 +184,219 @@ pub fn execute(args: &BenchTrainArgs) -> Result<()> {
                         })
                         .collect()
                 };
-                let (one, build) = steps_per_second(&make(args.seeds), false)?;
-                let (all, _) = steps_per_second(&make(args.seeds * cores as u64), true)?;
-                say!(
-                    "{agent:<20} {layout:<8} {sigma:>6} {:>12.1} M {:>10.1} {:>12.1} M {:>10.1} {:>16.2}",
-                    one / 1e6,
-                    1e9 / one,
-                    all / 1e6,
-                    1e9 * cores as f64 / all,
-                    1e3 * build / args.seeds as f64
-                );
+                let runs = make(args.seeds);
+                let (worlds, build) = prepare(&runs)?;
+                let (mut engine, mut reference) = (f64::INFINITY, f64::INFINITY);
+                for _ in 0..args.rounds {
+                    engine = engine.min(engine_ns_per_step(&runs, &worlds, false)?);
+                    reference = reference.min(reference_ns_per_step(&runs, &worlds)?);
+                }
+                drop(worlds);
+                let all_runs = make(args.seeds * cores as u64);
+                let (all_worlds, _) = prepare(&all_runs)?;
+                let all = engine_ns_per_step(&all_runs, &all_worlds, true)?;
+                let row = Row {
+                    agent,
+                    layout,
+                    sigma,
+                    ns_per_step: engine,
+                    reference_ns_per_step: reference,
+                    ratio: engine / reference,
+                    all_cores_ns_per_step: all,
+                    build_ms_per_seed: 1e3 * build / args.seeds as f64,
+                };
+                if !args.json {
+                    say!(
+                        "{agent:<20} {layout:<6} {sigma:>5} {:>8.1} M {:>10.1} {:>10.1} {:>7.2} {:>8.1} M {:>10.1} {:>14.2}",
+                        1e3 / row.ns_per_step,
+                        row.ns_per_step,
+                        row.reference_ns_per_step,
+                        row.ratio,
+                        1e3 * cores as f64 / row.all_cores_ns_per_step,
+                        row.all_cores_ns_per_step,
+                        row.build_ms_per_seed
+                    );
+                }
+                rows.push(row);
             }
         }
     }
+    if args.json {
+        say!("{}", serde_json::to_string_pretty(&rows)?);
+    }
     Ok(())
+}
+
+/// The reference loop of one run: the learner of `agent` on `mdp` (with `noise`, one fixed
+/// δ draw, if any) under `protocol`, tested on the same world.
+struct Reference<'a> {
+    mdp: &'a Mdp,
+    noise: Option<&'a DeltaEnv>,
+    agent: AgentSpec,
+    protocol: Protocol,
+}
+
+impl Reference<'_> {
+    /// The whole protocol for one seed; returns the steps taken, training and test.
+    fn run(&self, seed: u64) -> u64 {
+        let p = &self.protocol;
+        let mut q = vec![0.0f32; self.mdp.n_rows()];
+        let mut agent_rng = seed::rng(&[seed, seed::stream::AGENT]);
+        let mut env_rng = seed::rng(&[seed, seed::stream::ENV]);
+        let mut steps = 0;
+        for block in 0..p.blocks {
+            for e in 0..p.train_episodes_per_block {
+                let index = block * p.train_episodes_per_block + e;
+                steps += match self.agent.algorithm {
+                    Algorithm::QLearning => {
+                        self.qlearning(&mut q, index, &mut agent_rng, &mut env_rng)
+                    }
+                    Algorithm::Sarsa => self.sarsa(&mut q, index, &mut agent_rng, &mut env_rng),
+                    Algorithm::Dqn(_) => unreachable!("the bench runs the tabular agent types"),
+                };
+            }
+            for _ in 0..p.test_episodes {
+                steps += self.test(&q, &mut agent_rng, &mut env_rng);
+            }
+        }
+        steps as u64
+    }
+
+    /// One step from row `r` of state `s`: (next state, reward, whether it is terminal).
+    #[inline]
+    fn step(&self, s: usize, r: usize, rng: &mut Rng) -> (usize, f32, bool) {
+        let mdp = self.mdp;
+        let next = match self.noise {
+            Some(env) => env.sample(mdp, r, rng),
+            None => {
+                let mut x: f64 = rng.random();
+                let entries = mdp.entries(r);
+                let mut e = entries.end - 1;
+                for i in entries {
+                    if x < mdp.prob[i] {
+                        e = i;
+                        break;
+                    }
+                    x -= mdp.prob[i];
+                }
+                let next = mdp.next[e] as usize;
+                return (next, mdp.reward[e] as f32, mdp.kind[next].is_terminal());
+            }
+        };
+        (
+            next,
+            mdp.reward_of(s, next) as f32,
+            mdp.kind[next].is_terminal(),
+        )
+    }
+
+    /// The exploring choice among the actions whose Q values are `q`.
+    #[inline]
+    fn choose(&self, q: &[f32], episode: usize, rng: &mut Rng) -> usize {
+        match self.agent.exploration {
+            Exploration::Boltzmann(b) => {
+                let t = b.temperature as f32;
+                let top = q.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                let mut w = [0.0f32; 8];
+                let mut total = 0.0;
+                for (w, &x) in w.iter_mut().zip(q) {
+                    *w = ((x - top) / t).exp();
+                    total += *w;
+                }
+                let mut u = rng.random::<f32>() * total;
+                for (i, &w) in w[..q.len()].iter().enumerate() {
+                    if u < w {
+                        return i;
+                    }
+                    u -= w;
+                }
+                q.len() - 1
+            }
+            Exploration::EpsilonGreedy(g) => {
+                if rng.random::<f64>() < g.epsilon(episode) {
+                    rng.random_range(0..q.len())
+                } else {
+                    greedy(q, rng)
+                }
+            }
+        }
+    }
+
+    /// Q-learning: Q(s,a) += α (r + γ max Q(s',·) − Q(s,a)). Returns the steps taken.
+    fn qlearning(&self, q: &mut [f32], episode: usize, agent: &mut Rng, env: &mut Rng) -> usize {
+        let mdp = self.mdp;
+        let (alpha, gamma) = (self.agent.alpha as f32, self.agent.gamma as f32);
+        let mut s = 0;
+        for step in 1..=self.protocol.max_steps {
+            let rows = mdp.rows(s);
+            let a = rows.start + self.choose(&q[rows], episode, agent);
+            let (s2, r, done) = self.step(s, a, env);
+            let next = if done {
+                0.0
+            } else {
+                q[mdp.rows(s2)]
+                    .iter()
+                    .copied()
+                    .fold(f32::NEG_INFINITY, f32::max)
+            };
+            q[a] += alpha * (r + gamma * next - q[a]);
+            if done {
+                return step;
+            }
+            s = s2;
+        }
+        self.protocol.max_steps
+    }
+
+    /// SARSA: Q(s,a) += α (r + γ Q(s',a') − Q(s,a)), a' the action taken next.
+    fn sarsa(&self, q: &mut [f32], episode: usize, agent: &mut Rng, env: &mut Rng) -> usize {
+        let mdp = self.mdp;
+        let (alpha, gamma) = (self.agent.alpha as f32, self.agent.gamma as f32);
+        let mut s = 0;
+        let mut a = mdp.rows(s).start + self.choose(&q[mdp.rows(s)], episode, agent);
+        for step in 1..=self.protocol.max_steps {
+            let (s2, r, done) = self.step(s, a, env);
+            if done {
+                q[a] += alpha * (r - q[a]);
+                return step;
+            }
+            let rows = mdp.rows(s2);
+            let a2 = rows.start + self.choose(&q[rows], episode, agent);
+            q[a] += alpha * (r + gamma * q[a2] - q[a]);
+            (s, a) = (s2, a2);
+        }
+        self.protocol.max_steps
+    }
+
+    /// A greedy test episode (random ties, no learning). Returns the steps taken.
+    fn test(&self, q: &[f32], agent: &mut Rng, env: &mut Rng) -> usize {
+        let mut s = 0;
+        for step in 1..=self.protocol.max_steps {
+            let rows = self.mdp.rows(s);
+            let a = rows.start + greedy(&q[rows], agent);
+            let (s2, _, done) = self.step(s, a, env);
+            if done {
+                return step;
+            }
+            s = s2;
+        }
+        self.protocol.max_steps
+    }
+}
+
+/// argmax of `q`, ties broken uniformly at random.
+#[inline]
+fn greedy(q: &[f32], rng: &mut Rng) -> usize {
+    let top = q.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let ties = q.iter().filter(|&&x| x == top).count();
+    let pick = if ties == 1 {
+        0
+    } else {
+        rng.random_range(0..ties)
+    };
+    q.iter()
+        .enumerate()
+        .filter(|&(_, &x)| x == top)
+        .nth(pick)
+        .map_or(0, |(i, _)| i)
 }
