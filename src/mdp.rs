@@ -174,10 +174,12 @@ impl Mdp {
         self.game.physics()
     }
 
+    #[inline]
     pub fn n_states(&self) -> usize {
         self.kind.len()
     }
 
+    #[inline]
     pub fn n_rows(&self) -> usize {
         self.row_action.len()
     }
@@ -187,11 +189,13 @@ impl Mdp {
     }
 
     /// The rows (legal actions) of state `s`.
+    #[inline]
     pub fn rows(&self, s: usize) -> std::ops::Range<usize> {
         self.row_start[s] as usize..self.row_start[s + 1] as usize
     }
 
     /// The entries (successors) of row `r`.
+    #[inline]
     pub fn entries(&self, r: usize) -> std::ops::Range<usize> {
         self.entry_start[r] as usize..self.entry_start[r + 1] as usize
     }
@@ -203,6 +207,7 @@ impl Mdp {
 
     /// r(s, s') = -1 + 10·(items removed) + 500 if s' wins, -500 if s' loses (SPEC 3).
     /// Defined for every pair, so that noise-injected jumps have a reward too.
+    #[inline]
     pub fn reward_of(&self, s: usize, s2: usize) -> f64 {
         let removed = self.items[s].saturating_sub(self.items[s2]);
         let terminal = match self.kind[s2] {

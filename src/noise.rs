@@ -240,13 +240,40 @@ impl DeltaEnv {
     /// (u - n)/σ.
     #[inline]
     pub fn sample(&self, mdp: &Mdp, r: usize, rng: &mut seed::Rng) -> usize {
+        self.land(mdp, r, rng).state(mdp)
+    }
+
+    /// [`DeltaEnv::sample`], saying whether a standard successor (which entry) or the noise
+    /// (which state) was drawn.
+    #[inline(always)]
+    fn land(&self, mdp: &Mdp, r: usize, rng: &mut seed::Rng) -> Landing {
         let n = self.unit.blocks.n_states as f64;
         let u = rng.random::<f64>() * (n + self.row_noise(r));
         if u < n {
-            return sample_standard(mdp, r, u / n);
+            return Landing::Entry(standard_entry(mdp, r, u / n));
         }
-        self.unit
-            .locate(r, ((u - n) / self.sigma).min(self.unit.row_sum[r]))
+        Landing::Noise(
+            self.unit
+                .locate(r, ((u - n) / self.sigma).min(self.unit.row_sum[r])),
+        )
+    }
+}
+
+/// Where a noisy sample landed: on a standard successor, as an entry of the row (whose
+/// reward the table holds), or on a state the noise drew.
+#[derive(Debug, Clone, Copy)]
+enum Landing {
+    Entry(usize),
+    Noise(usize),
+}
+
+impl Landing {
+    #[inline]
+    fn state(self, mdp: &Mdp) -> usize {
+        match self {
+            Landing::Entry(e) => mdp.next[e] as usize,
+            Landing::Noise(s) => s,
+        }
     }
 }
 
@@ -375,6 +402,11 @@ impl EpisodeNoise {
     /// [`DeltaEnv::sample`] does.
     #[inline]
     pub fn sample(&self, mdp: &Mdp, r: usize, rng: &mut seed::Rng) -> usize {
+        self.land(mdp, r, rng).state(mdp)
+    }
+
+    /// [`EpisodeNoise::sample`], saying where the sample landed.
+    fn land(&self, mdp: &Mdp, r: usize, rng: &mut seed::Rng) -> Landing {
         debug_assert!(r < self.n_rows);
         let mut guard = self.rows.borrow_mut();
         let rows = &mut *guard;
@@ -392,11 +424,13 @@ impl EpisodeNoise {
         let n = rows.blocks.n_states as f64;
         let u = rng.random::<f64>() * (n + self.sigma * rows.row_sum[r]);
         if u < n {
-            return sample_standard(mdp, r, u / n);
+            return Landing::Entry(standard_entry(mdp, r, u / n));
         }
         let cum = &rows.block_cum[r * n_blocks..(r + 1) * n_blocks];
-        rows.blocks
-            .locate(cum, r, ((u - n) / self.sigma).min(rows.row_sum[r]))
+        Landing::Noise(
+            rows.blocks
+                .locate(cum, r, ((u - n) / self.sigma).min(rows.row_sum[r])),
+        )
     }
 
     pub fn sign(&self) -> Sign {
@@ -405,12 +439,20 @@ impl EpisodeNoise {
 }
 
 /// Picks a standard successor of row `r` for a uniform `x` in [0, 1).
-pub fn sample_standard(mdp: &Mdp, r: usize, mut x: f64) -> usize {
+#[inline]
+pub fn sample_standard(mdp: &Mdp, r: usize, x: f64) -> usize {
+    mdp.next[standard_entry(mdp, r, x)] as usize
+}
+
+/// The entry of row `r` that a uniform `x` in [0, 1) picks by the probabilities (the last
+/// one if rounding leaves `x` past them all).
+#[inline]
+fn standard_entry(mdp: &Mdp, r: usize, mut x: f64) -> usize {
     let entries = mdp.entries(r);
     let last = entries.end - 1;
     for e in entries {
         if x < mdp.prob[e] || e == last {
-            return mdp.next[e] as usize;
+            return e;
         }
         x -= mdp.prob[e];
     }
@@ -442,14 +484,6 @@ impl<'a> Noise<'a> {
             jump: None,
         }
     }
-
-    #[inline]
-    fn sample(&self, mdp: &Mdp, r: usize, rng: &mut seed::Rng) -> usize {
-        match self.draw {
-            Draw::Fixed(env) => env.sample(mdp, r, rng),
-            Draw::PerEpisode(env) => env.sample(mdp, r, rng),
-        }
-    }
 }
 
 /// A training or test world: an MDP and, if noisy, its δ draw.
@@ -463,23 +497,52 @@ impl World<'_> {
     /// One step from row `r` of state `s`: (next state, reward, whether the episode ends).
     /// The episode ends when the next state is terminal, except under `jump`, where a jump
     /// can end it in a state the table has as live (SPEC 8.1, [`PacmanJump::play`]).
-    #[inline]
+    ///
+    /// The default worlds (noise-free, or one fixed δ draw played as a teleport) are played
+    /// here, inlined into the learners' loops; the variants' worlds out of line, so that
+    /// their machinery costs the default nothing.
+    #[inline(always)]
     pub fn play(&self, s: usize, r: usize, rng: &mut seed::Rng) -> (usize, f64, bool) {
-        let next = match self.noise {
-            None => sample_standard(self.mdp, r, rng.random::<f64>()),
-            Some(noise) => {
-                let next = noise.sample(self.mdp, r, rng);
-                if let Some(jump) = noise.jump {
-                    return jump.play(self.mdp, s, next);
-                }
-                next
-            }
+        let landing = match self.noise {
+            None => Landing::Entry(standard_entry(self.mdp, r, rng.random::<f64>())),
+            Some(Noise {
+                draw: Draw::Fixed(env),
+                jump: None,
+            }) => env.land(self.mdp, r, rng),
+            Some(noise) => return self.play_variant(noise, s, r, rng),
         };
-        (
-            next,
-            self.mdp.reward_of(s, next),
-            self.mdp.kind[next].is_terminal(),
-        )
+        self.arrive(s, landing)
+    }
+
+    /// (next state, reward, whether it is terminal) of a step from `s` that landed so; a
+    /// standard successor's reward is read from the table.
+    #[inline(always)]
+    fn arrive(&self, s: usize, landing: Landing) -> (usize, f64, bool) {
+        let mdp = self.mdp;
+        let (next, reward) = match landing {
+            Landing::Entry(e) => (mdp.next[e] as usize, mdp.reward[e]),
+            Landing::Noise(next) => (next, mdp.reward_of(s, next)),
+        };
+        (next, reward, mdp.kind[next].is_terminal())
+    }
+
+    /// [`World::play`] under the noise variants: a fresh draw per episode, or the jump rules.
+    #[inline(never)]
+    fn play_variant(
+        &self,
+        noise: Noise,
+        s: usize,
+        r: usize,
+        rng: &mut seed::Rng,
+    ) -> (usize, f64, bool) {
+        let landing = match noise.draw {
+            Draw::Fixed(env) => env.land(self.mdp, r, rng),
+            Draw::PerEpisode(env) => env.land(self.mdp, r, rng),
+        };
+        match noise.jump {
+            Some(jump) => jump.play(self.mdp, s, landing.state(self.mdp)),
+            None => self.arrive(s, landing),
+        }
     }
 
     /// One step from row `r`: the next state and its reward r(s, s') ([`World::play`]

@@ -19,7 +19,13 @@ impl Boltzmann {
         let mut weights = [0.0; 8];
         let mut total = 0.0;
         for (w, &x) in weights.iter_mut().zip(q) {
-            *w = ((x - top) / self.temperature).exp();
+            // exp(0) = 1 exactly: the largest Q values (every one, in a state not yet
+            // learned) skip the call, which is most of a step's cost.
+            *w = if x == top {
+                1.0
+            } else {
+                ((x - top) / self.temperature).exp()
+            };
             total += *w;
         }
         let mut u = rng.random::<f64>() * total;

@@ -34,6 +34,7 @@ pub enum StateKind {
 }
 
 impl StateKind {
+    #[inline]
     pub fn is_terminal(self) -> bool {
         self != StateKind::Live
     }
