@@ -55,7 +55,8 @@ impl Sign {
 /// generator seeded with (key, r, b), so any block can be regenerated on its own.
 #[derive(Debug, Clone, Copy)]
 struct Blocks {
-    key: u64,
+    /// The key, mixed once: every block's seed starts with it.
+    key: seed::Prefix,
     n_states: usize,
     n_blocks: usize,
     sign: Sign,
@@ -64,17 +65,23 @@ struct Blocks {
 impl Blocks {
     fn new(key: u64, n_states: usize, sign: Sign) -> Blocks {
         Blocks {
-            key,
+            key: seed::Prefix::of(&[key]),
             n_states,
             n_blocks: n_states.div_ceil(BLOCK),
             sign,
         }
     }
 
+    /// The generator of row r, block b.
+    #[inline]
+    fn rng(&self, r: usize, b: usize) -> seed::Rng {
+        self.key.rng(&[r as u64, b as u64])
+    }
+
     /// Fills `out` with the unit noise values of the states of block `b`; returns how many.
     fn values(&self, r: usize, b: usize, out: &mut [f64; BLOCK]) -> usize {
         let len = BLOCK.min(self.n_states - b * BLOCK);
-        let mut rng = seed::rng(&[self.key, r as u64, b as u64]);
+        let mut rng = self.rng(r, b);
         for v in out[..len].iter_mut() {
             let z: f64 = StandardNormal.sample(&mut rng);
             *v = self.sign.apply(z);
@@ -96,10 +103,11 @@ impl Blocks {
     }
 
     /// The state j with Σ_{i<j} x_i ≤ v < Σ_{i≤j} x_i in row r, for v in [0, row sum], given
-    /// the row's block sums `cum`. The block's values are drawn one by one and the scan stops
-    /// at the state: on average half a block is regenerated.
-    fn locate(&self, cum: &[f64], r: usize, v: f64) -> usize {
-        let mut b = cum.partition_point(|&c| c <= v);
+    /// the row's block sums `cum` and its total (`cum`'s last value, passed from the row sums
+    /// the caller has just read, to spare a cache miss). The block's values are drawn one by
+    /// one and the scan stops at the state: on average half a block is regenerated.
+    fn locate(&self, cum: &[f64], total: f64, r: usize, v: f64) -> usize {
+        let mut b = first_above(cum, total, v);
         if b == self.n_blocks {
             // v is the row's total (rounding): the last block that has mass. (With |z| that
             // is the last block; clipped noise can leave whole blocks at 0.)
@@ -107,7 +115,7 @@ impl Blocks {
         }
         let mut rest = v - if b == 0 { 0.0 } else { cum[b - 1] };
         let len = BLOCK.min(self.n_states - b * BLOCK);
-        let mut rng = seed::rng(&[self.key, r as u64, b as u64]);
+        let mut rng = self.rng(r, b);
         let mut last_with_mass = 0;
         for j in 0..len {
             let z: f64 = StandardNormal.sample(&mut rng);
@@ -122,6 +130,41 @@ impl Blocks {
         }
         // Rounding put v at the very end of the block: the last state with noise mass.
         b * BLOCK + last_with_mass
+    }
+}
+
+/// `cum.partition_point(|&c| c <= v)` for the non-decreasing block sums `cum` of a row whose
+/// last value is `total`: the first block whose running sum exceeds v. Block sums of i.i.d. values grow about linearly,
+/// so the search starts where v / total puts it and walks: one or two reads of the row
+/// (a binary search reads log2(blocks) scattered ones, each a likely cache miss), the same
+/// answer. A walk that runs long (clipped noise can leave whole blocks empty) falls back to
+/// the binary search.
+#[inline]
+fn first_above(cum: &[f64], total: f64, v: f64) -> usize {
+    const WALK: usize = 4;
+    let n = cum.len();
+    debug_assert_eq!(total, cum[n - 1]);
+    if !(total > 0.0 && v < total) {
+        return cum.partition_point(|&c| c <= v);
+    }
+    // v / total is in [0, 1); rounding can still put the product at n.
+    let mut b = (((v / total) * n as f64) as usize).min(n - 1);
+    if cum[b] <= v {
+        for _ in 0..WALK {
+            b += 1;
+            if cum[b] > v {
+                return b;
+            }
+        }
+        b + 1 + cum[b + 1..].partition_point(|&c| c <= v)
+    } else {
+        for _ in 0..WALK {
+            if b == 0 || cum[b - 1] <= v {
+                return b;
+            }
+            b -= 1;
+        }
+        cum[..b].partition_point(|&c| c <= v)
     }
 }
 
@@ -170,7 +213,7 @@ impl UnitNoise {
     fn locate(&self, r: usize, v: f64) -> usize {
         let n_blocks = self.blocks.n_blocks;
         let cum = &self.block_cum[r * n_blocks..(r + 1) * n_blocks];
-        self.blocks.locate(cum, r, v)
+        self.blocks.locate(cum, self.row_sum[r], r, v)
     }
 }
 
@@ -377,7 +420,7 @@ impl EpisodeNoise {
     /// Starts an episode: from now on the draw is that of (phase, index).
     pub fn begin(&self, phase: Phase, index: u64) {
         let mut rows = self.rows.borrow_mut();
-        rows.blocks.key = self.episode_key(phase, index);
+        rows.blocks.key = seed::Prefix::of(&[self.episode_key(phase, index)]);
         rows.epoch = rows.epoch.wrapping_add(1);
         if rows.epoch == 0 {
             // After 2^32 episodes a stale stamp could look current: start over.
@@ -427,10 +470,12 @@ impl EpisodeNoise {
             return Landing::Entry(standard_entry(mdp, r, u / n));
         }
         let cum = &rows.block_cum[r * n_blocks..(r + 1) * n_blocks];
-        Landing::Noise(
-            rows.blocks
-                .locate(cum, r, ((u - n) / self.sigma).min(rows.row_sum[r])),
-        )
+        Landing::Noise(rows.blocks.locate(
+            cum,
+            rows.row_sum[r],
+            r,
+            ((u - n) / self.sigma).min(rows.row_sum[r]),
+        ))
     }
 
     pub fn sign(&self) -> Sign {

@@ -31,14 +31,40 @@ pub fn stable_hash(bytes: &[u8]) -> u64 {
 
 /// Combines an ordered list of words into one seed.
 pub fn derive(parts: &[u64]) -> u64 {
-    parts
-        .iter()
-        .fold(0x1D00_5EED_u64, |acc, &p| splitmix64(acc ^ splitmix64(p)))
+    Prefix::EMPTY.derive(parts)
 }
 
 /// A generator seeded from an ordered list of words.
 pub fn rng(parts: &[u64]) -> Rng {
     Rng::seed_from_u64(derive(parts))
+}
+
+/// The first words of a derivation, mixed once: `Prefix::of(&[a]).rng(&[b, c])` is
+/// `rng(&[a, b, c])`. For hot loops that derive many seeds with the same first words (the
+/// noise blocks of one draw).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Prefix(u64);
+
+impl Prefix {
+    const EMPTY: Prefix = Prefix(0x1D00_5EED);
+
+    pub fn of(parts: &[u64]) -> Prefix {
+        Prefix(Prefix::EMPTY.derive(parts))
+    }
+
+    /// `derive` of the prefix's words followed by `parts`.
+    #[inline]
+    pub fn derive(self, parts: &[u64]) -> u64 {
+        parts
+            .iter()
+            .fold(self.0, |acc, &p| splitmix64(acc ^ splitmix64(p)))
+    }
+
+    /// `rng` of the prefix's words followed by `parts`.
+    #[inline]
+    pub fn rng(self, parts: &[u64]) -> Rng {
+        Rng::seed_from_u64(self.derive(parts))
+    }
 }
 
 /// Stream labels, so that streams drawn from the same identity never coincide.
@@ -65,6 +91,8 @@ mod tests {
         assert_eq!(stable_hash(b"indoor"), PINNED_HASH);
         assert_eq!(derive(&[1, 2]), PINNED_DERIVE);
         assert_ne!(derive(&[1, 2]), derive(&[2, 1]));
+        assert_eq!(Prefix::of(&[1]).derive(&[2]), PINNED_DERIVE);
+        assert_eq!(Prefix::of(&[]).rng(&[42]).next_u64(), PINNED_FIRST_DRAW);
         assert_eq!(rng(&[42]).next_u64(), PINNED_FIRST_DRAW);
     }
 }

@@ -1,7 +1,7 @@
 //! End-to-end tests of the `indoor` command line: each test runs the real binary in a child
 //! process.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -234,6 +234,93 @@ fn bench_model_runs() {
         "σ=0.5 ns",
     ] {
         assert!(out.contains(word), "{word} missing in\n{out}");
+    }
+}
+
+#[test]
+fn bench_train_json_has_one_row_per_agent_layout_and_sigma() {
+    let v = json(&["bench", "train", "--seeds", "1", "--rounds", "1", "--json"]);
+    let rows = v.as_array().expect("a JSON array of rows");
+    let mut seen = BTreeSet::new();
+    for row in rows {
+        let keys: Vec<&str> = row
+            .as_object()
+            .expect("each row an object")
+            .keys()
+            .map(String::as_str)
+            .collect();
+        let mut expected = vec![
+            "agent",
+            "layout",
+            "sigma",
+            "ns_per_step",
+            "reference_ns_per_step",
+            "ratio",
+            "all_cores_ns_per_step",
+            "build_ms_per_seed",
+        ];
+        expected.sort();
+        let mut keys = keys;
+        keys.sort();
+        assert_eq!(keys, expected, "{row}");
+        let figure = |k: &str| row[k].as_f64().unwrap_or_else(|| panic!("{k} in {row}"));
+        for k in [
+            "ns_per_step",
+            "reference_ns_per_step",
+            "all_cores_ns_per_step",
+        ] {
+            assert!(figure(k).is_finite() && figure(k) > 0.0, "{k} in {row}");
+        }
+        let ratio = figure("ns_per_step") / figure("reference_ns_per_step");
+        assert!((figure("ratio") - ratio).abs() <= 1e-9 * ratio, "{row}");
+        assert!(figure("build_ms_per_seed") >= 0.0, "{row}");
+        let sigma = figure("sigma");
+        assert!(sigma == 0.0 || sigma == 0.5, "{row}");
+        seen.insert((
+            row["agent"].as_str().unwrap().to_string(),
+            row["layout"].as_str().unwrap().to_string(),
+            sigma.to_string(),
+        ));
+    }
+    assert_eq!(rows.len(), 4 * 3 * 2);
+    assert_eq!(seen.len(), rows.len(), "a row twice");
+    for agent in indoor::agents::AGENT_NAMES {
+        for layout in ["v2", "p2", "b2"] {
+            for sigma in ["0", "0.5"] {
+                let key = (agent.to_string(), layout.to_string(), sigma.to_string());
+                assert!(seen.contains(&key), "no row {key:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn bench_train_table_has_the_reference_and_ratio_columns() {
+    let out = ok(&["bench", "train", "--seeds", "1", "--rounds", "1"]);
+    let header = out
+        .lines()
+        .find(|l| l.starts_with("agent"))
+        .expect("a header line");
+    for word in ["ns/step", "reference", "ratio", "all cores"] {
+        assert!(header.contains(word), "{word} missing in {header}");
+    }
+    let rows: Vec<&str> = out
+        .lines()
+        .filter(|l| indoor::agents::AGENT_NAMES.iter().any(|a| l.starts_with(a)))
+        .collect();
+    assert_eq!(rows.len(), 24, "{out}");
+    // agent, layout, sigma, "x M" (steps a second), ns/step, reference, ratio, then all cores'
+    // "x M" and ns/step, and the build time: 12 words.
+    for row in rows {
+        let words: Vec<&str> = row.split_whitespace().collect();
+        assert_eq!(words.len(), 12, "{row}");
+        let ratio: f64 = words[7].parse().expect("a ratio");
+        let (engine, reference): (f64, f64) =
+            (words[5].parse().unwrap(), words[6].parse().unwrap());
+        assert!(
+            (ratio - engine / reference).abs() < 0.02 + 0.01 * ratio,
+            "{row}"
+        );
     }
 }
 
