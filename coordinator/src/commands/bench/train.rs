@@ -384,19 +384,24 @@ impl Reference<'_> {
     }
 }
 
-/// argmax of `q`, ties broken uniformly at random.
+/// argmax of `q`, ties broken uniformly at random: one pass that counts the ties, and a
+/// second only when there are some.
 #[inline]
 fn greedy(q: &[f32], rng: &mut Rng) -> usize {
-    let top = q.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-    let ties = q.iter().filter(|&&x| x == top).count();
-    let pick = if ties == 1 {
-        0
-    } else {
-        rng.random_range(0..ties)
-    };
-    q.iter()
-        .enumerate()
-        .filter(|&(_, &x)| x == top)
+    let (mut best, mut ties) = (0, 1);
+    for i in 1..q.len() {
+        if q[i] > q[best] {
+            (best, ties) = (i, 1);
+        } else if q[i] == q[best] {
+            ties += 1;
+        }
+    }
+    if ties == 1 {
+        return best;
+    }
+    let pick = rng.random_range(0..ties);
+    (best..q.len())
+        .filter(|&i| q[i] == q[best])
         .nth(pick)
-        .map_or(0, |(i, _)| i)
+        .unwrap_or(best)
 }
