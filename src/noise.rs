@@ -630,3 +630,47 @@ pub fn expected_off_support_share(n: usize, k: usize, sigma: f64) -> f64 {
     }
     (n - k) as f64 * sum * h / 3.0
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The interpolation search gives the binary search's block for every v: on rows of
+    /// i.i.d. sums (the guess lands near), of uneven sums (long walks, the fallbacks), with
+    /// runs of empty blocks (clipped noise), at the block boundaries and at the total.
+    #[test]
+    fn first_above_is_the_partition_point() {
+        let mut rng = seed::rng(&[7]);
+        let mut rows: Vec<Vec<f64>> = Vec::new();
+        for n in [1, 2, 3, 5, 31, 130] {
+            rows.push((0..n).map(|_| rng.random::<f64>()).collect());
+            // Mass in a few blocks only: the guess is far off.
+            rows.push((0..n).map(|i| if i % 7 == 3 { 5.0 } else { 0.0 }).collect());
+            rows.push((0..n).map(|i| if i + 1 == n { 1.0 } else { 0.0 }).collect());
+            rows.push((0..n).map(|i| if i == 0 { 1.0 } else { 1e-9 }).collect());
+        }
+        let mut checked = 0;
+        for values in rows {
+            let mut total = 0.0;
+            let cum: Vec<f64> = values
+                .iter()
+                .map(|x| {
+                    total += x;
+                    total
+                })
+                .collect();
+            let mut vs: Vec<f64> = (0..200).map(|_| rng.random::<f64>() * total).collect();
+            vs.extend(cum.iter().copied());
+            vs.extend([0.0, total]);
+            for v in vs {
+                assert_eq!(
+                    first_above(&cum, total, v),
+                    cum.partition_point(|&c| c <= v),
+                    "v = {v} in {cum:?}"
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked > 4000);
+    }
+}
