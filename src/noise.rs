@@ -89,14 +89,27 @@ impl Blocks {
         len
     }
 
+    /// The sum of the unit noise values of block `b` of row r, in state order: the sum
+    /// [`Blocks::values`] would give, added as the values are drawn (so that the chain of
+    /// additions overlaps the drawing instead of following it).
+    #[inline]
+    fn block_sum(&self, r: usize, b: usize) -> f64 {
+        let len = BLOCK.min(self.n_states - b * BLOCK);
+        let mut rng = self.rng(r, b);
+        let z = (0..len).map(move |_| -> f64 { StandardNormal.sample(&mut rng) });
+        // The sign rule chosen once a block, not once a value.
+        match self.sign {
+            Sign::Abs => z.map(|z| Sign::Abs.apply(z)).sum(),
+            Sign::Clipped => z.map(|z| Sign::Clipped.apply(z)).sum(),
+        }
+    }
+
     /// Writes the running sum at the end of every block of row r into `cum` (`n_blocks`
     /// values); returns the row's total. Cost: one normal variate per state.
     fn cumulate(&self, r: usize, cum: &mut [f64]) -> f64 {
-        let mut values = [0.0; BLOCK];
         let mut total = 0.0;
         for (b, c) in cum.iter_mut().enumerate() {
-            let len = self.values(r, b, &mut values);
-            total += values[..len].iter().sum::<f64>();
+            total += self.block_sum(r, b);
             *c = total;
         }
         total
