@@ -147,11 +147,11 @@ impl Blocks {
 }
 
 /// `cum.partition_point(|&c| c <= v)` for the non-decreasing block sums `cum` of a row whose
-/// last value is `total`: the first block whose running sum exceeds v. Block sums of i.i.d. values grow about linearly,
-/// so the search starts where v / total puts it and walks: one or two reads of the row
-/// (a binary search reads log2(blocks) scattered ones, each a likely cache miss), the same
-/// answer. A walk that runs long (clipped noise can leave whole blocks empty) falls back to
-/// the binary search.
+/// last value is `total`: the first block whose running sum exceeds v. Block sums of i.i.d.
+/// values grow about linearly, so the search starts where v / total puts it and walks: one
+/// or two reads of the row (a binary search reads log2(blocks) scattered ones, each a likely
+/// cache miss), the same answer. A walk that runs long (clipped noise can leave whole blocks
+/// empty) falls back to the binary search.
 #[inline]
 fn first_above(cum: &[f64], total: f64, v: f64) -> usize {
     const WALK: usize = 4;
@@ -573,7 +573,8 @@ impl World<'_> {
     }
 
     /// (next state, reward, whether it is terminal) of a step from `s` that landed so; a
-    /// standard successor's reward is read from the table.
+    /// standard successor's reward is read from the table (built as r(s, s') for the row's
+    /// state s, which `s` is).
     #[inline(always)]
     fn arrive(&self, s: usize, landing: Landing) -> (usize, f64, bool) {
         let mdp = self.mdp;

@@ -20,7 +20,7 @@ impl Boltzmann {
         let mut total = 0.0;
         for (w, &x) in weights.iter_mut().zip(q) {
             // exp(0) = 1 exactly: the largest Q values (every one, in a state not yet
-            // learned) skip the call, which is most of a step's cost.
+            // learned) skip the call (exp was a quarter of a noise-free step).
             *w = if x == top {
                 1.0
             } else {
