@@ -13,7 +13,8 @@ use clap::Subcommand;
 pub enum BenchCommand {
     /// Model timings: enumeration per MDP, δ-environment build rate, noisy step cost.
     Model(model::BenchModelArgs),
-    /// Agent steps per second for each agent type on v2, p2, b2, noise-free and at σ = 0.5.
+    /// ns per agent step for each agent type on v2, p2, b2, noise-free and at σ = 0.5, against
+    /// a minimal reference loop on the same worlds.
     Train(train::BenchTrainArgs),
     /// A sweep through the workers and the same jobs in-process: wall times and ratio.
     Sweep(sweep::BenchSweepArgs),

@@ -1,6 +1,6 @@
-//! `indoor bench train`: agent steps per second for each agent type on v2, p2 and b2,
-//! noise-free and at σ = 0.5, on one thread and on all cores, against a minimal reference
-//! loop on the same worlds.
+//! `indoor bench train`: ns per agent step for each agent type on v2, p2 and b2, noise-free
+//! and at σ = 0.5, on one thread and on all cores, against a minimal reference loop on the
+//! same worlds.
 //!
 //! The reference loop (below) is the yardstick of the engine's per-step cost: the same
 //! learner and exploration rule, the same protocol (blocks of training episodes, each
