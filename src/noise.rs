@@ -55,7 +55,8 @@ impl Sign {
 /// generator seeded with (key, r, b), so any block can be regenerated on its own.
 #[derive(Debug, Clone, Copy)]
 struct Blocks {
-    key: u64,
+    /// The key, mixed once: every block's seed starts with it.
+    key: seed::Prefix,
     n_states: usize,
     n_blocks: usize,
     sign: Sign,
@@ -64,17 +65,23 @@ struct Blocks {
 impl Blocks {
     fn new(key: u64, n_states: usize, sign: Sign) -> Blocks {
         Blocks {
-            key,
+            key: seed::Prefix::of(&[key]),
             n_states,
             n_blocks: n_states.div_ceil(BLOCK),
             sign,
         }
     }
 
+    /// The generator of row r, block b.
+    #[inline]
+    fn rng(&self, r: usize, b: usize) -> seed::Rng {
+        self.key.rng(&[r as u64, b as u64])
+    }
+
     /// Fills `out` with the unit noise values of the states of block `b`; returns how many.
     fn values(&self, r: usize, b: usize, out: &mut [f64; BLOCK]) -> usize {
         let len = BLOCK.min(self.n_states - b * BLOCK);
-        let mut rng = seed::rng(&[self.key, r as u64, b as u64]);
+        let mut rng = self.rng(r, b);
         for v in out[..len].iter_mut() {
             let z: f64 = StandardNormal.sample(&mut rng);
             *v = self.sign.apply(z);
@@ -82,24 +89,38 @@ impl Blocks {
         len
     }
 
+    /// The sum of the unit noise values of block `b` of row r, in state order: the sum
+    /// [`Blocks::values`] would give, added as the values are drawn (so that the chain of
+    /// additions overlaps the drawing instead of following it).
+    #[inline]
+    fn block_sum(&self, r: usize, b: usize) -> f64 {
+        let len = BLOCK.min(self.n_states - b * BLOCK);
+        let mut rng = self.rng(r, b);
+        let z = (0..len).map(move |_| -> f64 { StandardNormal.sample(&mut rng) });
+        // The sign rule chosen once a block, not once a value.
+        match self.sign {
+            Sign::Abs => z.map(|z| Sign::Abs.apply(z)).sum(),
+            Sign::Clipped => z.map(|z| Sign::Clipped.apply(z)).sum(),
+        }
+    }
+
     /// Writes the running sum at the end of every block of row r into `cum` (`n_blocks`
     /// values); returns the row's total. Cost: one normal variate per state.
     fn cumulate(&self, r: usize, cum: &mut [f64]) -> f64 {
-        let mut values = [0.0; BLOCK];
         let mut total = 0.0;
         for (b, c) in cum.iter_mut().enumerate() {
-            let len = self.values(r, b, &mut values);
-            total += values[..len].iter().sum::<f64>();
+            total += self.block_sum(r, b);
             *c = total;
         }
         total
     }
 
     /// The state j with Σ_{i<j} x_i ≤ v < Σ_{i≤j} x_i in row r, for v in [0, row sum], given
-    /// the row's block sums `cum`. The block's values are drawn one by one and the scan stops
-    /// at the state: on average half a block is regenerated.
-    fn locate(&self, cum: &[f64], r: usize, v: f64) -> usize {
-        let mut b = cum.partition_point(|&c| c <= v);
+    /// the row's block sums `cum` and its total (`cum`'s last value, passed from the row sums
+    /// the caller has just read, to spare a cache miss). The block's values are drawn one by
+    /// one and the scan stops at the state: on average half a block is regenerated.
+    fn locate(&self, cum: &[f64], total: f64, r: usize, v: f64) -> usize {
+        let mut b = first_above(cum, total, v);
         if b == self.n_blocks {
             // v is the row's total (rounding): the last block that has mass. (With |z| that
             // is the last block; clipped noise can leave whole blocks at 0.)
@@ -107,7 +128,7 @@ impl Blocks {
         }
         let mut rest = v - if b == 0 { 0.0 } else { cum[b - 1] };
         let len = BLOCK.min(self.n_states - b * BLOCK);
-        let mut rng = seed::rng(&[self.key, r as u64, b as u64]);
+        let mut rng = self.rng(r, b);
         let mut last_with_mass = 0;
         for j in 0..len {
             let z: f64 = StandardNormal.sample(&mut rng);
@@ -122,6 +143,41 @@ impl Blocks {
         }
         // Rounding put v at the very end of the block: the last state with noise mass.
         b * BLOCK + last_with_mass
+    }
+}
+
+/// `cum.partition_point(|&c| c <= v)` for the non-decreasing block sums `cum` of a row whose
+/// last value is `total`: the first block whose running sum exceeds v. Block sums of i.i.d.
+/// values grow about linearly, so the search starts where v / total puts it and walks: one
+/// or two reads of the row (a binary search reads log2(blocks) scattered ones, each a likely
+/// cache miss), the same answer. A walk that runs long (clipped noise can leave whole blocks
+/// empty) falls back to the binary search.
+#[inline]
+fn first_above(cum: &[f64], total: f64, v: f64) -> usize {
+    const WALK: usize = 4;
+    let n = cum.len();
+    debug_assert_eq!(total, cum[n - 1]);
+    if !(total > 0.0 && v < total) {
+        return cum.partition_point(|&c| c <= v);
+    }
+    // v / total is in [0, 1); rounding can still put the product at n.
+    let mut b = (((v / total) * n as f64) as usize).min(n - 1);
+    if cum[b] <= v {
+        for _ in 0..WALK {
+            b += 1;
+            if cum[b] > v {
+                return b;
+            }
+        }
+        b + 1 + cum[b + 1..].partition_point(|&c| c <= v)
+    } else {
+        for _ in 0..WALK {
+            if b == 0 || cum[b - 1] <= v {
+                return b;
+            }
+            b -= 1;
+        }
+        cum[..b].partition_point(|&c| c <= v)
     }
 }
 
@@ -170,7 +226,7 @@ impl UnitNoise {
     fn locate(&self, r: usize, v: f64) -> usize {
         let n_blocks = self.blocks.n_blocks;
         let cum = &self.block_cum[r * n_blocks..(r + 1) * n_blocks];
-        self.blocks.locate(cum, r, v)
+        self.blocks.locate(cum, self.row_sum[r], r, v)
     }
 }
 
@@ -240,13 +296,40 @@ impl DeltaEnv {
     /// (u - n)/σ.
     #[inline]
     pub fn sample(&self, mdp: &Mdp, r: usize, rng: &mut seed::Rng) -> usize {
+        self.land(mdp, r, rng).state(mdp)
+    }
+
+    /// [`DeltaEnv::sample`], saying whether a standard successor (which entry) or the noise
+    /// (which state) was drawn.
+    #[inline(always)]
+    fn land(&self, mdp: &Mdp, r: usize, rng: &mut seed::Rng) -> Landing {
         let n = self.unit.blocks.n_states as f64;
         let u = rng.random::<f64>() * (n + self.row_noise(r));
         if u < n {
-            return sample_standard(mdp, r, u / n);
+            return Landing::Entry(standard_entry(mdp, r, u / n));
         }
-        self.unit
-            .locate(r, ((u - n) / self.sigma).min(self.unit.row_sum[r]))
+        Landing::Noise(
+            self.unit
+                .locate(r, ((u - n) / self.sigma).min(self.unit.row_sum[r])),
+        )
+    }
+}
+
+/// Where a noisy sample landed: on a standard successor, as an entry of the row (whose
+/// reward the table holds), or on a state the noise drew.
+#[derive(Debug, Clone, Copy)]
+enum Landing {
+    Entry(usize),
+    Noise(usize),
+}
+
+impl Landing {
+    #[inline]
+    fn state(self, mdp: &Mdp) -> usize {
+        match self {
+            Landing::Entry(e) => mdp.next[e] as usize,
+            Landing::Noise(s) => s,
+        }
     }
 }
 
@@ -350,7 +433,7 @@ impl EpisodeNoise {
     /// Starts an episode: from now on the draw is that of (phase, index).
     pub fn begin(&self, phase: Phase, index: u64) {
         let mut rows = self.rows.borrow_mut();
-        rows.blocks.key = self.episode_key(phase, index);
+        rows.blocks.key = seed::Prefix::of(&[self.episode_key(phase, index)]);
         rows.epoch = rows.epoch.wrapping_add(1);
         if rows.epoch == 0 {
             // After 2^32 episodes a stale stamp could look current: start over.
@@ -375,6 +458,11 @@ impl EpisodeNoise {
     /// [`DeltaEnv::sample`] does.
     #[inline]
     pub fn sample(&self, mdp: &Mdp, r: usize, rng: &mut seed::Rng) -> usize {
+        self.land(mdp, r, rng).state(mdp)
+    }
+
+    /// [`EpisodeNoise::sample`], saying where the sample landed.
+    fn land(&self, mdp: &Mdp, r: usize, rng: &mut seed::Rng) -> Landing {
         debug_assert!(r < self.n_rows);
         let mut guard = self.rows.borrow_mut();
         let rows = &mut *guard;
@@ -392,11 +480,15 @@ impl EpisodeNoise {
         let n = rows.blocks.n_states as f64;
         let u = rng.random::<f64>() * (n + self.sigma * rows.row_sum[r]);
         if u < n {
-            return sample_standard(mdp, r, u / n);
+            return Landing::Entry(standard_entry(mdp, r, u / n));
         }
         let cum = &rows.block_cum[r * n_blocks..(r + 1) * n_blocks];
-        rows.blocks
-            .locate(cum, r, ((u - n) / self.sigma).min(rows.row_sum[r]))
+        Landing::Noise(rows.blocks.locate(
+            cum,
+            rows.row_sum[r],
+            r,
+            ((u - n) / self.sigma).min(rows.row_sum[r]),
+        ))
     }
 
     pub fn sign(&self) -> Sign {
@@ -405,12 +497,20 @@ impl EpisodeNoise {
 }
 
 /// Picks a standard successor of row `r` for a uniform `x` in [0, 1).
-pub fn sample_standard(mdp: &Mdp, r: usize, mut x: f64) -> usize {
+#[inline]
+pub fn sample_standard(mdp: &Mdp, r: usize, x: f64) -> usize {
+    mdp.next[standard_entry(mdp, r, x)] as usize
+}
+
+/// The entry of row `r` that a uniform `x` in [0, 1) picks by the probabilities (the last
+/// one if rounding leaves `x` past them all).
+#[inline]
+fn standard_entry(mdp: &Mdp, r: usize, mut x: f64) -> usize {
     let entries = mdp.entries(r);
     let last = entries.end - 1;
     for e in entries {
         if x < mdp.prob[e] || e == last {
-            return mdp.next[e] as usize;
+            return e;
         }
         x -= mdp.prob[e];
     }
@@ -442,14 +542,6 @@ impl<'a> Noise<'a> {
             jump: None,
         }
     }
-
-    #[inline]
-    fn sample(&self, mdp: &Mdp, r: usize, rng: &mut seed::Rng) -> usize {
-        match self.draw {
-            Draw::Fixed(env) => env.sample(mdp, r, rng),
-            Draw::PerEpisode(env) => env.sample(mdp, r, rng),
-        }
-    }
 }
 
 /// A training or test world: an MDP and, if noisy, its δ draw.
@@ -463,23 +555,53 @@ impl World<'_> {
     /// One step from row `r` of state `s`: (next state, reward, whether the episode ends).
     /// The episode ends when the next state is terminal, except under `jump`, where a jump
     /// can end it in a state the table has as live (SPEC 8.1, [`PacmanJump::play`]).
-    #[inline]
+    ///
+    /// The default worlds (noise-free, or one fixed δ draw played as a teleport) are played
+    /// here, inlined into the learners' loops; the variants' worlds out of line, so that
+    /// their machinery costs the default nothing.
+    #[inline(always)]
     pub fn play(&self, s: usize, r: usize, rng: &mut seed::Rng) -> (usize, f64, bool) {
-        let next = match self.noise {
-            None => sample_standard(self.mdp, r, rng.random::<f64>()),
-            Some(noise) => {
-                let next = noise.sample(self.mdp, r, rng);
-                if let Some(jump) = noise.jump {
-                    return jump.play(self.mdp, s, next);
-                }
-                next
-            }
+        let landing = match self.noise {
+            None => Landing::Entry(standard_entry(self.mdp, r, rng.random::<f64>())),
+            Some(Noise {
+                draw: Draw::Fixed(env),
+                jump: None,
+            }) => env.land(self.mdp, r, rng),
+            Some(noise) => return self.play_variant(noise, s, r, rng),
         };
-        (
-            next,
-            self.mdp.reward_of(s, next),
-            self.mdp.kind[next].is_terminal(),
-        )
+        self.arrive(s, landing)
+    }
+
+    /// (next state, reward, whether it is terminal) of a step from `s` that landed so; a
+    /// standard successor's reward is read from the table (built as r(s, s') for the row's
+    /// state s, which `s` is).
+    #[inline(always)]
+    fn arrive(&self, s: usize, landing: Landing) -> (usize, f64, bool) {
+        let mdp = self.mdp;
+        let (next, reward) = match landing {
+            Landing::Entry(e) => (mdp.next[e] as usize, mdp.reward[e]),
+            Landing::Noise(next) => (next, mdp.reward_of(s, next)),
+        };
+        (next, reward, mdp.kind[next].is_terminal())
+    }
+
+    /// [`World::play`] under the noise variants: a fresh draw per episode, or the jump rules.
+    #[inline(never)]
+    fn play_variant(
+        &self,
+        noise: Noise,
+        s: usize,
+        r: usize,
+        rng: &mut seed::Rng,
+    ) -> (usize, f64, bool) {
+        let landing = match noise.draw {
+            Draw::Fixed(env) => env.land(self.mdp, r, rng),
+            Draw::PerEpisode(env) => env.land(self.mdp, r, rng),
+        };
+        match noise.jump {
+            Some(jump) => jump.play(self.mdp, s, landing.state(self.mdp)),
+            None => self.arrive(s, landing),
+        }
     }
 
     /// One step from row `r`: the next state and its reward r(s, s') ([`World::play`]
@@ -521,4 +643,48 @@ pub fn expected_off_support_share(n: usize, k: usize, sigma: f64) -> f64 {
         sum += f(i as f64 * h) * if i % 2 == 1 { 4.0 } else { 2.0 };
     }
     (n - k) as f64 * sum * h / 3.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The interpolation search gives the binary search's block for every v: on rows of
+    /// i.i.d. sums (the guess lands near), of uneven sums (long walks, the fallbacks), with
+    /// runs of empty blocks (clipped noise), at the block boundaries and at the total.
+    #[test]
+    fn first_above_is_the_partition_point() {
+        let mut rng = seed::rng(&[7]);
+        let mut rows: Vec<Vec<f64>> = Vec::new();
+        for n in [1, 2, 3, 5, 31, 130] {
+            rows.push((0..n).map(|_| rng.random::<f64>()).collect());
+            // Mass in a few blocks only: the guess is far off.
+            rows.push((0..n).map(|i| if i % 7 == 3 { 5.0 } else { 0.0 }).collect());
+            rows.push((0..n).map(|i| if i + 1 == n { 1.0 } else { 0.0 }).collect());
+            rows.push((0..n).map(|i| if i == 0 { 1.0 } else { 1e-9 }).collect());
+        }
+        let mut checked = 0;
+        for values in rows {
+            let mut total = 0.0;
+            let cum: Vec<f64> = values
+                .iter()
+                .map(|x| {
+                    total += x;
+                    total
+                })
+                .collect();
+            let mut vs: Vec<f64> = (0..200).map(|_| rng.random::<f64>() * total).collect();
+            vs.extend(cum.iter().copied());
+            vs.extend([0.0, total]);
+            for v in vs {
+                assert_eq!(
+                    first_above(&cum, total, v),
+                    cum.partition_point(|&c| c <= v),
+                    "v = {v} in {cum:?}"
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked > 4000);
+    }
 }
