@@ -29,8 +29,10 @@ pub struct RunRecord {
     /// The variants that acted on the run (its effective set).
     pub fidelity: Fidelity,
     pub seed: u64,
-    /// (target name, scores per block, truncated test episodes).
-    pub curves: Vec<(String, Vec<f64>, u32)>,
+    /// (target name, scores per block, truncated test episodes). The scores are f32, the
+    /// precision a store keeps (docs/store.md): a sweep's runs take half the memory, and an
+    /// analysis of results in memory is the one of the same results read from a store.
+    pub curves: Vec<(String, Vec<f32>, u32)>,
     pub train_truncated: u32,
     pub visited_states: BitSet,
     pub taken_rows: BitSet,
@@ -47,7 +49,10 @@ impl RunRecord {
             curves: result
                 .targets
                 .iter()
-                .map(|t| (t.target.clone(), t.scores.clone(), t.truncated))
+                .map(|t| {
+                    let scores = t.scores.iter().map(|&x| x as f32).collect();
+                    (t.target.clone(), scores, t.truncated)
+                })
                 .collect(),
             train_truncated: result.train_truncated,
             visited_states: result.visited_states.clone(),
@@ -194,7 +199,28 @@ impl Default for Options {
 }
 
 /// For each state and each row of a target MDP, the matching state / row of a training MDP.
-type Matching = (Vec<Option<u32>>, Vec<Option<u32>>);
+struct Matching {
+    states: Vec<Option<u32>>,
+    rows: Vec<Option<u32>>,
+    /// Every state and row matches itself (L trains on the target's own model; so does G
+    /// when only σ differs): the training run's sets are already the target's.
+    identity: bool,
+}
+
+impl Matching {
+    fn new(target: &Mdp, train: &Mdp) -> Matching {
+        let (states, rows) = (target.match_states(train), target.match_rows(train));
+        let same = |m: &[Option<u32>], n: usize| {
+            m.len() == n && m.iter().enumerate().all(|(i, &t)| t == Some(i as u32))
+        };
+        let identity = same(&states, train.n_states()) && same(&rows, train.n_rows());
+        Matching {
+            states,
+            rows,
+            identity,
+        }
+    }
+}
 
 /// MDPs by world (as a variant set builds them: `physics`, `teleport-noop`), and identity
 /// matchings between them, built once.
@@ -227,8 +253,7 @@ impl Models {
                     let pair = (c.target.mdp_key(eff), train.mdp_key(eff));
                     if !models.matches.contains_key(&pair) {
                         let (target, train) = (&models.mdps[&pair.0], &models.mdps[&pair.1]);
-                        let m = (target.match_states(train), target.match_rows(train));
-                        models.matches.insert(pair, m);
+                        models.matches.insert(pair, Matching::new(target, train));
                     }
                 }
             }
@@ -279,47 +304,66 @@ pub fn analyse(
         list.sort_by_key(|r| r.seed);
     }
     let models = Models::new(sweep, fidelity)?;
-    let mut r_star_cache: HashMap<(String, MdpKey, bool), (f64, usize)> = HashMap::new();
-    let mut cells = Vec::new();
-    for c in &sweep.comparisons {
-        for agent in &sweep.agents {
-            let name = agent.name();
-            let eff = effective(fidelity, c, agent);
-            let empty = Vec::new();
-            let (l_name, g_name) = (c.l_train.name(), c.g_train.name());
-            let l = by_training
-                .get(&(l_name.as_str(), name, eff))
-                .unwrap_or(&empty);
-            let g = by_training
-                .get(&(g_name.as_str(), name, eff))
-                .unwrap_or(&empty);
-            let mut cell = cell(sweep, c, name, eff, l, g, &models, options);
-            if !cell.l_curve.is_empty() && !cell.g_curve.is_empty() {
-                let key = (
-                    c.target.name(),
-                    c.target.mdp_key(eff),
-                    noise_sign(eff) == crate::noise::Sign::Clipped,
-                );
-                let (r_star, draws) = match r_star_cache.get(&key) {
-                    Some(&x) => x,
-                    None => {
-                        let x = r_star(sweep, &c.target, eff, &models, options.regret_noise_draws);
-                        r_star_cache.insert(key, x);
-                        x
-                    }
-                };
-                let regret = |curve: &[MeanSem]| curve.iter().map(|b| r_star - b.mean).sum::<f64>();
-                let (lr, gr) = (regret(&cell.l_curve), regret(&cell.g_curve));
-                cell.regret = Some(Regret {
-                    r_star,
-                    noise_draws: draws,
-                    l_regret: lr,
-                    g_regret: gr,
-                    ratio: lr / gr,
-                });
-            }
-            cells.push(cell);
+    // Cells are independent of each other until the Holm adjustment, and R* depends only on
+    // the target: both are computed on every core. Each value is computed exactly as in
+    // sequence and put in its place, so the analysis is the same on any number of cores.
+    let pairs: Vec<(&Comparison, &AgentSpec)> = sweep
+        .comparisons
+        .iter()
+        .flat_map(|c| sweep.agents.iter().map(move |a| (c, a)))
+        .collect();
+    let empty = Vec::new();
+    let mut cells = par_map(&pairs, |&(c, agent)| {
+        let name = agent.name();
+        let eff = effective(fidelity, c, agent);
+        let (l_name, g_name) = (c.l_train.name(), c.g_train.name());
+        let l = by_training
+            .get(&(l_name.as_str(), name, eff))
+            .unwrap_or(&empty);
+        let g = by_training
+            .get(&(g_name.as_str(), name, eff))
+            .unwrap_or(&empty);
+        cell(sweep, c, name, eff, l, g, &models, options)
+    });
+    // R* of every target a cell with both curves needs, once per (target, model, sign rule).
+    type StarKey = (String, MdpKey, bool);
+    let key_of = |(c, agent): (&Comparison, &AgentSpec)| -> StarKey {
+        let eff = effective(fidelity, c, agent);
+        (
+            c.target.name(),
+            c.target.mdp_key(eff),
+            noise_sign(eff) == crate::noise::Sign::Clipped,
+        )
+    };
+    let mut needed: Vec<(StarKey, (&Comparison, Fidelity))> = Vec::new();
+    for (&(c, agent), cell) in pairs.iter().zip(&cells) {
+        let key = key_of((c, agent));
+        if !cell.l_curve.is_empty()
+            && !cell.g_curve.is_empty()
+            && !needed.iter().any(|(k, _)| *k == key)
+        {
+            needed.push((key, (c, effective(fidelity, c, agent))));
         }
+    }
+    let stars = par_map(&needed, |(_, (c, eff))| {
+        r_star(sweep, &c.target, *eff, &models, options.regret_noise_draws)
+    });
+    let r_star_of: HashMap<&StarKey, (f64, usize)> =
+        needed.iter().map(|(k, _)| k).zip(stars).collect();
+    for (&(c, agent), cell) in pairs.iter().zip(&mut cells) {
+        if cell.l_curve.is_empty() || cell.g_curve.is_empty() {
+            continue;
+        }
+        let (r_star, draws) = r_star_of[&key_of((c, agent))];
+        let regret = |curve: &[MeanSem]| curve.iter().map(|b| r_star - b.mean).sum::<f64>();
+        let (lr, gr) = (regret(&cell.l_curve), regret(&cell.g_curve));
+        cell.regret = Some(Regret {
+            r_star,
+            noise_draws: draws,
+            l_regret: lr,
+            g_regret: gr,
+            ratio: lr / gr,
+        });
     }
     // Holm across the non-trivial cells that have a p-value.
     let idx: Vec<usize> = (0..cells.len()).filter(|&i| !cells[i].trivial).collect();
@@ -405,6 +449,41 @@ pub fn analyse(
     })
 }
 
+/// `f` of every item, in order, computed on as many threads as the machine has cores (each
+/// thread takes the next item not yet taken, so slow items do not hold up the others).
+fn par_map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(items.len());
+    if threads <= 1 {
+        return items.iter().map(f).collect();
+    }
+    let next = AtomicUsize::new(0);
+    let mut done: Vec<(usize, R)> = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..threads)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut mine = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(item) = items.get(i) else {
+                            return mine;
+                        };
+                        mine.push((i, f(item)));
+                    }
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .flat_map(|w| w.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+            .collect()
+    });
+    done.sort_by_key(|(i, _)| *i);
+    done.into_iter().map(|(_, r)| r).collect()
+}
+
 fn mean_of(xs: &[f64]) -> f64 {
     xs.iter().sum::<f64>() / xs.len() as f64
 }
@@ -417,7 +496,7 @@ fn tested<'a>(runs: &[&'a RunRecord], target: &str) -> Vec<&'a RunRecord> {
         .collect()
 }
 
-fn curve_of<'a>(r: &'a RunRecord, target: &str) -> Option<&'a (String, Vec<f64>, u32)> {
+fn curve_of<'a>(r: &'a RunRecord, target: &str) -> Option<&'a (String, Vec<f32>, u32)> {
     r.curves.iter().find(|(t, _, _)| t == target)
 }
 
@@ -440,7 +519,7 @@ fn cell(
     let curves = |runs: &[&RunRecord]| -> Vec<Vec<f64>> {
         runs.iter()
             .filter_map(|r| curve_of(r, &target))
-            .map(|(_, s, _)| s.clone())
+            .map(|(_, s, _)| s.iter().map(|&x| x as f64).collect())
             .collect()
     };
     let truncated = |runs: &[&RunRecord]| {
@@ -465,8 +544,8 @@ fn cell(
         if let Some(gr) = g.iter().find(|gr| gr.seed == lr.seed)
             && let (Some(a), Some(b)) = (curve_of(lr, &target), curve_of(gr, &target))
         {
-            paired_l.push(*a.1.last().unwrap_or(&f64::NAN));
-            paired_g.push(*b.1.last().unwrap_or(&f64::NAN));
+            paired_l.push(a.1.last().map_or(f64::NAN, |&x| x as f64));
+            paired_g.push(b.1.last().map_or(f64::NAN, |&x| x as f64));
             pairs.push((*lr, *gr));
         }
     }
@@ -540,17 +619,32 @@ fn exploration(
     let maps =
         [&c.l_train, &c.g_train].map(|w| &models.matches[&(c.target.mdp_key(eff), w.mdp_key(eff))]);
     let rows_of = |side: usize, r: &RunRecord| -> (BitSet, BitSet) {
-        let (states, rows) = &maps[side];
+        let m = maps[side];
         let mut by_state = BitSet::new(target.n_rows());
+        let fits = r.visited_states.len == target.n_states() && r.taken_rows.len == target.n_rows();
+        if m.identity && fits {
+            // The same sets as the general case below, without a lookup per state and row.
+            for (w, &word) in r.visited_states.words.iter().enumerate() {
+                let mut bits = word;
+                while bits != 0 {
+                    let s = w * 64 + bits.trailing_zeros() as usize;
+                    bits &= bits - 1;
+                    for row in target.rows(s) {
+                        by_state.insert(row);
+                    }
+                }
+            }
+            return (by_state, r.taken_rows.clone());
+        }
         let mut by_action = BitSet::new(target.n_rows());
-        for (s, state) in states.iter().enumerate() {
+        for (s, state) in m.states.iter().enumerate() {
             if state.is_some_and(|t| r.visited_states.contains(t as usize)) {
                 for row in target.rows(s) {
                     by_state.insert(row);
                 }
             }
             for row in target.rows(s) {
-                if rows[row].is_some_and(|t| r.taken_rows.contains(t as usize)) {
+                if m.rows[row].is_some_and(|t| r.taken_rows.contains(t as usize)) {
                     by_action.insert(row);
                 }
             }

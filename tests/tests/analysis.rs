@@ -41,7 +41,7 @@ fn record(
     train: &str,
     seed: u64,
     target: &str,
-    curve: [f64; 3],
+    curve: [f32; 3],
     states: &[usize],
     mdp: &Mdp,
 ) -> RunRecord {
@@ -74,15 +74,15 @@ fn cells_pair_seeds_test_and_measure_overlap() {
     let mdp = v3();
     let target = "v3/random/0.5";
     let g_train = "v3/random/0";
-    let l_final = [10.0, 12.0, 11.0, 13.0];
-    let g_final = [30.0, 28.0, 33.0];
+    let l_final: [f64; 4] = [10.0, 12.0, 11.0, 13.0];
+    let g_final: [f64; 3] = [30.0, 28.0, 33.0];
     let mut runs = Vec::new();
     for k in 0..4u64 {
         runs.push(record(
             target,
             k,
             target,
-            [0.0, 5.0, l_final[k as usize]],
+            [0.0, 5.0, l_final[k as usize] as f32],
             &[0, 1, 2],
             &mdp,
         ));
@@ -93,12 +93,12 @@ fn cells_pair_seeds_test_and_measure_overlap() {
             g_train,
             k,
             target,
-            [0.0, 9.0, g_final[k as usize]],
+            [0.0, 9.0, g_final[k as usize] as f32],
             &[0, 1, 3],
             &mdp,
         );
         r.curves
-            .push((g_train.into(), vec![1.0, 2.0, 3.0 + k as f64], 0));
+            .push((g_train.into(), vec![1.0, 2.0, 3.0 + k as f32], 0));
         runs.push(r);
     }
     let a = analyse(&sweep, Fidelity::EXACT, &runs, Options::default()).unwrap();

@@ -12,7 +12,7 @@ use anyhow::{Context, Result, bail};
 use indoor::analysis::{self, RunRecord};
 
 use crate::report::{ReportInfo, now_utc, write_report};
-use crate::store::{Store, StoredRun};
+use crate::store::Store;
 use crate::sweep::config::parse_sweep_file;
 
 /// The report's default folder: `runs/quick.sqlite` → `runs/quick-report`.
@@ -21,29 +21,6 @@ pub fn default_out(store: &Path) -> PathBuf {
         .file_stem()
         .map_or("sweep".into(), |s| s.to_string_lossy().to_string());
     store.with_file_name(format!("{stem}-report"))
-}
-
-fn record(r: &StoredRun) -> RunRecord {
-    RunRecord {
-        train: r.train_world.clone(),
-        agent: r.agent.clone(),
-        fidelity: r.fidelity,
-        seed: r.seed,
-        curves: r
-            .targets
-            .iter()
-            .map(|t| {
-                (
-                    t.target.clone(),
-                    t.scores.iter().map(|&x| x as f64).collect(),
-                    t.truncated,
-                )
-            })
-            .collect(),
-        train_truncated: r.train_truncated,
-        visited_states: r.visited_states.clone(),
-        taken_rows: r.taken_rows.clone(),
-    }
 }
 
 /// Reads the store, analyses it and writes the report; returns the path of index.html.
@@ -84,14 +61,17 @@ pub fn write_for_store(
             .with_context(|| format!("reading the claims of {}", file.display()))?
             .claims;
     }
-    let runs = store.load_results()?;
-    if runs.is_empty() {
+    let mut records: Vec<RunRecord> = Vec::new();
+    store.for_each_record(|r| {
+        records.push(r);
+        Ok(())
+    })?;
+    if records.is_empty() {
         bail!(
             "the store {} has no results yet: nothing to report",
             store_path.display()
         );
     }
-    let records: Vec<RunRecord> = runs.iter().map(record).collect();
     let analyses = analysis::analyse_all(&sweep, &records, analysis::Options::default())?;
     let claims = indoor::claims::check_all(&sweep, &analyses);
     let counts = store.counts()?;

@@ -10,6 +10,8 @@
 
 use super::*;
 
+use indoor::analysis::RunRecord;
+
 impl Store {
     /// Writes a job's results and marks it done, in one transaction. `specs` are the job's
     /// runs (as decoded from its spec), `results` one per run in the same order. Returns
@@ -196,14 +198,11 @@ impl Store {
 
     fn each_run(&self, mut f: impl FnMut(StoredRun) -> Result<()>) -> Result<()> {
         let path = &self.path;
-        let corrupt = |reason: String| StoreError::Corrupt {
-            path: path.clone(),
-            reason,
-        };
+        let corrupt = |reason: String| corrupt(path, reason);
         let mut runs = self
             .conn
             .prepare(
-                "SELECT r.job_id, j.ordinal, r.run_index, r.train_world, r.train_layout,
+                "SELECT r.job_id, r.run_index, j.ordinal, r.train_world, r.train_layout,
                         r.train_dynamics, r.train_sigma, r.agent, r.seed, r.run_identity,
                         r.train_returns, r.train_truncated, r.visited_states_len,
                         r.visited_states, r.taken_rows_len, r.taken_rows, r.steps
@@ -211,105 +210,82 @@ impl Store {
                  ORDER BY j.ordinal, r.run_index",
             )
             .at(path)?;
-        let mut targets = self
-            .conn
-            .prepare(
-                "SELECT t.job_id, t.run_index, t.target, t.curve, t.truncated
-                 FROM run_targets t JOIN jobs j ON j.job_id = t.job_id
-                 ORDER BY j.ordinal, t.run_index, t.target_index",
-            )
-            .at(path)?;
-        type TargetRow = (String, u32, String, Vec<u8>, u32);
-        let mut targets = targets
-            .query_map([], |r| {
-                Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?))
-            })
-            .at(path)?
-            .peekable();
-        // The run's variant set is in its job's spec: decoded once per job (rows come job by
-        // job).
-        let mut spec = self
-            .conn
-            .prepare("SELECT spec FROM jobs WHERE job_id = ?1")
-            .at(path)?;
-        let mut job_fidelity: Option<(String, Vec<indoor::fidelity::Fidelity>)> = None;
+        let mut curves_stmt = self.conn.prepare(CURVES_SQL).at(path)?;
+        let mut curves = CurveReader::new(&mut curves_stmt, path)?;
+        let mut fidelity = FidelityOfRuns::new(&self.conn, path);
         let mut rows = runs.query([]).at(path)?;
         while let Some(r) = rows.next().at(path)? {
-            let get_bits = |len_col: usize, blob_col: usize| -> Result<BitSet> {
-                let len: i64 = r.get(len_col).at(path)?;
-                let words =
-                    blob::u64s(&r.get::<_, Vec<u8>>(blob_col).at(path)?).map_err(corrupt)?;
-                if words.len() != (len as usize).div_ceil(64) {
-                    return Err(corrupt(format!(
-                        "a bitset of length {len} with {} words",
-                        words.len()
-                    )));
-                }
-                Ok(BitSet {
-                    len: len as usize,
-                    words,
-                })
-            };
             let identity: String = r.get(9).at(path)?;
             let job_id: String = r.get(0).at(path)?;
-            let run_index: u32 = r.get(2).at(path)?;
-            if job_fidelity.as_ref().is_none_or(|(id, _)| *id != job_id) {
-                let blob: Vec<u8> = spec.query_row([&job_id], |row| row.get(0)).at(path)?;
-                let job = decode_job(&blob)
-                    .map_err(|e| corrupt(format!("the spec of job {job_id}: {e}")))?;
-                let sets = job
-                    .runs
-                    .iter()
-                    .map(|run| run.effective_fidelity())
-                    .collect();
-                job_fidelity = Some((job_id.clone(), sets));
-            }
-            let fidelity = job_fidelity
-                .as_ref()
-                .and_then(|(_, sets)| sets.get(run_index as usize).copied())
-                .ok_or_else(|| {
-                    corrupt(format!("job {job_id} has no run {run_index} in its spec"))
-                })?;
-            let mut run = StoredRun {
+            let run_index: u32 = r.get(1).at(path)?;
+            let run = StoredRun {
+                fidelity: fidelity.of(&job_id, run_index)?,
+                targets: curves.of(&job_id, run_index)?,
                 job_id,
-                job_ordinal: r.get::<_, i64>(1).at(path)? as u64,
+                job_ordinal: r.get::<_, i64>(2).at(path)? as u64,
                 run_index,
                 train_world: r.get(3).at(path)?,
                 train_layout: r.get(4).at(path)?,
                 train_dynamics: r.get(5).at(path)?,
                 train_sigma: r.get(6).at(path)?,
                 agent: r.get(7).at(path)?,
-                fidelity,
                 seed: r.get::<_, i64>(8).at(path)? as u64,
                 identity: u64::from_str_radix(&identity, 16)
                     .map_err(|_| corrupt(format!("run identity {identity:?}")))?,
                 train_returns: blob::f32s(&r.get::<_, Vec<u8>>(10).at(path)?).map_err(corrupt)?,
                 train_truncated: r.get(11).at(path)?,
-                visited_states: get_bits(12, 13)?,
-                taken_rows: get_bits(14, 15)?,
+                visited_states: bits(r, 12, 13, path)?,
+                taken_rows: bits(r, 14, 15, path)?,
                 steps: r.get::<_, i64>(16).at(path)? as u64,
-                targets: Vec::new(),
             };
-            loop {
-                match targets.peek() {
-                    Some(Ok((job, index, ..))) if *job == run.job_id && *index == run.run_index => {
-                    }
-                    Some(Err(_)) => {
-                        return Err(sql_error(path, targets.next().unwrap().unwrap_err()));
-                    }
-                    _ => break,
-                }
-                let (_, _, target, curve, truncated): TargetRow =
-                    targets.next().expect("peeked").expect("peeked");
-                run.targets.push(StoredCurve {
-                    target,
-                    scores: blob::f32s(&curve).map_err(corrupt)?,
-                    truncated,
-                });
-            }
             f(run)?;
         }
         Ok(())
+    }
+
+    /// Calls `f` on what the analysis needs of every stored run (curves, exploration bitsets,
+    /// variant set), in canonical order, one run at a time. Unlike [`Store::for_each_run`] it
+    /// never reads the training returns, which the report does not use and which are most of
+    /// a store's bytes, and it keeps the curves in f32, as stored. Verified first, like
+    /// [`Store::for_each_run`].
+    pub fn for_each_record(&self, mut f: impl FnMut(RunRecord) -> Result<()>) -> Result<()> {
+        self.snapshot(|| {
+            self.ensure_undamaged()?;
+            let path = &self.path;
+            let mut runs = self
+                .conn
+                .prepare(
+                    "SELECT r.job_id, r.run_index, r.train_world, r.agent, r.seed,
+                            r.train_truncated, r.visited_states_len, r.visited_states,
+                            r.taken_rows_len, r.taken_rows
+                     FROM runs r JOIN jobs j ON j.job_id = r.job_id
+                     ORDER BY j.ordinal, r.run_index",
+                )
+                .at(path)?;
+            let mut curves_stmt = self.conn.prepare(CURVES_SQL).at(path)?;
+            let mut curves = CurveReader::new(&mut curves_stmt, path)?;
+            let mut fidelity = FidelityOfRuns::new(&self.conn, path);
+            let mut rows = runs.query([]).at(path)?;
+            while let Some(r) = rows.next().at(path)? {
+                let job_id: String = r.get(0).at(path)?;
+                let run_index: u32 = r.get(1).at(path)?;
+                f(RunRecord {
+                    fidelity: fidelity.of(&job_id, run_index)?,
+                    curves: curves
+                        .of(&job_id, run_index)?
+                        .into_iter()
+                        .map(|c| (c.target, c.scores, c.truncated))
+                        .collect(),
+                    train: r.get(2).at(path)?,
+                    agent: r.get(3).at(path)?,
+                    seed: r.get::<_, i64>(4).at(path)? as u64,
+                    train_truncated: r.get(5).at(path)?,
+                    visited_states: bits(r, 6, 7, path)?,
+                    taken_rows: bits(r, 8, 9, path)?,
+                })?;
+            }
+            Ok(())
+        })
     }
 
     /// Every stored run in canonical order (job ordinal, run index).
@@ -555,4 +531,121 @@ fn check_results(job_id: &str, specs: &[RunSpec], results: &[RunResult]) -> Resu
         }
     }
     Ok(())
+}
+
+fn corrupt(path: &Path, reason: String) -> StoreError {
+    StoreError::Corrupt {
+        path: path.to_path_buf(),
+        reason,
+    }
+}
+
+/// A bitset from a row's length and word-blob columns, checked against each other.
+fn bits(r: &rusqlite::Row<'_>, len_col: usize, blob_col: usize, path: &Path) -> Result<BitSet> {
+    let len: i64 = r.get(len_col).at(path)?;
+    let words = blob::u64s(&r.get::<_, Vec<u8>>(blob_col).at(path)?)
+        .map_err(|reason| corrupt(path, reason))?;
+    if words.len() != (len as usize).div_ceil(64) {
+        return Err(corrupt(
+            path,
+            format!("a bitset of length {len} with {} words", words.len()),
+        ));
+    }
+    Ok(BitSet {
+        len: len as usize,
+        words,
+    })
+}
+
+type TargetRow = (String, u32, String, Vec<u8>, u32);
+
+/// The target curves of the runs, read in canonical order beside a reader of `runs` in the
+/// same order (one pass over each table; runs come job by job, run by run).
+struct CurveReader<'s> {
+    rows: std::iter::Peekable<
+        rusqlite::MappedRows<'s, fn(&rusqlite::Row<'_>) -> rusqlite::Result<TargetRow>>,
+    >,
+    path: &'s Path,
+}
+
+/// The query [`CurveReader`] reads.
+const CURVES_SQL: &str = "SELECT t.job_id, t.run_index, t.target, t.curve, t.truncated
+     FROM run_targets t JOIN jobs j ON j.job_id = t.job_id
+     ORDER BY j.ordinal, t.run_index, t.target_index";
+
+impl<'s> CurveReader<'s> {
+    /// `stmt` is [`CURVES_SQL`], prepared.
+    fn new(stmt: &'s mut rusqlite::Statement<'_>, path: &'s Path) -> Result<CurveReader<'s>> {
+        let map: fn(&rusqlite::Row<'_>) -> rusqlite::Result<TargetRow> =
+            |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?));
+        let rows = stmt.query_map([], map).at(path)?.peekable();
+        Ok(CurveReader { rows, path })
+    }
+
+    /// The curves of run `run_index` of `job_id`, in target order.
+    fn of(&mut self, job_id: &str, run_index: u32) -> Result<Vec<StoredCurve>> {
+        let mut out = Vec::new();
+        loop {
+            match self.rows.peek() {
+                Some(Ok((job, index, ..))) if job == job_id && *index == run_index => {}
+                Some(Err(_)) => {
+                    return Err(sql_error(
+                        self.path,
+                        self.rows.next().expect("peeked").unwrap_err(),
+                    ));
+                }
+                _ => return Ok(out),
+            }
+            let (_, _, target, curve, truncated) =
+                self.rows.next().expect("peeked").expect("peeked");
+            out.push(StoredCurve {
+                target,
+                scores: blob::f32s(&curve).map_err(|reason| corrupt(self.path, reason))?,
+                truncated,
+            });
+        }
+    }
+}
+
+/// The variant set of each run, from its job's spec: decoded once per job (runs come job by
+/// job).
+struct FidelityOfRuns<'c> {
+    conn: &'c Connection,
+    path: &'c Path,
+    job: Option<(String, Vec<indoor::fidelity::Fidelity>)>,
+}
+
+impl<'c> FidelityOfRuns<'c> {
+    fn new(conn: &'c Connection, path: &'c Path) -> FidelityOfRuns<'c> {
+        FidelityOfRuns {
+            conn,
+            path,
+            job: None,
+        }
+    }
+
+    fn of(&mut self, job_id: &str, run_index: u32) -> Result<indoor::fidelity::Fidelity> {
+        let path = self.path;
+        if self.job.as_ref().is_none_or(|(id, _)| id != job_id) {
+            let blob: Vec<u8> = self
+                .conn
+                .prepare_cached("SELECT spec FROM jobs WHERE job_id = ?1")
+                .at(path)?
+                .query_row([job_id], |row| row.get(0))
+                .at(path)?;
+            let job = decode_job(&blob)
+                .map_err(|e| corrupt(path, format!("the spec of job {job_id}: {e}")))?;
+            let sets = job.runs.iter().map(|r| r.effective_fidelity()).collect();
+            self.job = Some((job_id.to_string(), sets));
+        }
+        self.job
+            .as_ref()
+            .and_then(|(_, sets)| sets.get(run_index as usize).copied())
+            .ok_or_else(|| {
+                corrupt(
+                    path,
+                    format!("job {job_id} has no run {run_index} in its spec"),
+                )
+            })
+    }
 }
