@@ -73,8 +73,11 @@ pub struct Coverage {
     pub per_seed_d_lg: Vec<f64>,
 }
 
-/// The exploration grid of one seed: per target row (state, action), who met it.
-#[derive(Debug, Clone, Serialize)]
+/// The exploration grid of one seed: per target row (state, action), who met it. Serialised
+/// (report.json) with the cells as one string of codes, `codes`: character `s * n_actions +
+/// a` is the code of state s and action a, `0` for a pair met by neither or an action the
+/// state does not have (a tenth of the size of a list of triples).
+#[derive(Debug, Clone)]
 pub struct Grid {
     pub seed: u64,
     pub n_states: usize,
@@ -82,6 +85,44 @@ pub struct Grid {
     pub action_names: Vec<String>,
     /// (target state, action, 1 = both, 2 = only L, 3 = only G), by state coverage.
     pub cells: Vec<(u32, u8, u8)>,
+}
+
+impl Grid {
+    /// The cells as [`Grid`]'s string of codes.
+    pub fn codes(&self) -> String {
+        let mut codes = vec![b'0'; self.n_states * self.n_actions];
+        for &(s, a, code) in &self.cells {
+            if let Some(c) = codes.get_mut(s as usize * self.n_actions + a as usize) {
+                *c = b'0' + code;
+            }
+        }
+        String::from_utf8(codes).expect("ASCII digits")
+    }
+}
+
+impl Serialize for Grid {
+    fn serialize<S: serde::Serializer>(&self, ser: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let mut st = ser.serialize_struct("Grid", 5)?;
+        st.serialize_field("seed", &self.seed)?;
+        st.serialize_field("n_states", &self.n_states)?;
+        st.serialize_field("n_actions", &self.n_actions)?;
+        st.serialize_field("action_names", &self.action_names)?;
+        st.serialize_field("codes", &self.codes())?;
+        st.end()
+    }
+}
+
+/// Values that are f32 (scores, as a store keeps them) serialised as f32: the shortest
+/// decimal that reads back as the same f32 (`12.3`, not `12.300000190734863`, the f64 that
+/// holds it).
+fn as_f32s<S: serde::Serializer>(xs: &[f64], ser: S) -> Result<S::Ok, S::Error> {
+    use serde::ser::SerializeSeq;
+    let mut seq = ser.serialize_seq(Some(xs.len()))?;
+    for &x in xs {
+        seq.serialize_element(&(x as f32))?;
+    }
+    seq.end()
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -124,7 +165,11 @@ pub struct Cell {
     pub n_paired: usize,
     pub l_curve: Vec<MeanSem>,
     pub g_curve: Vec<MeanSem>,
+    /// The seeds' final scores: f32 values (the last points of their curves), serialised as
+    /// f32.
+    #[serde(serialize_with = "as_f32s")]
     pub l_final: Vec<f64>,
+    #[serde(serialize_with = "as_f32s")]
     pub g_final: Vec<f64>,
     pub student: Option<TTest>,
     pub welch: Option<TTest>,

@@ -414,7 +414,7 @@ pub fn page(sweep: &Sweep, analysis: &Analysis, info: &ReportInfo, ctx: &PageCon
     d_lg(&mut h, analysis);
     regret(&mut h, analysis);
     methods(&mut h, sweep, analysis);
-    files(&mut h);
+    files(&mut h, analysis);
     h.push_str("</body>\n</html>\n");
     h
 }
@@ -994,10 +994,12 @@ fn methods(h: &mut String, sweep: &Sweep, analysis: &Analysis) {
     );
 }
 
-fn files(h: &mut String) {
-    h.push_str(
+fn files(h: &mut String, analysis: &Analysis) {
+    let json = super::analysis_file(&analysis.fidelity);
+    let _ = writeln!(
+        h,
         r#"<h2 id="files">Files</h2>
-<p>Beside this page: <a href="summary.csv">summary.csv</a> (the overview table, one row per cell, full precision), <a href="curves.csv">curves.csv</a> (every point of every curve, long format), <a href="exploration.csv">exploration.csv</a> (P<sub>LG</sub>, P<sub>L</sub>, P<sub>G</sub>, D<sub>LG</sub> by state and by action) and <a href="report.json">report.json</a> (the sweep, the whole analysis including every seed's final score, and this report's provenance). Undefined numbers are empty in the CSV files and null in the JSON.</p>
-"#,
+<p>Beside this page: <a href="summary.csv">summary.csv</a> (the overview table, one row per cell, full precision), <a href="curves.csv">curves.csv</a> (every point of every curve, long format), <a href="exploration.csv">exploration.csv</a> (P<sub>LG</sub>, P<sub>L</sub>, P<sub>G</sub>, D<sub>LG</sub> by state and by action), <a href="{json}">{json}</a> (this variant set's whole analysis, including every seed's final score) and <a href="report.json">report.json</a> (the sweep, the claims, this report's provenance and the analysis file of every variant set). Undefined numbers are empty in the CSV files and null in the JSON.</p>"#,
+        json = escape(&json)
     );
 }

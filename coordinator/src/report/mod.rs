@@ -22,8 +22,9 @@ use indoor::analysis::Analysis;
 use indoor::claims::ClaimRow;
 use indoor::plan::Sweep;
 
-/// Version of report.json's layout (2: one analysis per variant set, and the claims).
-pub const REPORT_SCHEMA: u32 = 2;
+/// Version of report.json's layout (2: one analysis per variant set, and the claims; 3: each
+/// analysis in its own file, `analysis-NAME.json`, compact, grids as strings of codes).
+pub const REPORT_SCHEMA: u32 = 3;
 
 /// What the report says about where its numbers come from; the caller (which knows the
 /// store) fills it in.
@@ -71,15 +72,26 @@ fn utc(secs: u64) -> String {
     )
 }
 
-/// What report.json holds.
+/// What report.json holds: everything but the analyses, which are files of their own (one per
+/// variant set, [`analysis_file`]): a sweep of many sets, or many seeds, need not be read (or
+/// written) whole to find one number.
 #[derive(Serialize)]
 struct ReportJson<'a> {
     schema: u32,
     info: &'a ReportInfo,
     sweep: &'a Sweep,
     /// One per variant set, in the sweep's order.
-    analyses: &'a [Analysis],
+    analyses: Vec<AnalysisEntry<'a>>,
     claims: &'a [ClaimRow],
+}
+
+#[derive(Serialize)]
+struct AnalysisEntry<'a> {
+    fidelity: &'a str,
+    /// The file (beside report.json) that holds the set's `Analysis`.
+    file: String,
+    /// The set's page.
+    page: String,
 }
 
 /// The page of a variant set: `index.html` for the first, `fidelity-NAME.html` for the others
@@ -92,11 +104,18 @@ pub fn page_file(set: usize, name: &str) -> String {
     }
 }
 
+/// The JSON file of a variant set's analysis: `analysis-NAME.json` (commas become `+`).
+pub fn analysis_file(name: &str) -> String {
+    format!("analysis-{}.json", name.replace(',', "+"))
+}
+
 /// Writes the report as the folder `out_dir` and returns the path of `index.html`: one page per
 /// variant set (the first is `index.html`, which also holds the claims table), `summary.csv`,
-/// `curves.csv`, `exploration.csv` (every set, with a `fidelity` column), `claims.csv` and
-/// `report.json`. All or nothing ([`replace_folder`]): a previous report there stays whole
-/// until the new one is complete, and a failure (a full disk) leaves it as it was.
+/// `curves.csv`, `exploration.csv` (every set, with a `fidelity` column), `claims.csv`,
+/// `report.json` and one `analysis-NAME.json` per set. All or nothing ([`replace_folder`]): a
+/// previous report there stays whole until the new one is complete, and a failure (a full
+/// disk) leaves it as it was. Files are written one at a time, each dropped from memory once
+/// on disk (the JSON is encoded straight into its file).
 pub fn write_report(
     sweep: &Sweep,
     analyses: &[Analysis],
@@ -107,36 +126,83 @@ pub fn write_report(
     anyhow::ensure!(!analyses.is_empty(), "a report needs at least one analysis");
     std::fs::create_dir_all(out_dir)
         .with_context(|| format!("cannot create the report directory {}", out_dir.display()))?;
-    let json = serde_json::to_string_pretty(&ReportJson {
-        schema: REPORT_SCHEMA,
-        info,
-        sweep,
-        analyses,
-        claims,
-    })
-    .context("cannot encode report.json")?;
-    let mut files = vec![
-        ("summary.csv".to_string(), csv::summary(analyses)),
-        ("curves.csv".to_string(), csv::curves(sweep, analyses)),
-        ("exploration.csv".to_string(), csv::exploration(analyses)),
-        ("claims.csv".to_string(), csv::claims(claims)),
-        ("report.json".to_string(), json),
-    ];
     let sets: Vec<(String, String)> = analyses
         .iter()
         .enumerate()
         .map(|(i, a)| (a.fidelity.clone(), page_file(i, &a.fidelity)))
         .collect();
-    for (i, analysis) in analyses.iter().enumerate() {
-        let ctx = html::PageContext {
-            sets: &sets,
-            current: i,
-            claims: if i == 0 { claims } else { &[] },
-        };
-        files.push((sets[i].1.clone(), html::page(sweep, analysis, info, &ctx)));
-    }
-    replace_folder(out_dir, &files)?;
+    replace_folder(out_dir, |folder| {
+        folder.text("summary.csv", &csv::summary(analyses))?;
+        folder.text("curves.csv", &csv::curves(sweep, analyses))?;
+        folder.text("exploration.csv", &csv::exploration(analyses))?;
+        folder.text("claims.csv", &csv::claims(claims))?;
+        let entries = analyses
+            .iter()
+            .zip(&sets)
+            .map(|(a, (name, page))| AnalysisEntry {
+                fidelity: &a.fidelity,
+                file: analysis_file(name),
+                page: page.clone(),
+            })
+            .collect();
+        folder.json(
+            "report.json",
+            &ReportJson {
+                schema: REPORT_SCHEMA,
+                info,
+                sweep,
+                analyses: entries,
+                claims,
+            },
+        )?;
+        for (i, analysis) in analyses.iter().enumerate() {
+            folder.json(&analysis_file(&analysis.fidelity), analysis)?;
+            let ctx = html::PageContext {
+                sets: &sets,
+                current: i,
+                claims: if i == 0 { claims } else { &[] },
+            };
+            folder.text(&sets[i].1, &html::page(sweep, analysis, info, &ctx))?;
+        }
+        Ok(())
+    })?;
     Ok(out_dir.join("index.html"))
+}
+
+/// The new report's folder while it is written: each file goes in whole and fsynced.
+struct Folder<'a> {
+    tmp: &'a Path,
+    out: &'a Path,
+}
+
+impl Folder<'_> {
+    fn write(
+        &self,
+        file: &str,
+        f: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
+    ) -> Result<()> {
+        use std::io::Write;
+        std::fs::File::create(self.tmp.join(file))
+            .and_then(|file| {
+                let mut w = std::io::BufWriter::with_capacity(1 << 16, file);
+                f(&mut w)?;
+                w.flush()?;
+                w.get_ref().sync_all()
+            })
+            .with_context(|| format!("cannot write {}", self.out.join(file).display()))
+    }
+
+    fn text(&self, file: &str, text: &str) -> Result<()> {
+        self.write(file, |w| std::io::Write::write_all(w, text.as_bytes()))
+    }
+
+    /// `value` as compact JSON, encoded into the file as it goes.
+    fn json(&self, file: &str, value: &impl Serialize) -> Result<()> {
+        self.write(file, |w| {
+            serde_json::to_writer(&mut *w, value).map_err(std::io::Error::other)?;
+            std::io::Write::write_all(w, b"\n")
+        })
+    }
 }
 
 /// Whether a file name is one a report writes (or an older indoor's `NAME.tmp` leftover of
@@ -152,16 +218,17 @@ fn is_report_file(name: &str) -> bool {
             | "claims.csv"
             | "report.json"
     ) || (name.starts_with("fidelity-") && name.ends_with(".html"))
+        || (name.starts_with("analysis-") && name.ends_with(".json"))
 }
 
-/// Makes `out` the folder of `files`, all or nothing. They are written (and fsynced) into a
-/// fresh folder beside it, `.NAME.report-PID-...`; only when all are there is it renamed to
+/// Makes `out` the folder of the files `fill` writes, all or nothing. They are written (and
+/// fsynced) into a fresh folder beside it, `.NAME.report-PID-...`; only when all are there is it renamed to
 /// `out`, the previous report first moved aside (`.NAME.replaced-PID-...`) and then removed.
 /// A failure while writing (a full disk) removes the new folder and leaves the old report
 /// as it was. A kill leaves at worst those two folders, each whole (and between the two
 /// renames no `out`): the next report removes them once their writer is dead. An existing
 /// `out` that holds anything but a report's files is refused untouched: it is the user's.
-fn replace_folder(out: &Path, files: &[(String, String)]) -> Result<()> {
+fn replace_folder(out: &Path, fill: impl FnOnce(&Folder) -> Result<()>) -> Result<()> {
     use std::fs;
     let exists = match fs::symlink_metadata(out) {
         Ok(m) if m.is_dir() => true,
@@ -200,16 +267,7 @@ fn replace_folder(out: &Path, files: &[(String, String)]) -> Result<()> {
     let tmp = parent.join(crate::leftovers::temp_name(&name, "report"));
     fs::create_dir(&tmp)
         .with_context(|| format!("cannot create the report directory {}", tmp.display()))?;
-    let written = files.iter().try_for_each(|(file, text)| {
-        let path = tmp.join(file);
-        fs::File::create(&path)
-            .and_then(|mut f| {
-                use std::io::Write;
-                f.write_all(text.as_bytes())?;
-                f.sync_all()
-            })
-            .with_context(|| format!("cannot write {}", out.join(file).display()))
-    });
+    let written = fill(&Folder { tmp: &tmp, out });
     let sync = |dir: &Path| fs::File::open(dir).and_then(|d| d.sync_all());
     let moved = written.and_then(|()| {
         sync(&tmp).with_context(|| format!("cannot write {}", out.display()))?;
