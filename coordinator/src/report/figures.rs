@@ -5,7 +5,10 @@ use indoor::analysis::Grid;
 use indoor::stats::{MeanSem, Verdict};
 
 use super::fmt::{NA, num};
-use super::svg::{Anchor, Frame, Scale, Svg, coord, nice_range, nice_ticks, tick_label};
+use super::png;
+use super::svg::{
+    Anchor, Frame, RelPath, Scale, Svg, nice_range, nice_ticks, tenths, tick_label, to_tenths,
+};
 
 /// The colours of the two agents, as in the paper: L green, G red.
 pub const L_COLOR: &str = "#1a9641";
@@ -54,35 +57,30 @@ fn dash(style: usize) -> &'static str {
     DASHES[style % DASHES.len()]
 }
 
-/// A marker at (x, y): none for style 0, × for 1, ○ for 2, □ for 3 and beyond.
-fn marker(svg: &mut Svg, style: usize, x: f64, y: f64, color: &str) {
-    match style % 4 {
-        0 => {}
-        1 => svg.path(
-            &format!(
-                "M{} {}l6 6M{} {}l-6 6",
-                coord(x - 3.0),
-                coord(y - 3.0),
-                coord(x + 3.0),
-                coord(y - 3.0)
-            ),
-            &format!(r#"stroke="{color}" stroke-width="1.4" fill="none""#),
-        ),
-        2 => svg.circle(
-            x,
-            y,
-            2.8,
-            &format!(r##"stroke="{color}" stroke-width="1.2" fill="#fff""##),
-            None,
-        ),
-        _ => svg.rect(
-            x - 2.5,
-            y - 2.5,
-            5.0,
-            5.0,
-            &format!(r##"stroke="{color}" stroke-width="1.2" fill="#fff""##),
-        ),
+/// Markers at `points`: none for style 0, × for 1, ○ for 2, □ for 3 and beyond. All of a
+/// series' markers are one path (at a tenth of a pixel): an element per marker, with its
+/// style, was a sixth of a large report's curves.
+fn markers(svg: &mut Svg, style: usize, points: &[(f64, f64)], color: &str) {
+    let mut d = String::new();
+    for &(x, y) in points {
+        let (x, y) = (to_tenths(x), to_tenths(y));
+        let at = |dx: i64, dy: i64| format!("M{} {}", tenths(x + dx), tenths(y + dy));
+        match style % 4 {
+            0 => {}
+            1 => d.push_str(&format!("{}l6 6m0-6l-6 6", at(-30, -30))),
+            2 => d.push_str(&format!(
+                "{}a2.8 2.8 0 1 0 5.6 0a2.8 2.8 0 1 0-5.6 0",
+                at(-28, 0)
+            )),
+            _ => d.push_str(&format!("{}h5v5h-5z", at(-25, -25))),
+        }
     }
+    let style = match style % 4 {
+        1 => format!(r#"stroke="{color}" stroke-width="1.4" fill="none""#),
+        2 => format!(r##"stroke="{color}" stroke-width="1.2" fill="#fff""##),
+        _ => format!(r##"stroke="{color}" stroke-width="1.2" fill="#fff""##),
+    };
+    svg.path(&d, &style);
 }
 
 /// A learning-curve panel: mean score against training episodes, with SEM bands. Points
@@ -148,44 +146,46 @@ pub fn curves_panel(
         "training episodes",
         "mean test score",
     );
-    // Bands first, then lines on top.
+    // Bands first, then lines on top. A band is drawn in tenths of a pixel, relative from
+    // point to point (`scale(.1)`), which is a third of the bytes of absolute pixels.
     for s in series {
+        let mut band = RelPath::default();
         for run in finite_runs(s.curve, true) {
-            let mut d = String::new();
-            for (k, &i) in run.iter().enumerate() {
-                let b = &s.curve[i];
-                d.push_str(&format!(
-                    "{}{} {}",
-                    if k == 0 { "M" } else { "L" },
-                    coord(f.x.map(x_of(i))),
-                    coord(f.y.map(b.mean + b.sem))
-                ));
-            }
-            for &i in run.iter().rev() {
-                let b = &s.curve[i];
-                d.push_str(&format!(
-                    "L{} {}",
-                    coord(f.x.map(x_of(i))),
-                    coord(f.y.map(b.mean - b.sem))
-                ));
-            }
-            d.push('Z');
-            svg.path(
-                &d,
-                &format!(
-                    r#"fill="{}" fill-opacity="0.16" stroke="none""#,
-                    s.role.color()
-                ),
+            let point = |i: usize, y: f64| (to_tenths(f.x.map(x_of(i))), to_tenths(f.y.map(y)));
+            let mut pts: Vec<(i64, i64)> = run
+                .iter()
+                .map(|&i| point(i, s.curve[i].mean + s.curve[i].sem))
+                .collect();
+            pts.extend(
+                run.iter()
+                    .rev()
+                    .map(|&i| point(i, s.curve[i].mean - s.curve[i].sem)),
             );
+            band.polygon(&pts);
         }
+        svg.path(
+            &band.d,
+            &format!(
+                r#"transform="scale(.1)" fill="{}" fill-opacity="0.16" stroke="none""#,
+                s.role.color()
+            ),
+        );
     }
     let every = (blocks / 12).max(1);
     for s in series {
         let color = s.role.color();
-        let dash_attr = match dash(s.style) {
-            "" => String::new(),
-            d => format!(r#" stroke-dasharray="{d}""#),
+        // The line in tenths of a pixel, relative from point to point, like the bands; its
+        // stroke width and dashes are in those units too.
+        let dashes: Vec<String> = dash(s.style)
+            .split_whitespace()
+            .map(|d| format!("{}", d.parse::<f64>().unwrap_or(0.0) * 10.0))
+            .collect();
+        let dash_attr = if dashes.is_empty() {
+            String::new()
+        } else {
+            format!(r#" stroke-dasharray="{}""#, dashes.join(" "))
         };
+        let mut line = RelPath::default();
         for run in finite_runs(s.curve, false) {
             let pts: Vec<(f64, f64)> = run
                 .iter()
@@ -194,16 +194,25 @@ pub fn curves_panel(
             if pts.len() == 1 {
                 svg.circle(pts[0].0, pts[0].1, 2.0, &format!(r#"fill="{color}""#), None);
             }
-            svg.polyline(
-                &pts,
-                &format!(r#"stroke="{color}" stroke-width="1.8"{dash_attr}"#),
-            );
-            for (k, &i) in run.iter().enumerate() {
-                if i % every == every - 1 || k + 1 == run.len() {
-                    marker(&mut svg, s.style, pts[k].0, pts[k].1, color);
-                }
-            }
+            let tenth: Vec<(i64, i64)> = pts
+                .iter()
+                .map(|&(x, y)| (to_tenths(x), to_tenths(y)))
+                .collect();
+            line.line(&tenth);
+            let marked: Vec<(f64, f64)> = run
+                .iter()
+                .enumerate()
+                .filter(|&(k, &i)| i % every == every - 1 || k + 1 == run.len())
+                .map(|(k, _)| pts[k])
+                .collect();
+            markers(&mut svg, s.style, &marked, color);
         }
+        svg.path(
+            &line.d,
+            &format!(
+                r#"class="curve" transform="scale(.1)" fill="none" stroke="{color}" stroke-width="18"{dash_attr}"#
+            ),
+        );
     }
     // Legend: two entries per row under the x-axis title.
     let ly = bottom + 52.0;
@@ -223,7 +232,7 @@ pub fn curves_panel(
             y - 4.0,
             &format!(r#"stroke="{color}" stroke-width="2"{dash_attr}"#),
         );
-        marker(&mut svg, s.style, x + 14.0, y - 4.0, color);
+        markers(&mut svg, s.style, &[(x + 14.0, y - 4.0)], color);
         let label = if s.label.is_empty() {
             s.role.name().to_string()
         } else {
@@ -290,49 +299,50 @@ pub fn exploration_grid(grid: &Grid, title: &str) -> String {
     // states, its cell is split vertically in proportion: both (grey) at the bottom, only
     // L (green) above, only G (red) above that, the rest (neither) white.
     let columns = columns_of(n_states, right - left);
-    // Per action row, runs of consecutive columns with the same split become one
-    // rectangle per colour; each colour is one <path>, so the grid stays small.
-    let mut paths = [String::new(), String::new(), String::new()];
+    // The cells are an image at twice the page's resolution (sharp on a high-density screen;
+    // on others the browser averages pairs of pixels, as it would anti-alias rectangles):
+    // a large MDP's grid is thousands of rectangles, tens of kilobytes as paths, a few as a
+    // PNG. Per action row, each column is split at the nearest image pixel.
+    const SCALE: f64 = 2.0;
+    let px = |v: f64| (v * SCALE).round() as usize;
+    let cell_h = px(row_h);
+    let mut img = png::Indexed::new(px(right - left), cell_h * n_actions);
     for (a, row) in rows.iter().enumerate() {
-        let y = top + a as f64 * row_h;
-        let split = |&(s0, s1): &(usize, usize)| {
+        let bottom_px = (a + 1) * cell_h;
+        for &(s0, s1) in &columns {
             let mut n = [0usize; 3];
             for &code in &row[s0..s1] {
                 if (1..=3).contains(&code) {
                     n[code as usize - 1] += 1;
                 }
             }
-            n.map(|k| k as f64 / (s1 - s0) as f64)
-        };
-        let mut b = 0;
-        while b < columns.len() {
-            let f = split(&columns[b]);
-            let mut e = b + 1;
-            while e < columns.len() && split(&columns[e]) == f {
-                e += 1;
-            }
-            let (x0, x1) = (x.map(columns[b].0 as f64), x.map(columns[e - 1].1 as f64));
-            let mut bottom_of = y + row_h;
-            for (k, frac) in f.iter().enumerate() {
-                if *frac > 0.0 {
-                    let hk = frac * row_h;
-                    paths[k].push_str(&format!(
-                        "M{} {}h{}v{}h{}z",
-                        coord(x0),
-                        coord(bottom_of - hk),
-                        coord(x1 - x0),
-                        coord(hk),
-                        coord(x0 - x1)
-                    ));
-                    bottom_of -= hk;
+            let (x0, x1) = (px(x.map(s0 as f64) - left), px(x.map(s1 as f64) - left));
+            // Cumulative heights, rounded once each, so the colours stack without gaps.
+            let mut below = 0usize;
+            let mut cum = 0usize;
+            for (k, &count) in n.iter().enumerate() {
+                cum += count;
+                let top = (cum as f64 / (s1 - s0) as f64 * cell_h as f64).round() as usize;
+                if top > below {
+                    img.fill((x0, x1), (bottom_px - top, bottom_px - below), k as u8 + 1);
                 }
+                below = top;
             }
-            b = e;
         }
     }
-    for (d, color) in paths.iter().zip([BOTH_COLOR, L_COLOR, G_COLOR]) {
-        svg.path(d, &format!(r#"fill="{color}" stroke="none""#));
-    }
+    let palette = [
+        [255, 255, 255],
+        png::rgb(BOTH_COLOR),
+        png::rgb(L_COLOR),
+        png::rgb(G_COLOR),
+    ];
+    svg.image(
+        left,
+        top,
+        right - left,
+        bottom - top,
+        &format!("data:image/png;base64,{}", png::base64(&img.png(&palette))),
+    );
     // Lines between the actions, as in the paper, and the action names.
     for a in 0..=n_actions {
         let y = top + a as f64 * row_h;

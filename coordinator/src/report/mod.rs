@@ -11,6 +11,7 @@ mod figures;
 mod fmt;
 pub mod from_store;
 mod html;
+mod png;
 mod svg;
 
 use std::path::{Path, PathBuf};

@@ -42,6 +42,74 @@ pub fn coord(x: f64) -> String {
     if s == "-0" { "0".into() } else { s.into() }
 }
 
+/// A coordinate in tenths of a pixel, rounded (0 for a non-finite one, as [`coord`]).
+pub fn to_tenths(x: f64) -> i64 {
+    if x.is_finite() {
+        (x * 10.0).round() as i64
+    } else {
+        0
+    }
+}
+
+/// Tenths of a pixel written as pixels: `123` is `12.3`, `-5` is `-0.5`, `40` is `4`.
+pub fn tenths(t: i64) -> String {
+    let (sign, a) = (if t < 0 { "-" } else { "" }, t.unsigned_abs());
+    if a % 10 == 0 {
+        format!("{sign}{}", a / 10)
+    } else {
+        format!("{sign}{}.{}", a / 10, a % 10)
+    }
+}
+
+/// Path data in relative commands on an integer grid, for figures of many points (the SEM
+/// bands): each polygon starts with a move relative to where the previous one started, and
+/// each point is relative to the one before, so most numbers are one or two digits. The
+/// caller scales the grid to pixels with the path's `transform`.
+#[derive(Default)]
+pub struct RelPath {
+    pub d: String,
+    /// Where the last polygon started (where `z` leaves the pen).
+    at: (i64, i64),
+}
+
+impl RelPath {
+    /// The open line through `points`.
+    pub fn line(&mut self, points: &[(i64, i64)]) {
+        self.points(points);
+        if let Some(&last) = points.last() {
+            self.at = last;
+        }
+    }
+
+    /// The closed polygon through `points`.
+    pub fn polygon(&mut self, points: &[(i64, i64)]) {
+        self.points(points);
+        if let Some(&first) = points.first() {
+            self.d.push('z');
+            self.at = first;
+        }
+    }
+
+    /// A move to the first point, relative to the pen, and lines through the others.
+    fn points(&mut self, points: &[(i64, i64)]) {
+        let Some(&(x0, y0)) = points.first() else {
+            return;
+        };
+        let _ = write!(self.d, "m{} {}", x0 - self.at.0, y0 - self.at.1);
+        let mut prev = (x0, y0);
+        for (k, &(x, y)) in points.iter().enumerate().skip(1) {
+            let _ = write!(
+                self.d,
+                "{}{} {}",
+                if k == 1 { "l" } else { " " },
+                x - prev.0,
+                y - prev.1
+            );
+            prev = (x, y);
+        }
+    }
+}
+
 impl Svg {
     pub fn new(width: f64, height: f64) -> Svg {
         Svg {
@@ -86,18 +154,33 @@ impl Svg {
         );
     }
 
+    /// A line through `points`, at a tenth of a pixel (a twentieth at most off: no eye sees
+    /// it, and the figures of a large sweep are a third smaller than at a hundredth).
     pub fn polyline(&mut self, points: &[(f64, f64)], style: &str) {
         if points.is_empty() {
             return;
         }
         let pts: Vec<String> = points
             .iter()
-            .map(|&(x, y)| format!("{},{}", coord(x), coord(y)))
+            .map(|&(x, y)| format!("{},{}", tenths(to_tenths(x)), tenths(to_tenths(y))))
             .collect();
         let _ = writeln!(
             self.body,
             r#"<polyline points="{}" fill="none" {style}/>"#,
             pts.join(" ")
+        );
+    }
+
+    /// An image (a `data:` URI keeps the page self-contained) stretched over the box.
+    pub fn image(&mut self, x: f64, y: f64, w: f64, h: f64, href: &str) {
+        let _ = writeln!(
+            self.body,
+            r#"<image x="{}" y="{}" width="{}" height="{}" preserveAspectRatio="none" href="{}"/>"#,
+            coord(x),
+            coord(y),
+            coord(w.max(0.0)),
+            coord(h.max(0.0)),
+            escape(href)
         );
     }
 
