@@ -336,6 +336,30 @@ fn a_sweep_with_variant_sets_and_claims_runs_and_reports_them() {
     ] {
         assert!(report.join(page).is_file(), "{page} missing: {}", text(&o));
     }
+    // report.json names one analysis file per set, each complete (every cell of the set).
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(report.join("report.json")).unwrap())
+            .unwrap();
+    let sets: Vec<&str> = json["analyses"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a["fidelity"].as_str().unwrap())
+        .collect();
+    assert_eq!(sets, ["exact", "physics", "authors"]);
+    let mut cells = Vec::new();
+    for entry in json["analyses"].as_array().unwrap() {
+        let file = entry["file"].as_str().unwrap();
+        assert_eq!(
+            file,
+            format!("analysis-{}.json", entry["fidelity"].as_str().unwrap())
+        );
+        let analysis: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(report.join(file)).unwrap()).unwrap();
+        assert_eq!(analysis["fidelity"], entry["fidelity"]);
+        cells.push(analysis["cells"].as_array().unwrap().len());
+    }
+    assert!(cells.iter().all(|&n| n > 0 && n == cells[0]), "{cells:?}");
     let index = std::fs::read_to_string(report.join("index.html")).unwrap();
     assert!(index.contains("The paper's claims"));
     assert!(index.contains(r#"href="fidelity-authors.html""#));

@@ -116,6 +116,11 @@ fn parse_csv(text: &str) -> Vec<Vec<String>> {
     rows
 }
 
+/// The analysis file of variant set `set`, as report.json names it.
+fn analysis_json(dir: &Path, set: &str) -> serde_json::Value {
+    serde_json::from_str(&read(dir, &format!("analysis-{set}.json"))).expect("analysis JSON")
+}
+
 /// Checks the files every report has, whatever its data.
 fn check_files(dir: &Path, analysis: &Analysis) -> String {
     let html = read(dir, "index.html");
@@ -177,18 +182,54 @@ fn check_files(dir: &Path, analysis: &Analysis) -> String {
     assert_eq!(exploration.len(), 2 * with + 1);
 
     let json: serde_json::Value = serde_json::from_str(&read(dir, "report.json")).expect("JSON");
-    assert_eq!(json["schema"], 2);
-    assert_eq!(json["analyses"].as_array().map(Vec::len), Some(1));
-    assert_eq!(json["analyses"][0]["fidelity"], "exact");
+    assert_eq!(json["schema"], 3);
     assert_eq!(
         read(dir, "claims.csv").lines().count(),
         1,
         "no claims: header only"
     );
+    // report.json names one analysis file per variant set, and that file holds the whole
+    // analysis: every cell, every seed's final score, every grid.
     assert_eq!(
-        json["analyses"][0]["cells"].as_array().map(|a| a.len()),
-        Some(analysis.cells.len())
+        json["analyses"],
+        serde_json::json!([{"fidelity": "exact", "file": "analysis-exact.json", "page": "index.html"}])
     );
+    let stored = analysis_json(dir, "exact");
+    assert_eq!(stored["fidelity"], "exact");
+    let cells = stored["cells"].as_array().expect("cells");
+    assert_eq!(cells.len(), analysis.cells.len());
+    for (json, cell) in cells.iter().zip(&analysis.cells) {
+        assert_eq!(json["comparison"], cell.comparison.as_str());
+        assert_eq!(json["agent"], cell.agent.as_str());
+        // Final scores are f32 values, written as the shortest f32 decimal: they read back
+        // exactly as f32.
+        for (key, finals) in [("l_final", &cell.l_final), ("g_final", &cell.g_final)] {
+            let back: Vec<f32> = json[key]
+                .as_array()
+                .expect("finals")
+                .iter()
+                .map(|x| x.as_f64().expect("a number") as f32)
+                .collect();
+            let want: Vec<f32> = finals.iter().map(|&x| x as f32).collect();
+            assert_eq!(back, want, "{key} of {}", cell.comparison);
+        }
+        match (&json["exploration"], &cell.exploration) {
+            (serde_json::Value::Null, None) => {}
+            (e, Some(x)) => {
+                let codes = e["grid"]["codes"].as_str().expect("codes");
+                assert_eq!(codes, x.grid.codes());
+                assert_eq!(codes.len(), x.grid.n_states * x.grid.n_actions);
+                // Every met pair, at its place; nothing else.
+                for &(s, a, code) in &x.grid.cells {
+                    let at = s as usize * x.grid.n_actions + a as usize;
+                    assert_eq!(codes.as_bytes()[at], b'0' + code);
+                }
+                let met = codes.bytes().filter(|&c| c != b'0').count();
+                assert_eq!(met, x.grid.cells.len());
+            }
+            (e, None) => panic!("an exploration in the JSON where the analysis has none: {e}"),
+        }
+    }
     assert!(json["info"]["jobs_total"].is_u64());
     html
 }
@@ -223,6 +264,8 @@ fn report_of_a_partial_quick_sweep_reads_in_a_browser() {
         .filter(|c| c.exploration.is_some())
         .count();
     assert!(svgs >= grids + 2, "{svgs} figures");
+    // Each grid's cells are one image inside its figure.
+    assert_eq!(html.matches("href=\"data:image/png;base64,").count(), grids);
     assert!(html.contains(r#"class="v v-"#));
     // Every cell has a row in the overview, reachable by its anchor.
     for i in 0..analysis.cells.len() {
@@ -309,9 +352,9 @@ fn one_seed_gives_na_not_zero() {
         assert_eq!(row[col], "");
         assert_eq!(row[sem], "");
     }
-    let json: serde_json::Value = serde_json::from_str(&read(&dir, "report.json")).unwrap();
-    assert!(json["analyses"][0]["cells"][0]["p_holm"].is_null());
-    assert!(json["analyses"][0]["cells"][0]["l_curve"][0]["sem"].is_null());
+    let json = analysis_json(&dir, "exact");
+    assert!(json["cells"][0]["p_holm"].is_null());
+    assert!(json["cells"][0]["l_curve"][0]["sem"].is_null());
 }
 
 #[test]
@@ -446,7 +489,10 @@ fn browser_check(index: &Path, svgs_written: usize) {
     assert!(dom.contains("<body"), "chromium gave no DOM:\n{log}");
     let svgs = dom.matches("<svg").count();
     assert_eq!(svgs, svgs_written, "the browser parsed every figure");
-    assert!(dom.matches("<polyline").count() > 0, "the curves are drawn");
+    assert!(
+        dom.matches(r#"class="curve""#).count() > 0,
+        "the curves are drawn"
+    );
     assert!(!dom.contains("NaN"));
     for bad in ["Uncaught", "ERROR:CONSOLE", "Failed to load resource"] {
         assert!(!log.contains(bad), "the page logged {bad}:\n{log}");
