@@ -558,13 +558,13 @@ fn bits(r: &rusqlite::Row<'_>, len_col: usize, blob_col: usize, path: &Path) -> 
 }
 
 type TargetRow = (String, u32, String, Vec<u8>, u32);
+type TargetRows<'s> =
+    rusqlite::MappedRows<'s, fn(&rusqlite::Row<'_>) -> rusqlite::Result<TargetRow>>;
 
 /// The target curves of the runs, read in canonical order beside a reader of `runs` in the
 /// same order (one pass over each table; runs come job by job, run by run).
 struct CurveReader<'s> {
-    rows: std::iter::Peekable<
-        rusqlite::MappedRows<'s, fn(&rusqlite::Row<'_>) -> rusqlite::Result<TargetRow>>,
-    >,
+    rows: std::iter::Peekable<TargetRows<'s>>,
     path: &'s Path,
 }
 
