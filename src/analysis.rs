@@ -322,11 +322,71 @@ pub fn analyse_all(
     runs: &[RunRecord],
     options: Options,
 ) -> Result<Vec<Analysis>, GameError> {
+    analyse_all_with(sweep, runs, options, &OptimalReturns::default())
+}
+
+/// [`analyse_all`] with R* values computed beforehand ([`OptimalReturns::of_sweep`]).
+pub fn analyse_all_with(
+    sweep: &Sweep,
+    runs: &[RunRecord],
+    options: Options,
+    known: &OptimalReturns,
+) -> Result<Vec<Analysis>, GameError> {
     sweep
         .fidelities
         .iter()
-        .map(|&f| analyse(sweep, f, runs, options))
+        .map(|&f| analyse_with(sweep, f, runs, options, known))
         .collect()
+}
+
+/// What R* of a cell's target depends on: the target, its model under the cell's effective
+/// variant set, the sign rule of its δ draws and how many draws (the sweep's seeds and step
+/// cap are the same for every cell of a sweep).
+type StarKey = (String, MdpKey, bool, usize);
+
+fn star_key(fidelity: Fidelity, c: &Comparison, agent: &AgentSpec, draws: usize) -> StarKey {
+    let eff = effective(fidelity, c, agent);
+    (
+        c.target.name(),
+        c.target.mdp_key(eff),
+        noise_sign(eff) == crate::noise::Sign::Clipped,
+        draws,
+    )
+}
+
+/// R* (and its δ draws) of the targets of a sweep's cells, computed before the runs are read:
+/// the dynamic programming needs its dense noise rows (up to 40 MB a target for the paper's
+/// MDPs) only while the runs are not in memory, and variant sets that leave a target's model
+/// alone share its R*. Only values; [`analyse_with`] computes any it is not given.
+#[derive(Debug, Clone, Default)]
+pub struct OptimalReturns {
+    values: HashMap<StarKey, (f64, usize)>,
+}
+
+impl OptimalReturns {
+    /// R* of the target of every cell of every variant set of `sweep`, each computed once, on
+    /// every core.
+    pub fn of_sweep(sweep: &Sweep, options: Options) -> Result<OptimalReturns, GameError> {
+        let mut out = OptimalReturns::default();
+        for &fidelity in &sweep.fidelities {
+            let models = Models::new(sweep, fidelity)?;
+            let mut needed: Vec<(StarKey, (&Comparison, Fidelity))> = Vec::new();
+            for c in &sweep.comparisons {
+                for agent in &sweep.agents {
+                    let key = star_key(fidelity, c, agent, options.regret_noise_draws);
+                    if !out.values.contains_key(&key) && !needed.iter().any(|(k, _)| *k == key) {
+                        needed.push((key, (c, effective(fidelity, c, agent))));
+                    }
+                }
+            }
+            let stars = par_map(&needed, |(_, (c, eff))| {
+                r_star(sweep, &c.target, *eff, &models, options.regret_noise_draws)
+            });
+            out.values
+                .extend(needed.into_iter().map(|(k, _)| k).zip(stars));
+        }
+        Ok(out)
+    }
 }
 
 /// Analyses every comparison × agent type of the sweep under the variant set `fidelity`,
@@ -338,53 +398,109 @@ pub fn analyse(
     runs: &[RunRecord],
     options: Options,
 ) -> Result<Analysis, GameError> {
-    let mut by_training: HashMap<(&str, &str, Fidelity), Vec<&RunRecord>> = HashMap::new();
-    for r in runs {
-        by_training
-            .entry((r.train.as_str(), r.agent.as_str(), r.fidelity))
-            .or_default()
-            .push(r);
+    analyse_with(sweep, fidelity, runs, options, &OptimalReturns::default())
+}
+
+/// [`analyse`], taking R* from `known` where it holds it.
+pub fn analyse_with(
+    sweep: &Sweep,
+    fidelity: Fidelity,
+    runs: &[RunRecord],
+    options: Options,
+    known: &OptimalReturns,
+) -> Result<Analysis, GameError> {
+    let all = vec![(0..sweep.comparisons.len()).collect()];
+    analyse_in_groups(sweep, fidelity, options, known, &all, |_| {
+        Ok::<_, GameError>(std::borrow::Cow::Borrowed(runs))
+    })
+}
+
+/// The comparisons of a sweep grouped by the layouts their L and G train on, in the order of
+/// the first comparison of each group: `(layouts, comparison indices)`. A group's cells need
+/// only the runs of its layouts (a store's jobs are by layout), so a large sweep can be
+/// analysed one group at a time ([`analyse_in_groups`]).
+pub fn layout_groups(sweep: &Sweep) -> Vec<(Vec<String>, Vec<usize>)> {
+    let mut groups: Vec<(Vec<String>, Vec<usize>)> = Vec::new();
+    for (i, c) in sweep.comparisons.iter().enumerate() {
+        let mut layouts = vec![c.l_train.layout.clone(), c.g_train.layout.clone()];
+        layouts.sort();
+        layouts.dedup();
+        match groups.iter_mut().find(|(l, _)| *l == layouts) {
+            Some((_, members)) => members.push(i),
+            None => groups.push((layouts, vec![i])),
+        }
     }
-    for list in by_training.values_mut() {
-        list.sort_by_key(|r| r.seed);
-    }
+    groups
+}
+
+/// [`analyse_with`], reading the runs group by group: `groups` partitions the comparisons
+/// (e.g. [`layout_groups`]), and `runs_of(g)` gives (at least) the runs the comparisons of
+/// group `g` train on. Only one group's runs are held at a time; the analysis is the same as
+/// of all runs at once.
+pub fn analyse_in_groups<'r, E: From<GameError>>(
+    sweep: &Sweep,
+    fidelity: Fidelity,
+    options: Options,
+    known: &OptimalReturns,
+    groups: &[Vec<usize>],
+    mut runs_of: impl FnMut(usize) -> Result<std::borrow::Cow<'r, [RunRecord]>, E>,
+) -> Result<Analysis, E> {
     let models = Models::new(sweep, fidelity)?;
     // Cells are independent of each other until the Holm adjustment, and R* depends only on
     // the target: both are computed on every core. Each value is computed exactly as in
     // sequence and put in its place, so the analysis is the same on any number of cores.
+    let n_agents = sweep.agents.len();
     let pairs: Vec<(&Comparison, &AgentSpec)> = sweep
         .comparisons
         .iter()
         .flat_map(|c| sweep.agents.iter().map(move |a| (c, a)))
         .collect();
-    let empty = Vec::new();
-    let mut cells = par_map(&pairs, |&(c, agent)| {
-        let name = agent.name();
-        let eff = effective(fidelity, c, agent);
-        let (l_name, g_name) = (c.l_train.name(), c.g_train.name());
-        let l = by_training
-            .get(&(l_name.as_str(), name, eff))
-            .unwrap_or(&empty);
-        let g = by_training
-            .get(&(g_name.as_str(), name, eff))
-            .unwrap_or(&empty);
-        cell(sweep, c, name, eff, l, g, &models, options)
-    });
-    // R* of every target a cell with both curves needs, once per (target, model, sign rule).
-    type StarKey = (String, MdpKey, bool);
-    let key_of = |(c, agent): (&Comparison, &AgentSpec)| -> StarKey {
-        let eff = effective(fidelity, c, agent);
-        (
-            c.target.name(),
-            c.target.mdp_key(eff),
-            noise_sign(eff) == crate::noise::Sign::Clipped,
-        )
-    };
+    let mut slots: Vec<Option<Cell>> = vec![None; pairs.len()];
+    for (g, members) in groups.iter().enumerate() {
+        let runs = runs_of(g)?;
+        let mut by_training: HashMap<(&str, &str, Fidelity), Vec<&RunRecord>> = HashMap::new();
+        for r in runs.iter() {
+            by_training
+                .entry((r.train.as_str(), r.agent.as_str(), r.fidelity))
+                .or_default()
+                .push(r);
+        }
+        for list in by_training.values_mut() {
+            list.sort_by_key(|r| r.seed);
+        }
+        let mine: Vec<usize> = members
+            .iter()
+            .flat_map(|&c| (0..n_agents).map(move |a| c * n_agents + a))
+            .collect();
+        let empty = Vec::new();
+        let done = par_map(&mine, |&i| {
+            let (c, agent) = pairs[i];
+            let name = agent.name();
+            let eff = effective(fidelity, c, agent);
+            let (l_name, g_name) = (c.l_train.name(), c.g_train.name());
+            let l = by_training
+                .get(&(l_name.as_str(), name, eff))
+                .unwrap_or(&empty);
+            let g = by_training
+                .get(&(g_name.as_str(), name, eff))
+                .unwrap_or(&empty);
+            cell(sweep, c, name, eff, l, g, &models, options)
+        });
+        for (i, cell) in mine.into_iter().zip(done) {
+            slots[i] = Some(cell);
+        }
+    }
+    let mut cells: Vec<Cell> = slots
+        .into_iter()
+        .map(|c| c.expect("the groups cover every comparison"))
+        .collect();
+    // R* of every target a cell with both curves needs and `known` does not hold.
     let mut needed: Vec<(StarKey, (&Comparison, Fidelity))> = Vec::new();
     for (&(c, agent), cell) in pairs.iter().zip(&cells) {
-        let key = key_of((c, agent));
+        let key = star_key(fidelity, c, agent, options.regret_noise_draws);
         if !cell.l_curve.is_empty()
             && !cell.g_curve.is_empty()
+            && !known.values.contains_key(&key)
             && !needed.iter().any(|(k, _)| *k == key)
         {
             needed.push((key, (c, effective(fidelity, c, agent))));
@@ -393,13 +509,15 @@ pub fn analyse(
     let stars = par_map(&needed, |(_, (c, eff))| {
         r_star(sweep, &c.target, *eff, &models, options.regret_noise_draws)
     });
-    let r_star_of: HashMap<&StarKey, (f64, usize)> =
+    let computed: HashMap<&StarKey, (f64, usize)> =
         needed.iter().map(|(k, _)| k).zip(stars).collect();
+    let r_star_of = |key: &StarKey| known.values.get(key).or(computed.get(key)).copied();
     for (&(c, agent), cell) in pairs.iter().zip(&mut cells) {
         if cell.l_curve.is_empty() || cell.g_curve.is_empty() {
             continue;
         }
-        let (r_star, draws) = r_star_of[&key_of((c, agent))];
+        let (r_star, draws) = r_star_of(&star_key(fidelity, c, agent, options.regret_noise_draws))
+            .expect("computed above when not known");
         let regret = |curve: &[MeanSem]| curve.iter().map(|b| r_star - b.mean).sum::<f64>();
         let (lr, gr) = (regret(&cell.l_curve), regret(&cell.g_curve));
         cell.regret = Some(Regret {

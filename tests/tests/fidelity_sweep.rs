@@ -394,3 +394,52 @@ fn a_sweep_with_variant_sets_and_claims_runs_and_reports_them() {
     assert!(String::from_utf8_lossy(&again.stderr).contains("resuming"));
     assert_eq!(digest(), before);
 }
+
+#[test]
+fn analysing_group_by_group_with_r_star_first_is_analysing_all_at_once() {
+    // Two layouts (v3, p1): two groups. The report reads a store one group at a time, with R*
+    // computed before any run; the analysis must be the one of all runs at once, per set.
+    use indoor::analysis::{OptimalReturns, analyse_in_groups, layout_groups};
+    let two = sweep(&with_sets(r#"["exact", "physics,no-step-cap"]"#));
+    let runs = records(&two);
+    let groups = layout_groups(&two);
+    assert_eq!(
+        groups.iter().map(|(l, _)| l.clone()).collect::<Vec<_>>(),
+        [vec!["v3".to_string()], vec!["p1".to_string()]]
+    );
+    let members: Vec<Vec<usize>> = groups.iter().map(|(_, m)| m.clone()).collect();
+    let optimal = OptimalReturns::of_sweep(&two, Options::default()).unwrap();
+    let whole = analyse_all(&two, &runs, Options::default()).unwrap();
+    for (&fidelity, whole) in two.fidelities.iter().zip(&whole) {
+        let mut asked = Vec::new();
+        let by_group = analyse_in_groups(
+            &two,
+            fidelity,
+            Options::default(),
+            &optimal,
+            &members,
+            |g| {
+                asked.push(g);
+                let layouts = &groups[g].0;
+                let mine: Vec<RunRecord> = runs
+                    .iter()
+                    .filter(|r| {
+                        layouts
+                            .iter()
+                            .any(|l| r.train.starts_with(&format!("{l}/")))
+                    })
+                    .cloned()
+                    .collect();
+                Ok::<_, indoor::games::GameError>(std::borrow::Cow::Owned(mine))
+            },
+        )
+        .unwrap();
+        assert_eq!(asked, [0, 1], "each group's runs are asked for once");
+        assert_eq!(
+            serde_json::to_value(&by_group).unwrap(),
+            serde_json::to_value(whole).unwrap(),
+            "{fidelity}"
+        );
+        assert!(by_group.cells.iter().any(|c| c.regret.is_some()));
+    }
+}

@@ -5,6 +5,7 @@
 //! recorded fall back to re-reading the stored config text (layouts resolved again, checked
 //! by the fingerprint).
 
+use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
@@ -61,18 +62,37 @@ pub fn write_for_store(
             .with_context(|| format!("reading the claims of {}", file.display()))?
             .claims;
     }
-    let mut records: Vec<RunRecord> = Vec::new();
-    store.for_each_record(|r| {
-        records.push(r);
-        Ok(())
-    })?;
-    if records.is_empty() {
+    if store.done_runs()? == 0 {
         bail!(
             "the store {} has no results yet: nothing to report",
             store_path.display()
         );
     }
-    let analyses = analysis::analyse_all(&sweep, &records, analysis::Options::default())?;
+    // R* first: its dynamic programming needs large dense noise rows, which are freed before
+    // any run is read.
+    let options = analysis::Options::default();
+    let optimal = analysis::OptimalReturns::of_sweep(&sweep, options)?;
+    // Then the runs, one group of layouts at a time (a store's jobs are by layout): only the
+    // runs of one group are in memory, whatever the size of the sweep. Every variant set reads
+    // them again, from the same verified snapshot of the store.
+    let groups = analysis::layout_groups(&sweep);
+    let members: Vec<Vec<usize>> = groups.iter().map(|(_, m)| m.clone()).collect();
+    let analyses = store.read_verified(|verified| {
+        sweep
+            .fidelities
+            .iter()
+            .map(|&fidelity| {
+                analysis::analyse_in_groups(&sweep, fidelity, options, &optimal, &members, |g| {
+                    let mut runs: Vec<RunRecord> = Vec::new();
+                    verified.for_each_record(Some(&groups[g].0), |r| {
+                        runs.push(r);
+                        Ok(())
+                    })?;
+                    Ok::<_, anyhow::Error>(Cow::Owned(runs))
+                })
+            })
+            .collect::<Result<Vec<_>>>()
+    })?;
     let claims = indoor::claims::check_all(&sweep, &analyses);
     let counts = store.counts()?;
     let out = out.unwrap_or_else(|| default_out(store_path));

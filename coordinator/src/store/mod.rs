@@ -40,6 +40,7 @@ use indoor::run::{Protocol, RunResult, RunSpec, WorldSpec};
 use rusqlite::{Connection, ErrorCode, OpenFlags, OptionalExtension, TransactionBehavior, params};
 
 pub use merge::{MergeOptions, MergeSummary, merge_shards};
+pub use results::Verified;
 pub use schema::{APPLICATION_ID, OLDEST_READABLE_VERSION, SCHEMA_VERSION};
 
 /// How long a reader or the writer waits for a lock held by the other side.

@@ -219,6 +219,18 @@ impl Store {
     }
 
     /// Jobs by state.
+    /// How many runs the done jobs hold (0: nothing to report yet).
+    pub fn done_runs(&self) -> Result<u64> {
+        self.conn
+            .query_row(
+                "SELECT COALESCE(SUM(n_runs), 0) FROM jobs WHERE state = 'done'",
+                [],
+                |r| r.get::<_, i64>(0),
+            )
+            .at(&self.path)
+            .map(|n| n.max(0) as u64)
+    }
+
     pub fn counts(&self) -> Result<JobCounts> {
         let mut stmt = self
             .conn

@@ -211,7 +211,7 @@ impl Store {
             )
             .at(path)?;
         let mut curves_stmt = self.conn.prepare(CURVES_SQL).at(path)?;
-        let mut curves = CurveReader::new(&mut curves_stmt, path)?;
+        let mut curves = CurveReader::new(&mut curves_stmt, [], path)?;
         let mut fidelity = FidelityOfRuns::new(&self.conn, path);
         let mut rows = runs.query([]).at(path)?;
         while let Some(r) = rows.next().at(path)? {
@@ -248,46 +248,25 @@ impl Store {
     /// never reads the training returns, which the report does not use and which are most of
     /// a store's bytes, and it keeps the curves in f32, as stored. Verified first, like
     /// [`Store::for_each_run`].
-    pub fn for_each_record(&self, mut f: impl FnMut(RunRecord) -> Result<()>) -> Result<()> {
-        self.snapshot(|| {
-            self.ensure_undamaged()?;
-            let path = &self.path;
-            let mut runs = self
-                .conn
-                .prepare(
-                    "SELECT r.job_id, r.run_index, r.train_world, r.agent, r.seed,
-                            r.train_truncated, r.visited_states_len, r.visited_states,
-                            r.taken_rows_len, r.taken_rows
-                     FROM runs r JOIN jobs j ON j.job_id = r.job_id
-                     ORDER BY j.ordinal, r.run_index",
-                )
-                .at(path)?;
-            let mut curves_stmt = self.conn.prepare(CURVES_SQL).at(path)?;
-            let mut curves = CurveReader::new(&mut curves_stmt, path)?;
-            let mut fidelity = FidelityOfRuns::new(&self.conn, path);
-            let mut rows = runs.query([]).at(path)?;
-            while let Some(r) = rows.next().at(path)? {
-                let job_id: String = r.get(0).at(path)?;
-                let run_index: u32 = r.get(1).at(path)?;
-                f(RunRecord {
-                    fidelity: fidelity.of(&job_id, run_index)?,
-                    curves: curves
-                        .of(&job_id, run_index)?
-                        .into_iter()
-                        .map(|c| (c.target, c.scores, c.truncated))
-                        .collect(),
-                    train: r.get(2).at(path)?,
-                    agent: r.get(3).at(path)?,
-                    seed: r.get::<_, i64>(4).at(path)? as u64,
-                    train_truncated: r.get(5).at(path)?,
-                    visited_states: bits(r, 6, 7, path)?,
-                    taken_rows: bits(r, 8, 9, path)?,
-                })?;
-            }
-            Ok(())
-        })
+    pub fn for_each_record(&self, f: impl FnMut(RunRecord) -> Result<()>) -> Result<()> {
+        self.read_verified(|v| v.for_each_record(None, f))
     }
 
+    /// Runs `f` in one read snapshot of the store after every done job's results were
+    /// verified against their checksums (damaged ones are an error naming their jobs): `f`
+    /// may read the results several times, in parts, and sees the same verified results.
+    pub fn read_verified<T, E: From<StoreError>>(
+        &self,
+        f: impl FnOnce(&Verified<'_>) -> Result<T, E>,
+    ) -> Result<T, E> {
+        let mut out = None;
+        self.snapshot(|| {
+            self.ensure_undamaged()?;
+            out = Some(f(&Verified(self)));
+            Ok(())
+        })?;
+        out.expect("the snapshot ran f")
+    }
     /// Every stored run in canonical order (job ordinal, run index).
     pub fn load_results(&self) -> Result<Vec<StoredRun>> {
         let mut out = Vec::new();
@@ -574,11 +553,16 @@ const CURVES_SQL: &str = "SELECT t.job_id, t.run_index, t.target, t.curve, t.tru
      ORDER BY j.ordinal, t.run_index, t.target_index";
 
 impl<'s> CurveReader<'s> {
-    /// `stmt` is [`CURVES_SQL`], prepared.
-    fn new(stmt: &'s mut rusqlite::Statement<'_>, path: &'s Path) -> Result<CurveReader<'s>> {
+    /// `stmt` selects (job id, run index, target, curve, truncated) in canonical order, as
+    /// [`CURVES_SQL`] does, with `params`.
+    fn new(
+        stmt: &'s mut rusqlite::Statement<'_>,
+        params: impl rusqlite::Params,
+        path: &'s Path,
+    ) -> Result<CurveReader<'s>> {
         let map: fn(&rusqlite::Row<'_>) -> rusqlite::Result<TargetRow> =
             |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?));
-        let rows = stmt.query_map([], map).at(path)?.peekable();
+        let rows = stmt.query_map(params, map).at(path)?.peekable();
         Ok(CurveReader { rows, path })
     }
 
@@ -647,5 +631,67 @@ impl<'c> FidelityOfRuns<'c> {
                     format!("job {job_id} has no run {run_index} in its spec"),
                 )
             })
+    }
+}
+
+/// A store inside [`Store::read_verified`]: its results were verified in this snapshot.
+pub struct Verified<'s>(&'s Store);
+
+impl Verified<'_> {
+    /// Calls `f` on what the analysis needs of every stored run of the jobs of `layouts` (all
+    /// jobs for None), in canonical order, one run at a time (see [`Store::for_each_record`]).
+    pub fn for_each_record(
+        &self,
+        layouts: Option<&[String]>,
+        mut f: impl FnMut(RunRecord) -> Result<()>,
+    ) -> Result<()> {
+        let store = self.0;
+        let path = &store.path;
+        // The jobs of the layouts, as SQL parameters (`?1, ?2, ...`).
+        let filter = layouts.map_or(String::new(), |l| {
+            let marks: Vec<String> = (1..=l.len()).map(|i| format!("?{i}")).collect();
+            format!("WHERE j.layout IN ({})", marks.join(", "))
+        });
+        let params = rusqlite::params_from_iter(layouts.unwrap_or(&[]).iter());
+        let mut runs = store
+            .conn
+            .prepare(&format!(
+                "SELECT r.job_id, r.run_index, r.train_world, r.agent, r.seed,
+                        r.train_truncated, r.visited_states_len, r.visited_states,
+                        r.taken_rows_len, r.taken_rows
+                 FROM runs r JOIN jobs j ON j.job_id = r.job_id {filter}
+                 ORDER BY j.ordinal, r.run_index"
+            ))
+            .at(path)?;
+        let mut curves_stmt = store
+            .conn
+            .prepare(&format!(
+                "SELECT t.job_id, t.run_index, t.target, t.curve, t.truncated
+                 FROM run_targets t JOIN jobs j ON j.job_id = t.job_id {filter}
+                 ORDER BY j.ordinal, t.run_index, t.target_index"
+            ))
+            .at(path)?;
+        let mut curves = CurveReader::new(&mut curves_stmt, params.clone(), path)?;
+        let mut fidelity = FidelityOfRuns::new(&store.conn, path);
+        let mut rows = runs.query(params).at(path)?;
+        while let Some(r) = rows.next().at(path)? {
+            let job_id: String = r.get(0).at(path)?;
+            let run_index: u32 = r.get(1).at(path)?;
+            f(RunRecord {
+                fidelity: fidelity.of(&job_id, run_index)?,
+                curves: curves
+                    .of(&job_id, run_index)?
+                    .into_iter()
+                    .map(|c| (c.target, c.scores, c.truncated))
+                    .collect(),
+                train: r.get(2).at(path)?,
+                agent: r.get(3).at(path)?,
+                seed: r.get::<_, i64>(4).at(path)? as u64,
+                train_truncated: r.get(5).at(path)?,
+                visited_states: bits(r, 6, 7, path)?,
+                taken_rows: bits(r, 8, 9, path)?,
+            })?;
+        }
+        Ok(())
     }
 }
