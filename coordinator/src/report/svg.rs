@@ -437,6 +437,23 @@ mod tests {
     }
 
     #[test]
+    fn tenths_and_relative_paths_land_where_absolute_ones_would() {
+        assert_eq!(
+            [123, -5, 40, 0, -120, 7].map(tenths),
+            ["12.3", "-0.5", "4", "0", "-12", "0.7"]
+        );
+        assert_eq!(to_tenths(1.26), 13);
+        assert_eq!(to_tenths(f64::NAN), 0);
+        let mut p = RelPath::default();
+        p.polygon(&[(10, 20), (30, 20), (30, 5)]);
+        p.line(&[(12, 22), (15, 25)]);
+        p.polygon(&[(20, 20), (21, 21)]);
+        // Moves are relative to the last polygon's start (where z leaves the pen) or to the
+        // line's end; points relative to the one before.
+        assert_eq!(p.d, "m10 20l20 0 0 -15zm2 2l3 3m5 -5l1 1z");
+    }
+
+    #[test]
     fn text_is_escaped() {
         let mut s = Svg::new(10.0, 10.0);
         s.text(0.0, 0.0, "a<b & \"c\"", 10.0, Anchor::Start, "");
