@@ -29,8 +29,10 @@ pub struct RunRecord {
     /// The variants that acted on the run (its effective set).
     pub fidelity: Fidelity,
     pub seed: u64,
-    /// (target name, scores per block, truncated test episodes).
-    pub curves: Vec<(String, Vec<f64>, u32)>,
+    /// (target name, scores per block, truncated test episodes). The scores are f32, the
+    /// precision a store keeps (docs/store.md): a sweep's runs take half the memory, and an
+    /// analysis of results in memory is the one of the same results read from a store.
+    pub curves: Vec<(String, Vec<f32>, u32)>,
     pub train_truncated: u32,
     pub visited_states: BitSet,
     pub taken_rows: BitSet,
@@ -47,7 +49,10 @@ impl RunRecord {
             curves: result
                 .targets
                 .iter()
-                .map(|t| (t.target.clone(), t.scores.clone(), t.truncated))
+                .map(|t| {
+                    let scores = t.scores.iter().map(|&x| x as f32).collect();
+                    (t.target.clone(), scores, t.truncated)
+                })
                 .collect(),
             train_truncated: result.train_truncated,
             visited_states: result.visited_states.clone(),
@@ -68,8 +73,11 @@ pub struct Coverage {
     pub per_seed_d_lg: Vec<f64>,
 }
 
-/// The exploration grid of one seed: per target row (state, action), who met it.
-#[derive(Debug, Clone, Serialize)]
+/// The exploration grid of one seed: per target row (state, action), who met it. Serialised
+/// (report.json) with the cells as one string of codes, `codes`: character `s * n_actions +
+/// a` is the code of state s and action a, `0` for a pair met by neither or an action the
+/// state does not have (a tenth of the size of a list of triples).
+#[derive(Debug, Clone)]
 pub struct Grid {
     pub seed: u64,
     pub n_states: usize,
@@ -77,6 +85,44 @@ pub struct Grid {
     pub action_names: Vec<String>,
     /// (target state, action, 1 = both, 2 = only L, 3 = only G), by state coverage.
     pub cells: Vec<(u32, u8, u8)>,
+}
+
+impl Grid {
+    /// The cells as [`Grid`]'s string of codes.
+    pub fn codes(&self) -> String {
+        let mut codes = vec![b'0'; self.n_states * self.n_actions];
+        for &(s, a, code) in &self.cells {
+            if let Some(c) = codes.get_mut(s as usize * self.n_actions + a as usize) {
+                *c = b'0' + code;
+            }
+        }
+        String::from_utf8(codes).expect("ASCII digits")
+    }
+}
+
+impl Serialize for Grid {
+    fn serialize<S: serde::Serializer>(&self, ser: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let mut st = ser.serialize_struct("Grid", 5)?;
+        st.serialize_field("seed", &self.seed)?;
+        st.serialize_field("n_states", &self.n_states)?;
+        st.serialize_field("n_actions", &self.n_actions)?;
+        st.serialize_field("action_names", &self.action_names)?;
+        st.serialize_field("codes", &self.codes())?;
+        st.end()
+    }
+}
+
+/// Values that are f32 (scores, as a store keeps them) serialised as f32: the shortest
+/// decimal that reads back as the same f32 (`12.3`, not `12.300000190734863`, the f64 that
+/// holds it).
+fn as_f32s<S: serde::Serializer>(xs: &[f64], ser: S) -> Result<S::Ok, S::Error> {
+    use serde::ser::SerializeSeq;
+    let mut seq = ser.serialize_seq(Some(xs.len()))?;
+    for &x in xs {
+        seq.serialize_element(&(x as f32))?;
+    }
+    seq.end()
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -119,7 +165,11 @@ pub struct Cell {
     pub n_paired: usize,
     pub l_curve: Vec<MeanSem>,
     pub g_curve: Vec<MeanSem>,
+    /// The seeds' final scores: f32 values (the last points of their curves), serialised as
+    /// f32.
+    #[serde(serialize_with = "as_f32s")]
     pub l_final: Vec<f64>,
+    #[serde(serialize_with = "as_f32s")]
     pub g_final: Vec<f64>,
     pub student: Option<TTest>,
     pub welch: Option<TTest>,
@@ -194,7 +244,28 @@ impl Default for Options {
 }
 
 /// For each state and each row of a target MDP, the matching state / row of a training MDP.
-type Matching = (Vec<Option<u32>>, Vec<Option<u32>>);
+struct Matching {
+    states: Vec<Option<u32>>,
+    rows: Vec<Option<u32>>,
+    /// Every state and row matches itself (L trains on the target's own model; so does G
+    /// when only σ differs): the training run's sets are already the target's.
+    identity: bool,
+}
+
+impl Matching {
+    fn new(target: &Mdp, train: &Mdp) -> Matching {
+        let (states, rows) = (target.match_states(train), target.match_rows(train));
+        let same = |m: &[Option<u32>], n: usize| {
+            m.len() == n && m.iter().enumerate().all(|(i, &t)| t == Some(i as u32))
+        };
+        let identity = same(&states, train.n_states()) && same(&rows, train.n_rows());
+        Matching {
+            states,
+            rows,
+            identity,
+        }
+    }
+}
 
 /// MDPs by world (as a variant set builds them: `physics`, `teleport-noop`), and identity
 /// matchings between them, built once.
@@ -227,8 +298,7 @@ impl Models {
                     let pair = (c.target.mdp_key(eff), train.mdp_key(eff));
                     if !models.matches.contains_key(&pair) {
                         let (target, train) = (&models.mdps[&pair.0], &models.mdps[&pair.1]);
-                        let m = (target.match_states(train), target.match_rows(train));
-                        models.matches.insert(pair, m);
+                        models.matches.insert(pair, Matching::new(target, train));
                     }
                 }
             }
@@ -252,11 +322,71 @@ pub fn analyse_all(
     runs: &[RunRecord],
     options: Options,
 ) -> Result<Vec<Analysis>, GameError> {
+    analyse_all_with(sweep, runs, options, &OptimalReturns::default())
+}
+
+/// [`analyse_all`] with R* values computed beforehand ([`OptimalReturns::of_sweep`]).
+pub fn analyse_all_with(
+    sweep: &Sweep,
+    runs: &[RunRecord],
+    options: Options,
+    known: &OptimalReturns,
+) -> Result<Vec<Analysis>, GameError> {
     sweep
         .fidelities
         .iter()
-        .map(|&f| analyse(sweep, f, runs, options))
+        .map(|&f| analyse_with(sweep, f, runs, options, known))
         .collect()
+}
+
+/// What R* of a cell's target depends on: the target, its model under the cell's effective
+/// variant set, the sign rule of its δ draws and how many draws (the sweep's seeds and step
+/// cap are the same for every cell of a sweep).
+type StarKey = (String, MdpKey, bool, usize);
+
+fn star_key(fidelity: Fidelity, c: &Comparison, agent: &AgentSpec, draws: usize) -> StarKey {
+    let eff = effective(fidelity, c, agent);
+    (
+        c.target.name(),
+        c.target.mdp_key(eff),
+        noise_sign(eff) == crate::noise::Sign::Clipped,
+        draws,
+    )
+}
+
+/// R* (and its δ draws) of the targets of a sweep's cells, computed before the runs are read:
+/// the dynamic programming needs its dense noise rows (up to 40 MB a target for the paper's
+/// MDPs) only while the runs are not in memory, and variant sets that leave a target's model
+/// alone share its R*. Only values; [`analyse_with`] computes any it is not given.
+#[derive(Debug, Clone, Default)]
+pub struct OptimalReturns {
+    values: HashMap<StarKey, (f64, usize)>,
+}
+
+impl OptimalReturns {
+    /// R* of the target of every cell of every variant set of `sweep`, each computed once, on
+    /// every core.
+    pub fn of_sweep(sweep: &Sweep, options: Options) -> Result<OptimalReturns, GameError> {
+        let mut out = OptimalReturns::default();
+        for &fidelity in &sweep.fidelities {
+            let models = Models::new(sweep, fidelity)?;
+            let mut needed: Vec<(StarKey, (&Comparison, Fidelity))> = Vec::new();
+            for c in &sweep.comparisons {
+                for agent in &sweep.agents {
+                    let key = star_key(fidelity, c, agent, options.regret_noise_draws);
+                    if !out.values.contains_key(&key) && !needed.iter().any(|(k, _)| *k == key) {
+                        needed.push((key, (c, effective(fidelity, c, agent))));
+                    }
+                }
+            }
+            let stars = par_map(&needed, |(_, (c, eff))| {
+                r_star(sweep, &c.target, *eff, &models, options.regret_noise_draws)
+            });
+            out.values
+                .extend(needed.into_iter().map(|(k, _)| k).zip(stars));
+        }
+        Ok(out)
+    }
 }
 
 /// Analyses every comparison × agent type of the sweep under the variant set `fidelity`,
@@ -268,24 +398,85 @@ pub fn analyse(
     runs: &[RunRecord],
     options: Options,
 ) -> Result<Analysis, GameError> {
-    let mut by_training: HashMap<(&str, &str, Fidelity), Vec<&RunRecord>> = HashMap::new();
-    for r in runs {
-        by_training
-            .entry((r.train.as_str(), r.agent.as_str(), r.fidelity))
-            .or_default()
-            .push(r);
+    analyse_with(sweep, fidelity, runs, options, &OptimalReturns::default())
+}
+
+/// [`analyse`], taking R* from `known` where it holds it.
+pub fn analyse_with(
+    sweep: &Sweep,
+    fidelity: Fidelity,
+    runs: &[RunRecord],
+    options: Options,
+    known: &OptimalReturns,
+) -> Result<Analysis, GameError> {
+    let all = vec![(0..sweep.comparisons.len()).collect()];
+    analyse_in_groups(sweep, fidelity, options, known, &all, |_| {
+        Ok::<_, GameError>(std::borrow::Cow::Borrowed(runs))
+    })
+}
+
+/// The comparisons of a sweep grouped by the layouts their L and G train on, in the order of
+/// the first comparison of each group: `(layouts, comparison indices)`. A group's cells need
+/// only the runs of its layouts (a store's jobs are by layout), so a large sweep can be
+/// analysed one group at a time ([`analyse_in_groups`]).
+pub fn layout_groups(sweep: &Sweep) -> Vec<(Vec<String>, Vec<usize>)> {
+    let mut groups: Vec<(Vec<String>, Vec<usize>)> = Vec::new();
+    for (i, c) in sweep.comparisons.iter().enumerate() {
+        let mut layouts = vec![c.l_train.layout.clone(), c.g_train.layout.clone()];
+        layouts.sort();
+        layouts.dedup();
+        match groups.iter_mut().find(|(l, _)| *l == layouts) {
+            Some((_, members)) => members.push(i),
+            None => groups.push((layouts, vec![i])),
+        }
     }
-    for list in by_training.values_mut() {
-        list.sort_by_key(|r| r.seed);
-    }
+    groups
+}
+
+/// [`analyse_with`], reading the runs group by group: `groups` partitions the comparisons
+/// (e.g. [`layout_groups`]), and `runs_of(g)` gives (at least) the runs the comparisons of
+/// group `g` train on. Only one group's runs are held at a time; the analysis is the same as
+/// of all runs at once.
+pub fn analyse_in_groups<'r, E: From<GameError>>(
+    sweep: &Sweep,
+    fidelity: Fidelity,
+    options: Options,
+    known: &OptimalReturns,
+    groups: &[Vec<usize>],
+    mut runs_of: impl FnMut(usize) -> Result<std::borrow::Cow<'r, [RunRecord]>, E>,
+) -> Result<Analysis, E> {
     let models = Models::new(sweep, fidelity)?;
-    let mut r_star_cache: HashMap<(String, MdpKey, bool), (f64, usize)> = HashMap::new();
-    let mut cells = Vec::new();
-    for c in &sweep.comparisons {
-        for agent in &sweep.agents {
+    // Cells are independent of each other until the Holm adjustment, and R* depends only on
+    // the target: both are computed on every core. Each value is computed exactly as in
+    // sequence and put in its place, so the analysis is the same on any number of cores.
+    let n_agents = sweep.agents.len();
+    let pairs: Vec<(&Comparison, &AgentSpec)> = sweep
+        .comparisons
+        .iter()
+        .flat_map(|c| sweep.agents.iter().map(move |a| (c, a)))
+        .collect();
+    let mut slots: Vec<Option<Cell>> = vec![None; pairs.len()];
+    for (g, members) in groups.iter().enumerate() {
+        let runs = runs_of(g)?;
+        let mut by_training: HashMap<(&str, &str, Fidelity), Vec<&RunRecord>> = HashMap::new();
+        for r in runs.iter() {
+            by_training
+                .entry((r.train.as_str(), r.agent.as_str(), r.fidelity))
+                .or_default()
+                .push(r);
+        }
+        for list in by_training.values_mut() {
+            list.sort_by_key(|r| r.seed);
+        }
+        let mine: Vec<usize> = members
+            .iter()
+            .flat_map(|&c| (0..n_agents).map(move |a| c * n_agents + a))
+            .collect();
+        let empty = Vec::new();
+        let done = par_map(&mine, |&i| {
+            let (c, agent) = pairs[i];
             let name = agent.name();
             let eff = effective(fidelity, c, agent);
-            let empty = Vec::new();
             let (l_name, g_name) = (c.l_train.name(), c.g_train.name());
             let l = by_training
                 .get(&(l_name.as_str(), name, eff))
@@ -293,33 +484,49 @@ pub fn analyse(
             let g = by_training
                 .get(&(g_name.as_str(), name, eff))
                 .unwrap_or(&empty);
-            let mut cell = cell(sweep, c, name, eff, l, g, &models, options);
-            if !cell.l_curve.is_empty() && !cell.g_curve.is_empty() {
-                let key = (
-                    c.target.name(),
-                    c.target.mdp_key(eff),
-                    noise_sign(eff) == crate::noise::Sign::Clipped,
-                );
-                let (r_star, draws) = match r_star_cache.get(&key) {
-                    Some(&x) => x,
-                    None => {
-                        let x = r_star(sweep, &c.target, eff, &models, options.regret_noise_draws);
-                        r_star_cache.insert(key, x);
-                        x
-                    }
-                };
-                let regret = |curve: &[MeanSem]| curve.iter().map(|b| r_star - b.mean).sum::<f64>();
-                let (lr, gr) = (regret(&cell.l_curve), regret(&cell.g_curve));
-                cell.regret = Some(Regret {
-                    r_star,
-                    noise_draws: draws,
-                    l_regret: lr,
-                    g_regret: gr,
-                    ratio: lr / gr,
-                });
-            }
-            cells.push(cell);
+            cell(sweep, c, name, eff, l, g, &models, options)
+        });
+        for (i, cell) in mine.into_iter().zip(done) {
+            slots[i] = Some(cell);
         }
+    }
+    let mut cells: Vec<Cell> = slots
+        .into_iter()
+        .map(|c| c.expect("the groups cover every comparison"))
+        .collect();
+    // R* of every target a cell with both curves needs and `known` does not hold.
+    let mut needed: Vec<(StarKey, (&Comparison, Fidelity))> = Vec::new();
+    for (&(c, agent), cell) in pairs.iter().zip(&cells) {
+        let key = star_key(fidelity, c, agent, options.regret_noise_draws);
+        if !cell.l_curve.is_empty()
+            && !cell.g_curve.is_empty()
+            && !known.values.contains_key(&key)
+            && !needed.iter().any(|(k, _)| *k == key)
+        {
+            needed.push((key, (c, effective(fidelity, c, agent))));
+        }
+    }
+    let stars = par_map(&needed, |(_, (c, eff))| {
+        r_star(sweep, &c.target, *eff, &models, options.regret_noise_draws)
+    });
+    let computed: HashMap<&StarKey, (f64, usize)> =
+        needed.iter().map(|(k, _)| k).zip(stars).collect();
+    let r_star_of = |key: &StarKey| known.values.get(key).or(computed.get(key)).copied();
+    for (&(c, agent), cell) in pairs.iter().zip(&mut cells) {
+        if cell.l_curve.is_empty() || cell.g_curve.is_empty() {
+            continue;
+        }
+        let (r_star, draws) = r_star_of(&star_key(fidelity, c, agent, options.regret_noise_draws))
+            .expect("computed above when not known");
+        let regret = |curve: &[MeanSem]| curve.iter().map(|b| r_star - b.mean).sum::<f64>();
+        let (lr, gr) = (regret(&cell.l_curve), regret(&cell.g_curve));
+        cell.regret = Some(Regret {
+            r_star,
+            noise_draws: draws,
+            l_regret: lr,
+            g_regret: gr,
+            ratio: lr / gr,
+        });
     }
     // Holm across the non-trivial cells that have a p-value.
     let idx: Vec<usize> = (0..cells.len()).filter(|&i| !cells[i].trivial).collect();
@@ -405,6 +612,41 @@ pub fn analyse(
     })
 }
 
+/// `f` of every item, in order, computed on as many threads as the machine has cores (each
+/// thread takes the next item not yet taken, so slow items do not hold up the others).
+fn par_map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(items.len());
+    if threads <= 1 {
+        return items.iter().map(f).collect();
+    }
+    let next = AtomicUsize::new(0);
+    let mut done: Vec<(usize, R)> = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..threads)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut mine = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(item) = items.get(i) else {
+                            return mine;
+                        };
+                        mine.push((i, f(item)));
+                    }
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .flat_map(|w| w.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+            .collect()
+    });
+    done.sort_by_key(|(i, _)| *i);
+    done.into_iter().map(|(_, r)| r).collect()
+}
+
 fn mean_of(xs: &[f64]) -> f64 {
     xs.iter().sum::<f64>() / xs.len() as f64
 }
@@ -417,7 +659,7 @@ fn tested<'a>(runs: &[&'a RunRecord], target: &str) -> Vec<&'a RunRecord> {
         .collect()
 }
 
-fn curve_of<'a>(r: &'a RunRecord, target: &str) -> Option<&'a (String, Vec<f64>, u32)> {
+fn curve_of<'a>(r: &'a RunRecord, target: &str) -> Option<&'a (String, Vec<f32>, u32)> {
     r.curves.iter().find(|(t, _, _)| t == target)
 }
 
@@ -440,7 +682,7 @@ fn cell(
     let curves = |runs: &[&RunRecord]| -> Vec<Vec<f64>> {
         runs.iter()
             .filter_map(|r| curve_of(r, &target))
-            .map(|(_, s, _)| s.clone())
+            .map(|(_, s, _)| s.iter().map(|&x| x as f64).collect())
             .collect()
     };
     let truncated = |runs: &[&RunRecord]| {
@@ -465,8 +707,8 @@ fn cell(
         if let Some(gr) = g.iter().find(|gr| gr.seed == lr.seed)
             && let (Some(a), Some(b)) = (curve_of(lr, &target), curve_of(gr, &target))
         {
-            paired_l.push(*a.1.last().unwrap_or(&f64::NAN));
-            paired_g.push(*b.1.last().unwrap_or(&f64::NAN));
+            paired_l.push(a.1.last().map_or(f64::NAN, |&x| x as f64));
+            paired_g.push(b.1.last().map_or(f64::NAN, |&x| x as f64));
             pairs.push((*lr, *gr));
         }
     }
@@ -540,17 +782,32 @@ fn exploration(
     let maps =
         [&c.l_train, &c.g_train].map(|w| &models.matches[&(c.target.mdp_key(eff), w.mdp_key(eff))]);
     let rows_of = |side: usize, r: &RunRecord| -> (BitSet, BitSet) {
-        let (states, rows) = &maps[side];
+        let m = maps[side];
         let mut by_state = BitSet::new(target.n_rows());
+        let fits = r.visited_states.len == target.n_states() && r.taken_rows.len == target.n_rows();
+        if m.identity && fits {
+            // The same sets as the general case below, without a lookup per state and row.
+            for (w, &word) in r.visited_states.words.iter().enumerate() {
+                let mut bits = word;
+                while bits != 0 {
+                    let s = w * 64 + bits.trailing_zeros() as usize;
+                    bits &= bits - 1;
+                    for row in target.rows(s) {
+                        by_state.insert(row);
+                    }
+                }
+            }
+            return (by_state, r.taken_rows.clone());
+        }
         let mut by_action = BitSet::new(target.n_rows());
-        for (s, state) in states.iter().enumerate() {
+        for (s, state) in m.states.iter().enumerate() {
             if state.is_some_and(|t| r.visited_states.contains(t as usize)) {
                 for row in target.rows(s) {
                     by_state.insert(row);
                 }
             }
             for row in target.rows(s) {
-                if rows[row].is_some_and(|t| r.taken_rows.contains(t as usize)) {
+                if m.rows[row].is_some_and(|t| r.taken_rows.contains(t as usize)) {
                     by_action.insert(row);
                 }
             }

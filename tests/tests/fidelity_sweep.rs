@@ -336,6 +336,30 @@ fn a_sweep_with_variant_sets_and_claims_runs_and_reports_them() {
     ] {
         assert!(report.join(page).is_file(), "{page} missing: {}", text(&o));
     }
+    // report.json names one analysis file per set, each complete (every cell of the set).
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(report.join("report.json")).unwrap())
+            .unwrap();
+    let sets: Vec<&str> = json["analyses"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a["fidelity"].as_str().unwrap())
+        .collect();
+    assert_eq!(sets, ["exact", "physics", "authors"]);
+    let mut cells = Vec::new();
+    for entry in json["analyses"].as_array().unwrap() {
+        let file = entry["file"].as_str().unwrap();
+        assert_eq!(
+            file,
+            format!("analysis-{}.json", entry["fidelity"].as_str().unwrap())
+        );
+        let analysis: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(report.join(file)).unwrap()).unwrap();
+        assert_eq!(analysis["fidelity"], entry["fidelity"]);
+        cells.push(analysis["cells"].as_array().unwrap().len());
+    }
+    assert!(cells.iter().all(|&n| n > 0 && n == cells[0]), "{cells:?}");
     let index = std::fs::read_to_string(report.join("index.html")).unwrap();
     assert!(index.contains("The paper's claims"));
     assert!(index.contains(r#"href="fidelity-authors.html""#));
@@ -369,4 +393,53 @@ fn a_sweep_with_variant_sets_and_claims_runs_and_reports_them() {
     assert!(again.status.success(), "{}", text(&again));
     assert!(String::from_utf8_lossy(&again.stderr).contains("resuming"));
     assert_eq!(digest(), before);
+}
+
+#[test]
+fn analysing_group_by_group_with_r_star_first_is_analysing_all_at_once() {
+    // Two layouts (v3, p1): two groups. The report reads a store one group at a time, with R*
+    // computed before any run; the analysis must be the one of all runs at once, per set.
+    use indoor::analysis::{OptimalReturns, analyse_in_groups, layout_groups};
+    let two = sweep(&with_sets(r#"["exact", "physics,no-step-cap"]"#));
+    let runs = records(&two);
+    let groups = layout_groups(&two);
+    assert_eq!(
+        groups.iter().map(|(l, _)| l.clone()).collect::<Vec<_>>(),
+        [vec!["v3".to_string()], vec!["p1".to_string()]]
+    );
+    let members: Vec<Vec<usize>> = groups.iter().map(|(_, m)| m.clone()).collect();
+    let optimal = OptimalReturns::of_sweep(&two, Options::default()).unwrap();
+    let whole = analyse_all(&two, &runs, Options::default()).unwrap();
+    for (&fidelity, whole) in two.fidelities.iter().zip(&whole) {
+        let mut asked = Vec::new();
+        let by_group = analyse_in_groups(
+            &two,
+            fidelity,
+            Options::default(),
+            &optimal,
+            &members,
+            |g| {
+                asked.push(g);
+                let layouts = &groups[g].0;
+                let mine: Vec<RunRecord> = runs
+                    .iter()
+                    .filter(|r| {
+                        layouts
+                            .iter()
+                            .any(|l| r.train.starts_with(&format!("{l}/")))
+                    })
+                    .cloned()
+                    .collect();
+                Ok::<_, indoor::games::GameError>(std::borrow::Cow::Owned(mine))
+            },
+        )
+        .unwrap();
+        assert_eq!(asked, [0, 1], "each group's runs are asked for once");
+        assert_eq!(
+            serde_json::to_value(&by_group).unwrap(),
+            serde_json::to_value(whole).unwrap(),
+            "{fidelity}"
+        );
+        assert!(by_group.cells.iter().any(|c| c.regret.is_some()));
+    }
 }
