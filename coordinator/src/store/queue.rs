@@ -159,6 +159,50 @@ impl Store {
         Ok(n == 1)
     }
 
+    /// Moves `worker`'s lease of `job_id` to `deadline_ms` (a heartbeat: the worker is alive
+    /// and runs the job). Returns false, changing nothing, unless the job is leased to `worker`
+    /// (its lease ran out and it went back to the queue, or another worker holds it).
+    pub fn renew_lease(&mut self, job_id: &str, worker: &str, deadline_ms: i64) -> Result<bool> {
+        self.writable()?;
+        let n = self
+            .conn
+            .execute(
+                "UPDATE jobs SET lease_deadline_ms = ?3
+                 WHERE job_id = ?1 AND state = 'leased' AND worker = ?2",
+                params![job_id, worker, deadline_ms],
+            )
+            .at(&self.path)?;
+        if n == 0 && self.state(job_id)?.is_none() {
+            return Err(StoreError::UnknownJob(job_id.into()));
+        }
+        Ok(n == 1)
+    }
+
+    /// Gives a job that is leased already (to a worker whose result for it was refused) to
+    /// `worker` until `deadline_ms`, its attempts as they were: the lease then names the
+    /// worker that runs the job, whose heartbeats renew it. Returns false if the job is not
+    /// leased.
+    pub fn hand_over_lease(
+        &mut self,
+        job_id: &str,
+        worker: &str,
+        deadline_ms: i64,
+    ) -> Result<bool> {
+        self.writable()?;
+        let n = self
+            .conn
+            .execute(
+                "UPDATE jobs SET worker = ?2, lease_deadline_ms = ?3, started_at_ms = ?4
+                 WHERE job_id = ?1 AND state = 'leased'",
+                params![job_id, worker, deadline_ms, now_ms()],
+            )
+            .at(&self.path)?;
+        if n == 0 && self.state(job_id)?.is_none() {
+            return Err(StoreError::UnknownJob(job_id.into()));
+        }
+        Ok(n == 1)
+    }
+
     fn state(&self, job_id: &str) -> Result<Option<(String, u32)>> {
         self.conn
             .query_row(

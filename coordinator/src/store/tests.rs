@@ -246,6 +246,45 @@ fn create_lease_complete_reopen_resume() {
 }
 
 #[test]
+fn a_lease_is_renewed_only_for_its_worker_and_handed_over_with_its_attempts() {
+    let dir = TempDir::new("renew");
+    let (mut store, _) = open(&dir.join("s.sqlite"));
+    let jobs = jobs();
+    store.insert_jobs(&jobs).unwrap();
+    let deadline = |store: &Store| store.leases().unwrap()[0].deadline_ms;
+    // Not leased yet: nothing to renew.
+    assert!(!store.renew_lease(&jobs[0].id, "w1", 5_000).unwrap());
+    assert!(!store.hand_over_lease(&jobs[0].id, "w1", 5_000).unwrap());
+    assert!(store.lease(&jobs[0].id, "w1", 1_000).unwrap());
+    assert!(store.renew_lease(&jobs[0].id, "w1", 9_000).unwrap());
+    assert_eq!(deadline(&store), 9_000);
+    // Another worker's heartbeat does not renew w1's lease.
+    assert!(!store.renew_lease(&jobs[0].id, "w2", 20_000).unwrap());
+    assert_eq!(deadline(&store), 9_000);
+    // Handed over (w1's result was refused): w2 holds it, attempts unchanged.
+    assert!(store.hand_over_lease(&jobs[0].id, "w2", 10_000).unwrap());
+    let lease = &store.leases().unwrap()[0];
+    assert_eq!(
+        (lease.worker.as_str(), lease.deadline_ms, lease.attempts),
+        ("w2", 10_000, 0)
+    );
+    assert!(!store.renew_lease(&jobs[0].id, "w1", 30_000).unwrap());
+    assert!(store.renew_lease(&jobs[0].id, "w2", 30_000).unwrap());
+    assert_eq!(deadline(&store), 30_000);
+    // Released (its lease ran out): no longer renewed.
+    assert!(matches!(
+        store.release(&jobs[0].id, "hung", 3).unwrap(),
+        Released::Requeued { attempts: 1 }
+    ));
+    assert!(!store.renew_lease(&jobs[0].id, "w2", 40_000).unwrap());
+    assert!(store.leases().unwrap().is_empty());
+    assert!(matches!(
+        store.renew_lease("nosuchjob", "w1", 1),
+        Err(StoreError::UnknownJob(_))
+    ));
+}
+
+#[test]
 fn completing_twice_is_a_no_op() {
     let dir = TempDir::new("twice");
     let (mut store, _) = open(&dir.join("s.sqlite"));
