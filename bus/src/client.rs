@@ -1,11 +1,14 @@
 //! The worker's end of the bus: a client of the sweep's iceoryx2 request-response service that
 //! pulls work. Each request says whether the worker is idle and carries the previous job's
-//! result; the reply is the next job, `Wait`, `Shutdown` or `Refused`.
+//! result; the reply is the next job, `Wait`, `Shutdown` or `Refused`. While a job runs, the
+//! worker sends heartbeats at the interval the job came with ([`WorkerBus::keep_alive`]), so
+//! that the coordinator renews the job's lease instead of presuming the worker hung.
 //!
 //! The service layout is the coordinator's ([`crate::server`]); this side only opens what the
 //! coordinator created, requiring the settings of [`crate::service`]. All names come from
 //! [`crate::names`].
 
+use std::cell::{Cell, RefCell};
 use std::fmt;
 use std::time::{Duration, Instant};
 
@@ -16,7 +19,10 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use iceoryx2::service::builder::request_response::RequestResponseOpenError;
 
-use crate::frame::{FrameHeader, PROTOCOL_VERSION, Reply, RequestRef, decode_reply};
+use crate::frame::{
+    EncodeError, FrameHeader, HeartbeatRef, MessageKind, PROTOCOL_VERSION, ProtocolError, Reply,
+    RequestRef, decode_reply,
+};
 use crate::names::{
     COORDINATOR_NODE_NAME, REQUEST_EVENT, WAKE_EVENT, replies_event_name, requests_event_name,
     validate_id, worker_node_name,
@@ -80,6 +86,31 @@ pub struct WorkerBus {
     _replies_event: EventFactory,
     node: Node<Ipc>,
     signals: Signals,
+    /// The heartbeats of the job in hand (see [`WorkerBus::keep_alive`]).
+    beat: Beat,
+}
+
+/// Heartbeat state of the job in hand. `Cell`s: [`WorkerBus::keep_alive`] is called from the
+/// job's `should_stop` closure, which holds only a shared reference.
+#[derive(Debug, Default)]
+struct Beat {
+    /// The interval the job came with; `None`: send none (no job, the coordinator asked for
+    /// none, or it answered that the worker lost the job).
+    every: Cell<Option<Duration>>,
+    /// When the last heartbeat was sent (or the job received).
+    last: Cell<Option<Instant>>,
+    /// Why a heartbeat failed (the coordinator is gone or refused it): `run` returns it once
+    /// the job gave up.
+    failed: RefCell<Option<BusError>>,
+}
+
+/// What the coordinator answered a heartbeat.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum BeatAnswer {
+    /// The job's lease is renewed.
+    Renewed,
+    /// This worker does not hold the job any more; the reason says why.
+    Lost(String),
 }
 
 impl fmt::Debug for WorkerBus {
@@ -161,6 +192,7 @@ impl WorkerBus {
             _replies_event: replies_event,
             node,
             signals,
+            beat: Beat::default(),
         })
     }
 
@@ -207,21 +239,103 @@ impl WorkerBus {
     /// Keeps waiting through the first termination signal (the coordinator decides what happens
     /// next; send `idle = false` afterwards); returns [`BusError::Interrupted`] on a second one.
     /// Returns [`BusError::CoordinatorGone`] when the coordinator's node dies or it drops the
-    /// request unanswered, and [`BusError::Refused`] when it refused the request.
+    /// request unanswered, and [`BusError::Refused`] when it refused the request. A job's
+    /// heartbeat interval is kept for [`keep_alive`](Self::keep_alive).
     pub fn exchange(&self, idle: bool, previous: Option<&[u8]>) -> Result<Answer, BusError> {
         let request = RequestRef {
             worker_id: &self.worker_id,
             idle,
             previous,
         };
+        self.beat.every.set(None);
+        match self.send_and_wait(request.encoded_len(), |out| request.encode_into(out))? {
+            Reply::Job { job, heartbeat_ms } => {
+                self.beat
+                    .every
+                    .set((heartbeat_ms > 0).then(|| Duration::from_millis(heartbeat_ms.into())));
+                self.beat.last.set(Some(Instant::now()));
+                Ok(Answer::Job(job))
+            }
+            Reply::Wait => Ok(Answer::Wait),
+            Reply::Shutdown => Ok(Answer::Shutdown),
+            Reply::Refused(reason) => Err(self.refused(reason)),
+            Reply::Renewed => Err(unexpected("a reply to a request", MessageKind::Renewed)),
+            Reply::Lost(_) => Err(unexpected("a reply to a request", MessageKind::Lost)),
+        }
+    }
+
+    /// Sends a heartbeat for `job_id` now and waits for the answer (the coordinator answers
+    /// at once). Errors as [`exchange`](Self::exchange).
+    pub fn heartbeat(&self, job_id: &str) -> Result<BeatAnswer, BusError> {
+        let beat = HeartbeatRef {
+            worker_id: &self.worker_id,
+            job_id,
+        };
+        match self.send_and_wait(beat.encoded_len(), |out| beat.encode_into(out))? {
+            Reply::Renewed => Ok(BeatAnswer::Renewed),
+            Reply::Lost(reason) => Ok(BeatAnswer::Lost(reason)),
+            Reply::Refused(reason) => Err(self.refused(reason)),
+            other => Err(unexpected(
+                "a reply to a heartbeat (Renewed, Lost or Refused)",
+                other.as_ref().kind(),
+            )),
+        }
+    }
+
+    /// Called while the job `job_id` runs, as often as the job can (its `should_stop` check):
+    /// sends a heartbeat when the job's interval has passed since the last one, so that the
+    /// coordinator renews the lease. Returns `false` when the heartbeat failed (the
+    /// coordinator is gone, or refused it): the job should stop, and [`run`](Self::run)
+    /// returns that error. When the coordinator answers that the worker lost the job, the
+    /// worker stops beating and goes on: the coordinator takes the result anyway while the
+    /// job is open, and the job is done soonest by finishing it.
+    pub fn keep_alive(&self, job_id: &str) -> bool {
+        let (Some(every), Some(last)) = (self.beat.every.get(), self.beat.last.get()) else {
+            return self.beat.failed.borrow().is_none();
+        };
+        if last.elapsed() < every {
+            return true;
+        }
+        self.beat.last.set(Some(Instant::now()));
+        match self.heartbeat(job_id) {
+            Ok(BeatAnswer::Renewed) => true,
+            Ok(BeatAnswer::Lost(reason)) => {
+                eprintln!(
+                    "indoor-worker {}: the coordinator says this worker lost job {job_id} ({reason}); finishing it anyway",
+                    self.worker_id
+                );
+                self.beat.every.set(None);
+                true
+            }
+            Err(e) => {
+                self.beat.every.set(None);
+                *self.beat.failed.borrow_mut() = Some(e);
+                false
+            }
+        }
+    }
+
+    fn refused(&self, reason: String) -> BusError {
+        BusError::Refused {
+            version: self.options.wire_version,
+            reason,
+        }
+    }
+
+    /// Sends one message (`len` payload bytes written by `encode`) and waits for the reply.
+    fn send_and_wait(
+        &self,
+        len: usize,
+        encode: impl Fn(&mut [u8]) -> Result<FrameHeader, EncodeError>,
+    ) -> Result<Reply, BusError> {
         let signals_before = self.signals.count();
         let started = Instant::now();
         let pending = loop {
             let mut sample = self
                 .client
-                .loan_slice(request.encoded_len())
+                .loan_slice(len)
                 .map_err(ipc("loaning a request"))?;
-            let mut header = request.encode_into(sample.payload_mut())?;
+            let mut header = encode(sample.payload_mut())?;
             header.version = self.options.wire_version;
             *sample.user_header_mut() = header;
             let pending = sample.send().map_err(ipc("sending a request"))?;
@@ -248,14 +362,12 @@ impl WorkerBus {
         let mut next_liveness_check = Instant::now() + self.options.liveness_check;
         loop {
             if let Some(response) = pending.receive().map_err(ipc("receiving the reply"))? {
-                let reply = decode_reply(response.user_header(), response.payload())?;
-                return self.answer(reply.to_owned());
+                return Ok(decode_reply(response.user_header(), response.payload())?.to_owned());
             }
             if !pending.is_connected() {
                 // Either the reply raced in just now, or the server dropped our request.
                 if let Some(response) = pending.receive().map_err(ipc("receiving the reply"))? {
-                    let reply = decode_reply(response.user_header(), response.payload())?;
-                    return self.answer(reply.to_owned());
+                    return Ok(decode_reply(response.user_header(), response.payload())?.to_owned());
                 }
                 return Err(BusError::CoordinatorGone {
                     sweep_id: self.sweep_id.clone(),
@@ -277,18 +389,6 @@ impl WorkerBus {
             if self.signals.count() >= signals_before + 2 {
                 return Err(BusError::Interrupted);
             }
-        }
-    }
-
-    fn answer(&self, reply: Reply) -> Result<Answer, BusError> {
-        match reply {
-            Reply::Job(job) => Ok(Answer::Job(job)),
-            Reply::Wait => Ok(Answer::Wait),
-            Reply::Shutdown => Ok(Answer::Shutdown),
-            Reply::Refused(reason) => Err(BusError::Refused {
-                version: self.options.wire_version,
-                reason,
-            }),
         }
     }
 
@@ -328,7 +428,13 @@ impl WorkerBus {
             let idle = self.termination_signals() == 0;
             match self.exchange(idle, previous.as_deref())? {
                 Answer::Job(job) => {
-                    previous = Some(run_job(&job, self).ok_or(BusError::Interrupted)?);
+                    previous = match run_job(&job, self) {
+                        Some(outcome) => Some(outcome),
+                        // A failed heartbeat (see `keep_alive`) or a second signal.
+                        None => {
+                            return Err(self.beat.failed.take().unwrap_or(BusError::Interrupted));
+                        }
+                    };
                     stats.jobs += 1;
                 }
                 Answer::Wait => {
@@ -340,6 +446,11 @@ impl WorkerBus {
             }
         }
     }
+}
+
+/// A reply of a kind that does not answer what was sent.
+fn unexpected(expected: &'static str, found: MessageKind) -> BusError {
+    BusError::Protocol(ProtocolError::UnexpectedKind { expected, found })
 }
 
 /// Counters of [`WorkerBus::run`].

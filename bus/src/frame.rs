@@ -6,9 +6,12 @@
 //! `[u8]` slice payload).
 //!
 //! * worker → coordinator: [`Request`] "I am `worker_id`, I am (not) idle, here is the result of
-//!   my previous job (if any)".
-//! * coordinator → worker: [`Reply`]: the next job, `Wait` (nothing to hand out right now, ask
-//!   again later), `Shutdown`, or `Refused` (the request was rejected; the reason says why).
+//!   my previous job (if any)", or [`Heartbeat`] "I am `worker_id`, alive and still running
+//!   job `job_id`" (renews the job's lease).
+//! * coordinator → worker: [`Reply`]: the next job (with the heartbeat interval), `Wait`
+//!   (nothing to hand out right now, ask again later), `Shutdown`, or `Refused` (the request
+//!   was rejected; the reason says why); to a heartbeat: `Renewed` or `Lost` (the worker no
+//!   longer holds that job), or `Refused`.
 //!
 //! Job and result payloads are opaque bytes to the frames; [`encode_payload`] and
 //! [`decode_payload`] are the one bincode 2 configuration both sides use for them.
@@ -35,8 +38,11 @@
 //!
 //! Request payload (version 1): `idle: u8 (0|1)`, `has_previous: u8 (0|1)`,
 //! `worker_id_len: u16 LE`, `worker_id` (UTF-8, a valid [`validate_id`] id), then, when
-//! `has_previous`, the previous job's result: all remaining bytes. `Job` payload: the job bytes.
-//! `Refused` payload: the reason, UTF-8. `Wait` and `Shutdown`: empty.
+//! `has_previous`, the previous job's result: all remaining bytes. `Heartbeat` payload (version
+//! 3): `worker_id_len: u16 LE`, `worker_id`, then the job id: all remaining bytes (ASCII letters
+//! and digits, 1 to [`MAX_JOB_ID_LEN`] bytes). `Job` payload (version 3): `heartbeat_ms: u32 LE`
+//! (how often the worker sends a heartbeat while it runs the job; 0: never), then the job bytes.
+//! `Refused` and `Lost` payloads: the reason, UTF-8. `Wait`, `Shutdown` and `Renewed`: empty.
 
 use core::fmt;
 
@@ -47,8 +53,12 @@ use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
 /// Version of the wire protocol. Bump on any change of the payload layouts or message kinds.
 /// 2: a job's runs carry their fidelity (SPEC 8), so the job bytes of version 1 no longer
-/// decode.
-pub const PROTOCOL_VERSION: u32 = 2;
+/// decode. 3: heartbeats renew a job's lease (kinds `Heartbeat`, `Renewed`, `Lost`), and a
+/// `Job` reply starts with the heartbeat interval.
+pub const PROTOCOL_VERSION: u32 = 3;
+
+/// Longest job id a [`Heartbeat`] may carry (the plan's ids are hex hashes, far shorter).
+pub const MAX_JOB_ID_LEN: usize = 128;
 
 /// First field of every frame: the ASCII bytes `INDR` read as a little-endian `u32`.
 pub const MAGIC: u32 = u32::from_le_bytes(*b"INDR");
@@ -197,6 +207,12 @@ pub enum MessageKind {
     Shutdown = 4,
     /// coordinator → worker: [`Reply::Refused`].
     Refused = 5,
+    /// worker → coordinator: [`Heartbeat`].
+    Heartbeat = 6,
+    /// coordinator → worker, to a heartbeat: [`Reply::Renewed`].
+    Renewed = 7,
+    /// coordinator → worker, to a heartbeat: [`Reply::Lost`].
+    Lost = 8,
 }
 
 impl MessageKind {
@@ -208,6 +224,9 @@ impl MessageKind {
             3 => MessageKind::Wait,
             4 => MessageKind::Shutdown,
             5 => MessageKind::Refused,
+            6 => MessageKind::Heartbeat,
+            7 => MessageKind::Renewed,
+            8 => MessageKind::Lost,
             _ => return None,
         })
     }
@@ -287,6 +306,14 @@ pub enum EncodeError {
     /// The worker id is not a valid id.
     #[error(transparent)]
     Id(#[from] IdError),
+    /// The job id cannot be sent in a heartbeat.
+    #[error("job id {job_id:?} cannot be sent in a heartbeat: {reason}")]
+    JobId {
+        /// The id.
+        job_id: String,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// The output buffer does not have the exact encoded length.
     #[error("output buffer has {actual} bytes, the message needs exactly {needed}")]
     BufferSize {
@@ -392,20 +419,77 @@ fn flag(byte: u8, what: &'static str) -> Result<bool, ProtocolError> {
     }
 }
 
-/// Checks the frame and decodes a request (borrowing from `payload`).
+/// Checks the frame and decodes a request (borrowing from `payload`); any other kind, a
+/// [`Heartbeat`] too, is an error (the coordinator's end reads both with
+/// [`decode_to_coordinator`]).
 pub fn decode_request<'a>(
     header: &FrameHeader,
     payload: &'a [u8],
 ) -> Result<RequestRef<'a>, ProtocolError> {
     match header.check(payload)? {
-        MessageKind::Request => {}
-        found => {
-            return Err(ProtocolError::UnexpectedKind {
-                expected: "Request",
-                found,
-            });
-        }
+        MessageKind::Request => request_payload(payload),
+        found => Err(ProtocolError::UnexpectedKind {
+            expected: "Request",
+            found,
+        }),
     }
+}
+
+/// A message a worker may send: what [`decode_to_coordinator`] returns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ToCoordinator<'a> {
+    /// Asks for work and/or delivers a result.
+    Request(RequestRef<'a>),
+    /// Renews the lease of the job the worker runs.
+    Heartbeat(HeartbeatRef<'a>),
+}
+
+/// Checks the frame and decodes a worker's message, a request or a heartbeat (borrowing from
+/// `payload`); a reply kind is an error.
+pub fn decode_to_coordinator<'a>(
+    header: &FrameHeader,
+    payload: &'a [u8],
+) -> Result<ToCoordinator<'a>, ProtocolError> {
+    match header.check(payload)? {
+        MessageKind::Request => request_payload(payload).map(ToCoordinator::Request),
+        MessageKind::Heartbeat => heartbeat_payload(payload).map(ToCoordinator::Heartbeat),
+        found => Err(ProtocolError::UnexpectedKind {
+            expected: "a worker's message (Request or Heartbeat)",
+            found,
+        }),
+    }
+}
+
+/// Reads the worker id at `payload[start..]`, announced by the `u16 LE` at
+/// `payload[start - 2..start]`; returns it and where it ends.
+fn worker_id_at<'a>(
+    payload: &'a [u8],
+    start: usize,
+    what: &'static str,
+) -> Result<(&'a str, usize), ProtocolError> {
+    let id_len = u16::from_le_bytes([payload[start - 2], payload[start - 1]]) as usize;
+    let id_end = start + id_len;
+    if payload.len() < id_end {
+        return Err(ProtocolError::Truncated {
+            what,
+            needed: id_end,
+            available: payload.len(),
+        });
+    }
+    let worker_id =
+        core::str::from_utf8(&payload[start..id_end]).map_err(|e| ProtocolError::Malformed {
+            what,
+            detail: e.to_string(),
+        })?;
+    validate_id("worker id", worker_id).map_err(|e| ProtocolError::Malformed {
+        what,
+        detail: e.to_string(),
+    })?;
+    Ok((worker_id, id_end))
+}
+
+/// A request's payload (the frame is checked already).
+fn request_payload(payload: &[u8]) -> Result<RequestRef<'_>, ProtocolError> {
     if payload.len() < REQUEST_FIXED {
         return Err(ProtocolError::Truncated {
             what: "request",
@@ -415,25 +499,7 @@ pub fn decode_request<'a>(
     }
     let idle = flag(payload[0], "request idle flag")?;
     let has_previous = flag(payload[1], "request has-previous flag")?;
-    let id_len = u16::from_le_bytes([payload[2], payload[3]]) as usize;
-    let id_end = REQUEST_FIXED + id_len;
-    if payload.len() < id_end {
-        return Err(ProtocolError::Truncated {
-            what: "request worker id",
-            needed: id_end,
-            available: payload.len(),
-        });
-    }
-    let worker_id = core::str::from_utf8(&payload[REQUEST_FIXED..id_end]).map_err(|e| {
-        ProtocolError::Malformed {
-            what: "request worker id",
-            detail: e.to_string(),
-        }
-    })?;
-    validate_id("worker id", worker_id).map_err(|e| ProtocolError::Malformed {
-        what: "request worker id",
-        detail: e.to_string(),
-    })?;
+    let (worker_id, id_end) = worker_id_at(payload, REQUEST_FIXED, "request worker id")?;
     let rest = &payload[id_end..];
     let previous = if has_previous {
         Some(rest)
@@ -455,40 +521,181 @@ pub fn decode_request<'a>(
     })
 }
 
+/// worker → coordinator: "I am `worker_id`, alive and still running `job_id`". The
+/// coordinator renews the job's lease if the worker holds it ([`Reply::Renewed`]), and
+/// answers [`Reply::Lost`] if not.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Heartbeat {
+    /// Who beats.
+    pub worker_id: String,
+    /// The job it runs (the plan's job id).
+    pub job_id: String,
+}
+
+/// [`Heartbeat`], borrowed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct HeartbeatRef<'a> {
+    /// Who beats.
+    pub worker_id: &'a str,
+    /// The job it runs.
+    pub job_id: &'a str,
+}
+
+const HEARTBEAT_FIXED: usize = 2;
+
+impl Heartbeat {
+    /// Borrowed view.
+    pub fn as_ref(&self) -> HeartbeatRef<'_> {
+        HeartbeatRef {
+            worker_id: &self.worker_id,
+            job_id: &self.job_id,
+        }
+    }
+}
+
+/// Checks a job id as a heartbeat carries it: 1 to [`MAX_JOB_ID_LEN`] ASCII letters and digits.
+fn check_job_id(job_id: &str) -> Result<(), String> {
+    if job_id.is_empty() || job_id.len() > MAX_JOB_ID_LEN {
+        return Err(format!(
+            "a job id has 1 to {MAX_JOB_ID_LEN} bytes, found {}",
+            job_id.len()
+        ));
+    }
+    if !job_id.bytes().all(|b| b.is_ascii_alphanumeric()) {
+        return Err(format!(
+            "a job id holds only ASCII letters and digits, found {job_id:?}"
+        ));
+    }
+    Ok(())
+}
+
+impl HeartbeatRef<'_> {
+    /// Owned copy.
+    pub fn to_owned(&self) -> Heartbeat {
+        Heartbeat {
+            worker_id: self.worker_id.to_owned(),
+            job_id: self.job_id.to_owned(),
+        }
+    }
+
+    /// Exact payload length of the encoded heartbeat.
+    pub fn encoded_len(&self) -> usize {
+        HEARTBEAT_FIXED + self.worker_id.len() + self.job_id.len()
+    }
+
+    /// Writes the payload into `out` (exactly [`encoded_len`](Self::encoded_len) bytes) and
+    /// returns its header.
+    pub fn encode_into(&self, out: &mut [u8]) -> Result<FrameHeader, EncodeError> {
+        validate_id("worker id", self.worker_id)?;
+        check_job_id(self.job_id).map_err(|reason| EncodeError::JobId {
+            job_id: self.job_id.to_owned(),
+            reason,
+        })?;
+        let needed = self.encoded_len();
+        if out.len() != needed {
+            return Err(EncodeError::BufferSize {
+                needed,
+                actual: out.len(),
+            });
+        }
+        let id = self.worker_id.as_bytes();
+        out[0..2].copy_from_slice(&(id.len() as u16).to_le_bytes());
+        out[2..2 + id.len()].copy_from_slice(id);
+        out[2 + id.len()..].copy_from_slice(self.job_id.as_bytes());
+        Ok(FrameHeader::for_payload(MessageKind::Heartbeat, out))
+    }
+
+    /// Encodes into a new buffer.
+    pub fn encode(&self) -> Result<(FrameHeader, Vec<u8>), EncodeError> {
+        let mut out = vec![0u8; self.encoded_len()];
+        let header = self.encode_into(&mut out)?;
+        Ok((header, out))
+    }
+}
+
+/// A heartbeat's payload (the frame is checked already).
+fn heartbeat_payload(payload: &[u8]) -> Result<HeartbeatRef<'_>, ProtocolError> {
+    if payload.len() < HEARTBEAT_FIXED {
+        return Err(ProtocolError::Truncated {
+            what: "heartbeat",
+            needed: HEARTBEAT_FIXED,
+            available: payload.len(),
+        });
+    }
+    let (worker_id, id_end) = worker_id_at(payload, HEARTBEAT_FIXED, "heartbeat worker id")?;
+    let job_id =
+        core::str::from_utf8(&payload[id_end..]).map_err(|e| ProtocolError::Malformed {
+            what: "heartbeat job id",
+            detail: e.to_string(),
+        })?;
+    check_job_id(job_id).map_err(|detail| ProtocolError::Malformed {
+        what: "heartbeat job id",
+        detail,
+    })?;
+    Ok(HeartbeatRef { worker_id, job_id })
+}
+
 /// coordinator → worker, owned.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Reply {
-    /// The next job (encoded).
-    Job(Vec<u8>),
+    /// The next job (encoded), and how often to send a [`Heartbeat`] while running it.
+    Job {
+        /// The job bytes.
+        job: Vec<u8>,
+        /// Milliseconds between heartbeats (0: send none).
+        heartbeat_ms: u32,
+    },
     /// Nothing to hand out right now; ask again later.
     Wait,
     /// Stop: finish, exit 0.
     Shutdown,
     /// The request was rejected; the reason says why (e.g. protocol version mismatch).
     Refused(String),
+    /// To a heartbeat: the job's lease is renewed.
+    Renewed,
+    /// To a heartbeat: the worker does not hold that job (its lease ran out, or it is done);
+    /// the reason says which. A result sent anyway is still taken while the job is open.
+    Lost(String),
 }
 
 /// coordinator → worker, borrowed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ReplyRef<'a> {
     /// See [`Reply::Job`].
-    Job(&'a [u8]),
+    Job {
+        /// The job bytes.
+        job: &'a [u8],
+        /// Milliseconds between heartbeats (0: send none).
+        heartbeat_ms: u32,
+    },
     /// See [`Reply::Wait`].
     Wait,
     /// See [`Reply::Shutdown`].
     Shutdown,
     /// See [`Reply::Refused`].
     Refused(&'a str),
+    /// See [`Reply::Renewed`].
+    Renewed,
+    /// See [`Reply::Lost`].
+    Lost(&'a str),
 }
+
+/// Bytes in front of a `Job` reply's job: the heartbeat interval.
+const JOB_FIXED: usize = 4;
 
 impl Reply {
     /// Borrowed view.
     pub fn as_ref(&self) -> ReplyRef<'_> {
         match self {
-            Reply::Job(job) => ReplyRef::Job(job),
+            Reply::Job { job, heartbeat_ms } => ReplyRef::Job {
+                job,
+                heartbeat_ms: *heartbeat_ms,
+            },
             Reply::Wait => ReplyRef::Wait,
             Reply::Shutdown => ReplyRef::Shutdown,
             Reply::Refused(reason) => ReplyRef::Refused(reason),
+            Reply::Renewed => ReplyRef::Renewed,
+            Reply::Lost(reason) => ReplyRef::Lost(reason),
         }
     }
 }
@@ -497,54 +704,69 @@ impl<'a> ReplyRef<'a> {
     /// Owned copy.
     pub fn to_owned(&self) -> Reply {
         match *self {
-            ReplyRef::Job(job) => Reply::Job(job.to_vec()),
+            ReplyRef::Job { job, heartbeat_ms } => Reply::Job {
+                job: job.to_vec(),
+                heartbeat_ms,
+            },
             ReplyRef::Wait => Reply::Wait,
             ReplyRef::Shutdown => Reply::Shutdown,
             ReplyRef::Refused(reason) => Reply::Refused(reason.to_owned()),
+            ReplyRef::Renewed => Reply::Renewed,
+            ReplyRef::Lost(reason) => Reply::Lost(reason.to_owned()),
         }
     }
 
     /// The wire kind.
     pub fn kind(&self) -> MessageKind {
         match self {
-            ReplyRef::Job(_) => MessageKind::Job,
+            ReplyRef::Job { .. } => MessageKind::Job,
             ReplyRef::Wait => MessageKind::Wait,
             ReplyRef::Shutdown => MessageKind::Shutdown,
             ReplyRef::Refused(_) => MessageKind::Refused,
+            ReplyRef::Renewed => MessageKind::Renewed,
+            ReplyRef::Lost(_) => MessageKind::Lost,
         }
     }
 
-    fn body(&self) -> &'a [u8] {
+    /// The fixed part in front of the body (the heartbeat interval of a job), and the body.
+    fn parts(&self) -> (Option<[u8; JOB_FIXED]>, &'a [u8]) {
         match *self {
-            ReplyRef::Job(job) => job,
-            ReplyRef::Wait | ReplyRef::Shutdown => &[],
-            ReplyRef::Refused(reason) => reason.as_bytes(),
+            ReplyRef::Job { job, heartbeat_ms } => (Some(heartbeat_ms.to_le_bytes()), job),
+            ReplyRef::Wait | ReplyRef::Shutdown | ReplyRef::Renewed => (None, &[]),
+            ReplyRef::Refused(reason) | ReplyRef::Lost(reason) => (None, reason.as_bytes()),
         }
     }
 
     /// Exact payload length of the encoded reply.
     pub fn encoded_len(&self) -> usize {
-        self.body().len()
+        let (fixed, body) = self.parts();
+        fixed.map_or(0, |f| f.len()) + body.len()
     }
 
     /// Writes the payload into `out` (exactly [`encoded_len`](Self::encoded_len) bytes) and
     /// returns its header.
     pub fn encode_into(&self, out: &mut [u8]) -> Result<FrameHeader, EncodeError> {
-        let body = self.body();
-        if out.len() != body.len() {
+        let needed = self.encoded_len();
+        if out.len() != needed {
             return Err(EncodeError::BufferSize {
-                needed: body.len(),
+                needed,
                 actual: out.len(),
             });
         }
-        out.copy_from_slice(body);
+        let (fixed, body) = self.parts();
+        let fixed = fixed.as_ref().map_or(&[][..], |f| &f[..]);
+        out[..fixed.len()].copy_from_slice(fixed);
+        out[fixed.len()..].copy_from_slice(body);
         Ok(FrameHeader::for_payload(self.kind(), out))
     }
 
     /// Encodes into a new buffer.
     pub fn encode(&self) -> (FrameHeader, Vec<u8>) {
-        let body = self.body().to_vec();
-        (FrameHeader::for_payload(self.kind(), &body), body)
+        let mut out = vec![0u8; self.encoded_len()];
+        let header = self
+            .encode_into(&mut out)
+            .expect("the buffer has the encoded length");
+        (header, out)
     }
 }
 
@@ -563,8 +785,27 @@ pub fn decode_reply<'a>(
             })
         }
     };
+    let reason = |what: &'static str| {
+        core::str::from_utf8(payload).map_err(|e| ProtocolError::Malformed {
+            what,
+            detail: e.to_string(),
+        })
+    };
     Ok(match header.check(payload)? {
-        MessageKind::Job => ReplyRef::Job(payload),
+        MessageKind::Job => {
+            if payload.len() < JOB_FIXED {
+                return Err(ProtocolError::Truncated {
+                    what: "Job reply",
+                    needed: JOB_FIXED,
+                    available: payload.len(),
+                });
+            }
+            let (fixed, job) = payload.split_at(JOB_FIXED);
+            ReplyRef::Job {
+                job,
+                heartbeat_ms: u32::from_le_bytes(fixed.try_into().expect("4 bytes")),
+            }
+        }
         MessageKind::Wait => {
             empty("Wait reply")?;
             ReplyRef::Wait
@@ -573,15 +814,15 @@ pub fn decode_reply<'a>(
             empty("Shutdown reply")?;
             ReplyRef::Shutdown
         }
-        MessageKind::Refused => ReplyRef::Refused(core::str::from_utf8(payload).map_err(|e| {
-            ProtocolError::Malformed {
-                what: "Refused reason",
-                detail: e.to_string(),
-            }
-        })?),
-        found @ MessageKind::Request => {
+        MessageKind::Renewed => {
+            empty("Renewed reply")?;
+            ReplyRef::Renewed
+        }
+        MessageKind::Refused => ReplyRef::Refused(reason("Refused reason")?),
+        MessageKind::Lost => ReplyRef::Lost(reason("Lost reason")?),
+        found @ (MessageKind::Request | MessageKind::Heartbeat) => {
             return Err(ProtocolError::UnexpectedKind {
-                expected: "a reply (Job, Wait, Shutdown or Refused)",
+                expected: "a reply (Job, Wait, Shutdown, Refused, Renewed or Lost)",
                 found,
             });
         }
@@ -715,14 +956,29 @@ mod tests {
     #[test]
     fn reply_round_trip() {
         for reply in [
-            ReplyRef::Job(b"job"),
-            ReplyRef::Job(b""),
+            ReplyRef::Job {
+                job: b"job",
+                heartbeat_ms: 30_000,
+            },
+            ReplyRef::Job {
+                job: b"",
+                heartbeat_ms: 0,
+            },
+            ReplyRef::Job {
+                job: b"x",
+                heartbeat_ms: u32::MAX,
+            },
             ReplyRef::Wait,
             ReplyRef::Shutdown,
             ReplyRef::Refused("nope"),
+            ReplyRef::Renewed,
+            ReplyRef::Lost("job abc is done"),
         ] {
             let (header, payload) = reply.encode();
             assert_eq!(decode_reply(&header, &payload).unwrap(), reply);
+            let mut frame = header.to_bytes().to_vec();
+            frame.extend_from_slice(&payload);
+            assert_eq!(decode_reply_bytes(&frame).unwrap(), reply);
             let mut buf = vec![0; reply.encoded_len()];
             assert_eq!(reply.encode_into(&mut buf).unwrap(), header);
             assert_eq!(reply.to_owned().as_ref(), reply);
@@ -837,7 +1093,11 @@ mod tests {
             decode_request(&h, &p),
             Err(ProtocolError::Malformed { .. })
         ));
-        let (h, p) = ReplyRef::Job(b"x").encode();
+        let (h, p) = ReplyRef::Job {
+            job: b"x",
+            heartbeat_ms: 250,
+        }
+        .encode();
         assert!(matches!(
             decode_request(&h, &p),
             Err(ProtocolError::UnexpectedKind {
@@ -859,6 +1119,181 @@ mod tests {
             decode_request(&hb, &bad),
             Err(ProtocolError::Malformed { .. })
         ));
+    }
+
+    #[test]
+    fn heartbeat_round_trip() {
+        let beat = HeartbeatRef {
+            worker_id: "w1-c42",
+            job_id: "8d356cf9e9a0b1c2",
+        };
+        let (header, payload) = beat.encode().unwrap();
+        assert_eq!(header.kind, MessageKind::Heartbeat as u32);
+        assert_eq!(payload.len(), beat.encoded_len());
+        assert_eq!(
+            decode_to_coordinator(&header, &payload).unwrap(),
+            ToCoordinator::Heartbeat(beat)
+        );
+        let mut buf = vec![0; beat.encoded_len()];
+        assert_eq!(beat.encode_into(&mut buf).unwrap(), header);
+        assert_eq!(beat.to_owned().as_ref(), beat);
+        // A request decodes through the coordinator's entry point too.
+        let (h, p) = sample();
+        assert!(matches!(
+            decode_to_coordinator(&h, &p),
+            Ok(ToCoordinator::Request(RequestRef {
+                worker_id: "w0",
+                ..
+            }))
+        ));
+    }
+
+    #[test]
+    fn heartbeat_rejects_bad_ids_and_kinds() {
+        // Encoding checks both ids.
+        let bad_worker = HeartbeatRef {
+            worker_id: "w/1",
+            job_id: "ab",
+        };
+        assert!(matches!(bad_worker.encode(), Err(EncodeError::Id(_))));
+        for job_id in ["", "ab-cd", &"a".repeat(MAX_JOB_ID_LEN + 1)] {
+            let beat = HeartbeatRef {
+                worker_id: "w1",
+                job_id,
+            };
+            assert!(
+                matches!(beat.encode(), Err(EncodeError::JobId { .. })),
+                "{job_id:?}"
+            );
+        }
+        let beat = HeartbeatRef {
+            worker_id: "w1",
+            job_id: "ab12",
+        };
+        let (h, p) = beat.encode().unwrap();
+        // Not a request, not a reply.
+        assert!(matches!(
+            decode_request(&h, &p),
+            Err(ProtocolError::UnexpectedKind {
+                found: MessageKind::Heartbeat,
+                ..
+            })
+        ));
+        assert!(matches!(
+            decode_reply(&h, &p),
+            Err(ProtocolError::UnexpectedKind {
+                found: MessageKind::Heartbeat,
+                ..
+            })
+        ));
+        let (rh, rp) = ReplyRef::Renewed.encode();
+        assert!(matches!(
+            decode_to_coordinator(&rh, &rp),
+            Err(ProtocolError::UnexpectedKind {
+                found: MessageKind::Renewed,
+                ..
+            })
+        ));
+        // Another version is refused naming both.
+        let mut old = h;
+        old.version = 2;
+        assert_eq!(
+            decode_to_coordinator(&old, &p),
+            Err(ProtocolError::VersionMismatch {
+                ours: PROTOCOL_VERSION,
+                theirs: 2
+            })
+        );
+        // Consistent frames (length and checksum match) with a malformed payload.
+        let frame = |bytes: &[u8]| {
+            let header = FrameHeader::for_payload(MessageKind::Heartbeat, bytes);
+            decode_to_coordinator(&header, bytes).map(|_| ())
+        };
+        assert!(matches!(
+            frame(b"\x02"),
+            Err(ProtocolError::Truncated {
+                what: "heartbeat",
+                ..
+            })
+        ));
+        assert!(matches!(
+            frame(b"\x09\x00w1ab"),
+            Err(ProtocolError::Truncated {
+                what: "heartbeat worker id",
+                ..
+            })
+        ));
+        assert!(matches!(
+            frame(b"\x02\x00w/ab"),
+            Err(ProtocolError::Malformed {
+                what: "heartbeat worker id",
+                ..
+            })
+        ));
+        for job in [&b""[..], b"a b", b"\xff\xfe"] {
+            let mut bytes = b"\x02\x00w1".to_vec();
+            bytes.extend_from_slice(job);
+            assert!(
+                matches!(
+                    frame(&bytes),
+                    Err(ProtocolError::Malformed {
+                        what: "heartbeat job id",
+                        ..
+                    })
+                ),
+                "{job:?}"
+            );
+        }
+        // A damaged heartbeat fails its checksum.
+        let mut q = p.clone();
+        q[3] ^= 0x01;
+        assert!(matches!(
+            decode_to_coordinator(&h, &q),
+            Err(ProtocolError::ChecksumMismatch { .. })
+        ));
+    }
+
+    #[test]
+    fn replies_reject_malformed_payloads() {
+        let check = |kind: MessageKind, bytes: &[u8]| {
+            let header = FrameHeader::for_payload(kind, bytes);
+            decode_reply(&header, bytes).map(|_| ())
+        };
+        // A job reply shorter than its heartbeat interval.
+        assert!(matches!(
+            check(MessageKind::Job, b"\x01\x02\x03"),
+            Err(ProtocolError::Truncated {
+                what: "Job reply",
+                needed: 4,
+                available: 3
+            })
+        ));
+        assert!(matches!(
+            check(MessageKind::Renewed, b"x"),
+            Err(ProtocolError::Malformed {
+                what: "Renewed reply",
+                ..
+            })
+        ));
+        assert!(matches!(
+            check(MessageKind::Lost, b"\xff"),
+            Err(ProtocolError::Malformed {
+                what: "Lost reason",
+                ..
+            })
+        ));
+        let mut buf = [0u8; 3];
+        assert_eq!(
+            ReplyRef::Job {
+                job: b"",
+                heartbeat_ms: 1
+            }
+            .encode_into(&mut buf),
+            Err(EncodeError::BufferSize {
+                needed: 4,
+                actual: 3
+            })
+        );
     }
 
     #[test]

@@ -29,7 +29,7 @@ pub use cleanup::{
     NodeInfo, NodeLiveness, SweepFiles, SweepState, leftover_sweeps, list_nodes, purge_sweep_files,
     purge_unless_live, release_sweep_files, remove_leftovers, sweeps_with_files,
 };
-pub use client::{Answer, RunStats, WorkerBus, WorkerOptions};
+pub use client::{Answer, BeatAnswer, RunStats, WorkerBus, WorkerOptions};
 pub use frame::{PROTOCOL_VERSION, PayloadError, decode_payload, encode_payload};
 pub use server::{
     BusOptions, CleanupReport, CoordinatorBus, Incoming, PendingRequest, Refusal, Rejection,

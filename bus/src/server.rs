@@ -37,7 +37,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::server::ServerCreateError;
 
 use crate::cleanup::{NodeLiveness, list_nodes, purge_sweep_files};
-use crate::frame::{FrameHeader, ProtocolError, ReplyRef, decode_request};
+use crate::frame::{FrameHeader, ProtocolError, ReplyRef, ToCoordinator, decode_to_coordinator};
 use crate::names::{
     COORDINATOR_NODE_NAME, REPLY_EVENT, WAKE_EVENT, replies_event_name, requests_event_name,
     worker_id_of_node,
@@ -73,13 +73,16 @@ impl Default for BusOptions {
 /// Client slots beyond `max_workers` (inspection tools, tests).
 const SPARE_CLIENTS: usize = 4;
 
-/// A request that passed every protocol check. Holding it keeps the worker waiting (a long poll):
-/// answer it with [`CoordinatorBus::reply`], now or later.
+/// A request or heartbeat that passed every protocol check. Holding it keeps the worker
+/// waiting (a long poll): answer it with [`CoordinatorBus::reply`], now or later (a heartbeat:
+/// at once, with [`ReplyRef::Renewed`], [`ReplyRef::Lost`] or [`ReplyRef::Refused`]; the
+/// worker's job waits for the answer).
 pub struct PendingRequest {
     active: JobsActiveRequest,
     worker_id: String,
     idle: bool,
     previous_start: Option<usize>,
+    heartbeat: Option<String>,
     received_at: Instant,
 }
 
@@ -90,9 +93,14 @@ impl PendingRequest {
     }
 
     /// `true`: the worker wants a job. `false`: it delivers `previous` and leaves (answer
-    /// [`ReplyRef::Shutdown`]).
+    /// [`ReplyRef::Shutdown`]), or this is a heartbeat.
     pub fn idle(&self) -> bool {
         self.idle
+    }
+
+    /// `Some(job id)` when this is a heartbeat: the worker is alive and runs that job.
+    pub fn heartbeat(&self) -> Option<&str> {
+        self.heartbeat.as_deref()
     }
 
     /// The previous job's result, read in place from shared memory (valid until the reply).
@@ -123,6 +131,7 @@ impl fmt::Debug for PendingRequest {
         f.debug_struct("PendingRequest")
             .field("worker_id", &self.worker_id)
             .field("idle", &self.idle)
+            .field("heartbeat", &self.heartbeat)
             .field("previous_len", &self.previous().map(<[u8]>::len))
             .finish()
     }
@@ -397,21 +406,40 @@ impl CoordinatorBus {
     }
 
     fn accept(&self, active: JobsActiveRequest) -> Result<Incoming, BusError> {
-        let decoded = decode_request(active.user_header(), active.payload())
+        let decoded = decode_to_coordinator(active.user_header(), active.payload())
             .map_err(Refusal::from)
-            .and_then(|r| {
-                self.claim(r.worker_id, active.origin())?;
-                let start = r.previous.map(|p| active.payload().len() - p.len());
-                Ok((r.worker_id.to_owned(), r.idle, start))
+            .and_then(|message| {
+                let worker_id = match message {
+                    ToCoordinator::Request(r) => r.worker_id,
+                    ToCoordinator::Heartbeat(h) => h.worker_id,
+                };
+                self.claim(worker_id, active.origin())?;
+                Ok(match message {
+                    ToCoordinator::Request(r) => (
+                        r.worker_id.to_owned(),
+                        r.idle,
+                        r.previous.map(|p| active.payload().len() - p.len()),
+                        None,
+                    ),
+                    ToCoordinator::Heartbeat(h) => (
+                        h.worker_id.to_owned(),
+                        false,
+                        None,
+                        Some(h.job_id.to_owned()),
+                    ),
+                })
             });
         match decoded {
-            Ok((worker_id, idle, previous_start)) => Ok(Incoming::Request(PendingRequest {
-                active,
-                worker_id,
-                idle,
-                previous_start,
-                received_at: Instant::now(),
-            })),
+            Ok((worker_id, idle, previous_start, heartbeat)) => {
+                Ok(Incoming::Request(PendingRequest {
+                    active,
+                    worker_id,
+                    idle,
+                    previous_start,
+                    heartbeat,
+                    received_at: Instant::now(),
+                }))
+            }
             Err(reason) => {
                 let rejection = Rejection {
                     client: active.origin().to_string(),

@@ -155,6 +155,14 @@ fn signal(pid: u32, sig: &str) {
 }
 
 /// Deterministic pseudo-random bytes (xorshift), first 4 bytes = the job index.
+/// A `Job` reply asking for no heartbeats: the echo workers test the transport, not leases.
+fn job_reply(job: &[u8]) -> ReplyRef<'_> {
+    ReplyRef::Job {
+        job,
+        heartbeat_ms: 0,
+    }
+}
+
 fn job_bytes(index: usize, len: usize) -> Vec<u8> {
     let mut x = 0x9E37_79B9_7F4A_7C15u64 ^ (index as u64).wrapping_mul(0xD1B5_4A32_D192_ED03);
     let mut out = Vec::with_capacity(len.max(4));
@@ -230,7 +238,7 @@ impl Dispatch {
             let index = self.next;
             self.next += 1;
             self.in_flight.insert(worker, index);
-            bus.reply(req, ReplyRef::Job(&self.jobs[index])).unwrap();
+            bus.reply(req, job_reply(&self.jobs[index])).unwrap();
         } else if self.finished == self.jobs.len() {
             self.shut_down.insert(worker);
             bus.reply(req, ReplyRef::Shutdown).unwrap();
@@ -424,7 +432,26 @@ fn bad_frames() -> Vec<(FrameHeader, Vec<u8>, fn(&ProtocolError) -> bool)> {
     // consistent length and checksum, but the worker id length (16) points past the end
     let inner = b"\x01\x00\x10\x00ab".to_vec();
     let inner_h = FrameHeader::for_payload(MessageKind::Request, &inner);
+    // a worker of the protocol before heartbeats (version 2)
+    let mut version_2 = good_h;
+    version_2.version = 2;
+    // a heartbeat whose job id is not one
+    let beat = b"\x03\x00rawnot a job".to_vec();
+    let beat_h = FrameHeader::for_payload(MessageKind::Heartbeat, &beat);
     vec![
+        (version_2, good_p.clone(), |e| {
+            matches!(e, ProtocolError::VersionMismatch { theirs: 2, ours }
+                if *ours == PROTOCOL_VERSION)
+        }),
+        (beat_h, beat, |e| {
+            matches!(
+                e,
+                ProtocolError::Malformed {
+                    what: "heartbeat job id",
+                    ..
+                }
+            )
+        }),
         (garbage_h, b"\xff\x00\x13".to_vec(), |e| {
             matches!(e, ProtocolError::BadMagic { .. })
         }),
@@ -559,7 +586,7 @@ fn sigkill_mid_job_is_noticed() {
         }
     };
     assert_eq!(req.worker_id(), "victim");
-    bus.reply(req, ReplyRef::Job(b"slow job")).unwrap();
+    bus.reply(req, job_reply(b"slow job")).unwrap();
     let nodes = bus.worker_nodes().unwrap();
     assert_eq!(nodes.len(), 1);
     assert_eq!(nodes[0].liveness, NodeLiveness::Alive);
@@ -704,7 +731,7 @@ fn sigint_finishes_the_job_then_shuts_down() {
             continue;
         };
         if !gave {
-            bus.reply(req, ReplyRef::Job(&job)).unwrap();
+            bus.reply(req, job_reply(&job)).unwrap();
             gave = true;
             std::thread::sleep(Duration::from_millis(200));
             signal(w.pid(), "-INT");
@@ -735,14 +762,14 @@ fn bench() {
     // Empty job → worker → empty result: one request/reply round trip per job.
     let mut req = recv(&bus);
     for _ in 0..200 {
-        bus.reply(req, ReplyRef::Job(b"")).unwrap();
+        bus.reply(req, job_reply(b"")).unwrap();
         req = recv(&bus);
     }
     let n = 5000;
     let mut samples = Vec::with_capacity(n);
     for _ in 0..n {
         let t = Instant::now();
-        bus.reply(req, ReplyRef::Job(b"")).unwrap();
+        bus.reply(req, job_reply(b"")).unwrap();
         req = recv(&bus);
         samples.push(t.elapsed());
     }
@@ -759,7 +786,7 @@ fn bench() {
     // the difference is the coordinator's wake-up cost.
     let t = Instant::now();
     for _ in 0..n {
-        bus.reply(req, ReplyRef::Job(b"")).unwrap();
+        bus.reply(req, job_reply(b"")).unwrap();
         req = loop {
             if let Some(Incoming::Request(r)) = bus.try_recv().unwrap() {
                 break r;
@@ -783,7 +810,7 @@ fn bench() {
     let m = 300;
     let t = Instant::now();
     for _ in 0..m {
-        bus.reply(req, ReplyRef::Job(&job)).unwrap();
+        bus.reply(req, job_reply(&job)).unwrap();
         req = recv(&bus);
         assert_eq!(req.previous().map(<[u8]>::len), Some(1 << 20));
     }

@@ -37,7 +37,8 @@ struct Args {
     /// Test only: a job holding a run of this seed fails with an injected error.
     #[arg(long, hide = true)]
     test_fail_seed: Option<u64>,
-    /// Test only: a job holding a run of this seed hangs (until a second signal).
+    /// Test only: a job holding a run of this seed hangs (until a second signal), sending no
+    /// heartbeats.
     #[arg(long, hide = true)]
     test_hang_seed: Option<u64>,
     /// Test only: spoil the first result sent: `garbage` (random bytes) or `truncated` (cut
@@ -127,7 +128,6 @@ fn work(bus: &WorkerBus, args: &Args, wait: Duration) -> Result<(), BusError> {
 /// Runs one job; the encoded outcome, or None if a second signal stopped it.
 fn execute(bytes: &[u8], bus: &WorkerBus, args: &Args) -> Option<Vec<u8>> {
     let start = Instant::now();
-    let stop = || bus.termination_signals() >= 2;
     let (job_id, results) = match decode_payload::<Job>("job", bytes) {
         Err(e) => (
             String::new(),
@@ -135,10 +135,18 @@ fn execute(bytes: &[u8], bus: &WorkerBus, args: &Args) -> Option<Vec<u8>> {
         ),
         Ok(job) => {
             let has_seed = |k: Option<u64>| k.is_some_and(|k| job.runs.iter().any(|r| r.seed == k));
+            // Polled between runs (tabular jobs) and every 256 ticks (DQN): it sends the
+            // job's heartbeats when they are due (`keep_alive` throttles them to the job's
+            // interval). One run takes at most tens of seconds, so a heartbeat is late by
+            // that much at worst: far within the default lease of 900 s (heartbeats every
+            // 30 s), and the lease of a long job is renewed on time. It stops the job on a second signal, or when a heartbeat failed (the
+            // coordinator is gone or refused it).
+            let stop = || !bus.keep_alive(&job.id) || bus.termination_signals() >= 2;
             let results = if has_seed(args.test_fail_seed) {
                 Err("injected failure (--test-fail-seed)".to_string())
             } else if has_seed(args.test_hang_seed) {
-                while !stop() {
+                // A hung worker: no heartbeats, so its lease runs out.
+                while bus.termination_signals() < 2 {
                     std::thread::sleep(Duration::from_millis(20));
                 }
                 return None;

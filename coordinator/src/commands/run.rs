@@ -27,7 +27,11 @@ pub struct RunArgs {
     /// Override a sweep-file value, e.g. --set seeds=50 --set store=runs/x.sqlite.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
-    /// Seconds a job may be out before its worker is presumed hung and the job requeued.
+    /// Seconds of a job's lease (at least 1). A worker running a job renews its lease with a
+    /// heartbeat every quarter lease (at most every 30 s), so a long job keeps its worker; a
+    /// worker that sends neither result nor heartbeat for a whole lease (hung, stopped, or
+    /// starved of CPU that long) is presumed hung: a local one is killed, the job requeued
+    /// and the attempt counted.
     #[arg(long, default_value_t = 900.0)]
     pub lease_seconds: f64,
     /// Failed attempts after which a job is recorded as failed.

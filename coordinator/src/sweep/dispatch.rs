@@ -7,6 +7,12 @@
 //! runs out loses its job back to the queue (the attempt counts); a job failing
 //! `max_attempts` times is recorded as failed and the sweep goes on without it.
 //!
+//! Leases: a job is leased for `lease`, and the worker running it sends a heartbeat every
+//! [`heartbeat_interval`] (the interval comes with the job); each heartbeat for the job the
+//! worker holds moves the deadline to a full `lease` from now, in memory and in the store
+//! (`renew_lease`). So the lease runs out only for a worker that sent no heartbeat for a whole
+//! lease: hung, stopped (SIGSTOP) or starved of CPU for that long, however long its job is.
+//!
 //! A result is checked against the store's job it names, not against what its sender was
 //! given: a correct result for a pending or leased job is taken whoever sends it (a worker
 //! of an earlier coordinator, one whose lease ran out). A result refused for the worker's
@@ -37,12 +43,27 @@ use crate::sweep::workers::LocalWorkers;
 /// one process are a broken worker, which would otherwise take and spoil job after job.
 pub const MAX_REFUSED_RESULTS: u32 = 3;
 
+/// Longest interval between a worker's heartbeats: one SQLite commit per heartbeat is nothing
+/// at this rate, and a worker that stops beating is seen within a lease anyway.
+pub const MAX_HEARTBEAT_INTERVAL: Duration = Duration::from_secs(30);
+
+/// How often a worker sends a heartbeat while it runs a job of a `lease`: a quarter of the
+/// lease, at most [`MAX_HEARTBEAT_INTERVAL`] (900 s: every 30 s; the tests' 1 s: every 250 ms),
+/// so that three heartbeats may be late or lost before the lease runs out. At least 1 ms
+/// (0 on the wire means "send none").
+pub fn heartbeat_interval(lease: Duration) -> Duration {
+    (lease / 4)
+        .min(MAX_HEARTBEAT_INTERVAL)
+        .max(Duration::from_millis(1))
+}
+
 #[derive(Debug, Clone)]
 pub struct DispatchOptions {
     /// Worker processes to start on this machine (0: wait for workers started by hand).
     pub workers: usize,
     pub worker_exe: PathBuf,
-    /// How long a job may be out before its worker is presumed hung.
+    /// How long a job may be out without a heartbeat from its worker before the worker is
+    /// presumed hung.
     pub lease: Duration,
     /// Failed attempts after which a job is recorded as failed.
     pub max_attempts: u32,
@@ -231,6 +252,9 @@ impl<'a> Dispatcher<'a> {
                 "its connection is gone (the process died, another took its id)",
             )?;
         }
+        if let Some(job_id) = req.heartbeat().map(str::to_owned) {
+            return self.renew(req, &worker, &job_id);
+        }
         let fault = match req.previous() {
             Some(bytes) => {
                 let outcome = decode_payload::<JobOutcome>("job outcome", bytes);
@@ -279,14 +303,15 @@ impl<'a> Dispatcher<'a> {
                 continue;
             };
             let deadline = Instant::now() + self.options.lease;
-            // A parked job is leased in the store already (see `parked`).
-            if !parked
-                && !self.store.lease(
-                    &job_id,
-                    &worker,
-                    now_ms() + self.options.lease.as_millis() as i64,
-                )?
-            {
+            let deadline_ms = now_ms() + self.options.lease.as_millis() as i64;
+            // A parked job is leased in the store already (see `parked`): the lease moves to
+            // this worker, whose heartbeats renew it.
+            let leased = if parked {
+                self.store.hand_over_lease(&job_id, &worker, deadline_ms)?
+            } else {
+                self.store.lease(&job_id, &worker, deadline_ms)?
+            };
+            if !leased {
                 continue; // done or failed meanwhile
             }
             let bytes = encode_payload("job", &job)?;
@@ -300,7 +325,17 @@ impl<'a> Dispatcher<'a> {
                     deadline,
                 },
             );
-            return Ok(self.bus.reply(req, ReplyRef::Job(&bytes))?);
+            let heartbeat_ms = heartbeat_interval(self.options.lease)
+                .as_millis()
+                .try_into()
+                .unwrap_or(u32::MAX);
+            return Ok(self.bus.reply(
+                req,
+                ReplyRef::Job {
+                    job: &bytes,
+                    heartbeat_ms,
+                },
+            )?);
         }
         let reply = if self.out.is_empty() {
             ReplyRef::Shutdown
@@ -308,6 +343,39 @@ impl<'a> Dispatcher<'a> {
             ReplyRef::Wait
         };
         Ok(self.bus.reply(req, reply)?)
+    }
+
+    /// Answers a heartbeat: `worker` is alive and runs `job_id`. If it holds that job (on
+    /// this connection), its lease is a full lease from now again, in memory and in the store;
+    /// otherwise (its lease ran out, the job is done or given to another) it is told `Lost`,
+    /// and a result it sends later is judged like any other (taken while the job is open).
+    fn renew(&mut self, req: PendingRequest, worker: &str, job_id: &str) -> Result<()> {
+        let holds = self
+            .out
+            .get(worker)
+            .is_some_and(|o| o.job_id == job_id && o.client == req.client());
+        let renewed = holds
+            && self.store.renew_lease(
+                job_id,
+                worker,
+                now_ms() + self.options.lease.as_millis() as i64,
+            )?;
+        if renewed {
+            let out = self.out.get_mut(worker).expect("checked");
+            out.deadline = Instant::now() + self.options.lease;
+            return Ok(self.bus.reply(req, ReplyRef::Renewed)?);
+        }
+        let why = if holds {
+            format!("the store does not lease job {} to it", short(job_id))
+        } else {
+            format!(
+                "it does not hold job {} (its lease ran out, or the job is done)",
+                short(job_id)
+            )
+        };
+        self.progress
+            .log(&format!("heartbeat of worker {worker} not renewed: {why}"));
+        Ok(self.bus.reply(req, ReplyRef::Lost(&why))?)
     }
 
     /// Takes the outcome `worker` sent. Returns why, when the worker is at fault (its result
@@ -513,8 +581,8 @@ impl<'a> Dispatcher<'a> {
             self.lose(
                 &w,
                 &format!(
-                    "no result within the lease of {} s (hung?)",
-                    self.options.lease.as_secs()
+                    "no result within the lease of {} s, and no heartbeat renewed it (hung?)",
+                    self.options.lease.as_secs_f64()
                 ),
             )?;
         }
@@ -535,6 +603,13 @@ impl<'a> Dispatcher<'a> {
                 break;
             }
             match self.bus.recv(Duration::from_millis(50))? {
+                Some(Incoming::Request(req)) if req.heartbeat().is_some() => {
+                    // Every job is done, failed or abandoned by now: nothing is held.
+                    self.bus.reply(
+                        req,
+                        ReplyRef::Lost("the sweep is ending: no job is leased any more"),
+                    )?;
+                }
                 Some(Incoming::Request(req)) => {
                     let worker = req.worker_id().to_string();
                     if let Some(bytes) = req.previous()
