@@ -224,6 +224,59 @@ fn a_hung_worker_is_killed_when_its_lease_runs_out() {
     assert!(status(&store).contains(", 5 failed"));
 }
 
+/// Jobs of several seconds (24 seeds a job, 600 blocks: 1 to 7 s each on this machine), of
+/// runs of tens of milliseconds: each run is followed by a `should_stop` poll, which sends the
+/// heartbeats.
+const LONG_JOBS: &[&str] = &[
+    "--set",
+    "seeds=24",
+    "--set",
+    "seeds_per_job=24",
+    "--set",
+    "protocol.blocks=600",
+];
+
+#[test]
+fn jobs_longer_than_the_lease_keep_their_workers_by_heartbeats() {
+    let dir = scratch("long-jobs");
+    let store = dir.join("long.sqlite");
+    let mut args = vec!["--workers", "2", "--no-report", "--lease-seconds", "1"];
+    args.extend_from_slice(LONG_JOBS);
+    let o = run(&small(&store, &args));
+    assert!(o.status.success(), "{}", text(&o));
+    let err = String::from_utf8_lossy(&o.stderr);
+    for fault in [
+        "within the lease",
+        "died",
+        "back to the queue",
+        "not renewed",
+        "giving up",
+    ] {
+        assert!(!err.contains(fault), "{fault:?} in:\n{err}");
+    }
+    // Every job done on its first attempt, and some took several leases.
+    let db = rusqlite::Connection::open(&store).unwrap();
+    let jobs: Vec<(String, u32, f64, Option<String>)> = db
+        .prepare("SELECT state, attempts, seconds, last_error FROM jobs")
+        .unwrap()
+        .query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)))
+        .unwrap()
+        .collect::<Result<_, _>>()
+        .unwrap();
+    assert_eq!(jobs.len(), 5);
+    for (state, attempts, _, error) in &jobs {
+        assert_eq!(
+            (state.as_str(), *attempts, error),
+            ("done", 0, &None),
+            "{jobs:?}"
+        );
+    }
+    let longest = jobs.iter().map(|j| j.2).fold(0.0, f64::max);
+    assert!(longest >= 3.0, "the longest job took {longest} s: {jobs:?}");
+    drop(db);
+    assert_eq!(digest(&store), reference(&dir, LONG_JOBS));
+}
+
 #[test]
 fn a_changed_config_is_refused_with_the_keys_that_differ() {
     let dir = scratch("changed");
