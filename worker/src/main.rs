@@ -125,7 +125,8 @@ fn work(bus: &WorkerBus, args: &Args, wait: Duration) -> Result<(), BusError> {
     Ok(())
 }
 
-/// Runs one job; the encoded outcome, or None if a second signal stopped it.
+/// Runs one job; the encoded outcome, or None if a second signal or a failed heartbeat
+/// stopped it.
 fn execute(bytes: &[u8], bus: &WorkerBus, args: &Args) -> Option<Vec<u8>> {
     let start = Instant::now();
     let (job_id, results) = match decode_payload::<Job>("job", bytes) {
@@ -139,8 +140,9 @@ fn execute(bytes: &[u8], bus: &WorkerBus, args: &Args) -> Option<Vec<u8>> {
             // job's heartbeats when they are due (`keep_alive` throttles them to the job's
             // interval). One run takes at most tens of seconds, so a heartbeat is late by
             // that much at worst: far within the default lease of 900 s (heartbeats every
-            // 30 s), and the lease of a long job is renewed on time. It stops the job on a second signal, or when a heartbeat failed (the
-            // coordinator is gone or refused it).
+            // 30 s), and the lease of a long job is renewed on time. It stops the job on a
+            // second signal, or when a heartbeat failed (the coordinator is gone or refused
+            // it).
             let stop = || !bus.keep_alive(&job.id) || bus.termination_signals() >= 2;
             let results = if has_seed(args.test_fail_seed) {
                 Err("injected failure (--test-fail-seed)".to_string())
