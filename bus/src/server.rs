@@ -30,7 +30,7 @@ use std::time::{Duration, Instant};
 use iceoryx2::active_request::ActiveRequest;
 use iceoryx2::identifiers::UniqueClientId;
 use iceoryx2::node::NodeView;
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::server::Server;
 use iceoryx2::prelude::*;
@@ -391,11 +391,13 @@ impl CoordinatorBus {
                 return Ok(None);
             }
             let slice = (deadline - now).min(SIGNAL_POLL);
-            if let Err(e) = self.requests.timed_wait(|_| {}, slice) {
-                if self.poll_signal() {
-                    return Ok(None);
-                }
-                return Err(ipc("waiting for requests")(e));
+            match self.requests.timed_wait(|_| {}, slice) {
+                Ok(_) => {}
+                Err(_) if self.poll_signal() => return Ok(None),
+                // A signal that is not a termination request interrupted the wait: SIGCONT
+                // after a stop (Ctrl-Z and `fg`, Slurm's suspend and resume). Wait on.
+                Err(ListenerWaitError::InterruptSignal) => {}
+                Err(e) => return Err(ipc("waiting for requests")(e)),
             }
         }
     }

@@ -651,3 +651,27 @@ fn a_flood_of_bad_frames_is_logged_a_few_times() {
     );
     assert!(log.contains(&format!("{n} requests refused")), "{log}");
 }
+
+/// A coordinator stopped and continued (Ctrl-Z and `fg`, `kill -STOP`/`-CONT`, Slurm's
+/// `scontrol suspend`/`resume`) goes on: SIGCONT interrupts its wait for requests, which is
+/// not a termination signal. (It exited 2 with "iceoryx2 failed while waiting for requests:
+/// InterruptSignal", found when a paper-scale sweep was paused for a benchmark.)
+#[test]
+fn a_coordinator_stopped_and_continued_finishes_the_sweep() {
+    let store = scratch("stop-continue").join("s.sqlite");
+    let started = start(&sweep_args(
+        &store,
+        SLOW,
+        &["--workers", "2", "--no-report"],
+    ));
+    let pid = started.child.id() as i32;
+    for _ in 0..10 {
+        std::thread::sleep(Duration::from_millis(150));
+        kill(pid, "STOP");
+        std::thread::sleep(Duration::from_millis(50));
+        kill(pid, "CONT");
+    }
+    let (status, log) = started.finish();
+    assert!(status.success(), "{log}");
+    assert_eq!(digest(&store), reference(SLOW));
+}
