@@ -5,6 +5,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 
+use indoor::agents::{AgentSpec, Algorithm, DqnParams};
 use indoor::plan::{Job, Plan, Sweep};
 use indoor::run::{Protocol, RunSpec};
 use indoor_dqn::run_any_job as run_job;
@@ -54,34 +55,52 @@ pub fn estimate_per_seed(sweep: &Sweep, plan: &Plan) -> Result<(BTreeMap<String,
             .filter(|j| j.runs[0].train.layout == layout)
             .collect();
         let first_seed = jobs[0].runs[0].seed;
-        let sample: Vec<_> = jobs[0]
+        let (dqn, tabular): (Vec<RunSpec>, Vec<RunSpec>) = jobs[0]
             .runs
             .iter()
             .filter(|r| r.seed < first_seed + SEEDS)
             .cloned()
-            .collect();
-        let time = |blocks: usize| -> Result<f64> {
-            let runs: Vec<_> = sample
-                .iter()
-                .map(|r| RunSpec {
-                    protocol: Protocol {
-                        blocks,
-                        ..r.protocol
-                    },
-                    ..r.clone()
-                })
-                .collect();
+            .partition(|r| matches!(r.agent.algorithm, Algorithm::Dqn(_)));
+        let time = |runs: &[RunSpec]| -> Result<f64> {
             let start = Instant::now();
-            run_job(&runs, &|| false)?;
+            run_job(runs, &|| false)?;
             Ok(start.elapsed().as_secs_f64())
         };
-        let (t_short, t_long) = (time(short)?, time(long)?);
-        let per_block = ((t_long - t_short) / (long - short) as f64).max(0.0);
-        let setup = (t_short - per_block * short as f64).max(0.0);
-        let sampled_seeds = sample.iter().map(|r| r.seed).max().unwrap_or(0) - first_seed + 1;
-        let per_seed = (setup + per_block * sweep.protocol.blocks as f64) / sampled_seeds as f64;
+        let mut seconds = 0.0;
+        if !tabular.is_empty() {
+            let with_blocks = |blocks: usize| -> Vec<RunSpec> {
+                tabular
+                    .iter()
+                    .map(|r| RunSpec {
+                        protocol: Protocol {
+                            blocks,
+                            ..r.protocol
+                        },
+                        ..r.clone()
+                    })
+                    .collect()
+            };
+            let (t_short, t_long) = (time(&with_blocks(short))?, time(&with_blocks(long))?);
+            let per_block = ((t_long - t_short) / (long - short) as f64).max(0.0);
+            let setup = (t_short - per_block * short as f64).max(0.0);
+            seconds += setup + per_block * sweep.protocol.blocks as f64;
+            timed += 2 * tabular.len();
+        }
+        if !dqn.is_empty() {
+            seconds += dqn_seconds(&dqn, &time)?;
+            timed += dqn.len();
+        }
+        let sampled_seeds = jobs[0]
+            .runs
+            .iter()
+            .map(|r| r.seed)
+            .filter(|&k| k < first_seed + SEEDS)
+            .max()
+            .unwrap_or(0)
+            - first_seed
+            + 1;
+        let per_seed = seconds / sampled_seeds as f64;
         out.insert(layout.to_string(), per_seed);
-        timed += 2 * sample.len();
         eprintln!(
             "  {layout}: {} jobs, about {:.2} s a seed on one core",
             jobs.len(),
@@ -89,4 +108,99 @@ pub fn estimate_per_seed(sweep: &Sweep, plan: &Plan) -> Result<(BTreeMap<String,
         );
     }
     Ok((out, timed))
+}
+
+/// Seconds DQN runs take with their own protocols, from their first steps. A DQN run costs
+/// its network's work per agent step, so it is timed over a few episodes with learning from
+/// the first minibatch on (as most of a run learns), and scaled by the episodes of the
+/// whole protocol at the length the timed episodes had. Timing the tabular way (2 and 12
+/// blocks of the protocol) would itself take hours: the supplement's blocks are 100
+/// episodes of tens of agent steps a second.
+fn dqn_seconds(runs: &[RunSpec], time: &dyn Fn(&[RunSpec]) -> Result<f64>) -> Result<f64> {
+    const EPISODES: usize = 3;
+    let episodes = |p: &Protocol, targets: usize| {
+        (p.blocks * (p.train_episodes_per_block + p.test_episodes * targets)) as f64
+    };
+    let short: Vec<RunSpec> = runs
+        .iter()
+        .map(|r| {
+            let Algorithm::Dqn(p) = r.agent.algorithm else {
+                unreachable!("only DQN runs are timed here")
+            };
+            RunSpec {
+                protocol: Protocol {
+                    blocks: 1,
+                    train_episodes_per_block: EPISODES,
+                    test_episodes: 1,
+                    ..r.protocol
+                },
+                agent: AgentSpec::dqn(DqnParams {
+                    learning_starts: p.batch_size,
+                    ..p
+                }),
+                ..r.clone()
+            }
+        })
+        .collect();
+    let seconds = time(&short)?;
+    let (timed, whole): (f64, f64) = runs.iter().zip(&short).fold((0.0, 0.0), |(t, w), (r, s)| {
+        (
+            t + episodes(&s.protocol, s.targets.len()),
+            w + episodes(&r.protocol, r.targets.len()),
+        )
+    });
+    Ok(seconds * whole / timed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A DQN run is timed over 3 training and 1 test episode per target, learning from its
+    /// first minibatch, and the time is scaled by the episodes of its whole protocol.
+    #[test]
+    fn dqn_runs_are_timed_briefly_and_scaled_to_their_protocol() {
+        let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/dqn.toml");
+        let text = std::fs::read_to_string(file).unwrap();
+        let sweep = indoor::plan::parse_sweep("dqn.toml", &text, &[], &|name| {
+            indoor::layout::builtin(name)
+                .map(String::from)
+                .ok_or_else(|| name.to_string())
+        })
+        .unwrap();
+        let plan = sweep.plan();
+        let runs: Vec<RunSpec> = plan.jobs[0].runs.iter().take(3).cloned().collect();
+        let timed = std::cell::RefCell::new(Vec::new());
+        let seconds = dqn_seconds(&runs, &|short| {
+            timed.borrow_mut().extend_from_slice(short);
+            Ok(2.0)
+        })
+        .unwrap();
+        let timed = timed.into_inner();
+        assert_eq!(timed.len(), runs.len());
+        let (mut whole, mut short) = (0, 0);
+        for (t, r) in timed.iter().zip(&runs) {
+            let Algorithm::Dqn(p) = t.agent.algorithm else {
+                panic!("a DQN run")
+            };
+            assert_eq!(p.learning_starts, p.batch_size);
+            let (pt, pr) = (t.protocol, r.protocol);
+            assert_eq!(
+                (pt.blocks, pt.train_episodes_per_block, pt.test_episodes),
+                (1, 3, 1)
+            );
+            assert_eq!(pt.max_steps, pr.max_steps);
+            // The supplement's protocol: 100 blocks of 100 training episodes, 10 tests each.
+            assert_eq!(
+                (pr.blocks, pr.train_episodes_per_block, pr.test_episodes),
+                (100, 100, 10)
+            );
+            short += 3 + t.targets.len();
+            whole += 100 * (100 + 10 * r.targets.len());
+        }
+        assert!(
+            (seconds - 2.0 * whole as f64 / short as f64).abs() < 1e-9,
+            "{seconds}"
+        );
+    }
 }
