@@ -124,8 +124,12 @@ fn dqn_seconds(runs: &[RunSpec], time: &dyn Fn(&[RunSpec]) -> Result<f64>) -> Re
     let short: Vec<RunSpec> = runs
         .iter()
         .map(|r| {
-            let Algorithm::Dqn(p) = r.agent.algorithm else {
-                unreachable!("only DQN runs are timed here")
+            let agent = match r.agent.algorithm {
+                Algorithm::Dqn(p) => AgentSpec::dqn(DqnParams {
+                    learning_starts: p.batch_size,
+                    ..p
+                }),
+                _ => r.agent,
             };
             RunSpec {
                 protocol: Protocol {
@@ -134,10 +138,7 @@ fn dqn_seconds(runs: &[RunSpec], time: &dyn Fn(&[RunSpec]) -> Result<f64>) -> Re
                     test_episodes: 1,
                     ..r.protocol
                 },
-                agent: AgentSpec::dqn(DqnParams {
-                    learning_starts: p.batch_size,
-                    ..p
-                }),
+                agent,
                 ..r.clone()
             }
         })
