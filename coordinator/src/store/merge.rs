@@ -435,11 +435,5 @@ fn fill(tmp: &Path, shards: &[&ShardStore]) -> Result<()> {
         .at(tmp)?;
     }
     tx.commit().at(tmp)?;
-    conn.close().map_err(|(_, e)| sql_error(tmp, e))?;
-    File::open(tmp)
-        .and_then(|f| f.sync_all())
-        .map_err(|source| StoreError::Io {
-            path: tmp.to_path_buf(),
-            source,
-        })
+    super::open::close_and_sync(conn, tmp)
 }

@@ -281,6 +281,12 @@ pub(super) fn build(tmp: &Path, init: &SweepInit) -> Result<()> {
         .at(tmp)?;
     }
     tx.commit().at(tmp)?;
+    close_and_sync(conn, tmp)
+}
+
+/// Closes the connection of a store being made at `tmp` and syncs the file to disk, before
+/// it is linked into place.
+pub(super) fn close_and_sync(conn: Connection, tmp: &Path) -> Result<()> {
     conn.close().map_err(|(_, e)| sql_error(tmp, e))?;
     File::open(tmp)
         .and_then(|f| f.sync_all())

@@ -308,15 +308,12 @@ impl Store {
                 columns.join(", ")
             );
             let mut stmt = self.conn.prepare(&sql).at(&self.path)?;
-            let mut rows = stmt.query([]).at(&self.path)?;
-            let mut n: u64 = 0;
-            while let Some(row) = rows.next().at(&self.path)? {
-                for i in 0..columns.len() {
-                    blob::hash_value(&mut h, row.get_ref(i).at(&self.path)?);
-                }
-                n += 1;
-            }
-            h.update(&n.to_le_bytes());
+            hash_rows(
+                &mut h,
+                stmt.query([]).at(&self.path)?,
+                columns.len(),
+                &self.path,
+            )?;
         }
         Ok(h.finalize().to_hex().to_string())
     }
@@ -345,17 +342,28 @@ pub(super) fn job_checksum(conn: &Connection, path: &Path, job_id: &str) -> Resu
             columns.join(", ")
         );
         let mut stmt = conn.prepare_cached(&sql).at(path)?;
-        let mut rows = stmt.query([job_id]).at(path)?;
-        let mut n: u64 = 0;
-        while let Some(row) = rows.next().at(path)? {
-            for i in 0..columns.len() {
-                blob::hash_value(&mut h, row.get_ref(i).at(path)?);
-            }
-            n += 1;
-        }
-        h.update(&n.to_le_bytes());
+        hash_rows(&mut h, stmt.query([job_id]).at(path)?, columns.len(), path)?;
     }
     Ok(h.finalize().to_hex().to_string())
+}
+
+/// Hashes every value of `rows` (their first `columns` columns, as the digest hashes a
+/// value), then the row count: the one encoding of the digest and the job checksums.
+fn hash_rows(
+    h: &mut blake3::Hasher,
+    mut rows: rusqlite::Rows<'_>,
+    columns: usize,
+    path: &Path,
+) -> Result<()> {
+    let mut n: u64 = 0;
+    while let Some(row) = rows.next().at(path)? {
+        for i in 0..columns {
+            blob::hash_value(h, row.get_ref(i).at(path)?);
+        }
+        n += 1;
+    }
+    h.update(&n.to_le_bytes());
+    Ok(())
 }
 
 /// The check of [`Store::verify_results`] on a connection (inside the caller's transaction).
