@@ -41,21 +41,10 @@ fn cluster() -> bool {
     false
 }
 
-/// The quick sweep shrunk to test size (as tests/tests/sweep.rs's `small`), stored at `store`.
+/// The quick sweep shrunk to test size ([`indoor_tests::small_run`]'s arguments without its
+/// `run`, for `slurm submit` and `run --shard`), stored at `store`.
 fn small(store: &str, extra: &[&str]) -> Vec<String> {
-    let mut args: Vec<String> = vec![
-        quick().display().to_string(),
-        "--set".into(),
-        format!("store={store}"),
-        "--set".into(),
-        "seeds=6".into(),
-        "--set".into(),
-        "seeds_per_job=2".into(),
-        "--set".into(),
-        "protocol.blocks=6".into(),
-    ];
-    args.extend(extra.iter().map(|s| s.to_string()));
-    args
+    indoor_tests::small_run(&quick(), Path::new(store), extra).split_off(1)
 }
 
 /// A sweep long enough (about 5 s a shard on one CPU) to requeue a task in the middle.
