@@ -158,6 +158,17 @@ pub fn wait_until(limit: Duration, mut ok: impl FnMut() -> bool) -> bool {
     false
 }
 
+/// Overrides that make a sweep's jobs long (10 seeds of 100 blocks): long enough to kill,
+/// interrupt or resume a sweep in the middle of its jobs.
+pub const SLOW_SWEEP: &[&str] = &[
+    "--set",
+    "protocol.blocks=100",
+    "--set",
+    "seeds=40",
+    "--set",
+    "seeds_per_job=10",
+];
+
 /// `indoor run CONFIG` shrunk to test size (6 seeds, 2 a job, 6 blocks) with its store at
 /// `store`, then `extra` arguments: the sweep the fault tests run and compare by digest.
 pub fn small_run(config: &Path, store: &Path, extra: &[&str]) -> Vec<String> {

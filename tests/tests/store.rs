@@ -13,7 +13,7 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::Duration;
 
 use indoor::exit::Exit;
-use indoor_tests::{quick, small_run as small, spawn, text};
+use indoor_tests::{SLOW_SWEEP, quick, small_run as small, spawn, text};
 
 fn indoor() -> PathBuf {
     indoor_tests::indoor()
@@ -22,15 +22,6 @@ fn indoor() -> PathBuf {
 fn scratch(name: &str) -> PathBuf {
     indoor_tests::scratch("store", name)
 }
-
-const SLOW: &[&str] = &[
-    "--set",
-    "protocol.blocks=100",
-    "--set",
-    "seeds=40",
-    "--set",
-    "seeds_per_job=10",
-];
 
 fn run(args: &[String]) -> Output {
     indoor_tests::run(&indoor(), args)
@@ -224,12 +215,12 @@ fn wait_opened(child: &mut Child) -> std::io::BufReader<std::process::ChildStder
 #[test]
 fn a_second_coordinator_through_a_hard_link_or_a_symlink_is_refused() {
     let dir = scratch("lock");
-    let (_, want) = finished(&dir, "reference.sqlite", SLOW);
+    let (_, want) = finished(&dir, "reference.sqlite", SLOW_SWEEP);
     let store = dir.join("a.sqlite");
     let args = small(
         &quick(),
         &store,
-        &[&["--workers", "2", "--no-report"], SLOW].concat(),
+        &[&["--workers", "2", "--no-report"], SLOW_SWEEP].concat(),
     );
     let mut first = spawn(&indoor(), &args);
     let stderr = wait_opened(&mut first);
@@ -246,7 +237,7 @@ fn a_second_coordinator_through_a_hard_link_or_a_symlink_is_refused() {
         let o = run(&small(
             &quick(),
             path,
-            &[&["--workers", "1", "--no-report"], SLOW].concat(),
+            &[&["--workers", "1", "--no-report"], SLOW_SWEEP].concat(),
         ));
         assert_eq!(code(&o), exit(Exit::BadInput), "{how}: {}", text(&o));
         let err = String::from_utf8_lossy(&o.stderr);

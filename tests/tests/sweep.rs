@@ -7,7 +7,8 @@ use std::time::Duration;
 
 use indoor::exit::Exit;
 use indoor_tests::{
-    children, digest, jobs_done as done, kill, quick, spawn as spawn_exe, status, text, wait_until,
+    SLOW_SWEEP, children, digest, jobs_done as done, kill, quick, spawn as spawn_exe, status, text,
+    wait_until,
 };
 
 /// The quick sweep shrunk to test size, stored at `store`.
@@ -31,15 +32,6 @@ fn run(args: &[String]) -> Output {
 fn spawn(args: &[String]) -> Child {
     spawn_exe(&indoor(), args)
 }
-
-const SLOW: &[&str] = &[
-    "--set",
-    "protocol.blocks=100",
-    "--set",
-    "seeds=40",
-    "--set",
-    "seeds_per_job=10",
-];
 
 /// The reference: the small sweep with 2 workers, uninterrupted.
 fn reference(dir: &Path, extra: &[&str]) -> String {
@@ -91,11 +83,11 @@ fn digest_is_the_same_for_one_and_three_workers() {
 #[test]
 fn killed_workers_lose_nothing() {
     let dir = scratch("sigkill-worker");
-    let want = reference(&dir, SLOW);
+    let want = reference(&dir, SLOW_SWEEP);
     let store = dir.join("killed.sqlite");
     let child = spawn(&small(
         &store,
-        &[&["--workers", "2", "--no-report"], SLOW].concat(),
+        &[&["--workers", "2", "--no-report"], SLOW_SWEEP].concat(),
     ));
     let pid = child.id();
     assert!(
@@ -120,11 +112,11 @@ fn killed_workers_lose_nothing() {
 #[test]
 fn a_killed_sweep_resumes_to_the_same_digest() {
     let dir = scratch("sigkill-all");
-    let want = reference(&dir, SLOW);
+    let want = reference(&dir, SLOW_SWEEP);
     let store = dir.join("resumed.sqlite");
     let child = spawn(&small(
         &store,
-        &[&["--workers", "2", "--no-report"], SLOW].concat(),
+        &[&["--workers", "2", "--no-report"], SLOW_SWEEP].concat(),
     ));
     let pgid = child.id() as i32;
     assert!(
@@ -137,7 +129,7 @@ fn a_killed_sweep_resumes_to_the_same_digest() {
     assert!(!o.status.success());
     let o = run(&small(
         &store,
-        &[&["--workers", "2", "--no-report"], SLOW].concat(),
+        &[&["--workers", "2", "--no-report"], SLOW_SWEEP].concat(),
     ));
     assert!(o.status.success(), "{}", text(&o));
     assert!(
@@ -346,11 +338,11 @@ fn spoiled_results_are_refused_and_nothing_is_lost() {
 #[test]
 fn a_worker_of_another_protocol_version_is_refused_and_the_sweep_completes() {
     let dir = scratch("version");
-    let want = reference(&dir, SLOW);
+    let want = reference(&dir, SLOW_SWEEP);
     let store = dir.join("v.sqlite");
     let (mut child, id, stderr) = spawn_with_id(&small(
         &store,
-        &[&["--workers", "1", "--no-report"], SLOW].concat(),
+        &[&["--workers", "1", "--no-report"], SLOW_SWEEP].concat(),
     ));
     let worker = indoor_tests::worker();
     let bad = Command::new(worker)
@@ -439,10 +431,13 @@ fn workers_started_by_hand_serve_a_sweep() {
 #[test]
 fn ctrl_c_finishes_the_jobs_in_flight_and_resumes_later() {
     let dir = scratch("ctrl-c");
-    let want = reference(&dir, SLOW);
+    let want = reference(&dir, SLOW_SWEEP);
     for signals in [1, 2] {
         let store = dir.join(format!("c{signals}.sqlite"));
-        let args = small(&store, &[&["--workers", "2", "--no-report"], SLOW].concat());
+        let args = small(
+            &store,
+            &[&["--workers", "2", "--no-report"], SLOW_SWEEP].concat(),
+        );
         let (mut child, _, stderr) = spawn_with_id(&args);
         assert!(
             wait_until(Duration::from_secs(30), || done(&store) >= 1),
