@@ -11,6 +11,7 @@ use indoor::mdp::Mdp;
 use indoor::noise::World;
 use indoor::run::{Protocol, RunSpec, WorldSpec, Worlds, run};
 use indoor::seed;
+use indoor_tests::world;
 use rand::RngExt;
 use rayon::prelude::*;
 
@@ -204,15 +205,6 @@ fn greedy_breaks_ties_uniformly() {
     assert_eq!(counts[0], 0);
     for &c in &counts[1..] {
         assert!((c as f64 - 40_000.0 / 3.0).abs() < 400.0, "{counts:?}");
-    }
-}
-
-fn world(name: &str, dynamics: &str, sigma: f64) -> WorldSpec {
-    WorldSpec {
-        layout: name.into(),
-        layout_text: builtin(name).unwrap().into(),
-        dynamics: dynamics.parse().unwrap(),
-        sigma,
     }
 }
 

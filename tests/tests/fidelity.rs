@@ -20,7 +20,7 @@ use indoor::run::{
     test_learning_starts,
 };
 use indoor::seed;
-use indoor_tests::chi_square;
+use indoor_tests::{chi_square, world};
 use std::sync::Arc;
 
 fn layout(name: &str) -> Layout {
@@ -29,15 +29,6 @@ fn layout(name: &str) -> Layout {
 
 fn build(name: &str, dynamics: &str) -> Mdp {
     Mdp::build(&layout(name), dynamics.parse().unwrap()).unwrap()
-}
-
-fn world(name: &str, dynamics: &str, sigma: f64) -> WorldSpec {
-    WorldSpec {
-        layout: name.into(),
-        layout_text: builtin(name).unwrap().into(),
-        dynamics: dynamics.parse().unwrap(),
-        sigma,
-    }
 }
 
 fn spec(agent: &str, train: WorldSpec, targets: Vec<WorldSpec>, fidelity: &str) -> RunSpec {
