@@ -54,6 +54,26 @@ pub struct SweepFile {
     /// The paper's claims, checked against the results in the report.
     #[serde(default)]
     pub claim: Vec<ClaimFile>,
+    /// What the store keeps of the training returns (docs/store.md).
+    #[serde(default)]
+    pub train_returns: TrainReturns,
+}
+
+/// What a store keeps of each run's training returns: the mean of every block (the
+/// default: a tenth of the bytes of the paper's protocol, all a training curve needs), or
+/// also the return of every episode (`train_returns = "episodes"`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TrainReturns {
+    #[default]
+    BlockMeans,
+    Episodes,
+}
+
+impl TrainReturns {
+    pub fn is_block_means(&self) -> bool {
+        *self == TrainReturns::BlockMeans
+    }
 }
 
 /// The most runs a sweep may have: 32 times the paper's protocol (156,000 runs). A run's spec
@@ -204,6 +224,10 @@ pub struct Sweep {
     /// on each cell: [`Sweep::trainings`] does that per run).
     pub fidelities: Vec<Fidelity>,
     pub claims: Vec<Claim>,
+    /// Absent from the JSON when the default, so that the sweep recorded in a store made
+    /// before this key existed re-encodes to the same text.
+    #[serde(default, skip_serializing_if = "TrainReturns::is_block_means")]
+    pub train_returns: TrainReturns,
 }
 
 /// A batch of runs that one worker does in one go.
@@ -625,6 +649,7 @@ fn resolve(
         comparisons,
         fidelities,
         claims,
+        train_returns: f.train_returns,
     };
     // Before anything is planned: `plan()` materialises every run (about 1 KB each).
     let trainings = sweep.trainings().len() as u128;
@@ -790,8 +815,9 @@ impl Sweep {
     }
 
     /// A hash of everything that determines the results (not where they are stored, nor
-    /// the claims, which only say how to read them). A sweep run under the exact model alone
-    /// hashes as it did before sweeps had variant sets, so its stores resume unchanged.
+    /// the claims, which only say how to read them), and what the store keeps of them. A
+    /// sweep run under the exact model alone, keeping block means, hashes as it did before
+    /// sweeps had variant sets and that choice.
     pub fn fingerprint(&self) -> String {
         let config = bincode::config::standard();
         let core = (
@@ -803,11 +829,15 @@ impl Sweep {
             &self.protocol,
             &self.comparisons,
         );
-        let bytes = if self.fidelities == [Fidelity::EXACT] {
-            bincode::serde::encode_to_vec(core, config)
-        } else {
-            let sets: Vec<String> = self.fidelities.iter().map(Fidelity::to_string).collect();
-            bincode::serde::encode_to_vec((core, sets), config)
+        let sets: Vec<String> = self.fidelities.iter().map(Fidelity::to_string).collect();
+        let bytes = match (self.fidelities == [Fidelity::EXACT], self.train_returns) {
+            (true, TrainReturns::BlockMeans) => bincode::serde::encode_to_vec(core, config),
+            (false, TrainReturns::BlockMeans) => {
+                bincode::serde::encode_to_vec((core, sets), config)
+            }
+            (_, TrainReturns::Episodes) => {
+                bincode::serde::encode_to_vec((core, sets, "train_returns=episodes"), config)
+            }
         }
         .expect("plain data");
         blake3::hash(&bytes).to_hex()[..32].to_string()

@@ -103,7 +103,7 @@ fn find_blob(store: &Path) -> (String, usize, usize) {
         rusqlite::Connection::open_with_flags(store, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
             .unwrap();
     let mut stmt = conn
-        .prepare("SELECT job_id, train_returns FROM runs ORDER BY job_id, run_index")
+        .prepare("SELECT job_id, train_block_means FROM runs ORDER BY job_id, run_index")
         .unwrap();
     let rows: Vec<(String, Vec<u8>)> = stmt
         .query_map([], |r| Ok((r.get(0)?, r.get(1)?)))
@@ -537,4 +537,57 @@ fn leftovers_of_a_killed_creation_are_cleaned_but_not_a_live_creators() {
         assert_eq!(p.exists(), *pid != dead, "{}", p.display());
     }
     assert!(other.exists());
+}
+
+/// A Python 3 with numpy and pandas: `python3`, else Debian's `/usr/bin/python3` (a pyenv or
+/// virtualenv `python3` may lack them).
+fn python_with_pandas() -> Option<&'static str> {
+    ["python3", "/usr/bin/python3"].into_iter().find(|exe| {
+        Command::new(exe)
+            .args(["-c", "import numpy, pandas"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success())
+    })
+}
+
+/// docs/store.md's pandas snippet, run as written on a finished quick sweep: the blob
+/// encodings it decodes are those the store writes (every bitset's count matches its bits,
+/// its own assertion), and it prints what it says.
+#[test]
+fn the_pandas_snippet_of_the_docs_reads_a_store() {
+    let Some(python) = python_with_pandas() else {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI is set: this test needs python3 with numpy and pandas (python3-pandas)"
+        );
+        eprintln!("skipped: no python3 with numpy and pandas");
+        return;
+    };
+    let docs = std::fs::read_to_string(indoor_tests::repo_file("docs/store.md")).unwrap();
+    let start = docs.find("```python\n").expect("a python block") + "```python\n".len();
+    let snippet = &docs[start..start + docs[start..].find("```").unwrap()];
+    assert!(snippet.contains("runs/quick.sqlite"), "{snippet}");
+    let dir = scratch("pandas");
+    let (store, _) = finished(&dir, "quick.sqlite", &[]);
+    let script = snippet.replace("runs/quick.sqlite", &store.display().to_string());
+    let o = Command::new(python).args(["-c", &script]).output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{out}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let jobs = indoor_tests::jobs_done(&store);
+    assert!(
+        out.lines()
+            .any(|l| l.split_whitespace().collect::<Vec<_>>() == ["done", &jobs.to_string()]),
+        "no `done {jobs}` line in:\n{out}"
+    );
+    assert!(
+        out.contains("mean training return of the last block:"),
+        "{out}"
+    );
+    assert!(out.contains("v3/random/0.5"), "{out}");
 }

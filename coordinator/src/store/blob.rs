@@ -1,7 +1,30 @@
-//! Blob encodings of the store: little-endian f32 and u64 arrays, and the digest's value
-//! hashing.
+//! Blob encodings of the store: little-endian f32 and u64 arrays, zlib-compressed from
+//! schema version 3 on, and the digest's value hashing.
 
 use rusqlite::types::ValueRef;
+
+/// A blob compressed as a zlib stream (RFC 1950: `zlib.decompress` in Python reads it).
+/// Level 6: the curves of the paper's protocol deflate to 72 % at every level from 1 to 9
+/// (measured), and 6 is miniz's default speed.
+pub fn zlib(bytes: &[u8]) -> Vec<u8> {
+    miniz_oxide::deflate::compress_to_vec_zlib(bytes, 6)
+}
+
+/// A zlib stream inflated, refusing (before allocating it) any output above `limit` bytes:
+/// a damaged or hostile blob cannot make the reader allocate more than its value can hold.
+pub fn unzlib(blob: &[u8], limit: usize) -> Result<Vec<u8>, String> {
+    use miniz_oxide::inflate::{TINFLStatus, decompress_to_vec_zlib_with_limit};
+    decompress_to_vec_zlib_with_limit(blob, limit).map_err(|e| match e.status {
+        TINFLStatus::HasMoreOutput => format!(
+            "a compressed blob of {} bytes inflates to more than {limit}",
+            blob.len()
+        ),
+        _ => format!(
+            "a compressed blob of {} bytes does not inflate: {e}",
+            blob.len()
+        ),
+    })
+}
 
 /// Values as little-endian f32 (`np.frombuffer(blob, '<f4')`).
 pub fn f32_blob(values: &[f64]) -> Vec<u8> {

@@ -36,6 +36,7 @@ pub struct MergeSummary {
 
 struct ShardStore {
     path: PathBuf,
+    version: u32,
     info: SweepInfo,
     shard: ShardInfo,
     counts: JobCounts,
@@ -88,6 +89,7 @@ pub fn merge_shards(
         stores.push(ShardStore {
             comparisons: read_comparisons(&store)?,
             sessions: store.sessions()?,
+            version: store.schema_version(),
             path: path.clone(),
             info,
             shard,
@@ -120,6 +122,26 @@ pub fn merge_shards(
                     first.path.display(),
                     first.shard.shard,
                     first.shard.plan_jobs
+                ),
+            ));
+        }
+    }
+    // Rows are copied as they are, so the merged store has the shards' layout: version 3
+    // from shards of version 3, version 2 (checksums added) from shards of versions 1 and 2.
+    let version = if first.version >= 3 {
+        SCHEMA_VERSION
+    } else {
+        2
+    };
+    for s in &stores[1..] {
+        if (s.version >= 3) != (first.version >= 3) {
+            return Err(refuse(
+                &s.path,
+                format!(
+                    "a shard of schema version {}, but {} has version {}: merge the shards of one indoor",
+                    s.version,
+                    first.path.display(),
+                    first.version
                 ),
             ));
         }
@@ -211,6 +233,8 @@ pub fn merge_shards(
         host: host_name(),
         shard: None,
         sweep_json,
+        // A merge writes no results of its own: the shards' rows are copied as they are.
+        train_returns: TrainReturns::default(),
     };
     let io = |path: &Path, source| StoreError::Io {
         path: path.to_path_buf(),
@@ -232,7 +256,7 @@ pub fn merge_shards(
         }
     };
     let ordered: Vec<&ShardStore> = by_index.values().copied().collect();
-    if let Err(e) = open::build(&tmp, &init).and_then(|()| fill(&tmp, &ordered)) {
+    if let Err(e) = open::build(&tmp, &init, version).and_then(|()| fill(&tmp, &ordered, version)) {
         remove(&tmp);
         return Err(e);
     }
@@ -322,7 +346,7 @@ fn columns(conn: &Connection, path: &Path, schema: &str, table: &str) -> Result<
 
 /// Copies every shard's jobs, runs, targets and sessions into the new store at `tmp`, one
 /// shard (attached read-only) and one transaction at a time, then records the provenance.
-fn fill(tmp: &Path, shards: &[&ShardStore]) -> Result<()> {
+fn fill(tmp: &Path, shards: &[&ShardStore], version: u32) -> Result<()> {
     let mut conn = Connection::open_with_flags(
         tmp,
         OpenFlags::SQLITE_OPEN_READ_WRITE
@@ -379,7 +403,7 @@ fn fill(tmp: &Path, shards: &[&ShardStore]) -> Result<()> {
                 .at(tmp)?
         };
         for job_id in unsummed {
-            let checksum = results::job_checksum(&tx, tmp, &job_id)?;
+            let checksum = results::job_checksum(&tx, tmp, version, &job_id)?;
             tx.execute(
                 "UPDATE main.jobs SET results_checksum = ?2 WHERE job_id = ?1",
                 params![job_id, checksum],

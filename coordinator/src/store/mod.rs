@@ -35,7 +35,7 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use indoor::agents::AgentSpec;
 use indoor::agents::BitSet;
-use indoor::plan::{ComparisonKind, Job, Shard, Sweep};
+use indoor::plan::{ComparisonKind, Job, Shard, Sweep, TrainReturns};
 use indoor::run::{Protocol, RunResult, RunSpec, WorldSpec};
 use rusqlite::{Connection, ErrorCode, OpenFlags, OptionalExtension, TransactionBehavior, params};
 
@@ -63,7 +63,7 @@ pub enum StoreError {
         expected: u32,
     },
     #[error(
-        "{}: a store of schema version {found}, made by an older indoor (without result checksums): status, digest and report read it, but this indoor writes only version {expected} stores; finish the sweep with the indoor that made it, or name a new store (--set store=PATH); the file was left untouched",
+        "{}: a store of schema version {found}, made by an older indoor: status, digest, report and merge read it, but this indoor writes only version {expected} stores; finish the sweep with the indoor that made it, or name a new store (--set store=PATH); the file was left untouched",
         path.display()
     )]
     OldSchema {
@@ -197,6 +197,8 @@ pub struct SweepInit {
     /// that the store alone makes its report, from any folder, whatever became of the sweep
     /// and layout files.
     pub sweep_json: Option<String>,
+    /// What the writer keeps of the training returns (the sweep's `train_returns`).
+    pub train_returns: TrainReturns,
 }
 
 /// Which part of a sweep a shard store holds: `meta` rows `shard`, `shard_jobs` and
@@ -267,6 +269,7 @@ impl SweepInit {
             host: host_name(),
             shard: None,
             sweep_json: Some(json(sweep)),
+            train_returns: sweep.train_returns,
         }
     }
 }
@@ -385,7 +388,12 @@ pub struct StoredRun {
     pub seed: u64,
     /// `RunSpec::identity()`.
     pub identity: u64,
-    pub train_returns: Vec<f32>,
+    /// The mean training return of each block.
+    pub train_block_means: Vec<f32>,
+    /// The return of every training episode, if the store kept them (stores of schema
+    /// versions 1 and 2 always did; later ones when the sweep said `train_returns =
+    /// "episodes"`).
+    pub train_returns: Option<Vec<f32>>,
     pub train_truncated: u32,
     pub visited_states: BitSet,
     pub taken_rows: BitSet,
@@ -432,8 +440,11 @@ pub struct Store {
     conn: Connection,
     path: PathBuf,
     access: Access,
-    /// The file's schema version (1: no result checksums; read only).
+    /// The file's schema version (1: no result checksums; 1 and 2: blobs not compressed,
+    /// per-episode training returns; both read only).
     version: u32,
+    /// What [`Store::complete`] keeps of the training returns (a writer's sweep).
+    train_returns: TrainReturns,
     _lock: Option<File>,
 }
 
@@ -470,6 +481,19 @@ fn legacy_run(r: &RunSpec) -> LegacyRun {
         r.sweep_seed,
         r.seed,
     )
+}
+
+/// The most bytes a `spec` blob may inflate to (the paper's jobs have 126 kB): a damaged
+/// blob is refused before it can make the reader allocate more.
+const MAX_SPEC_BYTES: usize = 256 << 20;
+
+/// Decodes a `spec` column of a store of schema `version` (compressed from version 3 on).
+pub fn decode_spec(version: u32, blob: &[u8]) -> Result<Job, String> {
+    if version < 3 {
+        decode_job(blob)
+    } else {
+        decode_job(&blob::unzlib(blob, MAX_SPEC_BYTES)?)
+    }
 }
 
 /// Decodes a `spec` blob (either layout of [`encode_job`]). A decoded job must have the id

@@ -46,7 +46,7 @@ impl Store {
             if !created {
                 quick_check(&conn, &path, None)?;
                 // Damage SQLite cannot see, before anything is written (no session row).
-                let damaged = results::verify(&conn, &path)?.damaged;
+                let damaged = results::verify(&conn, &path, version)?.damaged;
                 if !damaged.is_empty() && !resume.rerun_damaged {
                     return Err(StoreError::Damaged {
                         path,
@@ -105,6 +105,7 @@ impl Store {
             path,
             access: Access::Write,
             version: SCHEMA_VERSION,
+            train_returns: init.train_returns,
             _lock: Some(lock),
         };
         let opened = if created {
@@ -117,8 +118,8 @@ impl Store {
     }
 
     /// Opens a store for reading only (status, digest, report); works while the
-    /// coordinator writes it, and on a read-only medium (see [`Access::Immutable`]). A store
-    /// of schema version 1 is read as before (it has no checksums to verify).
+    /// coordinator writes it, and on a read-only medium (see [`Access::Immutable`]). Stores
+    /// of schema versions 1 and 2 are read as before (version 1 has no checksums to verify).
     pub fn open_read_only(path: impl AsRef<Path>) -> Result<Store> {
         let path = path.as_ref().to_path_buf();
         let (conn, version, access) = inspect(&path, true)?;
@@ -128,6 +129,7 @@ impl Store {
             path,
             access,
             version,
+            train_returns: TrainReturns::default(),
             _lock: None,
         })
     }
@@ -192,7 +194,7 @@ fn create(path: &Path, init: &SweepInit) -> Result<bool> {
             let _ = fs::remove_file(sibling(tmp, suffix));
         }
     };
-    let built = build(&tmp, init);
+    let built = build(&tmp, init, SCHEMA_VERSION);
     if let Err(e) = built {
         cleanup(&tmp);
         return Err(e);
@@ -211,7 +213,9 @@ fn create(path: &Path, init: &SweepInit) -> Result<bool> {
     }
 }
 
-pub(super) fn build(tmp: &Path, init: &SweepInit) -> Result<()> {
+/// Makes the store at `tmp` with the tables of schema `version`: [`SCHEMA_VERSION`], or 2
+/// for `indoor merge` of shards made by an older indoor.
+pub(super) fn build(tmp: &Path, init: &SweepInit, version: u32) -> Result<()> {
     let mut conn = Connection::open_with_flags(
         tmp,
         OpenFlags::SQLITE_OPEN_READ_WRITE
@@ -221,17 +225,16 @@ pub(super) fn build(tmp: &Path, init: &SweepInit) -> Result<()> {
     .at(tmp)?;
     conn.pragma_update(None, "application_id", APPLICATION_ID)
         .at(tmp)?;
-    conn.pragma_update(None, "user_version", SCHEMA_VERSION)
-        .at(tmp)?;
+    conn.pragma_update(None, "user_version", version).at(tmp)?;
     let _: String = conn
         .pragma_update_and_check(None, "journal_mode", "WAL", |r| r.get(0))
         .at(tmp)?;
     conn.pragma_update(None, "synchronous", "FULL").at(tmp)?;
     let tx = conn.transaction().at(tmp)?;
-    tx.execute_batch(schema::SCHEMA_SQL).at(tmp)?;
+    tx.execute_batch(&schema::schema_sql(version)).at(tmp)?;
     for (k, v) in [
         ("format", "indoor sweep store".to_string()),
-        ("schema_version", SCHEMA_VERSION.to_string()),
+        ("schema_version", version.to_string()),
         (
             "created_by",
             format!("indoor {}", env!("CARGO_PKG_VERSION")),

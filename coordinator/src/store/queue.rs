@@ -68,7 +68,7 @@ impl Store {
                         ordinal,
                         layout,
                         job.runs.len() as i64,
-                        encode_job(job)
+                        blob::zlib(&encode_job(job))
                     ])
                     .at(&path)?;
                 next = next.max(ordinal + 1);
@@ -106,18 +106,16 @@ impl Store {
             .at(&self.path)
     }
 
-    /// Up to `limit` pending jobs in plan order: (job id, spec blob; see `decode_job`).
-    pub fn next_pending(&self, limit: usize) -> Result<Vec<(String, Vec<u8>)>> {
+    /// The ids of up to `limit` pending jobs, in plan order (their specs: [`Store::job`]).
+    pub fn next_pending(&self, limit: usize) -> Result<Vec<String>> {
         let mut stmt = self
             .conn
             .prepare_cached(
-                "SELECT job_id, spec FROM jobs WHERE state = 'pending' ORDER BY ordinal LIMIT ?1",
+                "SELECT job_id FROM jobs WHERE state = 'pending' ORDER BY ordinal LIMIT ?1",
             )
             .at(&self.path)?;
         let rows = stmt
-            .query_map([limit.min(i64::MAX as usize) as i64], |r| {
-                Ok((r.get(0)?, r.get(1)?))
-            })
+            .query_map([limit.min(i64::MAX as usize) as i64], |r| r.get(0))
             .at(&self.path)?;
         rows.collect::<rusqlite::Result<_>>().at(&self.path)
     }
@@ -132,7 +130,7 @@ impl Store {
             .optional()
             .at(&self.path)?;
         blob.map(|b| {
-            decode_job(&b).map_err(|reason| StoreError::Corrupt {
+            decode_spec(self.version, &b).map_err(|reason| StoreError::Corrupt {
                 path: self.path.clone(),
                 reason: format!("job {job_id}: spec: {reason}"),
             })

@@ -59,11 +59,12 @@ impl Store {
             let mut run_stmt = tx
                 .prepare_cached(
                     "INSERT INTO runs (job_id, run_index, train_world, train_layout,
-                        train_dynamics, train_sigma, agent, seed, run_identity, train_returns,
-                        train_truncated, visited_states_len, visited_states_count,
-                        visited_states, taken_rows_len, taken_rows_count, taken_rows, steps)
+                        train_dynamics, train_sigma, agent, seed, run_identity,
+                        train_block_means, train_returns, train_truncated, visited_states_len,
+                        visited_states_count, visited_states, taken_rows_len, taken_rows_count,
+                        taken_rows, steps)
                      VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14,
-                        ?15, ?16, ?17, ?18)",
+                        ?15, ?16, ?17, ?18, ?19)",
                 )
                 .at(&path)?;
             let mut target_stmt = tx
@@ -73,8 +74,13 @@ impl Store {
                      VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
                 )
                 .at(&path)?;
+            let keep_episodes = self.train_returns == TrainReturns::Episodes;
             for (i, (spec, result)) in specs.iter().zip(results).enumerate() {
                 let len = |b: &BitSet| to_i64(b.len as u64, "bitset length").map_err(bad);
+                let block_means = block_means(
+                    &result.train_returns,
+                    spec.protocol.train_episodes_per_block,
+                );
                 run_stmt
                     .execute(params![
                         job_id,
@@ -86,14 +92,15 @@ impl Store {
                         spec.agent.name(),
                         to_i64(spec.seed, "seed").map_err(bad)?,
                         format!("{:016x}", spec.identity()),
-                        blob::f32_blob(&result.train_returns),
+                        blob::zlib(&blob::f32_blob(&block_means)),
+                        keep_episodes.then(|| blob::zlib(&blob::f32_blob(&result.train_returns))),
                         result.train_truncated,
                         len(&result.visited_states)?,
                         result.visited_states.count() as i64,
-                        blob::u64_blob(&result.visited_states.words),
+                        blob::zlib(&blob::u64_blob(&result.visited_states.words)),
                         len(&result.taken_rows)?,
                         result.taken_rows.count() as i64,
-                        blob::u64_blob(&result.taken_rows.words),
+                        blob::zlib(&blob::u64_blob(&result.taken_rows.words)),
                         to_i64(result.steps, "steps").map_err(bad)?,
                     ])
                     .at(&path)?;
@@ -108,7 +115,7 @@ impl Store {
                             world.dynamics.to_string(),
                             world.sigma,
                             curve.scores.len() as i64,
-                            blob::f32_blob(&curve.scores),
+                            blob::zlib(&blob::f32_blob(&curve.scores)),
                             curve.truncated,
                         ])
                         .at(&path)?;
@@ -117,7 +124,7 @@ impl Store {
         }
         // Computed from the rows as stored (read back within the transaction), by the same
         // code that verifies it: what is checked later is exactly what was written.
-        let checksum = job_checksum(&tx, &path, job_id)?;
+        let checksum = job_checksum(&tx, &path, SCHEMA_VERSION, job_id)?;
         tx.execute(
             "UPDATE jobs SET state = 'done', lease_deadline_ms = NULL, finished_at_ms = ?2,
                     seconds = ?3, results_checksum = ?4
@@ -140,7 +147,7 @@ impl Store {
                 damaged: Vec::new(),
             });
         }
-        self.snapshot(|| verify(&self.conn, &self.path))
+        self.snapshot(|| verify(&self.conn, &self.path, self.version))
     }
 
     /// [`Store::verify_results`], as an error (`Damaged`, naming the jobs) if any job is
@@ -167,7 +174,7 @@ impl Store {
             .conn
             .transaction_with_behavior(TransactionBehavior::Immediate)
             .at(&path)?;
-        let damaged = verify(&tx, &path)?.damaged;
+        let damaged = verify(&tx, &path, self.version)?.damaged;
         for d in &damaged {
             tx.execute("DELETE FROM run_targets WHERE job_id = ?1", [&d.job_id])
                 .at(&path)?;
@@ -198,29 +205,60 @@ impl Store {
 
     fn each_run(&self, mut f: impl FnMut(StoredRun) -> Result<()>) -> Result<()> {
         let path = &self.path;
+        let version = self.version;
         let corrupt = |reason: String| corrupt(path, reason);
+        // Stores before version 3 have the per-episode returns only (block means follow).
+        let means_column = if version < 3 {
+            "NULL"
+        } else {
+            "r.train_block_means"
+        };
         let mut runs = self
             .conn
-            .prepare(
+            .prepare(&format!(
                 "SELECT r.job_id, r.run_index, j.ordinal, r.train_world, r.train_layout,
                         r.train_dynamics, r.train_sigma, r.agent, r.seed, r.run_identity,
-                        r.train_returns, r.train_truncated, r.visited_states_len,
+                        {means_column}, r.train_returns, r.train_truncated, r.visited_states_len,
                         r.visited_states, r.taken_rows_len, r.taken_rows, r.steps
                  FROM runs r JOIN jobs j ON j.job_id = r.job_id
-                 ORDER BY j.ordinal, r.run_index",
-            )
+                 ORDER BY j.ordinal, r.run_index"
+            ))
             .at(path)?;
         let mut curves_stmt = self.conn.prepare(CURVES_SQL).at(path)?;
-        let mut curves = CurveReader::new(&mut curves_stmt, [], path)?;
-        let mut fidelity = FidelityOfRuns::new(&self.conn, path);
+        let mut curves = CurveReader::new(&mut curves_stmt, [], path, version)?;
+        let mut fidelity = FidelityOfRuns::new(&self.conn, path, version);
         let mut rows = runs.query([]).at(path)?;
+        let f32s_of = |blob: Vec<u8>| blob::f32s(&inflated(version, blob, MAX_RETURNS_BYTES)?);
         while let Some(r) = rows.next().at(path)? {
             let identity: String = r.get(9).at(path)?;
             let job_id: String = r.get(0).at(path)?;
             let run_index: u32 = r.get(1).at(path)?;
+            let targets = curves.of(&job_id, run_index)?;
+            let train_returns = r
+                .get::<_, Option<Vec<u8>>>(11)
+                .at(path)?
+                .map(f32s_of)
+                .transpose()
+                .map_err(corrupt)?;
+            let train_block_means = match r.get::<_, Option<Vec<u8>>>(10).at(path)? {
+                Some(blob) => f32s_of(blob).map_err(corrupt)?,
+                None => {
+                    let returns = train_returns.as_deref().unwrap_or_default();
+                    let blocks = targets.first().map_or(0, |t| t.scores.len());
+                    if blocks == 0 || !returns.len().is_multiple_of(blocks) {
+                        return Err(corrupt(format!(
+                            "job {job_id} run {run_index}: {} training returns for {blocks} blocks",
+                            returns.len()
+                        )));
+                    }
+                    let wide: Vec<f64> = returns.iter().map(|&x| f64::from(x)).collect();
+                    let means = block_means(&wide, returns.len() / blocks);
+                    means.iter().map(|&m| m as f32).collect()
+                }
+            };
             let run = StoredRun {
                 fidelity: fidelity.of(&job_id, run_index)?,
-                targets: curves.of(&job_id, run_index)?,
+                targets,
                 job_id,
                 job_ordinal: r.get::<_, i64>(2).at(path)? as u64,
                 run_index,
@@ -232,11 +270,12 @@ impl Store {
                 seed: r.get::<_, i64>(8).at(path)? as u64,
                 identity: u64::from_str_radix(&identity, 16)
                     .map_err(|_| corrupt(format!("run identity {identity:?}")))?,
-                train_returns: blob::f32s(&r.get::<_, Vec<u8>>(10).at(path)?).map_err(corrupt)?,
-                train_truncated: r.get(11).at(path)?,
-                visited_states: bits(r, 12, 13, path)?,
-                taken_rows: bits(r, 14, 15, path)?,
-                steps: r.get::<_, i64>(16).at(path)? as u64,
+                train_block_means,
+                train_returns,
+                train_truncated: r.get(12).at(path)?,
+                visited_states: bits(r, 13, 14, path, version)?,
+                taken_rows: bits(r, 15, 16, path, version)?,
+                steps: r.get::<_, i64>(17).at(path)? as u64,
             };
             f(run)?;
         }
@@ -292,9 +331,13 @@ impl Store {
     fn digest_unchecked(&self) -> Result<String> {
         let mut h = blake3::Hasher::new();
         h.update(b"indoor-store-digest\0");
-        h.update(&schema::DIGEST_FORMAT.to_le_bytes());
+        h.update(&schema::digest_format(self.version).to_le_bytes());
         for (table, columns, order) in [
-            ("runs", schema::RUN_COLUMNS, "job_id, run_index"),
+            (
+                "runs",
+                schema::run_columns(self.version),
+                "job_id, run_index",
+            ),
             (
                 "run_targets",
                 schema::TARGET_COLUMNS,
@@ -308,27 +351,33 @@ impl Store {
                 columns.join(", ")
             );
             let mut stmt = self.conn.prepare(&sql).at(&self.path)?;
-            hash_rows(
-                &mut h,
-                stmt.query([]).at(&self.path)?,
-                columns.len(),
-                &self.path,
-            )?;
+            // The values, not the compressor's bytes: inflated where the store compressed.
+            let inflate: Vec<bool> = columns
+                .iter()
+                .map(|c| self.version >= 3 && schema::COMPRESSED_COLUMNS.contains(c))
+                .collect();
+            hash_rows(&mut h, stmt.query([]).at(&self.path)?, &inflate, &self.path)?;
         }
         Ok(h.finalize().to_hex().to_string())
     }
 }
 
-/// The checksum of one job's results: blake3 (hex) over its rows of `runs` (by run index)
-/// and `run_targets` (by run and target index), every column the digest hashes, each value
-/// as the digest hashes it, with the row counts.
-pub(super) fn job_checksum(conn: &Connection, path: &Path, job_id: &str) -> Result<String> {
+/// The checksum of one job's results in a store of schema `version`: blake3 (hex) over its
+/// rows of `runs` (by run index) and `run_targets` (by run and target index), every column
+/// the digest hashes, each value as stored (compressed blobs as they are: damage is in the
+/// stored bytes, and hashing them is faster than inflating them), with the row counts.
+pub(super) fn job_checksum(
+    conn: &Connection,
+    path: &Path,
+    version: u32,
+    job_id: &str,
+) -> Result<String> {
     let mut h = blake3::Hasher::new();
     h.update(b"indoor-job-results\0");
     h.update(&(job_id.len() as u64).to_le_bytes());
     h.update(job_id.as_bytes());
     for (table, columns, order) in [
-        ("runs", schema::RUN_COLUMNS, "run_index"),
+        ("runs", schema::run_columns(version), "run_index"),
         (
             "run_targets",
             schema::TARGET_COLUMNS,
@@ -342,23 +391,32 @@ pub(super) fn job_checksum(conn: &Connection, path: &Path, job_id: &str) -> Resu
             columns.join(", ")
         );
         let mut stmt = conn.prepare_cached(&sql).at(path)?;
-        hash_rows(&mut h, stmt.query([job_id]).at(path)?, columns.len(), path)?;
+        let as_stored = vec![false; columns.len()];
+        hash_rows(&mut h, stmt.query([job_id]).at(path)?, &as_stored, path)?;
     }
     Ok(h.finalize().to_hex().to_string())
 }
 
-/// Hashes every value of `rows` (their first `columns` columns, as the digest hashes a
-/// value), then the row count: the one encoding of the digest and the job checksums.
+/// Hashes every value of `rows` (one column per entry of `inflate`, as the digest hashes a
+/// value; a blob of a column marked in `inflate` as the bytes it inflates to), then the row
+/// count: the one encoding of the digest and the job checksums.
 fn hash_rows(
     h: &mut blake3::Hasher,
     mut rows: rusqlite::Rows<'_>,
-    columns: usize,
+    inflate: &[bool],
     path: &Path,
 ) -> Result<()> {
     let mut n: u64 = 0;
     while let Some(row) = rows.next().at(path)? {
-        for i in 0..columns {
-            blob::hash_value(h, row.get_ref(i).at(path)?);
+        for (i, &inflate) in inflate.iter().enumerate() {
+            match row.get_ref(i).at(path)? {
+                rusqlite::types::ValueRef::Blob(b) if inflate => {
+                    let bytes = blob::unzlib(b, MAX_RETURNS_BYTES)
+                        .map_err(|reason| corrupt(path, reason))?;
+                    blob::hash_value(h, rusqlite::types::ValueRef::Blob(&bytes));
+                }
+                value => blob::hash_value(h, value),
+            }
         }
         n += 1;
     }
@@ -366,8 +424,9 @@ fn hash_rows(
     Ok(())
 }
 
-/// The check of [`Store::verify_results`] on a connection (inside the caller's transaction).
-pub(super) fn verify(conn: &Connection, path: &Path) -> Result<ResultCheck> {
+/// The check of [`Store::verify_results`] on a connection to a store of schema `version`
+/// (inside the caller's transaction).
+pub(super) fn verify(conn: &Connection, path: &Path, version: u32) -> Result<ResultCheck> {
     let mut check = ResultCheck {
         checksums: true,
         verified: 0,
@@ -398,7 +457,7 @@ pub(super) fn verify(conn: &Connection, path: &Path) -> Result<ResultCheck> {
         let reason = if state == "done" {
             match stored {
                 None => Some("done, but without a results checksum".to_string()),
-                Some(stored) => match job_checksum(conn, path, &job_id) {
+                Some(stored) => match job_checksum(conn, path, version, &job_id) {
                     Ok(c) if c == stored => None,
                     Ok(c) => Some(format!(
                         "its results do not match their checksum (stored {}, now {})",
@@ -527,24 +586,57 @@ fn corrupt(path: &Path, reason: String) -> StoreError {
     }
 }
 
-/// A bitset from a row's length and word-blob columns, checked against each other.
-fn bits(r: &rusqlite::Row<'_>, len_col: usize, blob_col: usize, path: &Path) -> Result<BitSet> {
+/// A bitset from a row's length and word-blob columns of a store of schema `version`,
+/// checked against each other (the blob inflated to at most the bytes its length needs).
+fn bits(
+    r: &rusqlite::Row<'_>,
+    len_col: usize,
+    blob_col: usize,
+    path: &Path,
+    version: u32,
+) -> Result<BitSet> {
     let len: i64 = r.get(len_col).at(path)?;
-    let words = blob::u64s(&r.get::<_, Vec<u8>>(blob_col).at(path)?)
+    let Ok(len) = usize::try_from(len) else {
+        return Err(corrupt(path, format!("a bitset of length {len}")));
+    };
+    let bytes = inflated(version, r.get(blob_col).at(path)?, len.div_ceil(64) * 8)
         .map_err(|reason| corrupt(path, reason))?;
-    if words.len() != (len as usize).div_ceil(64) {
+    let words = blob::u64s(&bytes).map_err(|reason| corrupt(path, reason))?;
+    if words.len() != len.div_ceil(64) {
         return Err(corrupt(
             path,
             format!("a bitset of length {len} with {} words", words.len()),
         ));
     }
-    Ok(BitSet {
-        len: len as usize,
-        words,
-    })
+    Ok(BitSet { len, words })
 }
 
-type TargetRow = (String, u32, String, Vec<u8>, u32);
+/// The most bytes a training-returns blob may inflate to (16 M episodes a run; the paper's
+/// runs have 1,000): a damaged blob is refused before it can make the reader allocate more.
+const MAX_RETURNS_BYTES: usize = 64 << 20;
+
+/// A result blob as its values' bytes: inflated (to at most `limit` bytes) in a store of
+/// schema version 3 or later, which compresses them; as stored in older ones.
+fn inflated(version: u32, blob: Vec<u8>, limit: usize) -> Result<Vec<u8>, String> {
+    if version < 3 {
+        Ok(blob)
+    } else {
+        blob::unzlib(&blob, limit)
+    }
+}
+
+/// The mean of each block of `per_block` consecutive training returns.
+fn block_means(returns: &[f64], per_block: usize) -> Vec<f64> {
+    if per_block == 0 {
+        return Vec::new();
+    }
+    returns
+        .chunks(per_block)
+        .map(|b| b.iter().sum::<f64>() / b.len() as f64)
+        .collect()
+}
+
+type TargetRow = (String, u32, String, i64, Vec<u8>, u32);
 type TargetRows<'s> =
     rusqlite::MappedRows<'s, fn(&rusqlite::Row<'_>) -> rusqlite::Result<TargetRow>>;
 
@@ -553,25 +645,39 @@ type TargetRows<'s> =
 struct CurveReader<'s> {
     rows: std::iter::Peekable<TargetRows<'s>>,
     path: &'s Path,
+    version: u32,
 }
 
 /// The query [`CurveReader`] reads.
-const CURVES_SQL: &str = "SELECT t.job_id, t.run_index, t.target, t.curve, t.truncated
+const CURVES_SQL: &str = "SELECT t.job_id, t.run_index, t.target, t.blocks, t.curve, t.truncated
      FROM run_targets t JOIN jobs j ON j.job_id = t.job_id
      ORDER BY j.ordinal, t.run_index, t.target_index";
 
 impl<'s> CurveReader<'s> {
-    /// `stmt` selects (job id, run index, target, curve, truncated) in canonical order, as
+    /// `stmt` selects (job id, run index, target, blocks, curve, truncated) in canonical order, as
     /// [`CURVES_SQL`] does, with `params`.
     fn new(
         stmt: &'s mut rusqlite::Statement<'_>,
         params: impl rusqlite::Params,
         path: &'s Path,
+        version: u32,
     ) -> Result<CurveReader<'s>> {
-        let map: fn(&rusqlite::Row<'_>) -> rusqlite::Result<TargetRow> =
-            |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?));
+        let map: fn(&rusqlite::Row<'_>) -> rusqlite::Result<TargetRow> = |r| {
+            Ok((
+                r.get(0)?,
+                r.get(1)?,
+                r.get(2)?,
+                r.get(3)?,
+                r.get(4)?,
+                r.get(5)?,
+            ))
+        };
         let rows = stmt.query_map(params, map).at(path)?.peekable();
-        Ok(CurveReader { rows, path })
+        Ok(CurveReader {
+            rows,
+            path,
+            version,
+        })
     }
 
     /// The curves of run `run_index` of `job_id`, in target order.
@@ -588,11 +694,15 @@ impl<'s> CurveReader<'s> {
                 }
                 _ => return Ok(out),
             }
-            let (_, _, target, curve, truncated) =
+            let (_, _, target, blocks, curve, truncated) =
                 self.rows.next().expect("peeked").expect("peeked");
+            let limit = usize::try_from(blocks).unwrap_or(0).saturating_mul(4);
+            let scores = inflated(self.version, curve, limit)
+                .and_then(|bytes| blob::f32s(&bytes))
+                .map_err(|reason| corrupt(self.path, reason))?;
             out.push(StoredCurve {
                 target,
-                scores: blob::f32s(&curve).map_err(|reason| corrupt(self.path, reason))?,
+                scores,
                 truncated,
             });
         }
@@ -604,14 +714,16 @@ impl<'s> CurveReader<'s> {
 struct FidelityOfRuns<'c> {
     conn: &'c Connection,
     path: &'c Path,
+    version: u32,
     job: Option<(String, Vec<indoor::fidelity::Fidelity>)>,
 }
 
 impl<'c> FidelityOfRuns<'c> {
-    fn new(conn: &'c Connection, path: &'c Path) -> FidelityOfRuns<'c> {
+    fn new(conn: &'c Connection, path: &'c Path, version: u32) -> FidelityOfRuns<'c> {
         FidelityOfRuns {
             conn,
             path,
+            version,
             job: None,
         }
     }
@@ -625,7 +737,7 @@ impl<'c> FidelityOfRuns<'c> {
                 .at(path)?
                 .query_row([job_id], |row| row.get(0))
                 .at(path)?;
-            let job = decode_job(&blob)
+            let job = decode_spec(self.version, &blob)
                 .map_err(|e| corrupt(path, format!("the spec of job {job_id}: {e}")))?;
             let sets = job.runs.iter().map(|r| r.effective_fidelity()).collect();
             self.job = Some((job_id.to_string(), sets));
@@ -674,13 +786,13 @@ impl Verified<'_> {
         let mut curves_stmt = store
             .conn
             .prepare(&format!(
-                "SELECT t.job_id, t.run_index, t.target, t.curve, t.truncated
+                "SELECT t.job_id, t.run_index, t.target, t.blocks, t.curve, t.truncated
                  FROM run_targets t JOIN jobs j ON j.job_id = t.job_id {filter}
                  ORDER BY j.ordinal, t.run_index, t.target_index"
             ))
             .at(path)?;
-        let mut curves = CurveReader::new(&mut curves_stmt, params.clone(), path)?;
-        let mut fidelity = FidelityOfRuns::new(&store.conn, path);
+        let mut curves = CurveReader::new(&mut curves_stmt, params.clone(), path, store.version)?;
+        let mut fidelity = FidelityOfRuns::new(&store.conn, path, store.version);
         let mut rows = runs.query(params).at(path)?;
         while let Some(r) = rows.next().at(path)? {
             let job_id: String = r.get(0).at(path)?;
@@ -696,8 +808,8 @@ impl Verified<'_> {
                 agent: r.get(3).at(path)?,
                 seed: r.get::<_, i64>(4).at(path)? as u64,
                 train_truncated: r.get(5).at(path)?,
-                visited_states: bits(r, 6, 7, path)?,
-                taken_rows: bits(r, 8, 9, path)?,
+                visited_states: bits(r, 6, 7, path, store.version)?,
+                taken_rows: bits(r, 8, 9, path, store.version)?,
             })?;
         }
         Ok(())

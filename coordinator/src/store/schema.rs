@@ -10,18 +10,39 @@ use super::StoreError;
 pub const APPLICATION_ID: i32 = 0x494E_4452;
 
 /// `PRAGMA user_version`: the layout of the tables below. Version 2 added
-/// `jobs.results_checksum`. A store of version 1 is read as before (with nothing to verify its
-/// results against) but never written; any other version is refused; none is migrated in place.
-pub const SCHEMA_VERSION: u32 = 2;
+/// `jobs.results_checksum`. Version 3 compresses the blobs (zlib) and keeps the training
+/// returns as block means (`runs.train_block_means`), the per-episode `runs.train_returns`
+/// only when the sweep asks for them. Stores of versions 1 and 2 are read as before (version
+/// 1 with nothing to verify its results against) but never written; any other version is
+/// refused; none is migrated in place.
+pub const SCHEMA_VERSION: u32 = 3;
 
 /// The oldest schema version this indoor reads (status, digest, report, merge).
 pub const OLDEST_READABLE_VERSION: u32 = 1;
 
-/// The digest's own format number, hashed first. It was the schema version (1) when the
-/// digest was defined and stays 1 while the digest hashes the same columns the same way: a
-/// schema change outside `runs` and `run_targets` (version 2's checksums) must not change the
-/// digest of the same results.
-pub const DIGEST_FORMAT: u32 = 1;
+/// The digest's own format number, hashed first: 1 for stores of schema versions 1 and 2
+/// (version 2's checksums changed no result column, so the same results kept the same
+/// digest), 2 from version 3 on, whose columns differ and whose compressed blobs the digest
+/// hashes inflated (so it does not depend on the compressor's output, only on the values).
+pub fn digest_format(version: u32) -> u32 {
+    if version < 3 { 1 } else { 2 }
+}
+
+/// The schema of a store of `version`: [`SCHEMA_SQL`] for version 3, and for version 2
+/// (which `indoor merge` writes from shards of versions 1 and 2) the same tables with
+/// version 2's `runs.train_returns` in place of the block means.
+pub fn schema_sql(version: u32) -> String {
+    if version >= 3 {
+        SCHEMA_SQL.to_string()
+    } else {
+        let v3 = "    train_block_means    BLOB NOT NULL,\n    train_returns        BLOB,\n";
+        assert!(
+            SCHEMA_SQL.contains(v3),
+            "schema_sql: the runs table changed"
+        );
+        SCHEMA_SQL.replace(v3, "    train_returns        BLOB NOT NULL,\n")
+    }
+}
 
 /// Tables and views a store of this version has.
 pub const OBJECTS: &[&str] = &[
@@ -109,7 +130,8 @@ CREATE TABLE runs (
     agent                TEXT NOT NULL,
     seed                 INTEGER NOT NULL,
     run_identity         TEXT NOT NULL,
-    train_returns        BLOB NOT NULL,
+    train_block_means    BLOB NOT NULL,
+    train_returns        BLOB,
     train_truncated      INTEGER NOT NULL,
     visited_states_len   INTEGER NOT NULL,
     visited_states_count INTEGER NOT NULL,
@@ -166,6 +188,7 @@ pub const RUN_COLUMNS: &[&str] = &[
     "agent",
     "seed",
     "run_identity",
+    "train_block_means",
     "train_returns",
     "train_truncated",
     "visited_states_len",
@@ -176,6 +199,47 @@ pub const RUN_COLUMNS: &[&str] = &[
     "taken_rows",
     "steps",
 ];
+
+/// [`RUN_COLUMNS`] of a store of schema version 1 or 2 (no block means).
+pub const RUN_COLUMNS_BEFORE_3: &[&str] = &[
+    "job_id",
+    "run_index",
+    "train_world",
+    "train_layout",
+    "train_dynamics",
+    "train_sigma",
+    "agent",
+    "seed",
+    "run_identity",
+    "train_returns",
+    "train_truncated",
+    "visited_states_len",
+    "visited_states_count",
+    "visited_states",
+    "taken_rows_len",
+    "taken_rows_count",
+    "taken_rows",
+    "steps",
+];
+
+/// The columns of `runs` of a store of schema version `version`.
+pub fn run_columns(version: u32) -> &'static [&'static str] {
+    if version < 3 {
+        RUN_COLUMNS_BEFORE_3
+    } else {
+        RUN_COLUMNS
+    }
+}
+
+/// The blob columns stored zlib-compressed from schema version 3 on (`jobs.spec` too).
+pub const COMPRESSED_COLUMNS: &[&str] = &[
+    "train_block_means",
+    "train_returns",
+    "visited_states",
+    "taken_rows",
+    "curve",
+];
+
 pub const TARGET_COLUMNS: &[&str] = &[
     "job_id",
     "run_index",

@@ -192,10 +192,8 @@ fn create_lease_complete_reopen_resume() {
             }
         );
         let next = store.next_pending(2).unwrap();
-        assert_eq!(next.len(), 2);
-        assert_eq!(next[0].0, jobs[0].id);
-        assert_eq!(next[1].0, jobs[1].id);
-        assert_eq!(decode_job(&next[0].1).unwrap(), jobs[0]);
+        assert_eq!(next, [jobs[0].id.clone(), jobs[1].id.clone()]);
+        assert_eq!(store.job(&jobs[0].id).unwrap().as_ref(), Some(&jobs[0]));
         assert_eq!(store.job(&jobs[1].id).unwrap().as_ref(), Some(&jobs[1]));
 
         assert!(store.lease(&jobs[0].id, "w1", now_ms() + 1000).unwrap());
@@ -219,12 +217,7 @@ fn create_lease_complete_reopen_resume() {
         (c.done, c.pending, c.total()),
         (2, jobs.len() as u64 - 2, jobs.len() as u64)
     );
-    let next: Vec<String> = store
-        .next_pending(100)
-        .unwrap()
-        .into_iter()
-        .map(|(id, _)| id)
-        .collect();
+    let next = store.next_pending(100).unwrap();
     let expected: Vec<String> = jobs[2..].iter().map(|j| j.id.clone()).collect();
     assert_eq!(next, expected, "done jobs are not handed out again");
     for job in &jobs[2..] {
@@ -565,12 +558,16 @@ fn the_digest_does_not_depend_on_how_the_sweep_ran() {
 fn the_digest_covers_every_result_column() {
     let dir = TempDir::new("columns");
     let (store, _) = open(&dir.join("s.sqlite"));
-    for (table, columns) in [
-        ("runs", schema::RUN_COLUMNS),
-        ("run_targets", schema::TARGET_COLUMNS),
+    // And of the version 2 tables that `indoor merge` still makes from older shards.
+    let version_2 = Connection::open_in_memory().unwrap();
+    version_2.execute_batch(&schema::schema_sql(2)).unwrap();
+    for (conn, table, columns) in [
+        (&store.conn, "runs", schema::RUN_COLUMNS),
+        (&store.conn, "run_targets", schema::TARGET_COLUMNS),
+        (&version_2, "runs", schema::RUN_COLUMNS_BEFORE_3),
+        (&version_2, "run_targets", schema::TARGET_COLUMNS),
     ] {
-        let mut stmt = store
-            .conn
+        let mut stmt = conn
             .prepare(&format!("SELECT name FROM pragma_table_info('{table}')"))
             .unwrap();
         let names: Vec<String> = stmt
@@ -609,7 +606,13 @@ fn results_round_trip() {
         assert_eq!(run.agent, spec.agent.name());
         assert_eq!(run.seed, spec.seed);
         assert_eq!(run.identity, spec.identity());
-        assert_eq!(run.train_returns, f32s(&result.train_returns));
+        assert_eq!(run.train_returns, None, "block means only, by default");
+        let means: Vec<f64> = result
+            .train_returns
+            .chunks(spec.protocol.train_episodes_per_block)
+            .map(|b| b.iter().sum::<f64>() / b.len() as f64)
+            .collect();
+        assert_eq!(run.train_block_means, f32s(&means));
         assert_eq!(run.train_truncated, result.train_truncated);
         assert_eq!(run.visited_states, result.visited_states);
         assert_eq!(run.taken_rows, result.taken_rows);
@@ -656,7 +659,7 @@ fn a_job_is_retried_then_failed() {
             store.release(id, &format!("boom {attempt}"), 3).unwrap(),
             Released::Requeued { attempts: attempt }
         );
-        assert_eq!(store.next_pending(1).unwrap()[0].0, *id, "retried first");
+        assert_eq!(store.next_pending(1).unwrap()[0], *id, "retried first");
     }
     assert!(store.lease(id, "w", now_ms()).unwrap());
     assert_eq!(
@@ -728,7 +731,7 @@ fn leases_of_a_dead_coordinator_are_reset() {
     assert_eq!(store.reset_leases().unwrap(), 2);
     assert!(store.leases().unwrap().is_empty());
     assert_eq!(store.counts().unwrap().pending, jobs.len() as u64);
-    assert_eq!(store.next_pending(1).unwrap()[0].0, jobs[0].id);
+    assert_eq!(store.next_pending(1).unwrap()[0], jobs[0].id);
 }
 
 #[test]
@@ -855,8 +858,8 @@ fn crash_child() {
     let tx = store.conn.transaction().unwrap();
     tx.execute(
         "INSERT INTO runs SELECT ?1, run_index + 100, train_world, train_layout,
-            train_dynamics, train_sigma, agent, seed, run_identity, train_returns,
-            train_truncated, visited_states_len, visited_states_count, visited_states,
+            train_dynamics, train_sigma, agent, seed, run_identity, train_block_means,
+            train_returns, train_truncated, visited_states_len, visited_states_count, visited_states,
             taken_rows_len, taken_rows_count, taken_rows, steps FROM runs WHERE job_id = ?2",
         [&jobs[2].id, &jobs[0].id],
     )
@@ -1104,9 +1107,11 @@ fn the_digest_of_known_results_is_unchanged() {
     let dir = TempDir::new("golden");
     let path = filled_store(&dir, "g.sqlite");
     let store = Store::open_read_only(&path).unwrap();
+    // Schema version 3 (block means, digest format 2) changed it on purpose (CHANGELOG);
+    // version 2 stores keep theirs (`stores_of_versions_1_and_2_are_read_as_before...`).
     assert_eq!(
         store.digest().unwrap(),
-        "7654256b6089385e0ed8fd8a5103f44021bbdfe7cda3002987f458183389a805"
+        "4acad37e09f3ae49eb6dc949fec712ea83f7f3179bf87e966d3b34ecfba17db4"
     );
 }
 
@@ -1222,8 +1227,23 @@ fn damaged_results_are_named_refused_and_redone() {
     assert_eq!(store.digest().unwrap(), want);
 }
 
-/// The store at `path` turned into one of schema version 1, as an older indoor made it:
-/// no `results_checksum` column, `user_version` 1.
+/// A copy, in `dir`, of a store of schema version 2 that the last indoor to write that
+/// version made of the test sweep (tests/fixtures/store-v2: `whole.sqlite`, `shard-0.sqlite`,
+/// `shard-1.sqlite`).
+fn version_2_store(dir: &TempDir, name: &str) -> PathBuf {
+    let from = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../tests/fixtures/store-v2")
+        .join(name);
+    let to = dir.join(name);
+    fs::copy(&from, &to).unwrap_or_else(|e| panic!("{}: {e}", from.display()));
+    to
+}
+
+/// The digest of those stores, as the indoor that made them printed it.
+const VERSION_2_DIGEST: &str = "7dd1c65c7e31f5ca049fdb855a811d8df8345a1b2105cca5bbbb2ce0c639a179";
+
+/// The store at `path` (of schema version 2) turned into one of version 1, as an older
+/// indoor made it: no `results_checksum` column, no recorded sweep, `user_version` 1.
 fn as_version_1(path: &Path) {
     let conn = Connection::open(path).unwrap();
     conn.execute_batch(
@@ -1236,54 +1256,107 @@ fn as_version_1(path: &Path) {
 }
 
 #[test]
-fn a_version_1_store_is_read_as_before_but_not_resumed() {
-    let dir = TempDir::new("version-1");
-    let path = filled_store(&dir, "old.sqlite");
-    let (want, results) = {
-        let s = Store::open_read_only(&path).unwrap();
-        (s.digest().unwrap(), s.load_results().unwrap())
-    };
+fn stores_of_versions_1_and_2_are_read_as_before_but_not_resumed() {
+    let dir = TempDir::new("version-2");
+    let path = version_2_store(&dir, "whole.sqlite");
+    let store = Store::open_read_only(&path).unwrap();
+    assert_eq!(store.schema_version(), 2);
+    let check = store.verify_results().unwrap();
+    assert!(check.checksums && check.damaged.is_empty() && check.verified == 4);
+    assert_eq!(store.digest().unwrap(), VERSION_2_DIGEST);
+    assert_eq!(
+        store.stored_sweep().unwrap().unwrap().fingerprint(),
+        sweep(&[]).fingerprint()
+    );
+    let results = store.load_results().unwrap();
+    assert_eq!(
+        results.len(),
+        4 * 2 * 3 + 4 * 2 * 2,
+        "L and G runs of 4 seeds"
+    );
+    for run in &results {
+        // Version 2 kept every episode's return; the block means are made from them.
+        let returns = run.train_returns.as_ref().expect("version 2 kept them");
+        assert_eq!(returns.len(), 6 * 3);
+        let means: Vec<f32> = returns
+            .chunks(3)
+            .map(|b| (b.iter().map(|&x| f64::from(x)).sum::<f64>() / 3.0) as f32)
+            .collect();
+        assert_eq!(run.train_block_means, means);
+        assert!(run.targets.iter().all(|t| t.scores.len() == 6));
+    }
+    let mut records = 0;
+    store
+        .for_each_record(|r| {
+            assert_eq!(r.visited_states, results[records].visited_states);
+            records += 1;
+            Ok(())
+        })
+        .unwrap();
+    assert_eq!(records, results.len());
+    drop(store);
+    let before = snapshot_stores(&dir.0);
+    match Store::create_or_open(&path, &init(&sweep(&[]), &[])) {
+        Err(e @ StoreError::OldSchema { found: 2, .. }) => {
+            assert!(e.to_string().contains("version 2"), "{e}")
+        }
+        Err(other) => panic!("expected OldSchema, got {other}"),
+        Ok(_) => panic!("a version 2 store was opened for writing"),
+    }
+    assert_eq!(snapshot_stores(&dir.0), before);
+
     as_version_1(&path);
     let store = Store::open_read_only(&path).unwrap();
     assert_eq!(store.schema_version(), 1);
     let check = store.verify_results().unwrap();
     assert!(!check.checksums && check.damaged.is_empty() && check.verified == 0);
-    // The same digest: the digest's format did not change with the schema.
-    assert_eq!(store.digest().unwrap(), want);
+    // The same digest: the digest's format did not change with version 2's checksums.
+    assert_eq!(store.digest().unwrap(), VERSION_2_DIGEST);
     assert_eq!(store.load_results().unwrap(), results);
     assert_eq!(store.stored_sweep().unwrap(), None);
     drop(store);
-    let before = snapshot_stores(&dir.0);
-    match Store::create_or_open(&path, &init(&sweep(&[]), &[])) {
-        Err(e @ StoreError::OldSchema { found: 1, .. }) => {
-            assert!(e.to_string().contains("version 1"), "{e}")
-        }
-        Err(other) => panic!("expected OldSchema, got {other}"),
-        Ok(_) => panic!("a version 1 store was opened for writing"),
-    }
-    assert_eq!(snapshot_stores(&dir.0), before);
+    assert!(matches!(
+        Store::create_or_open(&path, &init(&sweep(&[]), &[])),
+        Err(StoreError::OldSchema { found: 1, .. })
+    ));
 }
 
 #[test]
-fn merging_a_version_1_shard_computes_its_checksums() {
-    let dir = TempDir::new("merge-v1");
-    let s = sweep(&[]);
-    let shards: Vec<PathBuf> = (0..2)
-        .map(|i| dir.join(&format!("shard-{i}.sqlite")))
+fn shards_of_versions_1_and_2_merge_into_a_version_2_store() {
+    let dir = TempDir::new("merge-v2");
+    let shards: Vec<PathBuf> = ["shard-0.sqlite", "shard-1.sqlite"]
+        .iter()
+        .map(|n| version_2_store(&dir, n))
         .collect();
-    for (i, p) in shards.iter().enumerate() {
-        shard_store(p, &s, i as u32, 2, None);
-    }
-    let want = merge(&dir.join("new.sqlite"), &shards).unwrap().digest;
+    let summary = merge(&dir.join("new.sqlite"), &shards).unwrap();
+    assert_eq!(summary.digest, VERSION_2_DIGEST);
+    let merged = Store::open_read_only(dir.join("new.sqlite")).unwrap();
+    assert_eq!(merged.schema_version(), 2);
+    assert_eq!(merged.verify_results().unwrap().verified, 4);
+    drop(merged);
+    // A shard of version 1 has no checksums: the merge computes them.
     as_version_1(&shards[1]);
     let summary = merge(&dir.join("mixed.sqlite"), &shards).unwrap();
-    assert_eq!(summary.digest, want);
+    assert_eq!(summary.digest, VERSION_2_DIGEST);
     let merged = Store::open_read_only(dir.join("mixed.sqlite")).unwrap();
-    let check = merged.verify_results().unwrap();
-    assert_eq!(check.verified, s.plan().jobs.len() as u64);
+    assert_eq!(merged.verify_results().unwrap().verified, 4);
     // The sweep came from the shard that has it.
-    assert_eq!(merged.stored_sweep().unwrap().unwrap(), s);
+    assert_eq!(
+        merged.stored_sweep().unwrap().unwrap().fingerprint(),
+        sweep(&[]).fingerprint()
+    );
     drop(merged);
+    // With a shard of this indoor's version: refused, both versions named.
+    let s = sweep(&[]);
+    let current = dir.join("current-1.sqlite");
+    shard_store(&current, &s, 1, 2, None);
+    let e = merge(
+        &dir.join("two-versions.sqlite"),
+        &[shards[0].clone(), current],
+    )
+    .unwrap_err();
+    assert!(matches!(e, StoreError::Merge { .. }), "{e}");
+    assert!(e.to_string().contains("schema version 3"), "{e}");
     // A damaged shard is refused, named.
     let plan = s.plan();
     let first = s.shard_jobs(&plan, Shard { index: 0, count: 2 })[0]
@@ -1294,6 +1367,91 @@ fn merging_a_version_1_shard_computes_its_checksums() {
     let e = merge(&dir.join("bad.sqlite"), &shards).unwrap_err();
     assert!(matches!(e, StoreError::Damaged { .. }), "{e}");
     assert!(e.to_string().contains("shard-0.sqlite"), "{e}");
+}
+
+#[test]
+fn blobs_are_zlib_streams_of_the_values() {
+    let dir = TempDir::new("zlib");
+    let path = filled_store(&dir, "s.sqlite");
+    let store = Store::open_read_only(&path).unwrap();
+    let job = &jobs()[0];
+    let result = fake_result(&job.runs[0]);
+    let (means, returns, visited): (Vec<u8>, Option<Vec<u8>>, Vec<u8>) = store
+        .conn
+        .query_row(
+            "SELECT train_block_means, train_returns, visited_states FROM runs
+             WHERE job_id = ?1 AND run_index = 0",
+            [&job.id],
+            |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
+        )
+        .unwrap();
+    let curve: Vec<u8> = store
+        .conn
+        .query_row(
+            "SELECT curve FROM run_targets WHERE job_id = ?1 AND run_index = 0 AND target_index = 0",
+            [&job.id],
+            |r| r.get(0),
+        )
+        .unwrap();
+    // What a reader does: `np.frombuffer(zlib.decompress(blob), "<f4")`.
+    let inflate = |b: &[u8]| miniz_oxide::inflate::decompress_to_vec_zlib(b).unwrap();
+    assert_eq!(inflate(&curve), blob::f32_blob(&result.targets[0].scores));
+    assert_eq!(
+        inflate(&visited),
+        blob::u64_blob(&result.visited_states.words)
+    );
+    assert_eq!(inflate(&means).len(), 4 * job.runs[0].protocol.blocks);
+    assert_eq!(returns, None);
+    let spec: Vec<u8> = store
+        .conn
+        .query_row("SELECT spec FROM jobs WHERE job_id = ?1", [&job.id], |r| {
+            r.get(0)
+        })
+        .unwrap();
+    assert_eq!(decode_job(&inflate(&spec)).unwrap(), *job);
+    // A blob that inflates beyond what its value can hold is refused, not allocated.
+    let bomb = blob::zlib(&vec![0u8; 1 << 20]);
+    let e = blob::unzlib(&bomb, 4096).unwrap_err();
+    assert!(e.contains("more than 4096"), "{e}");
+    assert!(blob::unzlib(&curve[..curve.len() - 2], 1 << 20).is_err());
+}
+
+#[test]
+fn a_sweep_may_keep_every_training_return() {
+    let dir = TempDir::new("episodes");
+    let s = sweep(&["train_returns=\"episodes\""]);
+    assert_ne!(s.fingerprint(), sweep(&[]).fingerprint());
+    let path = dir.join("s.sqlite");
+    let (mut store, _) =
+        Store::create_or_open(&path, &init(&s, &["train_returns=\"episodes\""])).unwrap();
+    let jobs = s.plan().jobs;
+    assert_eq!(jobs, self::jobs(), "the same jobs");
+    store.insert_jobs(&jobs).unwrap();
+    for job in &jobs {
+        lease_and_complete(&mut store, job, "w");
+    }
+    let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+    let runs = store.load_results().unwrap();
+    for (run, spec) in runs.iter().zip(jobs.iter().flat_map(|j| &j.runs)) {
+        let result = fake_result(spec);
+        assert_eq!(run.train_returns, Some(f32s(&result.train_returns)));
+        assert_eq!(run.train_block_means.len(), spec.protocol.blocks);
+    }
+    let digest = store.digest().unwrap();
+    drop(store);
+    let default = filled_store(&dir, "default.sqlite");
+    assert_ne!(
+        Store::open_read_only(&default).unwrap().digest().unwrap(),
+        digest
+    );
+    // Resuming it without the switch names the key.
+    match Store::create_or_open(&path, &init(&sweep(&[]), &[])) {
+        Err(StoreError::ConfigChanged { differing_keys, .. }) => {
+            assert_eq!(differing_keys, ["train_returns"])
+        }
+        Err(e) => panic!("expected ConfigChanged, got {e}"),
+        Ok(_) => panic!("resumed with another train_returns"),
+    }
 }
 
 #[test]

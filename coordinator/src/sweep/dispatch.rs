@@ -128,11 +128,7 @@ impl<'a> Dispatcher<'a> {
                 "{requeued} jobs leased by an earlier coordinator went back to the queue"
             ));
         }
-        let queue = store
-            .next_pending(usize::MAX)?
-            .into_iter()
-            .map(|(id, _)| id)
-            .collect();
+        let queue = store.next_pending(usize::MAX)?.into_iter().collect();
         let local = LocalWorkers::new(
             &options.worker_exe,
             bus.sweep_id(),
