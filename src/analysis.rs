@@ -15,7 +15,7 @@ use crate::fidelity::Fidelity;
 use crate::games::GameError;
 use crate::layout::{GameKind, Layout};
 use crate::mdp::Mdp;
-use crate::noise::{DeltaEnv, UnitNoise};
+use crate::noise::{DeltaEnv, Sign, UnitNoise};
 use crate::plan::{Comparison, ComparisonKind, Sweep, comparison_game};
 use crate::run::{MdpKey, RunResult, RunSpec, WorldSpec, build_mdp, noise_seed, noise_sign};
 use crate::stats::{self, BootstrapCi, BootstrapConfig, MeanSem, Spearman, TTest, Verdict};
@@ -379,9 +379,8 @@ impl OptimalReturns {
                     }
                 }
             }
-            let stars = par_map(&needed, |(_, (c, eff))| {
-                r_star(sweep, &c.target, *eff, &models, options.regret_noise_draws)
-            });
+            let targets: Vec<(&Comparison, Fidelity)> = needed.iter().map(|(_, t)| *t).collect();
+            let stars = r_stars(sweep, &targets, &models, options.regret_noise_draws);
             out.values
                 .extend(needed.into_iter().map(|(k, _)| k).zip(stars));
         }
@@ -506,9 +505,8 @@ pub fn analyse_in_groups<'r, E: From<GameError>>(
             needed.push((key, (c, effective(fidelity, c, agent))));
         }
     }
-    let stars = par_map(&needed, |(_, (c, eff))| {
-        r_star(sweep, &c.target, *eff, &models, options.regret_noise_draws)
-    });
+    let targets: Vec<(&Comparison, Fidelity)> = needed.iter().map(|(_, t)| *t).collect();
+    let stars = r_stars(sweep, &targets, &models, options.regret_noise_draws);
     let computed: HashMap<&StarKey, (f64, usize)> =
         needed.iter().map(|(k, _)| k).zip(stars).collect();
     let r_star_of = |key: &StarKey| known.values.get(key).or(computed.get(key)).copied();
@@ -883,33 +881,87 @@ fn overlap(l: &BitSet, g: &BitSet) -> (f64, f64, f64) {
     )
 }
 
-/// R* of a target: for a noisy one, the mean over the δ draws of its first seeds.
-/// R* of a target under the effective set `eff`: dynamic programming on its explicit model
+/// R* of the targets of cells (with their effective sets), each the mean over the δ draws
+/// of its first seeds for a noisy one: every (target, draw) is one dynamic programme, all of
+/// them spread over every core (a sweep's targets have 1 or `draws` of them, so per target
+/// the last ones would leave cores idle).
+///
+/// R* of a target under its effective set: dynamic programming on its explicit model
 /// (as `physics` and `teleport-noop` build it; δ with the sign rule of `signed-noise`). Under
 /// `jump`, `noise-per-episode` and `aliased-ball` the agents play something the explicit
 /// model does not hold (docs/fidelity.md); R* is then that of the model.
-fn r_star(
+fn r_stars(
     sweep: &Sweep,
-    target: &WorldSpec,
-    eff: Fidelity,
+    targets: &[(&Comparison, Fidelity)],
     models: &Models,
     draws: usize,
-) -> (f64, usize) {
-    let mdp = models.get(target, eff);
+) -> Vec<(f64, usize)> {
     let horizon = sweep.protocol.max_steps;
-    if target.sigma == 0.0 {
-        return (dp::undiscounted(mdp, None, horizon).v[0], 0);
+    let draws = draws.clamp(1, sweep.seeds.max(1) as usize);
+    // One programme per model and draw: the targets of one MDP and sign rule at several σ
+    // share the draw's unit noise, and are solved together (one pass over it a sweep).
+    type Programme = (MdpKey, Sign, Option<u64>);
+    let mut programmes: Vec<(Programme, Vec<usize>)> = Vec::new();
+    for (t, (c, eff)) in targets.iter().enumerate() {
+        let key = c.target.mdp_key(*eff);
+        let own: Vec<Option<u64>> = if c.target.sigma == 0.0 {
+            vec![None]
+        } else {
+            (0..draws as u64).map(Some).collect()
+        };
+        for draw in own {
+            // A noise-free target is a programme of its own.
+            let programme = (key.clone(), noise_sign(*eff), draw);
+            match programmes
+                .iter_mut()
+                .find(|(p, _)| draw.is_some() && *p == programme)
+            {
+                Some((_, members)) => members.push(t),
+                None => programmes.push((programme, vec![t])),
+            }
+        }
     }
-    let draws = draws.clamp(1, sweep.seeds as usize);
-    let mut total = 0.0;
-    for k in 0..draws as u64 {
+    let values = par_map(&programmes, |((_, sign, draw), members)| {
+        let (c, eff) = targets[members[0]];
+        let mdp = models.get(&c.target, eff);
+        let Some(k) = *draw else {
+            return vec![dp::undiscounted(mdp, None, horizon).v[0]];
+        };
         let unit = std::sync::Arc::new(UnitNoise::with_sign(
             mdp,
             noise_seed(sweep.sweep_seed, k),
-            noise_sign(eff),
+            *sign,
         ));
-        let env = DeltaEnv::scaled(unit, target.sigma).expect("sigma checked by the plan");
-        total += dp::undiscounted(mdp, Some(&env), horizon).v[0];
+        let envs: Vec<DeltaEnv> = members
+            .iter()
+            .map(|&t| {
+                DeltaEnv::scaled(unit.clone(), targets[t].0.target.sigma)
+                    .expect("sigma checked by the plan")
+            })
+            .collect();
+        let envs: Vec<&DeltaEnv> = envs.iter().collect();
+        dp::undiscounted_together(mdp, &envs, horizon)
+            .iter()
+            .map(|s| s.v[0])
+            .collect()
+    });
+    // Each target's R*: its draws' values summed in draw order (as one target's draws
+    // always were), over their number.
+    let mut by_draw: Vec<Vec<(Option<u64>, f64)>> = vec![Vec::new(); targets.len()];
+    for (((_, _, draw), members), values) in programmes.iter().zip(values) {
+        for (&t, v) in members.iter().zip(values) {
+            by_draw[t].push((*draw, v));
+        }
     }
-    (total / draws as f64, draws)
+    by_draw
+        .into_iter()
+        .map(|mut values| {
+            values.sort_by_key(|(draw, _)| *draw);
+            let total = values.iter().fold(0.0, |sum, (_, v)| sum + v);
+            match values[0].0 {
+                None => (total, 0),
+                Some(_) => (total / values.len() as f64, values.len()),
+            }
+        })
+        .collect()
 }

@@ -2,10 +2,15 @@
 //! agents approximate, and the optimal expected undiscounted return within the episode step
 //! cap (R*, for regret). Works on a noise-free MDP and on a δ-environment.
 //!
-//! For a δ-environment the expectation over T_δ of a row splits into the standard part and
-//! the noise part: E[f(s')] = (n Σ_e p_e f(next_e) + Σ_j |δ_j| f(j)) / (n + Σ_j |δ_j|).
-//! The noise part is a dense row; we regenerate the |δ| once into a dense f32 matrix
-//! (|rows| × |S|, 9 MB for PacMan v2) and take its products with V in f32 (vectorised).
+//! For a δ-environment δ = σ·x of a unit draw x, the expectation over T_δ of a row splits
+//! into the standard part and the noise part:
+//! E[f(s')] = (n Σ_e p_e f(next_e) + σ Σ_j x_j f(j)) / (n + σ Σ_j x_j).
+//! The noise part is a dense row; we regenerate the x once into a dense f32 matrix
+//! (|rows| × |S|, 11 MB for PacMan v2, 18 MB for Pong p1) and take its products with V in
+//! f32. Reading that matrix is most of a sweep's time (it streams from memory every sweep),
+//! so the δ-environments of one draw at several σ (a sweep's targets at σ 0.1, 0.5 and 1)
+//! are solved together: one pass over the matrix per sweep serves all of them, and each
+//! comes out exactly as it does alone.
 
 use crate::mdp::Mdp;
 use crate::noise::DeltaEnv;
@@ -19,24 +24,27 @@ pub struct Solution {
     pub iterations: usize,
 }
 
-/// The expectation operator of a world, prepared once: per row the expected reward, and
-/// (if noisy) the dense noise weights.
-struct Backup<'a> {
-    mdp: &'a Mdp,
+/// The expectation operator of one world (one σ of the backup's draw, or no noise): per row
+/// the expected reward and the weights of the standard and the noise part.
+struct Scale {
     expected_reward: Vec<f64>,
-    noise: Option<NoiseRows>,
-}
-
-struct NoiseRows {
-    /// |δ(r, j)| row by row, f32.
-    abs_delta: Vec<f32>,
-    /// n / (n + Σ|δ|) and 1 / (n + Σ|δ|) per row.
+    /// n / (n + σΣx) and σ / (n + σΣx) per row (empty without noise).
     standard_weight: Vec<f64>,
     noise_weight: Vec<f64>,
 }
 
+/// The expectation operators of the worlds solved together, prepared once: a noise-free MDP,
+/// or the δ-environments of one unit draw, its values x in one dense f32 matrix.
+struct Backup<'a> {
+    mdp: &'a Mdp,
+    scales: Vec<Scale>,
+    /// x(r, j) row by row, f32 (empty without noise).
+    unit: Vec<f32>,
+}
+
 impl<'a> Backup<'a> {
-    fn new(mdp: &'a Mdp, env: Option<&DeltaEnv>) -> Backup<'a> {
+    /// `envs`: none (the noise-free MDP), or δ-environments of `mdp` sharing one unit draw.
+    fn new(mdp: &'a Mdp, envs: &[&DeltaEnv]) -> Backup<'a> {
         let n = mdp.n_states();
         let rows = mdp.n_rows();
         let standard_reward = |r: usize| {
@@ -44,145 +52,257 @@ impl<'a> Backup<'a> {
                 .map(|e| mdp.prob[e] * mdp.reward[e])
                 .sum::<f64>()
         };
-        let Some(env) = env else {
+        let Some(first) = envs.first() else {
             return Backup {
                 mdp,
-                expected_reward: (0..rows).map(standard_reward).collect(),
-                noise: None,
+                scales: vec![Scale {
+                    expected_reward: (0..rows).map(standard_reward).collect(),
+                    standard_weight: Vec::new(),
+                    noise_weight: Vec::new(),
+                }],
+                unit: Vec::new(),
             };
         };
-        let mut abs_delta = Vec::with_capacity(rows * n);
-        let (mut standard_weight, mut noise_weight, mut expected_reward) = (vec![], vec![], vec![]);
+        assert!(
+            envs.iter().all(|e| e.shares_draw(first)),
+            "dp: worlds solved together must share one unit draw"
+        );
+        let mut unit = Vec::with_capacity(rows * n);
+        let mut scales: Vec<Scale> = envs
+            .iter()
+            .map(|_| Scale {
+                expected_reward: Vec::with_capacity(rows),
+                standard_weight: Vec::with_capacity(rows),
+                noise_weight: Vec::with_capacity(rows),
+            })
+            .collect();
         let mut row = Vec::new();
         for r in 0..rows {
-            env.abs_delta_row(r, &mut row);
+            first.unit_row(r, &mut row);
             let s = mdp.row_state(r);
-            let z = n as f64 + env.row_noise(r);
-            let noise_reward: f64 = row
+            let unit_reward: f64 = row
                 .iter()
                 .enumerate()
-                .map(|(j, &d)| d * mdp.reward_of(s, j))
+                .map(|(j, &x)| x * mdp.reward_of(s, j))
                 .sum();
-            expected_reward.push((n as f64 * standard_reward(r) + noise_reward) / z);
-            standard_weight.push(n as f64 / z);
-            noise_weight.push(1.0 / z);
-            abs_delta.extend(row.iter().map(|&d| d as f32));
+            let standard = n as f64 * standard_reward(r);
+            for (scale, env) in scales.iter_mut().zip(envs) {
+                let z = n as f64 + env.row_noise(r);
+                scale
+                    .expected_reward
+                    .push((standard + env.sigma * unit_reward) / z);
+                scale.standard_weight.push(n as f64 / z);
+                scale.noise_weight.push(env.sigma / z);
+            }
+            unit.extend(row.iter().map(|&x| x as f32));
         }
-        Backup {
-            mdp,
-            expected_reward,
-            noise: Some(NoiseRows {
-                abs_delta,
-                standard_weight,
-                noise_weight,
-            }),
-        }
+        Backup { mdp, scales, unit }
     }
 
     /// The smallest change worth iterating for: the f32 noise products cannot resolve less.
     fn floor(&self, tol: f64) -> f64 {
-        if self.noise.is_some() {
-            tol.max(1e-5)
-        } else {
+        if self.unit.is_empty() {
             tol
-        }
-    }
-
-    /// E[v(s')] under row r; `v32` is `v` in f32 for the dense noise part.
-    fn expected_next(&self, r: usize, v: &[f64], v32: &[f32]) -> f64 {
-        let standard: f64 = self
-            .mdp
-            .entries(r)
-            .map(|e| self.mdp.prob[e] * v[self.mdp.next[e] as usize])
-            .sum();
-        match &self.noise {
-            None => standard,
-            Some(nr) => {
-                let n = v.len();
-                let noisy = dot(&nr.abs_delta[r * n..(r + 1) * n], v32);
-                nr.standard_weight[r] * standard + nr.noise_weight[r] * noisy
-            }
-        }
-    }
-
-    /// One Bellman sweep: q from v, then the new v; returns the largest change of v.
-    fn sweep(&self, gamma: f64, v: &[f64], q: &mut [f64], v_new: &mut [f64]) -> f64 {
-        let v32: Vec<f32> = if self.noise.is_some() {
-            v.iter().map(|&x| x as f32).collect()
         } else {
+            tol.max(1e-5)
+        }
+    }
+
+    /// One Bellman sweep of the worlds `active` (indices into the scales): q from v, then
+    /// the new v; `change[i]` is the largest change of world `active[i]`'s v.
+    fn sweep(&self, gamma: f64, active: &[usize], worlds: &mut [World], change: &mut [f64]) {
+        let n = self.mdp.n_states();
+        let v32: Vec<Vec<f32>> = if self.unit.is_empty() {
             Vec::new()
+        } else {
+            active
+                .iter()
+                .map(|&w| worlds[w].v.iter().map(|&x| x as f32).collect())
+                .collect()
         };
-        let mut change: f64 = 0.0;
-        for s in 0..v.len() {
+        let mut noisy = vec![0.0; active.len()];
+        let mut best = vec![0.0; active.len()];
+        change.iter_mut().for_each(|c| *c = 0.0);
+        for s in 0..n {
             let rows = self.mdp.rows(s);
             if rows.is_empty() {
-                v_new[s] = 0.0;
+                for &w in active {
+                    worlds[w].v_new[s] = 0.0;
+                }
                 continue;
             }
-            let mut best = f64::NEG_INFINITY;
+            best.iter_mut().for_each(|b| *b = f64::NEG_INFINITY);
             for r in rows {
-                q[r] = self.expected_reward[r] + gamma * self.expected_next(r, v, &v32);
-                best = best.max(q[r]);
+                if !self.unit.is_empty() {
+                    dots(&self.unit[r * n..(r + 1) * n], &v32, &mut noisy);
+                }
+                for (i, &w) in active.iter().enumerate() {
+                    let (scale, world) = (&self.scales[w], &mut worlds[w]);
+                    let standard: f64 = self
+                        .mdp
+                        .entries(r)
+                        .map(|e| self.mdp.prob[e] * world.v[self.mdp.next[e] as usize])
+                        .sum();
+                    let next = if self.unit.is_empty() {
+                        standard
+                    } else {
+                        scale.standard_weight[r] * standard + scale.noise_weight[r] * noisy[i]
+                    };
+                    world.q[r] = scale.expected_reward[r] + gamma * next;
+                    best[i] = best[i].max(world.q[r]);
+                }
             }
-            change = change.max((best - v[s]).abs());
-            v_new[s] = best;
+            for (i, &w) in active.iter().enumerate() {
+                let world = &mut worlds[w];
+                change[i] = change[i].max((best[i] - world.v[s]).abs());
+                world.v_new[s] = best[i];
+            }
         }
-        change
     }
+
+    /// Value iteration of every world until `stop(change, iterations)` says it is done
+    /// (checked after each of its sweeps); each world stops on its own, its values those of
+    /// its last sweep, exactly as if it were solved alone.
+    fn iterate(&self, gamma: f64, stop: impl Fn(f64, usize) -> bool) -> Vec<Solution> {
+        let (states, rows) = (self.mdp.n_states(), self.mdp.n_rows());
+        let mut worlds: Vec<World> = self
+            .scales
+            .iter()
+            .map(|_| World {
+                v: vec![0.0; states],
+                v_new: vec![0.0; states],
+                q: vec![0.0; rows],
+                iterations: 0,
+            })
+            .collect();
+        let mut active: Vec<usize> = (0..worlds.len()).collect();
+        let mut change = vec![0.0; active.len()];
+        while !active.is_empty() {
+            change.resize(active.len(), 0.0);
+            self.sweep(gamma, &active, &mut worlds, &mut change);
+            let mut still = Vec::with_capacity(active.len());
+            for (&w, &c) in active.iter().zip(&change) {
+                let world = &mut worlds[w];
+                world.iterations += 1;
+                std::mem::swap(&mut world.v, &mut world.v_new);
+                if !stop(c, world.iterations) {
+                    still.push(w);
+                }
+            }
+            active = still;
+        }
+        worlds
+            .into_iter()
+            .map(|w| Solution {
+                q: w.q,
+                v: w.v,
+                iterations: w.iterations,
+            })
+            .collect()
+    }
+}
+
+/// One world's values while it is iterated.
+struct World {
+    v: Vec<f64>,
+    v_new: Vec<f64>,
+    q: Vec<f64>,
+    iterations: usize,
 }
 
 /// Optimal discounted Q and V by value iteration, to a sup-norm change below `tol`.
 pub fn discounted(mdp: &Mdp, env: Option<&DeltaEnv>, gamma: f64, tol: f64) -> Solution {
-    let backup = Backup::new(mdp, env);
-    let (mut v, mut v_new) = (vec![0.0; mdp.n_states()], vec![0.0; mdp.n_states()]);
-    let mut q = vec![0.0; mdp.n_rows()];
-    let mut iterations = 0;
-    loop {
-        iterations += 1;
-        let change = backup.sweep(gamma, &v, &mut q, &mut v_new);
-        std::mem::swap(&mut v, &mut v_new);
-        // Contraction bound: the remaining error is at most change·γ/(1-γ).
-        if change * gamma / (1.0 - gamma) < backup.floor(tol) || iterations >= 100_000 {
-            break;
-        }
-    }
-    Solution { q, v, iterations }
+    let backup = Backup::new(mdp, env.as_slice());
+    let floor = backup.floor(tol);
+    // Contraction bound: the remaining error is at most change·γ/(1-γ).
+    let mut out = backup.iterate(gamma, |change, iterations| {
+        change * gamma / (1.0 - gamma) < floor || iterations >= 100_000
+    });
+    out.pop().expect("one world")
 }
 
 /// Optimal expected undiscounted return from each state with at most `horizon` steps left
 /// (finite-horizon DP); stops early once another step changes no value by more than 1e-10
 /// (1e-5 on a δ-environment, where the f32 noise products set the precision).
 pub fn undiscounted(mdp: &Mdp, env: Option<&DeltaEnv>, horizon: usize) -> Solution {
-    let backup = Backup::new(mdp, env);
-    let (mut v, mut v_new) = (vec![0.0; mdp.n_states()], vec![0.0; mdp.n_states()]);
-    let mut q = vec![0.0; mdp.n_rows()];
-    let mut iterations = 0;
-    while iterations < horizon {
-        iterations += 1;
-        let change = backup.sweep(1.0, &v, &mut q, &mut v_new);
-        std::mem::swap(&mut v, &mut v_new);
-        if change < backup.floor(1e-10) {
-            break;
-        }
-    }
-    Solution { q, v, iterations }
+    undiscounted_together(mdp, env.as_slice(), horizon)
+        .pop()
+        .expect("one world")
 }
 
-/// Σ a_i b_i in f32 with eight independent partial sums (so that it vectorises), then f64.
-/// Relative error about 1e-6: plenty for values that the agents' scores are compared to.
-fn dot(a: &[f32], b: &[f32]) -> f64 {
-    let mut acc = [0.0f32; 8];
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let tail: f32 = ca
-        .remainder()
-        .iter()
-        .zip(cb.remainder())
-        .map(|(x, y)| x * y)
-        .sum();
-    for (x, y) in ca.zip(cb) {
-        for k in 0..8 {
-            acc[k] += x[k] * y[k];
+/// [`undiscounted`] of several δ-environments of `mdp` that share one unit draw (σ·x at
+/// several σ; `DeltaEnv::scaled` of one `UnitNoise`), or of the noise-free MDP if `envs` is
+/// empty: one solution per world (one for none), each equal to its [`undiscounted`] alone,
+/// with one pass over the draw's matrix per sweep for all of them.
+pub fn undiscounted_together(mdp: &Mdp, envs: &[&DeltaEnv], horizon: usize) -> Vec<Solution> {
+    let backup = Backup::new(mdp, envs);
+    let floor = backup.floor(1e-10);
+    if horizon == 0 {
+        return (0..backup.scales.len())
+            .map(|_| Solution {
+                q: vec![0.0; mdp.n_rows()],
+                v: vec![0.0; mdp.n_states()],
+                iterations: 0,
+            })
+            .collect();
+    }
+    backup.iterate(1.0, |change, iterations| {
+        change < floor || iterations >= horizon
+    })
+}
+
+/// Lanes of partial sums per vector in [`dots`]: several independent chains of adds, so that
+/// the products are bound by the loads rather than by the latency of one add after another.
+const LANES: usize = 16;
+
+/// Σ_j a_j b_j in f32 for every `b` of `bs` (into `out`, in f64), reading `a` once for all
+/// of them: three at a time, each with [`LANES`] partial sums, so that every b's sum is the
+/// same whichever others it is computed with. Relative error about 1e-6: plenty for values
+/// that the agents' scores are compared to.
+fn dots(a: &[f32], bs: &[Vec<f32>], out: &mut [f64]) {
+    // The same operations in the same order on every CPU (no fused multiply-adds: Rust
+    // never contracts), so the sums are the same whichever instructions carry them.
+    pulp::Arch::new().dispatch(|| dots_all(a, bs, out));
+}
+
+#[inline(always)]
+fn dots_all(a: &[f32], bs: &[Vec<f32>], out: &mut [f64]) {
+    let mut start = 0;
+    while start < bs.len() {
+        match bs.len() - start {
+            1 => out[start] = dots_k::<1>(a, [&bs[start]])[0],
+            2 => {
+                out[start..start + 2].copy_from_slice(&dots_k::<2>(a, [&bs[start], &bs[start + 1]]))
+            }
+            _ => out[start..start + 3].copy_from_slice(&dots_k::<3>(
+                a,
+                [&bs[start], &bs[start + 1], &bs[start + 2]],
+            )),
+        }
+        start += 3;
+    }
+}
+
+#[inline(always)]
+fn dots_k<const K: usize>(a: &[f32], bs: [&[f32]; K]) -> [f64; K] {
+    let mut acc = [[0.0f32; LANES]; K];
+    let whole = a.len() / LANES * LANES;
+    for (i, x) in a[..whole].chunks_exact(LANES).enumerate() {
+        for k in 0..K {
+            let y = &bs[k][i * LANES..(i + 1) * LANES];
+            for l in 0..LANES {
+                acc[k][l] += x[l] * y[l];
+            }
         }
     }
-    acc.iter().map(|&x| x as f64).sum::<f64>() + tail as f64
+    let mut out = [0.0; K];
+    for k in 0..K {
+        let tail: f32 = a[whole..]
+            .iter()
+            .zip(&bs[k][whole..])
+            .map(|(x, y)| x * y)
+            .sum();
+        out[k] = acc[k].iter().map(|&x| x as f64).sum::<f64>() + tail as f64;
+    }
+    out
 }

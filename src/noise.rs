@@ -284,6 +284,17 @@ impl DeltaEnv {
         noise_row(&self.unit.blocks, self.sigma, r, out);
     }
 
+    /// The unit draw's values x of a row (δ = σ·x), j = 0 .. n: what every σ of this draw
+    /// shares (dynamic programming over several σ reads them once).
+    pub fn unit_row(&self, r: usize, out: &mut Vec<f64>) {
+        noise_row(&self.unit.blocks, 1.0, r, out);
+    }
+
+    /// Whether `other` is σ'·x of the same unit draw x.
+    pub fn shares_draw(&self, other: &DeltaEnv) -> bool {
+        Arc::ptr_eq(&self.unit, &other.unit)
+    }
+
     /// The whole distribution T_δ(.|r) as a dense vector (brute force, for tests).
     pub fn dense_row(&self, mdp: &Mdp, r: usize) -> Vec<f64> {
         let mut row = Vec::new();

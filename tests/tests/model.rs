@@ -173,6 +173,58 @@ fn dynamic_programming_on_a_corridor() {
     assert!((dp::undiscounted(&m3, None, 1).v[0] - (-1.0)).abs() < 1e-9);
 }
 
+/// The report solves a draw's δ-environments at several σ together (one pass over the draw
+/// per sweep): each comes out bit for bit as it does alone, whatever the others are, with its
+/// own number of sweeps; and the undiscounted R* of a noisy world satisfies the dense
+/// finite-horizon Bellman equation at the start state.
+#[test]
+fn worlds_solved_together_are_solved_as_alone() {
+    let m = build("v3", "random");
+    let unit = std::sync::Arc::new(indoor::noise::UnitNoise::new(&m, 11));
+    let envs: Vec<DeltaEnv> = [0.1, 0.5, 1.0, 0.25]
+        .iter()
+        .map(|&sigma| DeltaEnv::scaled(unit.clone(), sigma).unwrap())
+        .collect();
+    let alone: Vec<dp::Solution> = envs
+        .iter()
+        .map(|e| dp::undiscounted(&m, Some(e), 1000))
+        .collect();
+    for group in [vec![0, 1, 2, 3], vec![2, 0], vec![3]] {
+        let refs: Vec<&DeltaEnv> = group.iter().map(|&i| &envs[i]).collect();
+        let together = dp::undiscounted_together(&m, &refs, 1000);
+        for (&i, sol) in group.iter().zip(&together) {
+            assert_eq!(sol.v, alone[i].v, "sigma {}", envs[i].sigma);
+            assert_eq!(sol.q, alone[i].q);
+            assert_eq!(sol.iterations, alone[i].iterations);
+        }
+    }
+    let sweeps: Vec<usize> = alone.iter().map(|s| s.iterations).collect();
+    assert!(sweeps.iter().any(|&n| n != sweeps[0]), "{sweeps:?}");
+    // No noise: one world, as `undiscounted` of the MDP.
+    let plain = dp::undiscounted_together(&m, &[], 1000);
+    assert_eq!(plain.len(), 1);
+    assert_eq!(plain[0].v, dp::undiscounted(&m, None, 1000).v);
+    // Horizon 1 from the start state, against the dense rows.
+    let short = dp::undiscounted(&m, Some(&envs[1]), 1);
+    let s0 = 0;
+    let best = m
+        .rows(s0)
+        .map(|r| {
+            let dense = envs[1].dense_row(&m, r);
+            dense
+                .iter()
+                .enumerate()
+                .map(|(j, p)| p * m.reward_of(s0, j))
+                .sum::<f64>()
+        })
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert!(
+        (short.v[s0] - best).abs() < 1e-9 * best.abs().max(1.0),
+        "{} vs {best}",
+        short.v[s0]
+    );
+}
+
 #[test]
 fn noisy_dynamic_programming_satisfies_the_dense_bellman_equation() {
     let m = corridor();
