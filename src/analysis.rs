@@ -409,9 +409,14 @@ pub fn analyse_with(
     known: &OptimalReturns,
 ) -> Result<Analysis, GameError> {
     let all = vec![(0..sweep.comparisons.len()).collect()];
-    analyse_in_groups(sweep, fidelity, options, known, &all, |_| {
-        Ok::<_, GameError>(std::borrow::Cow::Borrowed(runs))
-    })
+    analyse_in_groups(
+        sweep,
+        fidelity,
+        options,
+        || Ok(known),
+        &all,
+        |_| Ok::<_, GameError>(std::borrow::Cow::Borrowed(runs)),
+    )
 }
 
 /// The comparisons of a sweep grouped by the layouts their L and G train on, in the order of
@@ -435,12 +440,14 @@ pub fn layout_groups(sweep: &Sweep) -> Vec<(Vec<String>, Vec<usize>)> {
 /// [`analyse_with`], reading the runs group by group: `groups` partitions the comparisons
 /// (e.g. [`layout_groups`]), and `runs_of(g)` gives (at least) the runs the comparisons of
 /// group `g` train on. Only one group's runs are held at a time; the analysis is the same as
-/// of all runs at once.
-pub fn analyse_in_groups<'r, E: From<GameError>>(
+/// of all runs at once. `known` gives the R* known beforehand; it is asked for once, after
+/// every cell was computed, so that R* may be computed meanwhile elsewhere (the report does
+/// it on another thread while it reads the store).
+pub fn analyse_in_groups<'r, 'k, E: From<GameError>>(
     sweep: &Sweep,
     fidelity: Fidelity,
     options: Options,
-    known: &OptimalReturns,
+    known: impl FnOnce() -> Result<&'k OptimalReturns, E>,
     groups: &[Vec<usize>],
     mut runs_of: impl FnMut(usize) -> Result<std::borrow::Cow<'r, [RunRecord]>, E>,
 ) -> Result<Analysis, E> {
@@ -494,6 +501,7 @@ pub fn analyse_in_groups<'r, E: From<GameError>>(
         .map(|c| c.expect("the groups cover every comparison"))
         .collect();
     // R* of every target a cell with both curves needs and `known` does not hold.
+    let known = known()?;
     let mut needed: Vec<(StarKey, (&Comparison, Fidelity))> = Vec::new();
     for (&(c, agent), cell) in pairs.iter().zip(&cells) {
         let key = star_key(fidelity, c, agent, options.regret_noise_draws);

@@ -416,7 +416,7 @@ fn analysing_group_by_group_with_r_star_first_is_analysing_all_at_once() {
             &two,
             fidelity,
             Options::default(),
-            &optimal,
+            || Ok::<_, indoor::games::GameError>(&optimal),
             &members,
             |g| {
                 asked.push(g);

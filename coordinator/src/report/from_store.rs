@@ -68,30 +68,45 @@ pub fn write_for_store(
             store_path.display()
         );
     }
-    // R* first: its dynamic programming needs large dense noise rows, which are freed before
-    // any run is read.
+    // R* on threads of its own while the runs are read and analysed (one group of layouts at
+    // a time: a store's jobs are by layout; only the runs of one group are in memory, whatever
+    // the size of the sweep): its dynamic programming is most of the report's work and needs
+    // no run. Every variant set reads the runs again, from the same verified snapshot of the
+    // store, and waits for R* only once its cells are done.
     let options = analysis::Options::default();
-    let optimal = analysis::OptimalReturns::of_sweep(&sweep, options)?;
-    // Then the runs, one group of layouts at a time (a store's jobs are by layout): only the
-    // runs of one group are in memory, whatever the size of the sweep. Every variant set reads
-    // them again, from the same verified snapshot of the store.
     let groups = analysis::layout_groups(&sweep);
     let members: Vec<Vec<usize>> = groups.iter().map(|(_, m)| m.clone()).collect();
-    let analyses = store.read_verified(|verified| {
-        sweep
-            .fidelities
-            .iter()
-            .map(|&fidelity| {
-                analysis::analyse_in_groups(&sweep, fidelity, options, &optimal, &members, |g| {
-                    let mut runs: Vec<RunRecord> = Vec::new();
-                    verified.for_each_record(Some(&groups[g].0), |r| {
-                        runs.push(r);
-                        Ok(())
-                    })?;
-                    Ok::<_, anyhow::Error>(Cow::Owned(runs))
+    let analyses = std::thread::scope(|scope| {
+        let computing = std::cell::RefCell::new(Some(
+            scope.spawn(|| analysis::OptimalReturns::of_sweep(&sweep, options)),
+        ));
+        let optimal = std::cell::OnceCell::new();
+        let wait = || -> Result<&analysis::OptimalReturns> {
+            if optimal.get().is_none() {
+                let thread = computing.borrow_mut().take().expect("joined once");
+                let stars = thread
+                    .join()
+                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
+                let _ = optimal.set(stars);
+            }
+            Ok(optimal.get().expect("set above"))
+        };
+        store.read_verified(|verified| {
+            sweep
+                .fidelities
+                .iter()
+                .map(|&fidelity| {
+                    analysis::analyse_in_groups(&sweep, fidelity, options, wait, &members, |g| {
+                        let mut runs: Vec<RunRecord> = Vec::new();
+                        verified.for_each_record(Some(&groups[g].0), |r| {
+                            runs.push(r);
+                            Ok(())
+                        })?;
+                        Ok::<_, anyhow::Error>(Cow::Owned(runs))
+                    })
                 })
-            })
-            .collect::<Result<Vec<_>>>()
+                .collect::<Result<Vec<_>>>()
+        })
     })?;
     let claims = indoor::claims::check_all(&sweep, &analyses);
     let counts = store.counts()?;
