@@ -173,6 +173,20 @@ fn dynamic_programming_on_a_corridor() {
     assert!((dp::undiscounted(&m3, None, 1).v[0] - (-1.0)).abs() < 1e-9);
 }
 
+/// The best of state `s`'s rows of E[reward + γ v(s')] under the dense rows of `env`: the
+/// Bellman backup by brute force.
+fn dense_backup(m: &Mdp, env: &DeltaEnv, s: usize, gamma: f64, v: &[f64]) -> f64 {
+    m.rows(s)
+        .map(|r| {
+            env.dense_row(m, r)
+                .iter()
+                .enumerate()
+                .map(|(j, p)| p * (m.reward_of(s, j) + gamma * v[j]))
+                .sum::<f64>()
+        })
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
 /// The report solves a draw's δ-environments at several σ together (one pass over the draw
 /// per sweep): each comes out bit for bit as it does alone, whatever the others are, with its
 /// own number of sweeps; and the undiscounted R* of a noisy world satisfies the dense
@@ -207,17 +221,7 @@ fn worlds_solved_together_are_solved_as_alone() {
     // Horizon 1 from the start state, against the dense rows.
     let short = dp::undiscounted(&m, Some(&envs[1]), 1);
     let s0 = 0;
-    let best = m
-        .rows(s0)
-        .map(|r| {
-            let dense = envs[1].dense_row(&m, r);
-            dense
-                .iter()
-                .enumerate()
-                .map(|(j, p)| p * m.reward_of(s0, j))
-                .sum::<f64>()
-        })
-        .fold(f64::NEG_INFINITY, f64::max);
+    let best = dense_backup(&m, &envs[1], s0, 0.0, &vec![0.0; m.n_states()]);
     assert!(
         (short.v[s0] - best).abs() < 1e-9 * best.abs().max(1.0),
         "{} vs {best}",
@@ -234,17 +238,7 @@ fn noisy_dynamic_programming_satisfies_the_dense_bellman_equation() {
         if m.rows(s).is_empty() {
             continue;
         }
-        let best = m
-            .rows(s)
-            .map(|r| {
-                let dense = env.dense_row(&m, r);
-                dense
-                    .iter()
-                    .enumerate()
-                    .map(|(j, p)| p * (m.reward_of(s, j) + 0.9 * sol.v[j]))
-                    .sum::<f64>()
-            })
-            .fold(f64::NEG_INFINITY, f64::max);
+        let best = dense_backup(&m, &env, s, 0.9, &sol.v);
         // The DP keeps |δ| in f32: agreement to about 1e-6 relative.
         assert!(
             (sol.v[s] - best).abs() < 1e-4 * best.abs().max(1.0),

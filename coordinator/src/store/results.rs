@@ -332,12 +332,9 @@ impl Store {
         let mut h = blake3::Hasher::new();
         h.update(b"indoor-store-digest\0");
         h.update(&schema::digest_format(self.version).to_le_bytes());
+        let run_columns = schema::run_columns(self.version);
         for (table, columns, order) in [
-            (
-                "runs",
-                schema::run_columns(self.version),
-                "job_id, run_index",
-            ),
+            ("runs", &run_columns[..], "job_id, run_index"),
             (
                 "run_targets",
                 schema::TARGET_COLUMNS,
@@ -376,8 +373,9 @@ pub(super) fn job_checksum(
     h.update(b"indoor-job-results\0");
     h.update(&(job_id.len() as u64).to_le_bytes());
     h.update(job_id.as_bytes());
+    let run_columns = schema::run_columns(version);
     for (table, columns, order) in [
-        ("runs", schema::run_columns(version), "run_index"),
+        ("runs", &run_columns[..], "run_index"),
         (
             "run_targets",
             schema::TARGET_COLUMNS,

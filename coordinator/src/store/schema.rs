@@ -200,35 +200,14 @@ pub const RUN_COLUMNS: &[&str] = &[
     "steps",
 ];
 
-/// [`RUN_COLUMNS`] of a store of schema version 1 or 2 (no block means).
-pub const RUN_COLUMNS_BEFORE_3: &[&str] = &[
-    "job_id",
-    "run_index",
-    "train_world",
-    "train_layout",
-    "train_dynamics",
-    "train_sigma",
-    "agent",
-    "seed",
-    "run_identity",
-    "train_returns",
-    "train_truncated",
-    "visited_states_len",
-    "visited_states_count",
-    "visited_states",
-    "taken_rows_len",
-    "taken_rows_count",
-    "taken_rows",
-    "steps",
-];
-
-/// The columns of `runs` of a store of schema version `version`.
-pub fn run_columns(version: u32) -> &'static [&'static str] {
-    if version < 3 {
-        RUN_COLUMNS_BEFORE_3
-    } else {
-        RUN_COLUMNS
-    }
+/// The columns of `runs` of a store of schema version `version`: [`RUN_COLUMNS`], less the
+/// block means before version 3.
+pub fn run_columns(version: u32) -> Vec<&'static str> {
+    RUN_COLUMNS
+        .iter()
+        .copied()
+        .filter(|&c| version >= 3 || c != "train_block_means")
+        .collect()
 }
 
 /// The blob columns stored zlib-compressed from schema version 3 on (`jobs.spec` too).

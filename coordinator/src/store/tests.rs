@@ -562,10 +562,10 @@ fn the_digest_covers_every_result_column() {
     let version_2 = Connection::open_in_memory().unwrap();
     version_2.execute_batch(&schema::schema_sql(2)).unwrap();
     for (conn, table, columns) in [
-        (&store.conn, "runs", schema::RUN_COLUMNS),
-        (&store.conn, "run_targets", schema::TARGET_COLUMNS),
-        (&version_2, "runs", schema::RUN_COLUMNS_BEFORE_3),
-        (&version_2, "run_targets", schema::TARGET_COLUMNS),
+        (&store.conn, "runs", schema::run_columns(SCHEMA_VERSION)),
+        (&store.conn, "run_targets", schema::TARGET_COLUMNS.to_vec()),
+        (&version_2, "runs", schema::run_columns(2)),
+        (&version_2, "run_targets", schema::TARGET_COLUMNS.to_vec()),
     ] {
         let mut stmt = conn
             .prepare(&format!("SELECT name FROM pragma_table_info('{table}')"))
