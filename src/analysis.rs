@@ -929,7 +929,18 @@ fn r_stars(
             }
         }
     }
-    let values = par_map(&programmes, |((_, sign, draw), members)| {
+    // The costliest first (a dense sweep is rows × states products per world; the noise-free
+    // ones are cheap), so that the last to finish are short and no core waits on a long one.
+    let cost = |i: usize| {
+        let ((_, _, draw), members) = &programmes[i];
+        let (c, eff) = targets[members[0]];
+        let mdp = models.get(&c.target, eff);
+        mdp.n_rows() * draw.map_or(1, |_| mdp.n_states() * members.len())
+    };
+    let mut order: Vec<usize> = (0..programmes.len()).collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(cost(i)));
+    let solved = par_map(&order, |&i| {
+        let ((_, sign, draw), members) = &programmes[i];
         let (c, eff) = targets[members[0]];
         let mdp = models.get(&c.target, eff);
         let Some(k) = *draw else {
@@ -955,6 +966,10 @@ fn r_stars(
     });
     // Each target's R*: its draws' values summed in draw order (as one target's draws
     // always were), over their number.
+    let mut values: Vec<Vec<f64>> = vec![Vec::new(); programmes.len()];
+    for (&i, v) in order.iter().zip(solved) {
+        values[i] = v;
+    }
     let mut by_draw: Vec<Vec<(Option<u64>, f64)>> = vec![Vec::new(); targets.len()];
     for (((_, _, draw), members), values) in programmes.iter().zip(values) {
         for (&t, v) in members.iter().zip(values) {

@@ -26,6 +26,33 @@ pub fn unzlib(blob: &[u8], limit: usize) -> Result<Vec<u8>, String> {
     })
 }
 
+/// The inflater of a reader of many small blobs whose inflated size is known (a curve's
+/// `blocks`, a bitset's length): libdeflate, one state for all of them.
+pub struct Inflater(libdeflater::Decompressor);
+
+impl Inflater {
+    pub fn new() -> Inflater {
+        Inflater(libdeflater::Decompressor::new())
+    }
+
+    /// A zlib blob inflated to exactly `len` bytes (more or fewer is an error, and nothing
+    /// larger is ever allocated).
+    pub fn exact(&mut self, blob: &[u8], len: usize) -> Result<Vec<u8>, String> {
+        let mut out = vec![0u8; len];
+        match self.0.zlib_decompress(blob, &mut out) {
+            Ok(n) if n == len => Ok(out),
+            Ok(n) => Err(format!(
+                "a compressed blob of {} bytes inflates to {n} bytes where its value has {len} bytes",
+                blob.len()
+            )),
+            Err(e) => Err(format!(
+                "a compressed blob of {} bytes does not inflate where its value has {len} bytes: {e}",
+                blob.len()
+            )),
+        }
+    }
+}
+
 /// Values as little-endian f32 (`np.frombuffer(blob, '<f4')`).
 pub fn f32_blob(values: &[f64]) -> Vec<u8> {
     values

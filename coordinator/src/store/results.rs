@@ -228,6 +228,7 @@ impl Store {
         let mut curves = CurveReader::new(&mut curves_stmt, [], path, version)?;
         let mut fidelity = FidelityOfRuns::new(&self.conn, path, version);
         let mut rows = runs.query([]).at(path)?;
+        let mut inflater = blob::Inflater::new();
         let f32s_of = |blob: Vec<u8>| blob::f32s(&inflated(version, blob, MAX_RETURNS_BYTES)?);
         while let Some(r) = rows.next().at(path)? {
             let identity: String = r.get(9).at(path)?;
@@ -273,8 +274,8 @@ impl Store {
                 train_block_means,
                 train_returns,
                 train_truncated: r.get(12).at(path)?,
-                visited_states: bits(r, 13, 14, path, version)?,
-                taken_rows: bits(r, 15, 16, path, version)?,
+                visited_states: bits(r, (13, 14), path, version, &mut inflater)?,
+                taken_rows: bits(r, (15, 16), path, version, &mut inflater)?,
                 steps: r.get::<_, i64>(17).at(path)? as u64,
             };
             f(run)?;
@@ -585,20 +586,25 @@ fn corrupt(path: &Path, reason: String) -> StoreError {
 }
 
 /// A bitset from a row's length and word-blob columns of a store of schema `version`,
-/// checked against each other (the blob inflated to at most the bytes its length needs).
+/// checked against each other (the blob inflated to exactly the bytes its length needs).
 fn bits(
     r: &rusqlite::Row<'_>,
-    len_col: usize,
-    blob_col: usize,
+    (len_col, blob_col): (usize, usize),
     path: &Path,
     version: u32,
+    inflater: &mut blob::Inflater,
 ) -> Result<BitSet> {
     let len: i64 = r.get(len_col).at(path)?;
     let Ok(len) = usize::try_from(len) else {
         return Err(corrupt(path, format!("a bitset of length {len}")));
     };
-    let bytes = inflated(version, r.get(blob_col).at(path)?, len.div_ceil(64) * 8)
-        .map_err(|reason| corrupt(path, reason))?;
+    let bytes = values_of(
+        version,
+        r.get(blob_col).at(path)?,
+        len.div_ceil(64) * 8,
+        inflater,
+    )
+    .map_err(|reason| corrupt(path, reason))?;
     let words = blob::u64s(&bytes).map_err(|reason| corrupt(path, reason))?;
     if words.len() != len.div_ceil(64) {
         return Err(corrupt(
@@ -623,6 +629,21 @@ fn inflated(version: u32, blob: Vec<u8>, limit: usize) -> Result<Vec<u8>, String
     }
 }
 
+/// A curve's or a bitset's blob as its values' bytes, `len` of them: inflated (exactly) in a
+/// store of schema version 3 or later; as stored in older ones (the caller checks the length).
+fn values_of(
+    version: u32,
+    blob: Vec<u8>,
+    len: usize,
+    inflater: &mut blob::Inflater,
+) -> Result<Vec<u8>, String> {
+    if version < 3 {
+        Ok(blob)
+    } else {
+        inflater.exact(&blob, len)
+    }
+}
+
 /// The mean of each block of `per_block` consecutive training returns.
 fn block_means(returns: &[f64], per_block: usize) -> Vec<f64> {
     if per_block == 0 {
@@ -644,6 +665,7 @@ struct CurveReader<'s> {
     rows: std::iter::Peekable<TargetRows<'s>>,
     path: &'s Path,
     version: u32,
+    inflater: blob::Inflater,
 }
 
 /// The query [`CurveReader`] reads.
@@ -675,6 +697,7 @@ impl<'s> CurveReader<'s> {
             rows,
             path,
             version,
+            inflater: blob::Inflater::new(),
         })
     }
 
@@ -694,8 +717,8 @@ impl<'s> CurveReader<'s> {
             }
             let (_, _, target, blocks, curve, truncated) =
                 self.rows.next().expect("peeked").expect("peeked");
-            let limit = usize::try_from(blocks).unwrap_or(0).saturating_mul(4);
-            let scores = inflated(self.version, curve, limit)
+            let len = usize::try_from(blocks).unwrap_or(0).saturating_mul(4);
+            let scores = values_of(self.version, curve, len, &mut self.inflater)
                 .and_then(|bytes| blob::f32s(&bytes))
                 .map_err(|reason| corrupt(self.path, reason))?;
             out.push(StoredCurve {
@@ -791,6 +814,7 @@ impl Verified<'_> {
             .at(path)?;
         let mut curves = CurveReader::new(&mut curves_stmt, params.clone(), path, store.version)?;
         let mut fidelity = FidelityOfRuns::new(&store.conn, path, store.version);
+        let mut inflater = blob::Inflater::new();
         let mut rows = runs.query(params).at(path)?;
         while let Some(r) = rows.next().at(path)? {
             let job_id: String = r.get(0).at(path)?;
@@ -806,8 +830,8 @@ impl Verified<'_> {
                 agent: r.get(3).at(path)?,
                 seed: r.get::<_, i64>(4).at(path)? as u64,
                 train_truncated: r.get(5).at(path)?,
-                visited_states: bits(r, 6, 7, path, store.version)?,
-                taken_rows: bits(r, 8, 9, path, store.version)?,
+                visited_states: bits(r, (6, 7), path, store.version, &mut inflater)?,
+                taken_rows: bits(r, (8, 9), path, store.version, &mut inflater)?,
             })?;
         }
         Ok(())

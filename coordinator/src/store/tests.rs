@@ -1414,6 +1414,15 @@ fn blobs_are_zlib_streams_of_the_values() {
     let e = blob::unzlib(&bomb, 4096).unwrap_err();
     assert!(e.contains("more than 4096"), "{e}");
     assert!(blob::unzlib(&curve[..curve.len() - 2], 1 << 20).is_err());
+    // The readers' inflater takes the size the value must have, and nothing else.
+    let mut inflater = blob::Inflater::new();
+    let len = 4 * result.targets[0].scores.len();
+    assert_eq!(inflater.exact(&curve, len).unwrap(), inflate(&curve));
+    for wrong in [len - 4, len + 4, 0] {
+        let e = inflater.exact(&curve, wrong).unwrap_err();
+        assert!(e.contains(&format!("value has {wrong} bytes")), "{e}");
+    }
+    assert!(inflater.exact(&curve[..curve.len() - 2], len).is_err());
 }
 
 #[test]
