@@ -109,8 +109,14 @@ impl<'a> Backup<'a> {
     }
 
     /// One Bellman sweep of the worlds `active` (indices into the scales): q from v, then
-    /// the new v; `change[i]` is the largest change of world `active[i]`'s v.
+    /// the new v; `change[i]` is the largest change of world `active[i]`'s v. Compiled for
+    /// the CPU's widest SIMD, chosen once a sweep (see [`dots`]).
     fn sweep(&self, gamma: f64, active: &[usize], worlds: &mut [World], change: &mut [f64]) {
+        pulp::Arch::new().dispatch(|| self.sweep_rows(gamma, active, worlds, change));
+    }
+
+    #[inline(always)]
+    fn sweep_rows(&self, gamma: f64, active: &[usize], worlds: &mut [World], change: &mut [f64]) {
         let n = self.mdp.n_states();
         let v32: Vec<Vec<f32>> = if self.unit.is_empty() {
             Vec::new()
@@ -259,14 +265,12 @@ const LANES: usize = 16;
 /// of them: three at a time, each with [`LANES`] partial sums, so that every b's sum is the
 /// same whichever others it is computed with. Relative error about 1e-6: plenty for values
 /// that the agents' scores are compared to.
-fn dots(a: &[f32], bs: &[Vec<f32>], out: &mut [f64]) {
-    // The same operations in the same order on every CPU (no fused multiply-adds: Rust
-    // never contracts), so the sums are the same whichever instructions carry them.
-    pulp::Arch::new().dispatch(|| dots_all(a, bs, out));
-}
-
+///
+/// It is compiled inside [`Backup::sweep`]'s dispatch: the same operations in the same order
+/// on every CPU (no fused multiply-adds: Rust never contracts), so the sums are the same
+/// whichever instructions carry them.
 #[inline(always)]
-fn dots_all(a: &[f32], bs: &[Vec<f32>], out: &mut [f64]) {
+fn dots(a: &[f32], bs: &[Vec<f32>], out: &mut [f64]) {
     let mut start = 0;
     while start < bs.len() {
         match bs.len() - start {

@@ -134,13 +134,7 @@ impl FrameHeader {
 
     /// Splits `bytes` into a header and the payload that follows it (not yet checked).
     pub fn from_bytes(bytes: &[u8]) -> Result<(FrameHeader, &[u8]), ProtocolError> {
-        if bytes.len() < HEADER_LEN {
-            return Err(ProtocolError::Truncated {
-                what: "frame header",
-                needed: HEADER_LEN,
-                available: bytes.len(),
-            });
-        }
+        need(bytes, HEADER_LEN, "frame header")?;
         let u32_at = |i: usize| u32::from_le_bytes(bytes[i..i + 4].try_into().unwrap());
         let header = FrameHeader {
             magic: u32_at(0),
@@ -460,6 +454,26 @@ pub fn decode_to_coordinator<'a>(
     }
 }
 
+/// `Truncated` naming `what` unless `bytes` holds at least `needed` bytes.
+fn need(bytes: &[u8], needed: usize, what: &'static str) -> Result<(), ProtocolError> {
+    if bytes.len() < needed {
+        return Err(ProtocolError::Truncated {
+            what,
+            needed,
+            available: bytes.len(),
+        });
+    }
+    Ok(())
+}
+
+/// `bytes` as UTF-8 text, or `Malformed` naming `what`.
+fn text<'a>(bytes: &'a [u8], what: &'static str) -> Result<&'a str, ProtocolError> {
+    core::str::from_utf8(bytes).map_err(|e| ProtocolError::Malformed {
+        what,
+        detail: e.to_string(),
+    })
+}
+
 /// Reads the worker id at `payload[start..]`, announced by the `u16 LE` at
 /// `payload[start - 2..start]`; returns it and where it ends.
 fn worker_id_at<'a>(
@@ -469,18 +483,8 @@ fn worker_id_at<'a>(
 ) -> Result<(&'a str, usize), ProtocolError> {
     let id_len = u16::from_le_bytes([payload[start - 2], payload[start - 1]]) as usize;
     let id_end = start + id_len;
-    if payload.len() < id_end {
-        return Err(ProtocolError::Truncated {
-            what,
-            needed: id_end,
-            available: payload.len(),
-        });
-    }
-    let worker_id =
-        core::str::from_utf8(&payload[start..id_end]).map_err(|e| ProtocolError::Malformed {
-            what,
-            detail: e.to_string(),
-        })?;
+    need(payload, id_end, what)?;
+    let worker_id = text(&payload[start..id_end], what)?;
     validate_id("worker id", worker_id).map_err(|e| ProtocolError::Malformed {
         what,
         detail: e.to_string(),
@@ -490,13 +494,7 @@ fn worker_id_at<'a>(
 
 /// A request's payload (the frame is checked already).
 fn request_payload(payload: &[u8]) -> Result<RequestRef<'_>, ProtocolError> {
-    if payload.len() < REQUEST_FIXED {
-        return Err(ProtocolError::Truncated {
-            what: "request",
-            needed: REQUEST_FIXED,
-            available: payload.len(),
-        });
-    }
+    need(payload, REQUEST_FIXED, "request")?;
     let idle = flag(payload[0], "request idle flag")?;
     let has_previous = flag(payload[1], "request has-previous flag")?;
     let (worker_id, id_end) = worker_id_at(payload, REQUEST_FIXED, "request worker id")?;
@@ -615,19 +613,9 @@ impl HeartbeatRef<'_> {
 
 /// A heartbeat's payload (the frame is checked already).
 fn heartbeat_payload(payload: &[u8]) -> Result<HeartbeatRef<'_>, ProtocolError> {
-    if payload.len() < HEARTBEAT_FIXED {
-        return Err(ProtocolError::Truncated {
-            what: "heartbeat",
-            needed: HEARTBEAT_FIXED,
-            available: payload.len(),
-        });
-    }
+    need(payload, HEARTBEAT_FIXED, "heartbeat")?;
     let (worker_id, id_end) = worker_id_at(payload, HEARTBEAT_FIXED, "heartbeat worker id")?;
-    let job_id =
-        core::str::from_utf8(&payload[id_end..]).map_err(|e| ProtocolError::Malformed {
-            what: "heartbeat job id",
-            detail: e.to_string(),
-        })?;
+    let job_id = text(&payload[id_end..], "heartbeat job id")?;
     check_job_id(job_id).map_err(|detail| ProtocolError::Malformed {
         what: "heartbeat job id",
         detail,
@@ -785,21 +773,9 @@ pub fn decode_reply<'a>(
             })
         }
     };
-    let reason = |what: &'static str| {
-        core::str::from_utf8(payload).map_err(|e| ProtocolError::Malformed {
-            what,
-            detail: e.to_string(),
-        })
-    };
     Ok(match header.check(payload)? {
         MessageKind::Job => {
-            if payload.len() < JOB_FIXED {
-                return Err(ProtocolError::Truncated {
-                    what: "Job reply",
-                    needed: JOB_FIXED,
-                    available: payload.len(),
-                });
-            }
+            need(payload, JOB_FIXED, "Job reply")?;
             let (fixed, job) = payload.split_at(JOB_FIXED);
             ReplyRef::Job {
                 job,
@@ -818,8 +794,8 @@ pub fn decode_reply<'a>(
             empty("Renewed reply")?;
             ReplyRef::Renewed
         }
-        MessageKind::Refused => ReplyRef::Refused(reason("Refused reason")?),
-        MessageKind::Lost => ReplyRef::Lost(reason("Lost reason")?),
+        MessageKind::Refused => ReplyRef::Refused(text(payload, "Refused reason")?),
+        MessageKind::Lost => ReplyRef::Lost(text(payload, "Lost reason")?),
         found @ (MessageKind::Request | MessageKind::Heartbeat) => {
             return Err(ProtocolError::UnexpectedKind {
                 expected: "a reply (Job, Wait, Shutdown, Refused, Renewed or Lost)",

@@ -141,39 +141,25 @@ impl Store {
     /// Gives a pending job to `worker` until `deadline_ms` (unix ms). Returns false if the
     /// job is not pending (leased, done or failed).
     pub fn lease(&mut self, job_id: &str, worker: &str, deadline_ms: i64) -> Result<bool> {
-        self.writable()?;
-        let n = self
-            .conn
-            .execute(
-                "UPDATE jobs SET state = 'leased', worker = ?2, lease_deadline_ms = ?3,
-                        started_at_ms = ?4
-                 WHERE job_id = ?1 AND state = 'pending'",
-                params![job_id, worker, deadline_ms, now_ms()],
-            )
-            .at(&self.path)?;
-        if n == 0 && self.state(job_id)?.is_none() {
-            return Err(StoreError::UnknownJob(job_id.into()));
-        }
-        Ok(n == 1)
+        self.update_job(
+            job_id,
+            "UPDATE jobs SET state = 'leased', worker = ?2, lease_deadline_ms = ?3,
+                    started_at_ms = ?4
+             WHERE job_id = ?1 AND state = 'pending'",
+            params![job_id, worker, deadline_ms, now_ms()],
+        )
     }
 
     /// Moves `worker`'s lease of `job_id` to `deadline_ms` (a heartbeat: the worker is alive
     /// and runs the job). Returns false, changing nothing, unless the job is leased to `worker`
     /// (its lease ran out and it went back to the queue, or another worker holds it).
     pub fn renew_lease(&mut self, job_id: &str, worker: &str, deadline_ms: i64) -> Result<bool> {
-        self.writable()?;
-        let n = self
-            .conn
-            .execute(
-                "UPDATE jobs SET lease_deadline_ms = ?3
-                 WHERE job_id = ?1 AND state = 'leased' AND worker = ?2",
-                params![job_id, worker, deadline_ms],
-            )
-            .at(&self.path)?;
-        if n == 0 && self.state(job_id)?.is_none() {
-            return Err(StoreError::UnknownJob(job_id.into()));
-        }
-        Ok(n == 1)
+        self.update_job(
+            job_id,
+            "UPDATE jobs SET lease_deadline_ms = ?3
+             WHERE job_id = ?1 AND state = 'leased' AND worker = ?2",
+            params![job_id, worker, deadline_ms],
+        )
     }
 
     /// Gives a job that is leased already (to a worker whose result for it was refused) to
@@ -186,15 +172,24 @@ impl Store {
         worker: &str,
         deadline_ms: i64,
     ) -> Result<bool> {
+        self.update_job(
+            job_id,
+            "UPDATE jobs SET worker = ?2, lease_deadline_ms = ?3, started_at_ms = ?4
+             WHERE job_id = ?1 AND state = 'leased'",
+            params![job_id, worker, deadline_ms, now_ms()],
+        )
+    }
+
+    /// Runs an `UPDATE` of job `job_id` whose `WHERE` says in which state it applies: true if
+    /// it changed the job, false if the job is in another state, `UnknownJob` if there is none.
+    fn update_job(
+        &mut self,
+        job_id: &str,
+        sql: &str,
+        params: impl rusqlite::Params,
+    ) -> Result<bool> {
         self.writable()?;
-        let n = self
-            .conn
-            .execute(
-                "UPDATE jobs SET worker = ?2, lease_deadline_ms = ?3, started_at_ms = ?4
-                 WHERE job_id = ?1 AND state = 'leased'",
-                params![job_id, worker, deadline_ms, now_ms()],
-            )
-            .at(&self.path)?;
+        let n = self.conn.execute(sql, params).at(&self.path)?;
         if n == 0 && self.state(job_id)?.is_none() {
             return Err(StoreError::UnknownJob(job_id.into()));
         }
