@@ -376,13 +376,7 @@ impl RequestRef<'_> {
     /// loaned shared-memory slice) and returns its header.
     pub fn encode_into(&self, out: &mut [u8]) -> Result<FrameHeader, EncodeError> {
         validate_id("worker id", self.worker_id)?;
-        let needed = self.encoded_len();
-        if out.len() != needed {
-            return Err(EncodeError::BufferSize {
-                needed,
-                actual: out.len(),
-            });
-        }
+        exact_size(out, self.encoded_len())?;
         let id = self.worker_id.as_bytes();
         out[0] = self.idle as u8;
         out[1] = self.previous.is_some() as u8;
@@ -452,6 +446,17 @@ pub fn decode_to_coordinator<'a>(
             found,
         }),
     }
+}
+
+/// `BufferSize` unless `out` is exactly the `needed` bytes of the payload to encode.
+fn exact_size(out: &[u8], needed: usize) -> Result<(), EncodeError> {
+    if out.len() != needed {
+        return Err(EncodeError::BufferSize {
+            needed,
+            actual: out.len(),
+        });
+    }
+    Ok(())
 }
 
 /// `Truncated` naming `what` unless `bytes` holds at least `needed` bytes.
@@ -589,13 +594,7 @@ impl HeartbeatRef<'_> {
             job_id: self.job_id.to_owned(),
             reason,
         })?;
-        let needed = self.encoded_len();
-        if out.len() != needed {
-            return Err(EncodeError::BufferSize {
-                needed,
-                actual: out.len(),
-            });
-        }
+        exact_size(out, self.encoded_len())?;
         let id = self.worker_id.as_bytes();
         out[0..2].copy_from_slice(&(id.len() as u16).to_le_bytes());
         out[2..2 + id.len()].copy_from_slice(id);
@@ -734,13 +733,7 @@ impl<'a> ReplyRef<'a> {
     /// Writes the payload into `out` (exactly [`encoded_len`](Self::encoded_len) bytes) and
     /// returns its header.
     pub fn encode_into(&self, out: &mut [u8]) -> Result<FrameHeader, EncodeError> {
-        let needed = self.encoded_len();
-        if out.len() != needed {
-            return Err(EncodeError::BufferSize {
-                needed,
-                actual: out.len(),
-            });
-        }
+        exact_size(out, self.encoded_len())?;
         let (fixed, body) = self.parts();
         let fixed = fixed.as_ref().map_or(&[][..], |f| &f[..]);
         out[..fixed.len()].copy_from_slice(fixed);
