@@ -386,6 +386,91 @@ impl OptimalReturns {
         }
         Ok(out)
     }
+
+    /// Every value, in a stable order (target, model, sign rule, draws): what a store keeps
+    /// of R* so that a report need not solve it again.
+    pub fn entries(&self) -> Vec<OptimalReturn> {
+        let mut out: Vec<OptimalReturn> = self
+            .values
+            .iter()
+            .map(
+                |((target, (layout_text, dynamics, physics), clipped, draws), &(r_star, n))| {
+                    OptimalReturn {
+                        target: target.clone(),
+                        layout_text: layout_text.clone(),
+                        model_dynamics: dynamics.clone(),
+                        physics: *physics,
+                        clipped: *clipped,
+                        draws: *draws,
+                        r_star,
+                        noise_draws: n,
+                    }
+                },
+            )
+            .collect();
+        out.sort_by(|a, b| {
+            let key = |e: &OptimalReturn| {
+                (
+                    e.target.clone(),
+                    e.layout_text.clone(),
+                    e.model_dynamics.clone(),
+                    e.physics,
+                    e.clipped,
+                    e.draws,
+                )
+            };
+            key(a).cmp(&key(b))
+        });
+        out
+    }
+
+    /// The values of [`OptimalReturns::entries`].
+    pub fn from_entries(entries: impl IntoIterator<Item = OptimalReturn>) -> OptimalReturns {
+        OptimalReturns {
+            values: entries
+                .into_iter()
+                .map(|e| {
+                    (
+                        (
+                            e.target,
+                            (e.layout_text, e.model_dynamics, e.physics),
+                            e.clipped,
+                            e.draws,
+                        ),
+                        (e.r_star, e.noise_draws),
+                    )
+                })
+                .collect(),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.values.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.values.is_empty()
+    }
+}
+
+/// One R* of [`OptimalReturns`]: a cell's target under a model and sign rule, over the first
+/// `draws` δ draws, and its value.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OptimalReturn {
+    /// The target world's name, e.g. `v2/random/0.5`.
+    pub target: String,
+    /// The model it is solved in: layout text, dynamics built, authors' physics.
+    pub layout_text: String,
+    pub model_dynamics: String,
+    pub physics: bool,
+    /// δ clipped at 0 (`signed-noise`) instead of |δ|.
+    pub clipped: bool,
+    /// The draws asked for ([`Options::regret_noise_draws`]).
+    pub draws: usize,
+    pub r_star: f64,
+    /// The draws R* is the mean over (0 for a noise-free target).
+    pub noise_draws: usize,
 }
 
 /// Analyses every comparison × agent type of the sweep under the variant set `fidelity`,
@@ -820,9 +905,27 @@ fn exploration(
         }
         (by_state, by_action)
     };
+    // Where both runs are numbered as the target (the noise comparisons), the rows met by
+    // state are the rows of the states met, which are disjoint ranges: their counts are
+    // the states' row counts summed over the visited sets, with no set of rows built.
+    let own = |side: usize, r: &RunRecord| {
+        maps[side].identity
+            && r.visited_states.len == target.n_states()
+            && r.taken_rows.len == target.n_rows()
+    };
+    let rows_per_state: Vec<usize> = (0..target.n_states())
+        .map(|s| target.rows(s).len())
+        .collect();
     let mut per_seed: Vec<[(f64, f64, f64); 2]> = Vec::new();
     let mut grid = None;
     for (l, g) in pairs {
+        if grid.is_some() && own(0, l) && own(1, g) {
+            per_seed.push([
+                weighted_overlap(&l.visited_states, &g.visited_states, &rows_per_state),
+                overlap(&l.taken_rows, &g.taken_rows),
+            ]);
+            continue;
+        }
         let (ls, la) = rows_of(0, l);
         let (gs, ga) = rows_of(1, g);
         per_seed.push([overlap(&ls, &gs), overlap(&la, &ga)]);
@@ -878,6 +981,31 @@ fn overlap(l: &BitSet, g: &BitSet) -> (f64, f64, f64) {
         only_l += (a & !b).count_ones() as usize;
         only_g += (!a & b).count_ones() as usize;
     }
+    percentages(both, only_l, only_g)
+}
+
+/// [`overlap`] of the sets of rows of the states in `l` and `g`, state s having
+/// `weight[s]` rows (rows of distinct states are distinct): the same counts.
+fn weighted_overlap(l: &BitSet, g: &BitSet, weight: &[usize]) -> (f64, f64, f64) {
+    let sum = |mut bits: u64, base: usize| {
+        let mut total = 0;
+        while bits != 0 {
+            total += weight[base + bits.trailing_zeros() as usize];
+            bits &= bits - 1;
+        }
+        total
+    };
+    let (mut both, mut only_l, mut only_g) = (0usize, 0usize, 0usize);
+    for (w, (a, b)) in l.words.iter().zip(&g.words).enumerate() {
+        both += sum(a & b, w * 64);
+        only_l += sum(a & !b, w * 64);
+        only_g += sum(!a & b, w * 64);
+    }
+    percentages(both, only_l, only_g)
+}
+
+/// (P_LG, P_L, P_G) from the counts of pairs met by both, by L only and by G only.
+fn percentages(both: usize, only_l: usize, only_g: usize) -> (f64, f64, f64) {
     let either = (both + only_l + only_g) as f64;
     if either == 0.0 {
         return (f64::NAN, f64::NAN, f64::NAN);

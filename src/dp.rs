@@ -15,6 +15,11 @@
 use crate::mdp::Mdp;
 use crate::noise::DeltaEnv;
 
+/// The version of the values this module computes. A store keeps the R* of its sweep
+/// (`meta.optimal_returns`) with this number and a report uses them only under the same
+/// one: raise it with any change that moves an R* value, even in its last digit.
+pub const SOLVER_VERSION: u32 = 1;
+
 /// Optimal values: `q` per row, `v` per state (0 on terminal states).
 #[derive(Debug, Clone)]
 pub struct Solution {

@@ -121,13 +121,31 @@ fn analysis_json(dir: &Path, set: &str) -> serde_json::Value {
     serde_json::from_str(&read(dir, &format!("analysis-{set}.json"))).expect("analysis JSON")
 }
 
+/// `html` with the payload of every `base64,` data URI left out.
+fn without_base64(html: &str) -> String {
+    let mut out = String::with_capacity(html.len());
+    let mut rest = html;
+    while let Some(at) = rest.find("base64,") {
+        out.push_str(&rest[..at]);
+        let payload = &rest[at + "base64,".len()..];
+        let end = payload
+            .find(|c: char| !(c.is_ascii_alphanumeric() || matches!(c, '+' | '/' | '=')))
+            .unwrap_or(payload.len());
+        rest = &payload[end..];
+    }
+    out.push_str(rest);
+    out
+}
+
 /// Checks the files every report has, whatever its data.
 fn check_files(dir: &Path, analysis: &Analysis) -> String {
     let html = read(dir, "index.html");
     assert!(html.starts_with("<!DOCTYPE html>"));
     assert!(html.trim_end().ends_with("</html>"));
-    assert!(!html.contains("NaN"), "a NaN leaked into the page");
-    assert!(!html.contains("inf<") && !html.contains(">inf"));
+    // The text of the page, without the embedded images (base64 may spell "NaN").
+    let text = without_base64(&html);
+    assert!(!text.contains("NaN"), "a NaN leaked into the page");
+    assert!(!text.contains("inf<") && !text.contains(">inf"));
     assert!(
         !html.contains("<script"),
         "the page must need no script (and escape text)"
@@ -493,7 +511,7 @@ fn browser_check(index: &Path, svgs_written: usize) {
         dom.matches(r#"class="curve""#).count() > 0,
         "the curves are drawn"
     );
-    assert!(!dom.contains("NaN"));
+    assert!(!without_base64(&dom).contains("NaN"));
     for bad in ["Uncaught", "ERROR:CONSOLE", "Failed to load resource"] {
         assert!(!log.contains(bad), "the page logged {bad}:\n{log}");
     }

@@ -591,3 +591,110 @@ fn the_pandas_snippet_of_the_docs_reads_a_store() {
     );
     assert!(out.contains("v3/random/0.5"), "{out}");
 }
+
+/// A `meta` value of a store (None when the key is absent).
+fn meta(store: &Path, key: &str) -> Option<String> {
+    let conn = rusqlite::Connection::open(store).unwrap();
+    rusqlite::OptionalExtension::optional(conn.query_row(
+        "SELECT value FROM meta WHERE key = ?1",
+        [key],
+        |r| r.get(0),
+    ))
+    .unwrap()
+}
+
+fn set_meta(store: &Path, key: &str, value: Option<&str>) {
+    let conn = rusqlite::Connection::open(store).unwrap();
+    conn.execute("DELETE FROM meta WHERE key = ?1", [key])
+        .unwrap();
+    if let Some(v) = value {
+        conn.execute("INSERT INTO meta (key, value) VALUES (?1, ?2)", [key, v])
+            .unwrap();
+    }
+}
+
+/// The `r_star` column of a report's summary.csv, one value a row.
+fn r_stars_of(report: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(report.join("summary.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let at = header.iter().position(|h| *h == "r_star").unwrap();
+    // The comparison names hold no comma; the target names neither.
+    lines
+        .map(|l| l.split(',').nth(at).unwrap().to_string())
+        .collect()
+}
+
+/// The sweep keeps R*, the targets' optimal returns, in its store (`meta.optimal_returns`),
+/// and the report reads them instead of solving them: the report is the one that solves
+/// them (the key removed), a kept value is the one shown, values of another sweep are not
+/// used, one that does not parse is named, and the digest does not see them.
+#[test]
+fn the_sweep_keeps_its_optimal_returns_for_the_report() {
+    let dir = scratch("optimal-returns");
+    let (store, digest_kept) = finished(&dir, "kept.sqlite", &[]);
+    let kept = meta(&store, "optimal_returns").expect("the sweep keeps R*");
+    let report = |store: &Path, name: &str| -> Output {
+        let out = dir.join(name);
+        cmd(&[
+            "report",
+            &store.display().to_string(),
+            "--out",
+            &out.display().to_string(),
+        ])
+    };
+    let files = |name: &str| {
+        ["summary.csv", "curves.csv", "claims.csv"]
+            .map(|f| std::fs::read_to_string(dir.join(name).join(f)).unwrap())
+    };
+    assert!(report(&store, "r-kept").status.success());
+
+    // Solved by the report itself: the same files, the same digest.
+    let solved = dir.join("solved.sqlite");
+    std::fs::copy(&store, &solved).unwrap();
+    set_meta(&solved, "optimal_returns", None);
+    assert_eq!(digest(&solved), digest_kept);
+    assert!(report(&solved, "r-solved").status.success());
+    assert_eq!(files("r-kept"), files("r-solved"));
+    let truth = r_stars_of(&dir.join("r-solved"));
+    assert!(truth.iter().any(|r| !r.is_empty()), "{truth:?}");
+
+    // The kept values are what the report shows: one changed shows changed.
+    let mut stored: serde_json::Value = serde_json::from_str(&kept).unwrap();
+    let values = stored["values"].as_array_mut().unwrap();
+    assert!(!values.is_empty());
+    let first = values[0]["r_star"].as_f64().unwrap();
+    values[0]["r_star"] = serde_json::json!(first + 1000.0);
+    let changed = serde_json::to_string(&stored).unwrap();
+    set_meta(&solved, "optimal_returns", Some(&changed));
+    assert!(report(&solved, "r-changed").status.success());
+    let shown = r_stars_of(&dir.join("r-changed"));
+    assert_ne!(shown, truth);
+    assert!(
+        shown
+            .iter()
+            .any(|r| r.parse::<f64>().is_ok_and(|x| x == first + 1000.0)),
+        "{shown:?}"
+    );
+
+    // Values of another sweep (fingerprint) are not used.
+    stored["fingerprint"] = serde_json::json!("0123456789abcdef0123456789abcdef");
+    set_meta(
+        &solved,
+        "optimal_returns",
+        Some(&serde_json::to_string(&stored).unwrap()),
+    );
+    assert!(report(&solved, "r-other").status.success());
+    assert_eq!(r_stars_of(&dir.join("r-other")), truth);
+
+    // A value that does not parse is named, and no report is written.
+    set_meta(
+        &solved,
+        "optimal_returns",
+        Some("{\"solver\": 1, \"values\": 3"),
+    );
+    let o = report(&solved, "r-garbled");
+    assert!(!o.status.success());
+    assert!(text(&o).contains("meta.optimal_returns"), "{}", text(&o));
+    assert!(!dir.join("r-garbled").exists());
+}

@@ -68,45 +68,83 @@ pub fn write_for_store(
             store_path.display()
         );
     }
-    // R* on threads of its own while the runs are read and analysed (one group of layouts at
-    // a time: a store's jobs are by layout; only the runs of one group are in memory, whatever
-    // the size of the sweep): its dynamic programming is most of the report's work and needs
-    // no run. Every variant set reads the runs again, from the same verified snapshot of the
-    // store, and waits for R* only once its cells are done.
+    // R*, the optimal returns of the targets (regret): the sweep keeps them in the store
+    // (`meta.optimal_returns`). A store without them (an older indoor's, an interrupted first
+    // session's) has them solved here, on threads of their own while the runs are read and
+    // analysed: its dynamic programming is then most of the report's work and needs no run.
+    //
+    // The runs are read one group of layouts at a time (a store's jobs are by layout; only a
+    // few groups' runs are in memory, whatever the size of the sweep), on this thread, which
+    // holds the store, while another analyses the group read before: reading is most of the
+    // work once R* is kept, and one SQLite connection reads on one thread. Every variant set
+    // reads the runs again, from the same verified snapshot of the store, and waits for R*
+    // only once its cells are done.
     let options = analysis::Options::default();
     let groups = analysis::layout_groups(&sweep);
     let members: Vec<Vec<usize>> = groups.iter().map(|(_, m)| m.clone()).collect();
-    let analyses = std::thread::scope(|scope| {
-        let computing = std::cell::RefCell::new(Some(
-            scope.spawn(|| analysis::OptimalReturns::of_sweep(&sweep, options)),
-        ));
-        let optimal = std::cell::OnceCell::new();
-        let wait = || -> Result<&analysis::OptimalReturns> {
-            if optimal.get().is_none() {
-                let thread = computing.borrow_mut().take().expect("joined once");
-                let stars = thread
-                    .join()
-                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
-                let _ = optimal.set(stars);
+    let kept = store.optimal_returns(&info.fingerprint)?;
+    let analyses = std::thread::scope(|scope| -> Result<Vec<analysis::Analysis>> {
+        // One group read ahead of the analysis, at most.
+        let (send, receive) = std::sync::mpsc::sync_channel::<(usize, Vec<RunRecord>)>(1);
+        let (sweep, members) = (&sweep, &members);
+        let analysing = scope.spawn(move || -> Result<Vec<analysis::Analysis>> {
+            let computing =
+                std::cell::RefCell::new(kept.is_none().then(|| {
+                    scope.spawn(move || analysis::OptimalReturns::of_sweep(sweep, options))
+                }));
+            let optimal = std::cell::OnceCell::new();
+            if let Some(kept) = kept {
+                let _ = optimal.set(kept);
             }
-            Ok(optimal.get().expect("set above"))
-        };
-        store.read_verified(|verified| {
+            let wait = || -> Result<&analysis::OptimalReturns> {
+                if optimal.get().is_none() {
+                    let thread = computing.borrow_mut().take().expect("joined once");
+                    let stars = thread
+                        .join()
+                        .unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
+                    let _ = optimal.set(stars);
+                }
+                Ok(optimal.get().expect("set above"))
+            };
             sweep
                 .fidelities
                 .iter()
                 .map(|&fidelity| {
-                    analysis::analyse_in_groups(&sweep, fidelity, options, wait, &members, |g| {
-                        let mut runs: Vec<RunRecord> = Vec::new();
-                        verified.for_each_record(Some(&groups[g].0), |r| {
-                            runs.push(r);
-                            Ok(())
-                        })?;
+                    analysis::analyse_in_groups(sweep, fidelity, options, wait, members, |g| {
+                        // The reader sends the groups in the order they are asked for; it
+                        // stops early only on an error, which it returns itself.
+                        let (read, runs) = receive
+                            .recv()
+                            .map_err(|_| anyhow::anyhow!("the reading of the store stopped"))?;
+                        assert_eq!(read, g, "the groups are read in the analysis' order");
                         Ok::<_, anyhow::Error>(Cow::Owned(runs))
                     })
                 })
-                .collect::<Result<Vec<_>>>()
-        })
+                .collect()
+        });
+        let read = store.read_verified(|verified| -> Result<()> {
+            for _ in &sweep.fidelities {
+                for (g, (layouts, _)) in groups.iter().enumerate() {
+                    let mut runs: Vec<RunRecord> = Vec::new();
+                    verified.for_each_record(Some(layouts), |r| {
+                        runs.push(r);
+                        Ok(())
+                    })?;
+                    if send.send((g, runs)).is_err() {
+                        // The analysis stopped: its error says why.
+                        return Ok(());
+                    }
+                }
+            }
+            Ok(())
+        });
+        drop(send);
+        let analysed = analysing
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        // A reading error first: the analysis then saw only the reading stop.
+        read?;
+        analysed
     })?;
     let claims = indoor::claims::check_all(&sweep, &analyses);
     let counts = store.counts()?;

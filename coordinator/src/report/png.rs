@@ -58,7 +58,7 @@ impl Indexed {
             }
             above = Some(row);
         }
-        chunk(&mut out, b"IDAT", &compress_to_vec_zlib(&raw, 9));
+        chunk(&mut out, b"IDAT", &compress_to_vec_zlib(&raw, 6));
         chunk(&mut out, b"IEND", &[]);
         out
     }

@@ -441,6 +441,21 @@ fn fill(tmp: &Path, shards: &[&ShardStore], version: u32) -> Result<()> {
         .map(|s| s.info.started_at_ms)
         .min()
         .unwrap_or_else(now_ms);
+    // R*, which shard 0 solves (`meta.optimal_returns`): kept when the shards that have it
+    // agree; else the merged store's report solves it.
+    let mut optimal: Option<String> = None;
+    let mut agree = true;
+    for s in shards {
+        let store = Store::open_read_only(&s.path)?;
+        if store.optimal_returns(&s.info.fingerprint)?.is_some() {
+            let text = store.meta(super::optimal::KEY)?.expect("read just now");
+            match &optimal {
+                None => optimal = Some(text),
+                Some(kept) => agree &= *kept == text,
+            }
+        }
+    }
+    let optimal = optimal.filter(|_| agree);
     let tx = conn.transaction().at(tmp)?;
     tx.execute(
         "UPDATE sweep SET started_at_ms = ?1, finished_at_ms = ?2",
@@ -451,7 +466,10 @@ fn fill(tmp: &Path, shards: &[&ShardStore], version: u32) -> Result<()> {
         ("merged_from", json(&provenance)),
         ("merged_at_ms", now_ms().to_string()),
         ("merged_on", host_name()),
-    ] {
+    ]
+    .into_iter()
+    .chain(optimal.map(|text| (super::optimal::KEY, text)))
+    {
         tx.execute(
             "INSERT INTO meta (key, value) VALUES (?1, ?2)",
             params![k, v],

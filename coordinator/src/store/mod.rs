@@ -17,11 +17,13 @@
 //! | `queue.rs` | the job queue: inserting the plan's jobs, leases, releases, counts |
 //! | `results.rs` | results: completing a job with its results in one transaction, reading them back, the digest |
 //! | `merge.rs` | merging the stores of a sweep's shards into one store |
+//! | `optimal.rs` | R* kept with the sweep (`meta.optimal_returns`), so that a report need not solve it again |
 //! | `schema.rs`, `blob.rs` | the tables and the blob encodings (docs/store.md) |
 
 mod blob;
 mod merge;
 mod open;
+mod optimal;
 mod queue;
 mod results;
 mod schema;

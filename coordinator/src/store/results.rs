@@ -589,22 +589,36 @@ fn corrupt(path: &Path, reason: String) -> StoreError {
 /// checked against each other (the blob inflated to exactly the bytes its length needs).
 fn bits(
     r: &rusqlite::Row<'_>,
-    (len_col, blob_col): (usize, usize),
+    columns: (usize, usize),
     path: &Path,
     version: u32,
     inflater: &mut blob::Inflater,
 ) -> Result<BitSet> {
-    let len: i64 = r.get(len_col).at(path)?;
+    bits_of(raw_bits(r, columns, path)?, path, version, inflater)
+}
+
+/// A bitset as stored: (length, blob).
+type RawBits = (i64, Vec<u8>);
+
+fn raw_bits(
+    r: &rusqlite::Row<'_>,
+    (len_col, blob_col): (usize, usize),
+    path: &Path,
+) -> Result<RawBits> {
+    Ok((r.get(len_col).at(path)?, r.get(blob_col).at(path)?))
+}
+
+fn bits_of(
+    (len, blob): RawBits,
+    path: &Path,
+    version: u32,
+    inflater: &mut blob::Inflater,
+) -> Result<BitSet> {
     let Ok(len) = usize::try_from(len) else {
         return Err(corrupt(path, format!("a bitset of length {len}")));
     };
-    let bytes = values_of(
-        version,
-        r.get(blob_col).at(path)?,
-        len.div_ceil(64) * 8,
-        inflater,
-    )
-    .map_err(|reason| corrupt(path, reason))?;
+    let bytes = values_of(version, blob, len.div_ceil(64) * 8, inflater)
+        .map_err(|reason| corrupt(path, reason))?;
     let words = blob::u64s(&bytes).map_err(|reason| corrupt(path, reason))?;
     if words.len() != len.div_ceil(64) {
         return Err(corrupt(
@@ -703,6 +717,15 @@ impl<'s> CurveReader<'s> {
 
     /// The curves of run `run_index` of `job_id`, in target order.
     fn of(&mut self, job_id: &str, run_index: u32) -> Result<Vec<StoredCurve>> {
+        let (path, version) = (self.path, self.version);
+        self.raw_of(job_id, run_index)?
+            .into_iter()
+            .map(|c| c.decode(path, version, &mut self.inflater))
+            .collect()
+    }
+
+    /// [`CurveReader::of`] as stored, not decoded.
+    fn raw_of(&mut self, job_id: &str, run_index: u32) -> Result<Vec<RawCurve>> {
         let mut out = Vec::new();
         loop {
             match self.rows.peek() {
@@ -715,19 +738,118 @@ impl<'s> CurveReader<'s> {
                 }
                 _ => return Ok(out),
             }
-            let (_, _, target, blocks, curve, truncated) =
+            let (_, _, target, blocks, blob, truncated) =
                 self.rows.next().expect("peeked").expect("peeked");
-            let len = usize::try_from(blocks).unwrap_or(0).saturating_mul(4);
-            let scores = values_of(self.version, curve, len, &mut self.inflater)
-                .and_then(|bytes| blob::f32s(&bytes))
-                .map_err(|reason| corrupt(self.path, reason))?;
-            out.push(StoredCurve {
+            out.push(RawCurve {
                 target,
-                scores,
+                blocks,
+                blob,
                 truncated,
             });
         }
     }
+}
+
+/// A target curve as stored: its blob not decoded yet.
+struct RawCurve {
+    target: String,
+    blocks: i64,
+    blob: Vec<u8>,
+    truncated: u32,
+}
+
+impl RawCurve {
+    fn decode(
+        self,
+        path: &Path,
+        version: u32,
+        inflater: &mut blob::Inflater,
+    ) -> Result<StoredCurve> {
+        let len = usize::try_from(self.blocks).unwrap_or(0).saturating_mul(4);
+        let scores = values_of(version, self.blob, len, inflater)
+            .and_then(|bytes| blob::f32s(&bytes))
+            .map_err(|reason| corrupt(path, reason))?;
+        Ok(StoredCurve {
+            target: self.target,
+            scores,
+            truncated: self.truncated,
+        })
+    }
+}
+
+/// What the analysis needs of a run ([`RunRecord`]), as read from the store, its blobs not
+/// decoded yet: the SQL is read on one thread, the blobs are inflated on every core.
+struct RawRecord {
+    fidelity: indoor::fidelity::Fidelity,
+    curves: Vec<RawCurve>,
+    train: String,
+    agent: String,
+    seed: u64,
+    train_truncated: u32,
+    visited_states: RawBits,
+    taken_rows: RawBits,
+}
+
+impl RawRecord {
+    fn decode(self, path: &Path, version: u32, inflater: &mut blob::Inflater) -> Result<RunRecord> {
+        Ok(RunRecord {
+            fidelity: self.fidelity,
+            curves: self
+                .curves
+                .into_iter()
+                .map(|c| {
+                    let c = c.decode(path, version, inflater)?;
+                    Ok((c.target, c.scores, c.truncated))
+                })
+                .collect::<Result<_>>()?,
+            train: self.train,
+            agent: self.agent,
+            seed: self.seed,
+            train_truncated: self.train_truncated,
+            visited_states: bits_of(self.visited_states, path, version, inflater)?,
+            taken_rows: bits_of(self.taken_rows, path, version, inflater)?,
+        })
+    }
+}
+
+/// Decodes `raw` on every core, in order: the records, or the first error.
+fn decode_all(raw: Vec<RawRecord>, path: &Path, version: u32) -> Result<Vec<RunRecord>> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let per = raw.len().div_ceil(threads.max(1)).max(1);
+    let mut chunks: Vec<Vec<RawRecord>> = Vec::new();
+    let mut raw = raw.into_iter().peekable();
+    while raw.peek().is_some() {
+        chunks.push(raw.by_ref().take(per).collect());
+    }
+    let decode = |chunk: Vec<RawRecord>| -> Result<Vec<RunRecord>> {
+        let mut inflater = blob::Inflater::new();
+        chunk
+            .into_iter()
+            .map(|r| r.decode(path, version, &mut inflater))
+            .collect()
+    };
+    let mut last = chunks.pop();
+    let decoded: Vec<Result<Vec<RunRecord>>> = std::thread::scope(|scope| {
+        let others: Vec<_> = chunks
+            .into_iter()
+            .map(|chunk| scope.spawn(move || decode(chunk)))
+            .collect();
+        // This thread decodes the last chunk meanwhile.
+        let mine = last.take().map(decode);
+        others
+            .into_iter()
+            .map(|t| {
+                t.join()
+                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+            })
+            .chain(mine)
+            .collect()
+    });
+    let mut out = Vec::new();
+    for part in decoded {
+        out.extend(part?);
+    }
+    Ok(out)
 }
 
 /// The variant set of each run, from its job's spec: decoded once per job (runs come job by
@@ -814,25 +936,34 @@ impl Verified<'_> {
             .at(path)?;
         let mut curves = CurveReader::new(&mut curves_stmt, params.clone(), path, store.version)?;
         let mut fidelity = FidelityOfRuns::new(&store.conn, path, store.version);
-        let mut inflater = blob::Inflater::new();
         let mut rows = runs.query(params).at(path)?;
-        while let Some(r) = rows.next().at(path)? {
-            let job_id: String = r.get(0).at(path)?;
-            let run_index: u32 = r.get(1).at(path)?;
-            f(RunRecord {
-                fidelity: fidelity.of(&job_id, run_index)?,
-                curves: curves
-                    .of(&job_id, run_index)?
-                    .into_iter()
-                    .map(|c| (c.target, c.scores, c.truncated))
-                    .collect(),
-                train: r.get(2).at(path)?,
-                agent: r.get(3).at(path)?,
-                seed: r.get::<_, i64>(4).at(path)? as u64,
-                train_truncated: r.get(5).at(path)?,
-                visited_states: bits(r, (6, 7), path, store.version, &mut inflater)?,
-                taken_rows: bits(r, (8, 9), path, store.version, &mut inflater)?,
-            })?;
+        // The rows are read in batches (SQLite on this thread) and each batch's blobs are
+        // decoded on every core (inflating them was most of the reading).
+        const BATCH: usize = 2048;
+        let mut done = false;
+        while !done {
+            let mut batch = Vec::with_capacity(BATCH);
+            while batch.len() < BATCH {
+                let Some(r) = rows.next().at(path)? else {
+                    done = true;
+                    break;
+                };
+                let job_id: String = r.get(0).at(path)?;
+                let run_index: u32 = r.get(1).at(path)?;
+                batch.push(RawRecord {
+                    fidelity: fidelity.of(&job_id, run_index)?,
+                    curves: curves.raw_of(&job_id, run_index)?,
+                    train: r.get(2).at(path)?,
+                    agent: r.get(3).at(path)?,
+                    seed: r.get::<_, i64>(4).at(path)? as u64,
+                    train_truncated: r.get(5).at(path)?,
+                    visited_states: raw_bits(r, (6, 7), path)?,
+                    taken_rows: raw_bits(r, (8, 9), path)?,
+                });
+            }
+            for record in decode_all(batch, path, store.version)? {
+                f(record)?;
+            }
         }
         Ok(())
     }

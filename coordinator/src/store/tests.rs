@@ -963,16 +963,10 @@ fn store_timing() {
 /// The test sweep's shard `index` of `count` in a store at `path`, its jobs completed with
 /// fake results (all of them, or only the first `done`).
 fn shard_store(path: &Path, s: &Sweep, index: u32, count: u32, done: Option<usize>) {
-    let plan = s.plan();
     let shard = Shard { index, count };
+    let plan = s.plan();
     let jobs = s.shard_jobs(&plan, shard);
-    let mut i = init(s, &[]);
-    i.shard = Some(ShardInfo {
-        shard,
-        shard_jobs: jobs.len() as u64,
-        plan_jobs: plan.jobs.len() as u64,
-    });
-    let (mut store, _) = Store::create_or_open(path, &i).unwrap();
+    let (mut store, _) = Store::create_or_open(path, &shard_init(s, shard)).unwrap();
     store.insert_jobs_at(&jobs).unwrap();
     for (_, job) in jobs.iter().take(done.unwrap_or(usize::MAX)) {
         assert!(lease_and_complete(&mut store, job, "w"));
@@ -980,6 +974,18 @@ fn shard_store(path: &Path, s: &Sweep, index: u32, count: u32, done: Option<usiz
     if done.is_none() {
         store.finish_sweep().unwrap();
     }
+}
+
+/// What `indoor run --shard` makes the store of `shard` of the test sweep with.
+fn shard_init(s: &Sweep, shard: Shard) -> SweepInit {
+    let plan = s.plan();
+    let mut i = init(s, &[]);
+    i.shard = Some(ShardInfo {
+        shard,
+        shard_jobs: s.shard_jobs(&plan, shard).len() as u64,
+        plan_jobs: plan.jobs.len() as u64,
+    });
+    i
 }
 
 fn merge(out: &Path, shards: &[PathBuf]) -> Result<MergeSummary> {
@@ -1024,7 +1030,45 @@ fn merged_shards_have_the_digest_and_order_of_a_whole_store() {
         serde_json::from_str(&merged.meta("merged_from").unwrap().unwrap()).unwrap();
     assert_eq!(provenance.as_array().unwrap().len(), 3);
     assert_eq!(merged.sessions().unwrap().len(), 3);
+    assert!(merged.optimal_returns(&s.fingerprint()).unwrap().is_none());
     drop(merged);
+    // R* kept by shards (shard 0 solves it) is kept when they agree, dropped when not.
+    let star = |r_star: f64| {
+        indoor::analysis::OptimalReturns::from_entries([indoor::analysis::OptimalReturn {
+            target: "v3/random/0.5".into(),
+            layout_text: "%%%\n".into(),
+            model_dynamics: "random".into(),
+            physics: false,
+            clipped: false,
+            draws: 2,
+            r_star,
+            noise_draws: 2,
+        }])
+    };
+    let keep = |index: u32, r_star: f64| {
+        let init = shard_init(&s, Shard { index, count: 3 });
+        let (store, _) = Store::create_or_open(&shards[index as usize], &init).unwrap();
+        store
+            .save_optimal_returns(&s.fingerprint(), &star(r_star))
+            .unwrap();
+    };
+    let kept = |out: &Path| {
+        Store::open_read_only(out)
+            .unwrap()
+            .optimal_returns(&s.fingerprint())
+            .unwrap()
+            .map(|o| o.entries())
+    };
+    keep(0, 401.5);
+    merge(&out, &shards).unwrap();
+    assert_eq!(kept(&out), Some(star(401.5).entries()));
+    keep(1, 401.5);
+    merge(&out, &shards).unwrap();
+    assert_eq!(kept(&out), Some(star(401.5).entries()));
+    keep(2, 402.5);
+    let summary = merge(&out, &shards).unwrap();
+    assert_eq!(kept(&out), None);
+    assert_eq!(summary.digest, whole.digest().unwrap());
     // Merging again replaces the earlier merge; a store that is not a merge is never replaced.
     assert!(merge(&out, &shards).unwrap().replaced);
     let before = snapshot_stores(&dir.0);

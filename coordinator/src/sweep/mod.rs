@@ -174,6 +174,7 @@ pub fn run_sweep(
         Ok(_) => {}
         Err(e) => eprintln!("could not look for the files of dead sweeps: {e}"),
     }
+    let solving = solve_optimal_returns(&store, sweep, options.shard)?;
     let progress = Progress::new(counts.total(), counts.done + counts.failed);
     let dispatch = DispatchOptions {
         workers: options.workers,
@@ -188,12 +189,47 @@ pub fn run_sweep(
     // Killed workers' dead nodes keep the files that `close` leaves; a live worker started
     // by hand (not gone yet) keeps them in use.
     let _ = purge_unless_live(&id);
-    match ending? {
+    let ending = ending?;
+    if let Some(solving) = solving {
+        // An interrupted sweep keeps R* if it is solved already; else the next session
+        // solves it again (the report would too).
+        if !matches!(ending, Ending::Interrupted) || solving.is_finished() {
+            let stars = solving
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+                .context("solving the optimal returns R* of the sweep's targets")?;
+            store.save_optimal_returns(&sweep.fingerprint(), &stars)?;
+        }
+    }
+    match ending {
         Ending::Done | Ending::FailedJobs(_) => store.finish_sweep()?,
         Ending::Interrupted => {}
     }
     Ok(SweepEnd::Dispatched(store.counts()?))
 }
+
+/// Starts solving the optimal returns R* of the sweep's targets (the report's regret) on
+/// threads of their own, while the workers run, unless the store keeps them already; the
+/// sweep keeps them in the store when it ends, so that its report reads them instead of
+/// solving them (most of a report's work). Of a sharded sweep, shard 0 solves them (every
+/// shard's are the same; `indoor merge` keeps them).
+fn solve_optimal_returns(
+    store: &Store,
+    sweep: &indoor::plan::Sweep,
+    shard: Option<Shard>,
+) -> Result<Option<SolvingThread>> {
+    if shard.is_some_and(|s| s.index != 0) || store.optimal_returns(&sweep.fingerprint())?.is_some()
+    {
+        return Ok(None);
+    }
+    let sweep = sweep.clone();
+    Ok(Some(std::thread::spawn(move || {
+        indoor::analysis::OptimalReturns::of_sweep(&sweep, indoor::analysis::Options::default())
+    })))
+}
+
+type SolvingThread =
+    std::thread::JoinHandle<Result<indoor::analysis::OptimalReturns, indoor::games::GameError>>;
 
 /// Creates the store's folder; when a path on the way is a file, says which (the OS only says
 /// "File exists" or "Not a directory").
