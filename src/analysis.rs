@@ -390,9 +390,10 @@ impl OptimalReturns {
     /// Every value, in a stable order (target, model, sign rule, draws): what a store keeps
     /// of R* so that a report need not solve it again.
     pub fn entries(&self) -> Vec<OptimalReturn> {
-        let mut out: Vec<OptimalReturn> = self
-            .values
-            .iter()
+        let mut keyed: Vec<_> = self.values.iter().collect();
+        keyed.sort_by(|a, b| a.0.cmp(b.0));
+        keyed
+            .into_iter()
             .map(
                 |((target, (layout_text, dynamics, physics), clipped, draws), &(r_star, n))| {
                     OptimalReturn {
@@ -407,21 +408,7 @@ impl OptimalReturns {
                     }
                 },
             )
-            .collect();
-        out.sort_by(|a, b| {
-            let key = |e: &OptimalReturn| {
-                (
-                    e.target.clone(),
-                    e.layout_text.clone(),
-                    e.model_dynamics.clone(),
-                    e.physics,
-                    e.clipped,
-                    e.draws,
-                )
-            };
-            key(a).cmp(&key(b))
-        });
-        out
+            .collect()
     }
 
     /// The values of [`OptimalReturns::entries`].
@@ -442,14 +429,6 @@ impl OptimalReturns {
                 })
                 .collect(),
         }
-    }
-
-    pub fn len(&self) -> usize {
-        self.values.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.values.is_empty()
     }
 }
 

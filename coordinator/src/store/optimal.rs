@@ -46,11 +46,14 @@ impl Store {
     }
 
     /// Keeps `values` as the R* of the sweep of `fingerprint` (replacing any kept before).
+    /// A value that is not a finite number (JSON has none) is not kept: a report solves it.
     pub fn save_optimal_returns(&self, fingerprint: &str, values: &OptimalReturns) -> Result<()> {
+        let mut values = values.entries();
+        values.retain(|v| v.r_star.is_finite());
         let text = serde_json::to_string(&Stored {
             solver: indoor::dp::SOLVER_VERSION,
             fingerprint: fingerprint.to_string(),
-            values: values.entries(),
+            values,
         })
         .expect("plain data serialises");
         self.conn

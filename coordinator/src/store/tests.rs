@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU32, Ordering};
 
 use indoor::agents::BitSet;
+use indoor::analysis::{OptimalReturn, OptimalReturns};
 use indoor::plan::{Job, Sweep, parse_sweep};
 use indoor::run::{RunResult, RunSpec, TargetCurve};
 
@@ -976,6 +977,41 @@ fn shard_store(path: &Path, s: &Sweep, index: u32, count: u32, done: Option<usiz
     }
 }
 
+/// An R* value of a target (of no real model: the store keeps what it is given).
+fn optimal(target: &str, r_star: f64) -> OptimalReturn {
+    OptimalReturn {
+        target: target.into(),
+        layout_text: "%%%\n".into(),
+        model_dynamics: "random".into(),
+        physics: false,
+        clipped: false,
+        draws: 2,
+        r_star,
+        noise_draws: 2,
+    }
+}
+
+/// The store keeps the R* of its sweep: finite values only (JSON has no NaN; a report
+/// solves what is not kept), given back for the same fingerprint only.
+#[test]
+fn optimal_returns_are_kept_for_their_sweep() {
+    let dir = TempDir::new("optimal");
+    let (store, _) = open(&dir.join("s.sqlite"));
+    let fingerprint = sweep(&[]).fingerprint();
+    assert!(store.optimal_returns(&fingerprint).unwrap().is_none());
+    let values = [
+        optimal("b", f64::NAN),
+        optimal("a", 1.5),
+        optimal("c", -2.25),
+    ];
+    store
+        .save_optimal_returns(&fingerprint, &OptimalReturns::from_entries(values))
+        .unwrap();
+    let kept = store.optimal_returns(&fingerprint).unwrap().unwrap();
+    assert_eq!(kept.entries(), [optimal("a", 1.5), optimal("c", -2.25)]);
+    assert!(store.optimal_returns("another sweep").unwrap().is_none());
+}
+
 /// What `indoor run --shard` makes the store of `shard` of the test sweep with.
 fn shard_init(s: &Sweep, shard: Shard) -> SweepInit {
     let plan = s.plan();
@@ -1033,18 +1069,7 @@ fn merged_shards_have_the_digest_and_order_of_a_whole_store() {
     assert!(merged.optimal_returns(&s.fingerprint()).unwrap().is_none());
     drop(merged);
     // R* kept by shards (shard 0 solves it) is kept when they agree, dropped when not.
-    let star = |r_star: f64| {
-        indoor::analysis::OptimalReturns::from_entries([indoor::analysis::OptimalReturn {
-            target: "v3/random/0.5".into(),
-            layout_text: "%%%\n".into(),
-            model_dynamics: "random".into(),
-            physics: false,
-            clipped: false,
-            draws: 2,
-            r_star,
-            noise_draws: 2,
-        }])
-    };
+    let star = |r_star: f64| OptimalReturns::from_entries([optimal("v3/random/0.5", r_star)]);
     let keep = |index: u32, r_star: f64| {
         let init = shard_init(&s, Shard { index, count: 3 });
         let (store, _) = Store::create_or_open(&shards[index as usize], &init).unwrap();
