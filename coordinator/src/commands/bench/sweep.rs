@@ -1,5 +1,6 @@
 //! `indoor bench sweep`: a sweep through the workers (iceoryx2, the store, processes) against
-//! the same jobs in-process, both wall times and their ratio.
+//! the same jobs in-process, both wall times and their ratio. Both solve the sweep's R* beside
+//! the jobs, as `indoor run` does.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -63,21 +64,38 @@ pub fn execute(args: &BenchSweepArgs) -> Result<()> {
     if !status.success() {
         bail!("indoor run failed ({status})");
     }
-    say!("through {workers} workers (iceoryx2, SQLite): {bus_seconds:.2} s wall");
+    say!(
+        "through {workers} workers (iceoryx2, SQLite; R* solved beside them): {bus_seconds:.2} s wall"
+    );
 
     if !args.workers_only {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(workers)
             .build()?;
         let start = Instant::now();
-        pool.install(|| {
-            plan.jobs
-                .par_iter()
-                .map(|j| run_job(&j.runs, &|| false).map(|_| ()))
-                .collect::<Result<Vec<_>, _>>()
+        // `indoor run` solves R* beside its workers (it keeps it in the store): so does this.
+        std::thread::scope(|scope| -> Result<()> {
+            let solving = scope.spawn(|| {
+                indoor::analysis::OptimalReturns::of_sweep(
+                    &loaded.sweep,
+                    indoor::analysis::Options::default(),
+                )
+            });
+            pool.install(|| {
+                plan.jobs
+                    .par_iter()
+                    .map(|j| run_job(&j.runs, &|| false).map(|_| ()))
+                    .collect::<Result<Vec<_>, _>>()
+            })?;
+            solving
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
+            Ok(())
         })?;
         let local_seconds = start.elapsed().as_secs_f64();
-        say!("in-process, {workers} threads (no bus, no store): {local_seconds:.2} s wall");
+        say!(
+            "in-process, {workers} threads and R* beside them (no bus, no store): {local_seconds:.2} s wall"
+        );
         say!(
             "ratio {:.3}: the bus, store and processes cost {:.1} % of the wall time",
             bus_seconds / local_seconds,
