@@ -188,6 +188,17 @@ pub fn small_run(config: &Path, store: &Path, extra: &[&str]) -> Vec<String> {
     args
 }
 
+/// A `meta` value of a store (None when the key is absent).
+pub fn meta(store: &Path, key: &str) -> Option<String> {
+    let conn = rusqlite::Connection::open(store).unwrap();
+    rusqlite::OptionalExtension::optional(conn.query_row(
+        "SELECT value FROM meta WHERE key = ?1",
+        [key],
+        |r| r.get(0),
+    ))
+    .unwrap()
+}
+
 /// The digest of a store: the last line `indoor digest` prints.
 pub fn digest(store: &Path) -> String {
     let o = run(&indoor(), &["digest".into(), store.display().to_string()]);

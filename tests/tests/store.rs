@@ -13,7 +13,7 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::Duration;
 
 use indoor::exit::Exit;
-use indoor_tests::{SLOW_SWEEP, quick, small_run as small, spawn, text};
+use indoor_tests::{SLOW_SWEEP, meta, quick, small_run as small, spawn, text};
 
 fn indoor() -> PathBuf {
     indoor_tests::indoor()
@@ -590,17 +590,6 @@ fn the_pandas_snippet_of_the_docs_reads_a_store() {
         "{out}"
     );
     assert!(out.contains("v3/random/0.5"), "{out}");
-}
-
-/// A `meta` value of a store (None when the key is absent).
-fn meta(store: &Path, key: &str) -> Option<String> {
-    let conn = rusqlite::Connection::open(store).unwrap();
-    rusqlite::OptionalExtension::optional(conn.query_row(
-        "SELECT value FROM meta WHERE key = ?1",
-        [key],
-        |r| r.get(0),
-    ))
-    .unwrap()
 }
 
 fn set_meta(store: &Path, key: &str, value: Option<&str>) {

@@ -7,8 +7,8 @@ use std::time::Duration;
 
 use indoor::exit::Exit;
 use indoor_tests::{
-    SLOW_SWEEP, children, digest, jobs_done as done, kill, quick, spawn as spawn_exe, status, text,
-    wait_until,
+    SLOW_SWEEP, children, digest, jobs_done as done, kill, meta, quick, spawn as spawn_exe, status,
+    text, wait_until,
 };
 
 /// The quick sweep shrunk to test size, stored at `store`.
@@ -138,6 +138,12 @@ fn a_killed_sweep_resumes_to_the_same_digest() {
         text(&o)
     );
     assert_eq!(digest(&store), want);
+    // R*, lost with the killed session, is solved by the one that finishes the sweep.
+    let kept = meta(&store, "optimal_returns").expect("the finished sweep keeps R*");
+    assert_eq!(
+        Some(kept),
+        meta(&dir.join("reference.sqlite"), "optimal_returns")
+    );
 }
 
 #[test]
