@@ -851,11 +851,16 @@ fn exploration(
     let target = models.get(&c.target, eff);
     let maps =
         [&c.l_train, &c.g_train].map(|w| &models.matches[&(c.target.mdp_key(eff), w.mdp_key(eff))]);
+    // Whether a run is numbered as the target (the noise comparisons): its sets need no map.
+    let own = |side: usize, r: &RunRecord| {
+        maps[side].identity
+            && r.visited_states.len == target.n_states()
+            && r.taken_rows.len == target.n_rows()
+    };
     let rows_of = |side: usize, r: &RunRecord| -> (BitSet, BitSet) {
         let m = maps[side];
         let mut by_state = BitSet::new(target.n_rows());
-        let fits = r.visited_states.len == target.n_states() && r.taken_rows.len == target.n_rows();
-        if m.identity && fits {
+        if own(side, r) {
             // The same sets as the general case below, without a lookup per state and row.
             for (w, &word) in r.visited_states.words.iter().enumerate() {
                 let mut bits = word;
@@ -884,14 +889,9 @@ fn exploration(
         }
         (by_state, by_action)
     };
-    // Where both runs are numbered as the target (the noise comparisons), the rows met by
-    // state are the rows of the states met, which are disjoint ranges: their counts are
-    // the states' row counts summed over the visited sets, with no set of rows built.
-    let own = |side: usize, r: &RunRecord| {
-        maps[side].identity
-            && r.visited_states.len == target.n_states()
-            && r.taken_rows.len == target.n_rows()
-    };
+    // Where both runs are numbered as the target, the rows met by state are the rows of the
+    // states met, which are disjoint ranges: their counts are the states' row counts summed
+    // over the visited sets, with no set of rows built.
     let rows_per_state: Vec<usize> = (0..target.n_states())
         .map(|s| target.rows(s).len())
         .collect();

@@ -814,42 +814,14 @@ impl RawRecord {
 
 /// Decodes `raw` on every core, in order: the records, or the first error.
 fn decode_all(raw: Vec<RawRecord>, path: &Path, version: u32) -> Result<Vec<RunRecord>> {
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let per = raw.len().div_ceil(threads.max(1)).max(1);
-    let mut chunks: Vec<Vec<RawRecord>> = Vec::new();
-    let mut raw = raw.into_iter().peekable();
-    while raw.peek().is_some() {
-        chunks.push(raw.by_ref().take(per).collect());
-    }
-    let decode = |chunk: Vec<RawRecord>| -> Result<Vec<RunRecord>> {
-        let mut inflater = blob::Inflater::new();
-        chunk
-            .into_iter()
-            .map(|r| r.decode(path, version, &mut inflater))
-            .collect()
-    };
-    let mut last = chunks.pop();
-    let decoded: Vec<Result<Vec<RunRecord>>> = std::thread::scope(|scope| {
-        let others: Vec<_> = chunks
-            .into_iter()
-            .map(|chunk| scope.spawn(move || decode(chunk)))
-            .collect();
-        // This thread decodes the last chunk meanwhile.
-        let mine = last.take().map(decode);
-        others
-            .into_iter()
-            .map(|t| {
-                t.join()
-                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
-            })
-            .chain(mine)
-            .collect()
-    });
-    let mut out = Vec::new();
-    for part in decoded {
-        out.extend(part?);
-    }
-    Ok(out)
+    use rayon::prelude::*;
+    let decoded: Vec<Result<RunRecord>> = raw
+        .into_par_iter()
+        .map_init(blob::Inflater::new, |inflater, r| {
+            r.decode(path, version, inflater)
+        })
+        .collect();
+    decoded.into_iter().collect()
 }
 
 /// The variant set of each run, from its job's spec: decoded once per job (runs come job by
