@@ -68,7 +68,7 @@ pub const HEADER_LEN: usize = 32;
 
 /// The fixed header in front of every message (the iceoryx2 user header).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("indoor::protocol::FrameHeader")]
+#[type_name("indoor_core::protocol::FrameHeader")]
 #[repr(C)]
 pub struct FrameHeader {
     /// [`MAGIC`].

@@ -3,16 +3,16 @@
 //! Every failure the user can cause (a bad layout, dynamics, σ, an unwritable directory) is
 //! reported as one line `error: ...` on stderr with [`Exit::BadInput`]; clap's usage errors
 //! exit with the same status. A failure of the medium (disk full, quota, an I/O error: see
-//! [`indoor::exit::is_io_failure`]) is [`Exit::Io`] instead. The exit statuses are the table
-//! of [`indoor::exit`].
+//! [`indoor_core::exit::is_io_failure`]) is [`Exit::Io`] instead. The exit statuses are the table
+//! of [`indoor_core::exit`].
 
 use std::io::Write;
 use std::process::ExitCode;
 
 use clap::Parser;
 
-use indoor::exit::Exit;
 use indoor_coordinator::commands::{self, Command};
+use indoor_core::exit::Exit;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -51,7 +51,7 @@ fn main() -> ExitCode {
 fn is_io_failure(e: &anyhow::Error) -> bool {
     e.chain().any(|c| {
         c.downcast_ref::<std::io::Error>()
-            .is_some_and(indoor::exit::is_io_failure)
+            .is_some_and(indoor_core::exit::is_io_failure)
             || c.downcast_ref::<rusqlite::Error>().is_some_and(|s| {
                 matches!(
                     s.sqlite_error_code(),

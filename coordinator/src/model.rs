@@ -9,14 +9,14 @@ use std::time::Instant;
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
 
-use indoor::agents::Algorithm;
-use indoor::fidelity::{Fidelity, Variant};
-use indoor::games::{Dynamics, GameError};
-use indoor::layout::{BUILTIN, GameKind, Layout, LayoutError, builtin};
-use indoor::mdp::Mdp;
-use indoor::noise::DeltaEnv;
-use indoor::run::{build_mdp, noise_sign};
-use indoor::seed::stable_hash;
+use indoor_core::agents::Algorithm;
+use indoor_core::fidelity::{Fidelity, Variant};
+use indoor_core::games::{Dynamics, GameError};
+use indoor_core::layout::{BUILTIN, GameKind, Layout, LayoutError, builtin};
+use indoor_core::mdp::Mdp;
+use indoor_core::noise::DeltaEnv;
+use indoor_core::run::{build_mdp, noise_sign};
+use indoor_core::seed::stable_hash;
 
 /// Rows whose δ values enter the noise digest.
 const DIGEST_ROWS: usize = 8;

@@ -23,12 +23,12 @@ use std::time::{Duration, Instant};
 
 use candle_core::{D, Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
-use indoor::agents::{BitSet, DqnParams, Streams, Trace};
-use indoor::explore::greedy;
-use indoor::games::StateKind;
-use indoor::mdp::Mdp;
-use indoor::noise::World;
-use indoor::run::{Protocol, TargetCurve};
+use indoor_core::agents::{BitSet, DqnParams, Streams, Trace};
+use indoor_core::explore::greedy;
+use indoor_core::games::StateKind;
+use indoor_core::mdp::Mdp;
+use indoor_core::noise::World;
+use indoor_core::run::{Protocol, TargetCurve};
 use rand::RngExt;
 
 use crate::net::{ACTIONS, QNet, masked_max};

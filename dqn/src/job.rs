@@ -3,11 +3,11 @@
 
 use std::time::Instant;
 
-use indoor::agents::{Algorithm, DqnParams, Streams};
-use indoor::games::Dynamics;
-use indoor::layout::{Layout, builtin};
-use indoor::run::{Protocol, RunResult, RunSpec, TargetCurve, WorldSpec, Worlds};
-use indoor::seed::{self, stream};
+use indoor_core::agents::{Algorithm, DqnParams, Streams};
+use indoor_core::games::Dynamics;
+use indoor_core::layout::{Layout, builtin};
+use indoor_core::run::{Protocol, RunResult, RunSpec, TargetCurve, WorldSpec, Worlds};
+use indoor_core::seed::{self, stream};
 
 use crate::dqn::{Legal, Seed, Target, Trainer};
 use crate::obs::Observations;
@@ -20,7 +20,7 @@ const REPLAY: u64 = 0x7265_706c_6179; // "replay"
 /// How often (in ticks) `should_stop` is polled.
 const POLL_TICKS: usize = 256;
 
-/// Runs a job of any agent types: its tabular runs through `indoor::run::run_job`, its DQN
+/// Runs a job of any agent types: its tabular runs through `indoor_core::run::run_job`, its DQN
 /// runs through [`run_job`]; results in the job's order. `Ok(None)` when `should_stop` said
 /// stop. This is what the worker, `indoor train` and the time estimate call.
 pub fn run_any_job(
@@ -30,10 +30,10 @@ pub fn run_any_job(
     let is_dqn = |r: &RunSpec| matches!(r.agent.algorithm, Algorithm::Dqn(_));
     let (dqn, tabular): (Vec<usize>, Vec<usize>) = (0..runs.len()).partition(|&i| is_dqn(&runs[i]));
     if dqn.is_empty() {
-        return Ok(indoor::run::run_job(runs, should_stop)?);
+        return Ok(indoor_core::run::run_job(runs, should_stop)?);
     }
     let pick = |idx: &[usize]| -> Vec<RunSpec> { idx.iter().map(|&i| runs[i].clone()).collect() };
-    let Some(tabular_results) = indoor::run::run_job(&pick(&tabular), should_stop)? else {
+    let Some(tabular_results) = indoor_core::run::run_job(&pick(&tabular), should_stop)? else {
         return Ok(None);
     };
     let Some(dqn_results) = run_job(&pick(&dqn), should_stop)? else {
@@ -53,7 +53,7 @@ pub fn run_any_job(
     ))
 }
 
-/// Runs a job's DQN runs, the same contract as `indoor::run::run_job`: results in the job's
+/// Runs a job's DQN runs, the same contract as `indoor_core::run::run_job`: results in the job's
 /// order, `Ok(None)` if `should_stop` said stop. Runs that differ only by their seed are
 /// trained together, batched; each run's result is the same as if it were trained alone (up
 /// to the summation order of the batched products, see `net`).
@@ -246,11 +246,11 @@ pub fn bench(layout: &str, seed_counts: &[usize], ticks: usize) -> Result<BenchR
             .map(|k| RunSpec {
                 train: world.clone(),
                 targets: vec![world.clone()],
-                agent: indoor::agents::AgentSpec::dqn(params),
+                agent: indoor_core::agents::AgentSpec::dqn(params),
                 protocol,
                 sweep_seed: 0,
                 seed: k,
-                fidelity: indoor::fidelity::Fidelity::EXACT,
+                fidelity: indoor_core::fidelity::Fidelity::EXACT,
             })
             .collect();
         let mut worlds = Worlds::new();

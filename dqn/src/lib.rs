@@ -19,7 +19,7 @@
 //! cost here is per element (the 401k-weight dense layer, its gradient, Adam), not per
 //! operation. It keeps one code path for the CPU and a GPU, where the batch is what pays.
 //!
-//! Wiring: the sweep planner (`indoor::plan`) overwrites an agent's `alpha`, `gamma` and
+//! Wiring: the sweep planner (`indoor_core::plan`) overwrites an agent's `alpha`, `gamma` and
 //! ε with the sweep's tabular values; for DQN those fields are only mirrors, and the
 //! hyper-parameters that count are `Algorithm::Dqn(DqnParams)`.
 //!
@@ -38,13 +38,13 @@ pub use dqn::{Timers, Trainer};
 pub use job::{BenchReport, BenchRow, bench, run_any_job, run_job};
 
 /// Every random stream's generator (the core's).
-pub type Rng = indoor::seed::Rng;
+pub type Rng = indoor_core::seed::Rng;
 
 /// Why a DQN job cannot run.
 #[derive(Debug, thiserror::Error)]
 pub enum DqnError {
     #[error(transparent)]
-    Run(#[from] indoor::run::RunError),
+    Run(#[from] indoor_core::run::RunError),
     #[error("tensor computation failed: {0}")]
     Tensor(#[from] candle_core::Error),
     #[error("run {index} of the job has agent {agent}: indoor-dqn runs dqn-egreedy only")]
@@ -58,7 +58,7 @@ pub enum DqnError {
         expected: &'static str,
     },
     #[error("layout {0}: {1}")]
-    Layout(String, indoor::layout::LayoutError),
+    Layout(String, indoor_core::layout::LayoutError),
 }
 
 /// The device tensors live on: the first CUDA GPU with the `cuda` feature when there is
@@ -75,7 +75,7 @@ pub fn device() -> Result<candle_core::Device, DqnError> {
 }
 
 /// Checks that the hyper-parameters make a trainable agent.
-pub fn validate(p: &indoor::agents::DqnParams) -> Result<(), DqnError> {
+pub fn validate(p: &indoor_core::agents::DqnParams) -> Result<(), DqnError> {
     let bad = |name, value: String, expected| {
         Err(DqnError::BadParam {
             name,

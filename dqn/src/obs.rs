@@ -4,9 +4,9 @@
 //! the same state looks the same in every MDP of the layout: a G agent meets a target's
 //! states as they are.
 
-use indoor::games::Game;
-use indoor::layout::Layout;
-use indoor::mdp::Mdp;
+use indoor_core::games::Game;
+use indoor_core::layout::Layout;
+use indoor_core::mdp::Mdp;
 
 use crate::DqnError;
 

@@ -2,11 +2,11 @@
 //! learning on v3.
 
 use candle_core::{Device, Tensor};
-use indoor::agents::{AgentSpec, DqnParams};
-use indoor::games::Dynamics;
-use indoor::layout::{Layout, builtin};
-use indoor::mdp::Mdp;
-use indoor::run::{Protocol, RunResult, RunSpec, WorldSpec};
+use indoor_core::agents::{AgentSpec, DqnParams};
+use indoor_core::games::Dynamics;
+use indoor_core::layout::{Layout, builtin};
+use indoor_core::mdp::Mdp;
+use indoor_core::run::{Protocol, RunResult, RunSpec, WorldSpec};
 use indoor_dqn::net::masked_max;
 use indoor_dqn::obs::{CHANNELS, FOOD, GHOST, Observations, PACMAN, WALL};
 use indoor_dqn::run_job;
@@ -44,7 +44,7 @@ fn runs(seeds: std::ops::Range<u64>, params: DqnParams, protocol: Protocol) -> V
             protocol,
             sweep_seed: 5,
             seed: k,
-            fidelity: indoor::fidelity::Fidelity::EXACT,
+            fidelity: indoor_core::fidelity::Fidelity::EXACT,
         })
         .collect()
 }
@@ -163,7 +163,7 @@ fn tabular_agents_are_refused() {
     let err = run_job(&specs, &|| false).unwrap_err().to_string();
     assert!(err.contains("qlearning-egreedy"), "{err}");
     let dqn = runs(0..1, small_params(), SMALL);
-    let err = indoor::run::run_job(&dqn, &|| false)
+    let err = indoor_core::run::run_job(&dqn, &|| false)
         .unwrap_err()
         .to_string();
     assert!(err.contains("indoor-dqn"), "{err}");
@@ -183,7 +183,7 @@ fn stops_when_told() {
 
 #[test]
 fn authors_rewards_remap_what_the_network_learns_from() {
-    use indoor::games::StateKind;
+    use indoor_core::games::StateKind;
     use indoor_dqn::dqn::learned_reward;
     let l = Layout::parse("v3", builtin("v3").unwrap()).unwrap();
     let mdp = Mdp::build(&l, Dynamics::Random).unwrap();

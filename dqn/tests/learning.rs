@@ -1,12 +1,12 @@
 //! DQN learns v3 (random ghost, σ = 0) far above the random policy, within a fixed budget.
 
-use indoor::agents::{AgentSpec, DqnParams};
-use indoor::games::Dynamics;
-use indoor::layout::{Layout, builtin};
-use indoor::mdp::Mdp;
-use indoor::noise::World;
-use indoor::run::{Protocol, RunSpec, WorldSpec};
-use indoor::seed;
+use indoor_core::agents::{AgentSpec, DqnParams};
+use indoor_core::games::Dynamics;
+use indoor_core::layout::{Layout, builtin};
+use indoor_core::mdp::Mdp;
+use indoor_core::noise::World;
+use indoor_core::run::{Protocol, RunSpec, WorldSpec};
+use indoor_core::seed;
 use rand::RngExt;
 
 /// Mean return of the uniformly random policy on v3 (about −485).
@@ -70,7 +70,7 @@ fn dqn_learns_v3_far_above_random() {
         },
         sweep_seed: 1,
         seed: 0,
-        fidelity: indoor::fidelity::Fidelity::EXACT,
+        fidelity: indoor_core::fidelity::Fidelity::EXACT,
     };
     let clock = std::time::Instant::now();
     let r = indoor_dqn::run_job(&[spec], &|| false)

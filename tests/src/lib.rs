@@ -265,10 +265,10 @@ pub fn chi_square(dense: &[f64], mut sample: impl FnMut() -> usize, draws: usize
 
 /// The world of a built-in layout under `dynamics` (e.g. `random`, `following:0.3`) at
 /// noise `sigma`.
-pub fn world(name: &str, dynamics: &str, sigma: f64) -> indoor::run::WorldSpec {
-    indoor::run::WorldSpec {
+pub fn world(name: &str, dynamics: &str, sigma: f64) -> indoor_core::run::WorldSpec {
+    indoor_core::run::WorldSpec {
         layout: name.into(),
-        layout_text: indoor::layout::builtin(name)
+        layout_text: indoor_core::layout::builtin(name)
             .unwrap_or_else(|| panic!("no built-in layout {name}"))
             .into(),
         dynamics: dynamics.parse().unwrap(),

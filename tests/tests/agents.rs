@@ -1,16 +1,18 @@
 //! Agents and the protocol: convergence to the DP optimum, the SARSA/Q-learning cliff
 //! difference, Boltzmann frequencies, determinism across threads, learning on PacMan.
 
-use indoor::agents::{AgentSpec, Algorithm, BitSet, Episode, Streams, Trace, qlearning, sarsa};
-use indoor::dp;
-use indoor::explore::{Boltzmann, EpsilonGreedy, Exploration};
-use indoor::fidelity::Fidelity;
-use indoor::games::{Dynamics, Game, StateKind};
-use indoor::layout::{Layout, builtin};
-use indoor::mdp::Mdp;
-use indoor::noise::World;
-use indoor::run::{Protocol, RunSpec, WorldSpec, Worlds, run};
-use indoor::seed;
+use indoor_core::agents::{
+    AgentSpec, Algorithm, BitSet, Episode, Streams, Trace, qlearning, sarsa,
+};
+use indoor_core::dp;
+use indoor_core::explore::{Boltzmann, EpsilonGreedy, Exploration};
+use indoor_core::fidelity::Fidelity;
+use indoor_core::games::{Dynamics, Game, StateKind};
+use indoor_core::layout::{Layout, builtin};
+use indoor_core::mdp::Mdp;
+use indoor_core::noise::World;
+use indoor_core::run::{Protocol, RunSpec, WorldSpec, Worlds, run};
+use indoor_core::seed;
 use indoor_tests::world;
 use rand::RngExt;
 use rayon::prelude::*;
@@ -200,7 +202,7 @@ fn greedy_breaks_ties_uniformly() {
     let mut rng = seed::rng(&[6]);
     let mut counts = [0usize; 4];
     for _ in 0..40_000 {
-        counts[indoor::explore::greedy(&[0.0, 1.0, 1.0, 1.0], &mut rng)] += 1;
+        counts[indoor_core::explore::greedy(&[0.0, 1.0, 1.0, 1.0], &mut rng)] += 1;
     }
     assert_eq!(counts[0], 0);
     for &c in &counts[1..] {
@@ -299,7 +301,7 @@ fn learning_beats_the_random_policy_on_pacman_v3() {
         }
     }
     let random = total / episodes as f64;
-    for agent in indoor::agents::AGENT_NAMES {
+    for agent in indoor_core::agents::AGENT_NAMES {
         let runs: Vec<RunSpec> = (0..20)
             .map(|k| RunSpec {
                 train: world_spec_v3(),

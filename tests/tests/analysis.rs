@@ -1,14 +1,14 @@
 //! The analysis on hand-made results: pairing, tests, Holm, verdicts, trivial cells,
 //! exploration overlap against a count by hand, regret against the DP optimum.
 
-use indoor::agents::BitSet;
-use indoor::analysis::{Options, RunRecord, analyse};
-use indoor::dp;
-use indoor::fidelity::Fidelity;
-use indoor::layout::{Layout, builtin};
-use indoor::mdp::Mdp;
-use indoor::plan::{Sweep, parse_sweep};
-use indoor::stats::{self, Verdict};
+use indoor_core::agents::BitSet;
+use indoor_core::analysis::{Options, RunRecord, analyse};
+use indoor_core::dp;
+use indoor_core::fidelity::Fidelity;
+use indoor_core::layout::{Layout, builtin};
+use indoor_core::mdp::Mdp;
+use indoor_core::plan::{Sweep, parse_sweep};
+use indoor_core::stats::{self, Verdict};
 
 const SWEEP: &str = r#"
 store = "unused.sqlite"

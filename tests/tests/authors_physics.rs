@@ -5,13 +5,13 @@
 
 use std::collections::{BTreeSet, HashMap, HashSet};
 
-use indoor::dp;
-use indoor::games::authors::Step;
-use indoor::games::{Dynamics, Game, Physics, StateCode, StateKind, pong};
-use indoor::layout::{BUILTIN, Layout, builtin};
-use indoor::mdp::{Mdp, mdp_identity};
-use indoor::noise::{DeltaEnv, Noise, World};
-use indoor::seed;
+use indoor_core::dp;
+use indoor_core::games::authors::Step;
+use indoor_core::games::{Dynamics, Game, Physics, StateCode, StateKind, pong};
+use indoor_core::layout::{BUILTIN, Layout, builtin};
+use indoor_core::mdp::{Mdp, mdp_identity};
+use indoor_core::noise::{DeltaEnv, Noise, World};
+use indoor_core::seed;
 
 fn layout(name: &str) -> Layout {
     Layout::parse(name, builtin(name).unwrap()).unwrap()
@@ -557,7 +557,7 @@ fn exact_physics_is_untouched() {
         );
         assert_eq!(plain.reward, exact.reward);
         let theirs = Mdp::build_with_physics(&l, d, Physics::Authors).unwrap();
-        if l.game == indoor::layout::GameKind::Pacman {
+        if l.game == indoor_core::layout::GameKind::Pacman {
             // The physics does not apply to PacMan: same game, same MDP, same identity.
             assert_eq!(theirs.physics(), Physics::Exact);
             assert_eq!(theirs.identity, plain.identity);

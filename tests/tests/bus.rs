@@ -15,7 +15,6 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
-use indoor::exit::Exit;
 use indoor_bus::frame::{
     self, FrameHeader, MessageKind, PROTOCOL_VERSION, ProtocolError, ReplyRef,
 };
@@ -25,6 +24,7 @@ use indoor_bus::{
     BusError, BusOptions, CoordinatorBus, Incoming, NodeLiveness, PendingRequest, Refusal,
     list_nodes, purge_sweep_files, sweep_config,
 };
+use indoor_core::exit::Exit;
 
 /// The protocol error of a refusal (these tests send no duplicate worker ids).
 fn protocol(reason: Refusal) -> ProtocolError {

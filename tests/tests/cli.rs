@@ -284,7 +284,7 @@ fn bench_train_json_has_one_row_per_agent_layout_and_sigma() {
     }
     assert_eq!(rows.len(), 4 * 3 * 2);
     assert_eq!(seen.len(), rows.len(), "a row twice");
-    for agent in indoor::agents::AGENT_NAMES {
+    for agent in indoor_core::agents::AGENT_NAMES {
         for layout in ["v2", "p2", "b2"] {
             for sigma in ["0", "0.5"] {
                 let key = (agent.to_string(), layout.to_string(), sigma.to_string());
@@ -306,7 +306,11 @@ fn bench_train_table_has_the_reference_and_ratio_columns() {
     }
     let rows: Vec<&str> = out
         .lines()
-        .filter(|l| indoor::agents::AGENT_NAMES.iter().any(|a| l.starts_with(a)))
+        .filter(|l| {
+            indoor_core::agents::AGENT_NAMES
+                .iter()
+                .any(|a| l.starts_with(a))
+        })
         .collect();
     assert_eq!(rows.len(), 24, "{out}");
     // agent, layout, sigma, "x M" (steps a second), ns/step, reference, ratio, then all cores'

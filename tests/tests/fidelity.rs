@@ -3,23 +3,23 @@
 //! jump, the clipped and per-episode noise samplers against their dense distributions, and
 //! determinism.
 
-use indoor::agents::{
+use indoor_core::agents::{
     AgentSpec, Algorithm, BitSet, Episode, Keyed, Streams, Trace, qlearning, sarsa, sarsa_authors,
 };
-use indoor::explore::{EpsilonGreedy, Exploration};
-use indoor::fidelity::{Fidelity, FidelityError, Variant};
-use indoor::games::pacman::{pack, unpack};
-use indoor::games::pong::picture as pong_picture;
-use indoor::games::{Dynamics, Game, StateKind};
-use indoor::jump::PacmanJump;
-use indoor::layout::{GameKind, Layout, builtin};
-use indoor::mdp::Mdp;
-use indoor::noise::{DeltaEnv, Draw, EpisodeNoise, Noise, Phase, Sign, UnitNoise, World};
-use indoor::run::{
+use indoor_core::explore::{EpsilonGreedy, Exploration};
+use indoor_core::fidelity::{Fidelity, FidelityError, Variant};
+use indoor_core::games::pacman::{pack, unpack};
+use indoor_core::games::pong::picture as pong_picture;
+use indoor_core::games::{Dynamics, Game, StateKind};
+use indoor_core::jump::PacmanJump;
+use indoor_core::layout::{GameKind, Layout, builtin};
+use indoor_core::mdp::Mdp;
+use indoor_core::noise::{DeltaEnv, Draw, EpisodeNoise, Noise, Phase, Sign, UnitNoise, World};
+use indoor_core::run::{
     Protocol, RunError, RunResult, RunSpec, WorldSpec, Worlds, alias_starts, match_rows_by, run,
     test_learning_starts,
 };
-use indoor::seed;
+use indoor_core::seed;
 use indoor_tests::{chi_square, world};
 use std::sync::Arc;
 

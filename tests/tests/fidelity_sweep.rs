@@ -3,13 +3,13 @@
 
 use std::collections::HashSet;
 
-use indoor::analysis::{Options, RunRecord, analyse, analyse_all};
-use indoor::claims::{Statement, Status, check_all};
-use indoor::fidelity::{Fidelity, Variant};
-use indoor::layout::builtin;
-use indoor::plan::{PlanError, Sweep, parse_sweep};
-use indoor::run::run_job;
-use indoor::stats::Verdict;
+use indoor_core::analysis::{Options, RunRecord, analyse, analyse_all};
+use indoor_core::claims::{Statement, Status, check_all};
+use indoor_core::fidelity::{Fidelity, Variant};
+use indoor_core::layout::builtin;
+use indoor_core::plan::{PlanError, Sweep, parse_sweep};
+use indoor_core::run::run_job;
+use indoor_core::stats::Verdict;
 use indoor_tests::{indoor, run, scratch, text};
 
 fn parse(text: &str) -> Result<Sweep, PlanError> {
@@ -59,7 +59,7 @@ fn a_variant_set_that_does_not_act_adds_no_runs() {
     let exact = sweep(BASE).trainings();
     let physics = sweep(&with_sets(r#"["exact", "physics"]"#)).trainings();
     // physics acts on Pong only: p1's trainings double, v3's do not.
-    let count = |ts: &[indoor::plan::Training], layout: &str| {
+    let count = |ts: &[indoor_core::plan::Training], layout: &str| {
         ts.iter().filter(|t| t.world.layout == layout).count()
     };
     assert_eq!(count(&physics, "v3"), count(&exact, "v3"));
@@ -163,7 +163,7 @@ fn each_set_is_analysed_from_its_own_runs_and_exact_matches_the_exact_sweep() {
     );
     // The second set's Pong cells come from other runs (other curves); its PacMan cells use
     // the runs where only no-step-cap acts.
-    let pong = |a: &indoor::analysis::Analysis| -> Vec<Vec<f64>> {
+    let pong = |a: &indoor_core::analysis::Analysis| -> Vec<Vec<f64>> {
         a.cells
             .iter()
             .filter(|c| c.layout == "p1")
@@ -399,7 +399,7 @@ fn a_sweep_with_variant_sets_and_claims_runs_and_reports_them() {
 fn analysing_group_by_group_with_r_star_first_is_analysing_all_at_once() {
     // Two layouts (v3, p1): two groups. The report reads a store one group at a time, with R*
     // computed before any run; the analysis must be the one of all runs at once, per set.
-    use indoor::analysis::{OptimalReturns, analyse_in_groups, layout_groups};
+    use indoor_core::analysis::{OptimalReturns, analyse_in_groups, layout_groups};
     let two = sweep(&with_sets(r#"["exact", "physics,no-step-cap"]"#));
     let runs = records(&two);
     let groups = layout_groups(&two);
@@ -416,7 +416,7 @@ fn analysing_group_by_group_with_r_star_first_is_analysing_all_at_once() {
             &two,
             fidelity,
             Options::default(),
-            || Ok::<_, indoor::games::GameError>(&optimal),
+            || Ok::<_, indoor_core::games::GameError>(&optimal),
             &members,
             |g| {
                 asked.push(g);
@@ -430,7 +430,7 @@ fn analysing_group_by_group_with_r_star_first_is_analysing_all_at_once() {
                     })
                     .cloned()
                     .collect();
-                Ok::<_, indoor::games::GameError>(std::borrow::Cow::Owned(mine))
+                Ok::<_, indoor_core::games::GameError>(std::borrow::Cow::Owned(mine))
             },
         )
         .unwrap();

@@ -9,9 +9,9 @@
 
 use std::collections::BTreeMap;
 
-use indoor::games::StateKind;
-use indoor::layout::{Layout, builtin};
-use indoor::mdp::Mdp;
+use indoor_core::games::StateKind;
+use indoor_core::layout::{Layout, builtin};
+use indoor_core::mdp::Mdp;
 
 fn doc() -> String {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/games.md");
@@ -61,7 +61,7 @@ fn frame(layout: &Layout, describe: &str) -> Vec<String> {
         .map(|r| {
             (0..layout.width)
                 .map(|c| {
-                    let p = indoor::layout::Pos {
+                    let p = indoor_core::layout::Pos {
                         col: c as u8,
                         row: r as u8,
                     };

@@ -16,9 +16,9 @@ use std::process::{Child, Command, Output, Stdio};
 use std::sync::{Mutex, MutexGuard, OnceLock};
 use std::time::{Duration, Instant};
 
-use indoor::exit::Exit;
 use indoor_bus::raw::{RawClient, request_frame};
 use indoor_bus::{NodeLiveness, list_nodes, sweep_config};
+use indoor_core::exit::Exit;
 use indoor_tests::{
     children, digest, jobs_done as done, kill, quick, status as store_status, text, wait_until,
 };

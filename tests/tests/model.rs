@@ -1,12 +1,12 @@
 //! The exact model: golden state counts, table invariants for all 60 MDPs, δ-environments
 //! against brute force, dynamic programming on hand-checked cases.
 
-use indoor::dp;
-use indoor::games::{Dynamics, StateKind, experiment_dynamics};
-use indoor::layout::{BUILTIN, Layout, builtin};
-use indoor::mdp::Mdp;
-use indoor::noise::{DeltaEnv, expected_off_support_share};
-use indoor::seed;
+use indoor_core::dp;
+use indoor_core::games::{Dynamics, StateKind, experiment_dynamics};
+use indoor_core::layout::{BUILTIN, Layout, builtin};
+use indoor_core::mdp::Mdp;
+use indoor_core::noise::{DeltaEnv, expected_off_support_share};
+use indoor_core::seed;
 
 fn build(name: &str, dynamics: &str) -> Mdp {
     let layout = Layout::parse(name, builtin(name).unwrap()).unwrap();
@@ -194,7 +194,7 @@ fn dense_backup(m: &Mdp, env: &DeltaEnv, s: usize, gamma: f64, v: &[f64]) -> f64
 #[test]
 fn worlds_solved_together_are_solved_as_alone() {
     let m = build("v3", "random");
-    let unit = std::sync::Arc::new(indoor::noise::UnitNoise::new(&m, 11));
+    let unit = std::sync::Arc::new(indoor_core::noise::UnitNoise::new(&m, 11));
     let envs: Vec<DeltaEnv> = [0.1, 0.5, 1.0, 0.25]
         .iter()
         .map(|&sigma| DeltaEnv::scaled(unit.clone(), sigma).unwrap())

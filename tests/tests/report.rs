@@ -12,9 +12,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use indoor::analysis::{Analysis, RunRecord, analyse};
-use indoor::fidelity::Fidelity;
-use indoor::plan::{Sweep, parse_sweep};
+use indoor_core::analysis::{Analysis, RunRecord, analyse};
+use indoor_core::fidelity::Fidelity;
+use indoor_core::plan::{Sweep, parse_sweep};
 use rayon::prelude::*;
 
 use report::{ReportInfo, write_report};
@@ -24,7 +24,7 @@ fn sweep(overrides: &[&str]) -> Sweep {
     let text = std::fs::read_to_string(&file).expect("configs/quick.toml");
     let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
     parse_sweep("quick.toml", &text, &overrides, &|name| {
-        indoor::layout::builtin(name)
+        indoor_core::layout::builtin(name)
             .map(String::from)
             .ok_or_else(|| format!("no built-in layout {name}"))
     })
@@ -46,7 +46,7 @@ fn run(sweep: &Sweep, keep: &dyn Fn(usize) -> bool) -> (Vec<RunRecord>, u64, u64
     let records = jobs
         .par_iter()
         .flat_map_iter(|job| {
-            let results = indoor::run::run_job(&job.runs, &|| false)
+            let results = indoor_core::run::run_job(&job.runs, &|| false)
                 .expect("the job runs")
                 .expect("not stopped");
             job.runs

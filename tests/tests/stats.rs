@@ -1,8 +1,8 @@
-//! Checks `indoor::stats` against scipy reference values
+//! Checks `indoor_core::stats` against scipy reference values
 //! (tests/fixtures/stats/*.json, made by make_fixtures.py; null = NaN) and
 //! checks the degenerate cases, errors and bootstrap determinism.
 
-use indoor::stats::{self, BootstrapConfig, StatsError, Verdict};
+use indoor_core::stats::{self, BootstrapConfig, StatsError, Verdict};
 use serde::Deserialize;
 use std::path::PathBuf;
 

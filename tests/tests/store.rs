@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::Duration;
 
-use indoor::exit::Exit;
+use indoor_core::exit::Exit;
 use indoor_tests::{SLOW_SWEEP, meta, quick, small_run as small, spawn, text};
 
 fn indoor() -> PathBuf {

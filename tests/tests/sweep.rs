@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output};
 use std::time::Duration;
 
-use indoor::exit::Exit;
+use indoor_core::exit::Exit;
 use indoor_tests::{
     SLOW_SWEEP, children, digest, jobs_done as done, kill, meta, quick, spawn as spawn_exe, status,
     text, wait_until,

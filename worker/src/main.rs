@@ -5,11 +5,11 @@ use std::time::{Duration, Instant};
 
 use clap::Parser;
 
-use indoor::exit::Exit;
-use indoor::plan::{Job, JobOutcome};
 use indoor_bus::{
     BusError, PROTOCOL_VERSION, WorkerBus, WorkerOptions, decode_payload, encode_payload,
 };
+use indoor_core::exit::Exit;
+use indoor_core::plan::{Job, JobOutcome};
 
 /// A sweep worker: connects to the coordinator of `--sweep`, pulls jobs until told to stop.
 #[derive(Debug, Parser)]
@@ -92,7 +92,7 @@ fn seconds(text: &str) -> Result<f64, String> {
     }
 }
 
-/// The exit status of a bus error (the table of [`indoor::exit`]).
+/// The exit status of a bus error (the table of [`indoor_core::exit`]).
 fn exit_status(e: &BusError) -> Exit {
     match e {
         BusError::NoCoordinator { .. } | BusError::CoordinatorGone { .. } => Exit::NoCoordinator,

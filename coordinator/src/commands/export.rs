@@ -13,8 +13,8 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use serde_json::json;
 
-use indoor::games::StateKind;
-use indoor::mdp::{ITEM_REWARD, STEP_REWARD, TERMINAL_REWARD};
+use indoor_core::games::StateKind;
+use indoor_core::mdp::{ITEM_REWARD, STEP_REWARD, TERMINAL_REWARD};
 
 use crate::model::{self, Built, ModelArgs};
 

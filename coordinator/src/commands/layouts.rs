@@ -5,9 +5,9 @@ use std::io::Write;
 
 use anyhow::{Result, anyhow};
 
-use indoor::games::Dynamics;
-use indoor::layout::{BUILTIN, GameKind, Layout};
-use indoor::mdp::Mdp;
+use indoor_core::games::Dynamics;
+use indoor_core::layout::{BUILTIN, GameKind, Layout};
+use indoor_core::mdp::Mdp;
 
 use crate::model::layout_error;
 

@@ -8,10 +8,10 @@ use anyhow::Result;
 use clap::Args;
 use serde::Serialize;
 
-use indoor::agents::DEFAULT_GAMMA;
-use indoor::dp;
-use indoor::games::StateKind;
-use indoor::layout::GameKind;
+use indoor_core::agents::DEFAULT_GAMMA;
+use indoor_core::dp;
+use indoor_core::games::StateKind;
+use indoor_core::layout::GameKind;
 
 use crate::model::{ModelArgs, build, noise_digest};
 

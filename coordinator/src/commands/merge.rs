@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 
-use indoor::exit::Exit;
+use indoor_core::exit::Exit;
 
 use crate::store::{MergeOptions, merge_shards};
 use crate::sweep::config::sweep_id_of;

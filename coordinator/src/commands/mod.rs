@@ -1,6 +1,6 @@
 //! One file a command, its clap arguments beside its code. A command reads its arguments, calls
 //! the mechanisms (`model`, `sweep`, `store`, `report`) and prints; it returns the exit status
-//! ([`indoor::exit`]) or an error, which `main` prints as one line and turns into
+//! ([`indoor_core::exit`]) or an error, which `main` prints as one line and turns into
 //! [`Exit::BadInput`].
 
 /// `println!` that hands a failed write back to the caller instead of panicking: a reader that
@@ -32,7 +32,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Result;
 use clap::{Args, Subcommand};
 
-use indoor::exit::Exit;
+use indoor_core::exit::Exit;
 
 use crate::sweep::config::{DEFAULT_SWEEP, load_sweep};
 

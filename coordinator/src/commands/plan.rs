@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::{Result, bail};
 use clap::Args;
 
-use indoor::plan::{ComparisonKind, Plan, Shard, Sweep};
+use indoor_core::plan::{ComparisonKind, Plan, Shard, Sweep};
 
 use crate::sweep::config::{load_sweep, sweep_id, sweep_path};
 use crate::sweep::estimate::{estimate_per_seed, job_seconds};

@@ -1,5 +1,5 @@
 //! `indoor run [CONFIG]`: run a sweep with a coordinator and N worker processes, resuming where
-//! an earlier run stopped, and write its report. Exit statuses: [`indoor::exit`].
+//! an earlier run stopped, and write its report. Exit statuses: [`indoor_core::exit`].
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -7,10 +7,10 @@ use std::time::Duration;
 use anyhow::{Result, bail};
 use clap::Args;
 
-use indoor::exit::Exit;
+use indoor_core::exit::Exit;
 
 use crate::report::from_store::write_for_store;
-use indoor::plan::Shard;
+use indoor_core::plan::Shard;
 
 use crate::sweep::config::{load_sweep, shard_store_path, sweep_path};
 use crate::sweep::{SweepEnd, SweepOptions, run_sweep};

@@ -8,8 +8,8 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 
-use indoor::exit::Exit;
-use indoor::plan::Shard;
+use indoor_core::exit::Exit;
+use indoor_core::plan::Shard;
 
 use crate::slurm::{self, SUBMISSION, Submission};
 use crate::store::Store;

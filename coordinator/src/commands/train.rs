@@ -6,9 +6,9 @@ use clap::Args;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use indoor::agents::{AgentSpec, Algorithm};
-use indoor::run::{Protocol, RunSpec, WorldSpec};
-use indoor::stats;
+use indoor_core::agents::{AgentSpec, Algorithm};
+use indoor_core::run::{Protocol, RunSpec, WorldSpec};
+use indoor_core::stats;
 use indoor_dqn::run_any_job as run_job;
 
 use crate::model::{load_layout, parse_dynamics, parse_fidelity};
@@ -93,7 +93,7 @@ struct TrainSummary {
     agent: String,
     /// The DQN agent's hyper-parameters, for dqn-egreedy.
     #[serde(skip_serializing_if = "Option::is_none")]
-    dqn: Option<indoor::agents::DqnParams>,
+    dqn: Option<indoor_core::agents::DqnParams>,
     seeds: u64,
     protocol: Protocol,
     seconds: f64,
@@ -125,7 +125,7 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("--agent: {e}"))?;
     if let Algorithm::Dqn(_) = agent.algorithm {
         let params =
-            indoor::plan::dqn_params(&args.dqn).map_err(|e| anyhow::anyhow!("--dqn {e}"))?;
+            indoor_core::plan::dqn_params(&args.dqn).map_err(|e| anyhow::anyhow!("--dqn {e}"))?;
         agent = AgentSpec::dqn(params);
     } else if let Some(first) = args.dqn.first() {
         bail!(
@@ -140,7 +140,7 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
         bail!(
             "--seeds {}: at most {} seeds in one `indoor train` (each seed's results are held in memory); run a sweep for more",
             args.seeds,
-            indoor::plan::thousands(MAX_TRAIN_SEEDS.into())
+            indoor_core::plan::thousands(MAX_TRAIN_SEEDS.into())
         );
     }
     if args.episodes == 0 || args.block_size == 0 || args.test_episodes == 0 || args.max_steps == 0
@@ -159,7 +159,7 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
             bail!("{what}: sigma must be a finite number >= 0, got {sigma}");
         }
         let dynamics = parse_dynamics(dynamics, layout.game).with_context(|| what.to_string())?;
-        indoor::games::Game::new(&layout, dynamics).with_context(|| what.to_string())?;
+        indoor_core::games::Game::new(&layout, dynamics).with_context(|| what.to_string())?;
         Ok(WorldSpec {
             layout: layout.name.clone(),
             layout_text: layout.text(),

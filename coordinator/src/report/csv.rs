@@ -2,9 +2,9 @@
 //! Numbers are written with Rust's shortest round-trip representation, so they are the
 //! values in report.json; a NaN or infinite value is an empty field.
 
-use indoor::analysis::{Analysis, Cell, Coverage};
-use indoor::claims::ClaimRow;
-use indoor::plan::Sweep;
+use indoor_core::analysis::{Analysis, Cell, Coverage};
+use indoor_core::claims::ClaimRow;
+use indoor_core::plan::Sweep;
 
 use super::fmt::{mean, sem, verdict_code};
 
@@ -139,7 +139,7 @@ pub fn summary(analyses: &[Analysis]) -> String {
         let (l_mean, l_sem) = (mean(&c.l_final), sem(&c.l_final));
         let (g_mean, g_sem) = (mean(&c.g_final), sem(&c.g_final));
         let exploration = c.exploration.as_ref();
-        let test = |t: &Option<indoor::stats::TTest>| {
+        let test = |t: &Option<indoor_core::stats::TTest>| {
             [
                 opt_n(t.map(|t| t.statistic)),
                 opt_n(t.map(|t| t.df)),

@@ -1,8 +1,8 @@
 //! The report's figures as inline SVG: learning-curve panels, exploration grids, D_LG by
 //! verdict, regret ratios, and D_LG against the final reward gap.
 
-use indoor::analysis::Grid;
-use indoor::stats::{MeanSem, Verdict};
+use indoor_core::analysis::Grid;
+use indoor_core::stats::{MeanSem, Verdict};
 
 use super::fmt::{NA, num};
 use super::png;

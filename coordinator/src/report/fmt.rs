@@ -1,7 +1,7 @@
 //! Text formatting shared by the page and the figures: HTML escaping, and numbers where a
 //! missing or undefined value (NaN, `None`) always reads "n/a", never 0.
 
-use indoor::stats::Verdict;
+use indoor_core::stats::Verdict;
 
 /// What a missing or undefined number prints as.
 pub const NA: &str = "n/a";
@@ -120,7 +120,7 @@ pub fn mean(xs: &[f64]) -> f64 {
 
 /// Standard error of the mean (ddof = 1), NaN for fewer than two values.
 pub fn sem(xs: &[f64]) -> f64 {
-    indoor::stats::sem(xs).unwrap_or(f64::NAN)
+    indoor_core::stats::sem(xs).unwrap_or(f64::NAN)
 }
 
 #[cfg(test)]

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 
-use indoor::analysis::{self, RunRecord};
+use indoor_core::analysis::{self, RunRecord};
 
 use crate::report::{ReportInfo, now_utc, write_report};
 use crate::store::Store;
@@ -146,7 +146,7 @@ pub fn write_for_store(
         read?;
         analysed
     })?;
-    let claims = indoor::claims::check_all(&sweep, &analyses);
+    let claims = indoor_core::claims::check_all(&sweep, &analyses);
     let counts = store.counts()?;
     let out = out.unwrap_or_else(|| default_out(store_path));
     let report_info = ReportInfo {

@@ -3,10 +3,10 @@
 use std::collections::HashMap;
 use std::fmt::Write;
 
-use indoor::analysis::{Analysis, Cell};
-use indoor::claims::{ClaimRow, Status};
-use indoor::plan::{Comparison, ComparisonKind, Sweep};
-use indoor::stats::{TTest, Verdict};
+use indoor_core::analysis::{Analysis, Cell};
+use indoor_core::claims::{ClaimRow, Status};
+use indoor_core::plan::{Comparison, ComparisonKind, Sweep};
+use indoor_core::stats::{TTest, Verdict};
 
 use super::figures::{self, BarGroup, PhaseLine, PhasePoint, Point, RatioBar, Role, Series};
 use super::fmt::{NA, df, escape, mean, num, opt, opt_p, p, pm, sem, verdict};
@@ -362,9 +362,9 @@ fn phase_diagram(h: &mut String, panels: &[(String, Vec<PhaseLine>)]) {
 
 fn game_name(c: &Cell) -> &'static str {
     match c.game {
-        indoor::layout::GameKind::Pacman => "PacMan",
-        indoor::layout::GameKind::Pong => "Pong",
-        indoor::layout::GameKind::Breakout => "Breakout",
+        indoor_core::layout::GameKind::Pacman => "PacMan",
+        indoor_core::layout::GameKind::Pong => "Pong",
+        indoor_core::layout::GameKind::Breakout => "Breakout",
     }
 }
 
@@ -524,7 +524,7 @@ fn glance(h: &mut String, analysis: &Analysis) {
         count(Verdict::LBetter),
         count(Verdict::NoDifference),
         count(Verdict::Undetermined),
-        indoor::stats::ALPHA
+        indoor_core::stats::ALPHA
     );
     h.push_str(r#"<div class="scroll"><table><tr><th>comparison (target vs G training)</th>"#);
     for a in &agents {
@@ -894,11 +894,11 @@ fn d_lg(h: &mut String, analysis: &Analysis) {
     h.push_str("</table>\n");
 }
 
-fn game_label(g: indoor::layout::GameKind) -> &'static str {
+fn game_label(g: indoor_core::layout::GameKind) -> &'static str {
     match g {
-        indoor::layout::GameKind::Pacman => "PacMan",
-        indoor::layout::GameKind::Pong => "Pong",
-        indoor::layout::GameKind::Breakout => "Breakout",
+        indoor_core::layout::GameKind::Pacman => "PacMan",
+        indoor_core::layout::GameKind::Pong => "Pong",
+        indoor_core::layout::GameKind::Breakout => "Breakout",
     }
 }
 
@@ -988,7 +988,7 @@ fn methods(h: &mut String, sweep: &Sweep, analysis: &Analysis) {
         bseed = analysis.bootstrap_seed,
         sseed = sweep.sweep_seed,
         seed = analysis.bootstrap_seed ^ sweep.sweep_seed,
-        alpha = indoor::stats::ALPHA,
+        alpha = indoor_core::stats::ALPHA,
         ndraws = draws.map_or(NA.to_string(), |d| d.to_string()),
         odraws = analysis.regret_noise_draws,
     );

@@ -1,6 +1,6 @@
 //! The report of a sweep (issue 5, SPEC 6): one self-contained HTML page with inline SVG
 //! figures, the tables as CSV, and everything as JSON, written from an [`Analysis`] that
-//! `indoor::analysis::analyse` computed. This module computes no statistics of its own: it
+//! `indoor_core::analysis::analyse` computed. This module computes no statistics of its own: it
 //! lays out the numbers of the analysis (the only arithmetic is the mean and SEM of the
 //! final scores it shows next to the tests, and the G - L gap of the scatter plots).
 //!
@@ -19,9 +19,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use serde::Serialize;
 
-use indoor::analysis::Analysis;
-use indoor::claims::ClaimRow;
-use indoor::plan::Sweep;
+use indoor_core::analysis::Analysis;
+use indoor_core::claims::ClaimRow;
+use indoor_core::plan::Sweep;
 
 /// Version of report.json's layout (2: one analysis per variant set, and the claims; 3: each
 /// analysis in its own file, `analysis-NAME.json`, compact, grids as strings of codes).

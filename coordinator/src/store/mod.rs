@@ -35,10 +35,10 @@ use std::fs::{self, File};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
-use indoor::agents::AgentSpec;
-use indoor::agents::BitSet;
-use indoor::plan::{ComparisonKind, Job, Shard, Sweep, TrainReturns};
-use indoor::run::{Protocol, RunResult, RunSpec, WorldSpec};
+use indoor_core::agents::AgentSpec;
+use indoor_core::agents::BitSet;
+use indoor_core::plan::{ComparisonKind, Job, Shard, Sweep, TrainReturns};
+use indoor_core::run::{Protocol, RunResult, RunSpec, WorldSpec};
 use rusqlite::{Connection, ErrorCode, OpenFlags, OptionalExtension, TransactionBehavior, params};
 
 pub use merge::{MergeOptions, MergeSummary, merge_shards};
@@ -386,7 +386,7 @@ pub struct StoredRun {
     pub train_sigma: f64,
     pub agent: String,
     /// The variants that acted on the run (from its job's spec).
-    pub fidelity: indoor::fidelity::Fidelity,
+    pub fidelity: indoor_core::fidelity::Fidelity,
     pub seed: u64,
     /// `RunSpec::identity()`.
     pub identity: u64,
@@ -511,7 +511,7 @@ pub fn decode_job(blob: &[u8]) -> Result<Job, String> {
         Ok(value)
     }
     let checked = |job: Job| -> Result<Job, String> {
-        let id = indoor::plan::job_id(&job.runs);
+        let id = indoor_core::plan::job_id(&job.runs);
         if id == job.id {
             Ok(job)
         } else {
@@ -533,7 +533,7 @@ pub fn decode_job(blob: &[u8]) -> Result<Job, String> {
                     protocol,
                     sweep_seed,
                     seed,
-                    fidelity: indoor::fidelity::Fidelity::EXACT,
+                    fidelity: indoor_core::fidelity::Fidelity::EXACT,
                 },
             )
             .collect(),

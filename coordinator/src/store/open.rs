@@ -501,7 +501,7 @@ pub(super) fn read_shard(conn: &Connection, path: &Path) -> Result<Option<ShardI
     };
     let shard: Shard = shard
         .parse()
-        .map_err(|e: indoor::plan::ShardError| corrupt(format!("meta: {e}")))?;
+        .map_err(|e: indoor_core::plan::ShardError| corrupt(format!("meta: {e}")))?;
     let count = |key: &str| -> Result<u64> {
         get(key)?
             .and_then(|v| v.parse().ok())

@@ -1,5 +1,5 @@
 //! R* kept with the sweep: `meta.optimal_returns`, the optimal returns of the sweep's targets
-//! (dynamic programming, `indoor::dp`), computed by `indoor run` while its workers run, so
+//! (dynamic programming, `indoor_core::dp`), computed by `indoor run` while its workers run, so
 //! that a report reads them instead of solving them again (they were most of its work).
 //!
 //! They are derived values, not results: the digest leaves them out, and a report that finds
@@ -10,7 +10,7 @@
 use rusqlite::params;
 use serde::{Deserialize, Serialize};
 
-use indoor::analysis::{OptimalReturn, OptimalReturns};
+use indoor_core::analysis::{OptimalReturn, OptimalReturns};
 
 use super::{At, Result, Store, StoreError};
 
@@ -21,7 +21,7 @@ pub const KEY: &str = "optimal_returns";
 #[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Stored {
-    /// [`indoor::dp::SOLVER_VERSION`] of the indoor that solved them.
+    /// [`indoor_core::dp::SOLVER_VERSION`] of the indoor that solved them.
     solver: u32,
     /// The fingerprint of the sweep they are of.
     fingerprint: String,
@@ -40,7 +40,7 @@ impl Store {
             reason: format!("meta.{KEY} is not a list of optimal returns: {e}"),
         })?;
         Ok(
-            (stored.solver == indoor::dp::SOLVER_VERSION && stored.fingerprint == fingerprint)
+            (stored.solver == indoor_core::dp::SOLVER_VERSION && stored.fingerprint == fingerprint)
                 .then(|| OptimalReturns::from_entries(stored.values)),
         )
     }
@@ -51,7 +51,7 @@ impl Store {
         let mut values = values.entries();
         values.retain(|v| v.r_star.is_finite());
         let text = serde_json::to_string(&Stored {
-            solver: indoor::dp::SOLVER_VERSION,
+            solver: indoor_core::dp::SOLVER_VERSION,
             fingerprint: fingerprint.to_string(),
             values,
         })

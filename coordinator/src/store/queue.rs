@@ -28,7 +28,7 @@ impl Store {
     fn insert(&mut self, jobs: Vec<(Option<i64>, &Job)>) -> Result<usize> {
         self.writable()?;
         for (_, job) in &jobs {
-            if indoor::plan::job_id(&job.runs) != job.id {
+            if indoor_core::plan::job_id(&job.runs) != job.id {
                 return Err(StoreError::BadJob {
                     job_id: job.id.clone(),
                     reason: "the id is not the hash of its runs".into(),

@@ -10,7 +10,7 @@
 
 use super::*;
 
-use indoor::analysis::RunRecord;
+use indoor_core::analysis::RunRecord;
 
 impl Store {
     /// Writes a job's results and marks it done, in one transaction. `specs` are the job's
@@ -520,7 +520,7 @@ fn check_results(job_id: &str, specs: &[RunSpec], results: &[RunResult]) -> Resu
         job_id: job_id.into(),
         reason,
     };
-    if indoor::plan::job_id(specs) != job_id {
+    if indoor_core::plan::job_id(specs) != job_id {
         return Err(bad("the runs given are not this job's".into()));
     }
     if specs.len() != results.len() {
@@ -780,7 +780,7 @@ impl RawCurve {
 /// What the analysis needs of a run ([`RunRecord`]), as read from the store, its blobs not
 /// decoded yet: the SQL is read on one thread, the blobs are inflated on every core.
 struct RawRecord {
-    fidelity: indoor::fidelity::Fidelity,
+    fidelity: indoor_core::fidelity::Fidelity,
     curves: Vec<RawCurve>,
     train: String,
     agent: String,
@@ -830,7 +830,7 @@ struct FidelityOfRuns<'c> {
     conn: &'c Connection,
     path: &'c Path,
     version: u32,
-    job: Option<(String, Vec<indoor::fidelity::Fidelity>)>,
+    job: Option<(String, Vec<indoor_core::fidelity::Fidelity>)>,
 }
 
 impl<'c> FidelityOfRuns<'c> {
@@ -843,7 +843,7 @@ impl<'c> FidelityOfRuns<'c> {
         }
     }
 
-    fn of(&mut self, job_id: &str, run_index: u32) -> Result<indoor::fidelity::Fidelity> {
+    fn of(&mut self, job_id: &str, run_index: u32) -> Result<indoor_core::fidelity::Fidelity> {
         let path = self.path;
         if self.job.as_ref().is_none_or(|(id, _)| id != job_id) {
             let blob: Vec<u8> = self

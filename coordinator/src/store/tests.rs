@@ -5,10 +5,10 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU32, Ordering};
 
-use indoor::agents::BitSet;
-use indoor::analysis::{OptimalReturn, OptimalReturns};
-use indoor::plan::{Job, Sweep, parse_sweep};
-use indoor::run::{RunResult, RunSpec, TargetCurve};
+use indoor_core::agents::BitSet;
+use indoor_core::analysis::{OptimalReturn, OptimalReturns};
+use indoor_core::plan::{Job, Sweep, parse_sweep};
+use indoor_core::run::{RunResult, RunSpec, TargetCurve};
 
 use super::*;
 
@@ -97,7 +97,7 @@ fn overrides(o: &[&str]) -> Vec<String> {
 
 fn sweep(o: &[&str]) -> Sweep {
     parse_sweep("test.toml", TOML, &overrides(o), &|name| {
-        indoor::layout::builtin(name)
+        indoor_core::layout::builtin(name)
             .map(str::to_string)
             .ok_or_else(|| format!("no layout {name}"))
     })
@@ -1600,7 +1600,7 @@ fn job_specs_keep_the_layout_older_stores_wrote() {
     for r in &mut varied.runs {
         r.fidelity = "physics,no-step-cap".parse().unwrap();
     }
-    varied.id = indoor::plan::job_id(&varied.runs);
+    varied.id = indoor_core::plan::job_id(&varied.runs);
     let bytes = encode_job(&varied);
     assert_eq!(bytes[0], SPEC_WITH_FIDELITY);
     assert_ne!(old_bytes[0], SPEC_WITH_FIDELITY);

@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
-use indoor::layout::builtin;
-use indoor::plan::{Shard, Sweep, parse_sweep};
+use indoor_core::layout::builtin;
+use indoor_core::plan::{Shard, Sweep, parse_sweep};
 
 /// The sweep file used when none is named.
 pub const DEFAULT_SWEEP: &str = "configs/quick.toml";

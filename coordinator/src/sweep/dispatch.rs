@@ -29,9 +29,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::Result;
 
-use indoor::plan::{Job, JobOutcome};
 use indoor_bus::frame::{PayloadError, ReplyRef, decode_payload, encode_payload};
 use indoor_bus::{CoordinatorBus, Incoming, PendingRequest};
+use indoor_core::plan::{Job, JobOutcome};
 
 use crate::store::{Released, Store, now_ms};
 use crate::sweep::progress::Progress;
@@ -640,7 +640,7 @@ impl<'a> Dispatcher<'a> {
     }
 }
 
-fn episodes(r: &indoor::run::RunSpec) -> u64 {
+fn episodes(r: &indoor_core::run::RunSpec) -> u64 {
     let p = r.protocol;
     (p.blocks * (p.train_episodes_per_block + p.test_episodes * r.targets.len())) as u64
 }

@@ -5,9 +5,9 @@ use std::time::Instant;
 
 use anyhow::Result;
 
-use indoor::agents::{AgentSpec, Algorithm, DqnParams};
-use indoor::plan::{Job, Plan, Sweep};
-use indoor::run::{Protocol, RunSpec};
+use indoor_core::agents::{AgentSpec, Algorithm, DqnParams};
+use indoor_core::plan::{Job, Plan, Sweep};
+use indoor_core::run::{Protocol, RunSpec};
 use indoor_dqn::run_any_job as run_job;
 
 /// Times, per layout, the first job's first seeds at two short protocols, fits
@@ -163,8 +163,8 @@ mod tests {
     fn dqn_runs_are_timed_briefly_and_scaled_to_their_protocol() {
         let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/dqn.toml");
         let text = std::fs::read_to_string(file).unwrap();
-        let sweep = indoor::plan::parse_sweep("dqn.toml", &text, &[], &|name| {
-            indoor::layout::builtin(name)
+        let sweep = indoor_core::plan::parse_sweep("dqn.toml", &text, &[], &|name| {
+            indoor_core::layout::builtin(name)
                 .map(String::from)
                 .ok_or_else(|| name.to_string())
         })

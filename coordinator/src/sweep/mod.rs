@@ -27,7 +27,7 @@ use anyhow::{Context, Result};
 
 use indoor_bus::{BusOptions, CoordinatorBus, purge_unless_live, remove_leftovers};
 
-use indoor::plan::Shard;
+use indoor_core::plan::Shard;
 
 use crate::store::{JobCounts, Opened, ResumeOptions, ShardInfo, Store, StoreError, SweepInit};
 use config::{LoadedSweep, sweep_id};
@@ -215,7 +215,7 @@ pub fn run_sweep(
 /// shard's are the same; `indoor merge` keeps them).
 fn solve_optimal_returns(
     store: &Store,
-    sweep: &indoor::plan::Sweep,
+    sweep: &indoor_core::plan::Sweep,
     shard: Option<Shard>,
 ) -> Result<Option<SolvingThread>> {
     if shard.is_some_and(|s| s.index != 0) || store.optimal_returns(&sweep.fingerprint())?.is_some()
@@ -224,12 +224,16 @@ fn solve_optimal_returns(
     }
     let sweep = sweep.clone();
     Ok(Some(std::thread::spawn(move || {
-        indoor::analysis::OptimalReturns::of_sweep(&sweep, indoor::analysis::Options::default())
+        indoor_core::analysis::OptimalReturns::of_sweep(
+            &sweep,
+            indoor_core::analysis::Options::default(),
+        )
     })))
 }
 
-type SolvingThread =
-    std::thread::JoinHandle<Result<indoor::analysis::OptimalReturns, indoor::games::GameError>>;
+type SolvingThread = std::thread::JoinHandle<
+    Result<indoor_core::analysis::OptimalReturns, indoor_core::games::GameError>,
+>;
 
 /// Creates the store's folder; when a path on the way is a file, says which (the OS only says
 /// "File exists" or "Not a directory").

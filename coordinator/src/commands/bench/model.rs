@@ -14,11 +14,11 @@ use std::time::{Duration, Instant};
 use anyhow::{Result, anyhow};
 use rand::RngExt;
 
-use indoor::games::{Dynamics, experiment_dynamics};
-use indoor::layout::{BUILTIN, Layout, builtin};
-use indoor::mdp::Mdp;
-use indoor::noise::{DeltaEnv, sample_standard};
-use indoor::seed;
+use indoor_core::games::{Dynamics, experiment_dynamics};
+use indoor_core::layout::{BUILTIN, Layout, builtin};
+use indoor_core::mdp::Mdp;
+use indoor_core::noise::{DeltaEnv, sample_standard};
+use indoor_core::seed;
 
 use clap::Args;
 

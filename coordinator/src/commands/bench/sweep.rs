@@ -76,9 +76,9 @@ pub fn execute(args: &BenchSweepArgs) -> Result<()> {
         // `indoor run` solves R* beside its workers (it keeps it in the store): so does this.
         std::thread::scope(|scope| -> Result<()> {
             let solving = scope.spawn(|| {
-                indoor::analysis::OptimalReturns::of_sweep(
+                indoor_core::analysis::OptimalReturns::of_sweep(
                     &loaded.sweep,
-                    indoor::analysis::Options::default(),
+                    indoor_core::analysis::Options::default(),
                 )
             });
             pool.install(|| {

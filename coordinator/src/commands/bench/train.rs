@@ -18,14 +18,14 @@ use rand::RngExt;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use indoor::agents::{AGENT_NAMES, AgentSpec, Algorithm};
-use indoor::explore::Exploration;
-use indoor::fidelity::Fidelity;
-use indoor::layout::builtin;
-use indoor::mdp::Mdp;
-use indoor::noise::{DeltaEnv, Draw};
-use indoor::run::{Protocol, RunSpec, WorldSpec, Worlds, run};
-use indoor::seed::{self, Rng};
+use indoor_core::agents::{AGENT_NAMES, AgentSpec, Algorithm};
+use indoor_core::explore::Exploration;
+use indoor_core::fidelity::Fidelity;
+use indoor_core::layout::builtin;
+use indoor_core::mdp::Mdp;
+use indoor_core::noise::{DeltaEnv, Draw};
+use indoor_core::run::{Protocol, RunSpec, WorldSpec, Worlds, run};
+use indoor_core::seed::{self, Rng};
 
 #[derive(Debug, Args)]
 pub struct BenchTrainArgs {
@@ -60,12 +60,12 @@ struct Row {
 }
 
 fn world(layout: &str, sigma: f64) -> WorldSpec {
-    let l =
-        indoor::layout::Layout::parse(layout, builtin(layout).expect("built-in")).expect("valid");
+    let l = indoor_core::layout::Layout::parse(layout, builtin(layout).expect("built-in"))
+        .expect("valid");
     WorldSpec {
         layout: layout.into(),
         layout_text: l.text(),
-        dynamics: indoor::games::Dynamics::default_for(l.game),
+        dynamics: indoor_core::games::Dynamics::default_for(l.game),
         sigma,
     }
 }
