@@ -52,12 +52,7 @@ fn is_io_failure(e: &anyhow::Error) -> bool {
     e.chain().any(|c| {
         c.downcast_ref::<std::io::Error>()
             .is_some_and(indoor_core::exit::is_io_failure)
-            || c.downcast_ref::<rusqlite::Error>().is_some_and(|s| {
-                matches!(
-                    s.sqlite_error_code(),
-                    Some(rusqlite::ErrorCode::DiskFull | rusqlite::ErrorCode::SystemIoFailure)
-                )
-            })
+            || indoor_store::is_sqlite_io_failure(c)
     })
 }
 

@@ -6,8 +6,6 @@
 //! The report of the main test stays in
 //! `$CARGO_TARGET_TMPDIR/report/quick-partial/` (index.html, screenshot.png) for a look.
 
-use indoor_coordinator::report;
-
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -17,7 +15,7 @@ use indoor_core::fidelity::Fidelity;
 use indoor_core::plan::{Sweep, parse_sweep};
 use rayon::prelude::*;
 
-use report::{ReportInfo, write_report};
+use indoor_report::{ReportInfo, write_report};
 
 fn sweep(overrides: &[&str]) -> Sweep {
     let file = indoor_tests::quick();

@@ -4,7 +4,7 @@
 use anyhow::Result;
 
 use crate::commands::StoreArgs;
-use crate::store::Store;
+use indoor_store::Store;
 
 pub fn execute(args: &StoreArgs) -> Result<()> {
     let path = args.path()?;

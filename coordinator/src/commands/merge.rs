@@ -9,8 +9,8 @@ use clap::Args;
 
 use indoor_core::exit::Exit;
 
-use crate::store::{MergeOptions, merge_shards};
 use crate::sweep::config::sweep_id_of;
+use indoor_store::{MergeOptions, merge_shards};
 
 #[derive(Debug, Args)]
 pub struct MergeArgs {

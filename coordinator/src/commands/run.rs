@@ -9,8 +9,8 @@ use clap::Args;
 
 use indoor_core::exit::Exit;
 
-use crate::report::from_store::write_for_store;
 use indoor_core::plan::Shard;
+use indoor_report::from_store::write_for_store;
 
 use crate::sweep::config::{load_sweep, shard_store_path, sweep_path};
 use crate::sweep::{SweepEnd, SweepOptions, run_sweep};
@@ -122,7 +122,7 @@ pub fn execute(args: &RunArgs) -> Result<Exit> {
             "shard {shard} of the sweep in {store}; merge the shards with `indoor merge OUT SHARD_STORE...`"
         );
     } else if !args.no_report && counts.done > 0 {
-        let out = write_for_store(Path::new(&store), None, None)?;
+        let out = write_for_store(Path::new(&store), None, None, super::report::reparse)?;
         say!("report: {}", out.display());
     }
     if counts.pending + counts.leased > 0 {

@@ -12,8 +12,8 @@ use indoor_core::exit::Exit;
 use indoor_core::plan::Shard;
 
 use crate::slurm::{self, SUBMISSION, Submission};
-use crate::store::Store;
 use crate::sweep::config::{load_sweep, shard_store_path, sweep_path};
+use indoor_store::Store;
 
 #[derive(Debug, Subcommand)]
 pub enum SlurmCommand {
@@ -256,7 +256,7 @@ fn status(args: &SlurmStatusArgs) -> Result<()> {
     );
     for (index, path) in sub.shard_stores.iter().enumerate() {
         let line = match Store::open_read_only(path) {
-            Err(crate::store::StoreError::Missing { .. }) => "not started".to_string(),
+            Err(indoor_store::StoreError::Missing { .. }) => "not started".to_string(),
             Err(e) => format!("unreadable: {e}"),
             Ok(store) => {
                 let c = store.counts()?;

@@ -6,7 +6,7 @@ use anyhow::Result;
 use clap::Args;
 
 use crate::commands::StoreArgs;
-use crate::store::{Access, Store, StoreError};
+use indoor_store::{Access, Store, StoreError};
 
 #[derive(Debug, Args)]
 pub struct StatusArgs {

@@ -33,10 +33,10 @@ use indoor_bus::frame::{PayloadError, ReplyRef, decode_payload, encode_payload};
 use indoor_bus::{CoordinatorBus, Incoming, PendingRequest};
 use indoor_core::plan::{Job, JobOutcome};
 
-use crate::store::{Released, Store, now_ms};
 use crate::sweep::progress::Progress;
 use crate::sweep::refusals::RefusalLog;
 use crate::sweep::workers::LocalWorkers;
+use indoor_store::{Released, Store, now_ms};
 
 /// Results of one worker connection refused for the worker's fault after which it is no
 /// longer served. One refused result can be a fluke (a spoiled write); three in a row from
@@ -475,7 +475,7 @@ impl<'a> Dispatcher<'a> {
                 }
                 Ok(fault)
             }
-            Err(crate::store::StoreError::BadResult { reason, .. }) => {
+            Err(indoor_store::StoreError::BadResult { reason, .. }) => {
                 let why =
                     format!("worker {worker} sent a result that does not fit the job: {reason}");
                 match mine {

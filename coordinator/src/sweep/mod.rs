@@ -29,9 +29,9 @@ use indoor_bus::{BusOptions, CoordinatorBus, purge_unless_live, remove_leftovers
 
 use indoor_core::plan::Shard;
 
-use crate::store::{JobCounts, Opened, ResumeOptions, ShardInfo, Store, StoreError, SweepInit};
 use config::{LoadedSweep, sweep_id};
 use dispatch::{DispatchOptions, Dispatcher, Ending};
+use indoor_store::{JobCounts, Opened, ResumeOptions, ShardInfo, Store, StoreError, SweepInit};
 use progress::Progress;
 
 /// How to run a sweep here.
@@ -261,7 +261,7 @@ fn versions() -> BTreeMap<String, String> {
     [
         ("indoor", env!("CARGO_PKG_VERSION")),
         ("iceoryx2", "0.10.0"),
-        ("rusqlite-bundled-sqlite", rusqlite::version()),
+        ("rusqlite-bundled-sqlite", indoor_store::sqlite_version()),
     ]
     .into_iter()
     .map(|(k, v)| (k.to_string(), v.to_string()))

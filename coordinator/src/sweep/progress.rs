@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::store::JobCounts;
+use indoor_store::JobCounts;
 
 pub struct Progress {
     bar: Option<ProgressBar>,

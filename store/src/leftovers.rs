@@ -7,7 +7,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
 
-use crate::store::host_name;
+use crate::host::host_name;
 
 /// The name of a file or folder being made beside `name`: `.NAME.WHAT-PID-NANOS-on-HOST`, so
 /// that a later start can tell (by the process id, on the same host) whether its maker is dead.

@@ -12,9 +12,11 @@ use anyhow::{Context, Result, bail};
 
 use indoor_core::analysis::{self, RunRecord};
 
-use crate::report::{ReportInfo, now_utc, write_report};
-use crate::store::Store;
-use crate::sweep::config::parse_sweep_file;
+use indoor_core::claims::Claim;
+use indoor_core::plan::Sweep;
+use indoor_store::{Store, SweepInfo};
+
+use crate::{ReportInfo, now_utc, write_report};
 
 /// The report's default folder: `runs/quick.sqlite` → `runs/quick-report`.
 pub fn default_out(store: &Path) -> PathBuf {
@@ -25,26 +27,25 @@ pub fn default_out(store: &Path) -> PathBuf {
 }
 
 /// Reads the store, analyses it and writes the report; returns the path of index.html.
-/// `claims_from` names a sweep file whose `[[claim]]` entries replace the stored sweep's (claims
-/// change no result, only how the report reads them: a store made before its sweep file
-/// declared claims can be checked against them).
+///
+/// `claims`, when given, replace the stored sweep's (claims change no result, only how the
+/// report reads them: a store made before its sweep file declared claims can be checked
+/// against them). `reparse` gives the sweep of a store made before stores kept it resolved:
+/// it parses the sweep file's text and overrides as stored (`SweepInfo::config_text`),
+/// resolving its layouts again, which is the caller's business (files); the fingerprint then
+/// proves that they did not change.
 pub fn write_for_store(
     store_path: &Path,
     out: Option<PathBuf>,
-    claims_from: Option<&Path>,
+    claims: Option<Vec<Claim>>,
+    reparse: impl FnOnce(&SweepInfo) -> Result<Sweep>,
 ) -> Result<PathBuf> {
     let store = Store::open_read_only(store_path)?;
     let info = store.sweep_info()?;
-    let sweep = match store.stored_sweep()? {
+    let mut sweep = match store.stored_sweep()? {
         Some(sweep) => sweep,
-        // An older store: the sweep file's text and overrides as stored; layouts are
-        // resolved again, and the fingerprint proves they did not change.
-        None => parse_sweep_file(
-            Path::new(&info.config_path),
-            &info.config_text,
-            &info.overrides,
-        )
-        .with_context(|| format!("re-reading the sweep stored in {}", store_path.display()))?,
+        None => reparse(&info)
+            .with_context(|| format!("re-reading the sweep stored in {}", store_path.display()))?,
     };
     if sweep.fingerprint() != info.fingerprint {
         bail!(
@@ -54,13 +55,8 @@ pub fn write_for_store(
             info.fingerprint
         );
     }
-    let mut sweep = sweep;
-    if let Some(file) = claims_from {
-        let text = std::fs::read_to_string(file)
-            .with_context(|| format!("cannot read the claims file {}", file.display()))?;
-        sweep.claims = parse_sweep_file(file, &text, &[])
-            .with_context(|| format!("reading the claims of {}", file.display()))?
-            .claims;
+    if let Some(claims) = claims {
+        sweep.claims = claims;
     }
     if store.done_runs()? == 0 {
         bail!(

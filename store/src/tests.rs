@@ -880,7 +880,7 @@ fn a_writer_killed_mid_transaction_loses_nothing_committed() {
     let status = std::process::Command::new(std::env::current_exe().unwrap())
         .args([
             "--exact",
-            "store::tests::crash_child",
+            "tests::crash_child",
             "--ignored",
             "--nocapture",
         ])

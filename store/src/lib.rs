@@ -17,10 +17,14 @@
 //! | `queue.rs` | the job queue: inserting the plan's jobs, leases, releases, counts |
 //! | `results.rs` | results: completing a job with its results in one transaction, reading them back, the digest |
 //! | `merge.rs` | merging the stores of a sweep's shards into one store |
+//! | `leftovers.rs` | files being made beside their final name (a new store, a merge, a report) and what a killed maker left of them |
+//! | `host.rs` | this machine's name, recorded with a sweep and in the names of files being made |
 //! | `optimal.rs` | R* kept with the sweep (`meta.optimal_returns`), so that a report need not solve it again |
 //! | `schema.rs`, `blob.rs` | the tables and the blob encodings (docs/store.md) |
 
 mod blob;
+mod host;
+pub mod leftovers;
 mod merge;
 mod open;
 mod optimal;
@@ -41,9 +45,26 @@ use indoor_core::plan::{ComparisonKind, Job, Shard, Sweep, TrainReturns};
 use indoor_core::run::{Protocol, RunResult, RunSpec, WorldSpec};
 use rusqlite::{Connection, ErrorCode, OpenFlags, OptionalExtension, TransactionBehavior, params};
 
+pub use host::host_name;
 pub use merge::{MergeOptions, MergeSummary, merge_shards};
 pub use results::Verified;
 pub use schema::{APPLICATION_ID, OLDEST_READABLE_VERSION, SCHEMA_VERSION};
+
+/// The version of the SQLite compiled into the store (recorded with a sweep's provenance).
+pub fn sqlite_version() -> &'static str {
+    rusqlite::version()
+}
+
+/// Whether an error (one link of a chain) is SQLite saying that the medium failed: the disk
+/// filled up (`SQLITE_FULL`) or an I/O error. The command line exits 7 on those (src/exit.rs).
+pub fn is_sqlite_io_failure(e: &(dyn std::error::Error + 'static)) -> bool {
+    e.downcast_ref::<rusqlite::Error>().is_some_and(|s| {
+        matches!(
+            s.sqlite_error_code(),
+            Some(ErrorCode::DiskFull | ErrorCode::SystemIoFailure)
+        )
+    })
+}
 
 /// How long a reader or the writer waits for a lock held by the other side.
 const BUSY_TIMEOUT: Duration = Duration::from_secs(10);
@@ -274,16 +295,6 @@ impl SweepInit {
             train_returns: sweep.train_returns,
         }
     }
-}
-
-/// This machine's name (`/proc/sys/kernel/hostname`, else `$HOSTNAME`, else `unknown`).
-pub fn host_name() -> String {
-    fs::read_to_string("/proc/sys/kernel/hostname")
-        .ok()
-        .map(|s| s.trim().to_string())
-        .filter(|s| !s.is_empty())
-        .or_else(|| std::env::var("HOSTNAME").ok())
-        .unwrap_or_else(|| "unknown".into())
 }
 
 /// The sweep row of a store.

@@ -264,8 +264,8 @@ fn replace_folder(out: &Path, fill: impl FnOnce(&Folder) -> Result<()>) -> Resul
     };
     fs::create_dir_all(&parent)
         .with_context(|| format!("cannot create the report directory {}", parent.display()))?;
-    crate::leftovers::remove_dead(out, &["report", "replaced"]);
-    let tmp = parent.join(crate::leftovers::temp_name(&name, "report"));
+    indoor_store::leftovers::remove_dead(out, &["report", "replaced"]);
+    let tmp = parent.join(indoor_store::leftovers::temp_name(&name, "report"));
     fs::create_dir(&tmp)
         .with_context(|| format!("cannot create the report directory {}", tmp.display()))?;
     let written = fill(&Folder { tmp: &tmp, out });
@@ -276,7 +276,7 @@ fn replace_folder(out: &Path, fill: impl FnOnce(&Folder) -> Result<()>) -> Resul
             return fs::rename(&tmp, out)
                 .with_context(|| format!("cannot move the new report to {}", out.display()));
         }
-        let aside = parent.join(crate::leftovers::temp_name(&name, "replaced"));
+        let aside = parent.join(indoor_store::leftovers::temp_name(&name, "replaced"));
         fs::rename(out, &aside)
             .with_context(|| format!("cannot move the old report {} aside", out.display()))?;
         if let Err(e) = fs::rename(&tmp, out) {
