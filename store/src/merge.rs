@@ -126,15 +126,13 @@ pub fn merge_shards(
             ));
         }
     }
-    // Rows are copied as they are, so the merged store has the shards' layout: version 3
-    // from shards of version 3, version 2 (checksums added) from shards of versions 1 and 2.
-    let version = if first.version >= 3 {
-        SCHEMA_VERSION
-    } else {
-        2
-    };
+    // Rows are copied as they are, so the merged store has the shards' layout: version 4
+    // from shards of version 4, 3 from 3, and version 2 (checksums added) from shards of
+    // versions 1 and 2.
+    let merged_version = |v: u32| v.max(2);
+    let version = merged_version(first.version);
     for s in &stores[1..] {
-        if (s.version >= 3) != (first.version >= 3) {
+        if merged_version(s.version) != version {
             return Err(refuse(
                 &s.path,
                 format!(

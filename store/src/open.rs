@@ -213,8 +213,8 @@ fn create(path: &Path, init: &SweepInit) -> Result<bool> {
     }
 }
 
-/// Makes the store at `tmp` with the tables of schema `version`: [`SCHEMA_VERSION`], or 2
-/// for `indoor merge` of shards made by an older indoor.
+/// Makes the store at `tmp` with the tables of schema `version`: [`SCHEMA_VERSION`], or an
+/// older one (3 or 2) for `indoor merge` of shards made by an older indoor.
 pub(super) fn build(tmp: &Path, init: &SweepInit, version: u32) -> Result<()> {
     let mut conn = Connection::open_with_flags(
         tmp,

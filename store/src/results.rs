@@ -62,9 +62,9 @@ impl Store {
                         train_dynamics, train_sigma, agent, seed, run_identity,
                         train_block_means, train_returns, train_truncated, visited_states_len,
                         visited_states_count, visited_states, taken_rows_len, taken_rows_count,
-                        taken_rows, steps)
+                        taken_rows, steps, fidelity)
                      VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14,
-                        ?15, ?16, ?17, ?18, ?19)",
+                        ?15, ?16, ?17, ?18, ?19, ?20)",
                 )
                 .at(&path)?;
             let mut target_stmt = tx
@@ -102,6 +102,7 @@ impl Store {
                         result.taken_rows.count() as i64,
                         blob::zlib(&blob::u64_blob(&result.taken_rows.words)),
                         to_i64(result.steps, "steps").map_err(bad)?,
+                        spec.effective_fidelity().to_string(),
                     ])
                     .at(&path)?;
                 for (t, (world, curve)) in spec.targets.iter().zip(&result.targets).enumerate() {
@@ -213,13 +214,15 @@ impl Store {
         } else {
             "r.train_block_means"
         };
+        let fidelity_column = fidelity_column(version);
         let mut runs = self
             .conn
             .prepare(&format!(
                 "SELECT r.job_id, r.run_index, j.ordinal, r.train_world, r.train_layout,
                         r.train_dynamics, r.train_sigma, r.agent, r.seed, r.run_identity,
                         {means_column}, r.train_returns, r.train_truncated, r.visited_states_len,
-                        r.visited_states, r.taken_rows_len, r.taken_rows, r.steps
+                        r.visited_states, r.taken_rows_len, r.taken_rows, r.steps,
+                        {fidelity_column}
                  FROM runs r JOIN jobs j ON j.job_id = r.job_id
                  ORDER BY j.ordinal, r.run_index"
             ))
@@ -258,7 +261,7 @@ impl Store {
                 }
             };
             let run = StoredRun {
-                fidelity: fidelity.of(&job_id, run_index)?,
+                fidelity: fidelity.of(&job_id, run_index, r.get(18).at(path)?)?,
                 targets,
                 job_id,
                 job_ordinal: r.get::<_, i64>(2).at(path)? as u64,
@@ -374,7 +377,7 @@ pub(super) fn job_checksum(
     h.update(b"indoor-job-results\0");
     h.update(&(job_id.len() as u64).to_le_bytes());
     h.update(job_id.as_bytes());
-    let run_columns = schema::run_columns(version);
+    let run_columns = schema::checksum_run_columns(version);
     for (table, columns, order) in [
         ("runs", &run_columns[..], "run_index"),
         (
@@ -824,8 +827,14 @@ fn decode_all(raw: Vec<RawRecord>, path: &Path, version: u32) -> Result<Vec<RunR
     decoded.into_iter().collect()
 }
 
-/// The variant set of each run, from its job's spec: decoded once per job (runs come job by
-/// job).
+/// The column of `runs` that holds a run's variant set: `fidelity` from schema version 4 on;
+/// before, none (NULL), and [`FidelityOfRuns`] recovers it from the job's spec.
+fn fidelity_column(version: u32) -> &'static str {
+    if version >= 4 { "r.fidelity" } else { "NULL" }
+}
+
+/// The variant set of each run: as stored (schema version 4), else from its job's spec,
+/// decoded once per job (runs come job by job).
 struct FidelityOfRuns<'c> {
     conn: &'c Connection,
     path: &'c Path,
@@ -843,8 +852,21 @@ impl<'c> FidelityOfRuns<'c> {
         }
     }
 
-    fn of(&mut self, job_id: &str, run_index: u32) -> Result<indoor_core::fidelity::Fidelity> {
+    fn of(
+        &mut self,
+        job_id: &str,
+        run_index: u32,
+        stored: Option<String>,
+    ) -> Result<indoor_core::fidelity::Fidelity> {
         let path = self.path;
+        if let Some(text) = stored {
+            return text.parse().map_err(|e| {
+                corrupt(
+                    path,
+                    format!("job {job_id} run {run_index}: runs.fidelity {text:?}: {e}"),
+                )
+            });
+        }
         if self.job.as_ref().is_none_or(|(id, _)| id != job_id) {
             let blob: Vec<u8> = self
                 .conn
@@ -888,12 +910,13 @@ impl Verified<'_> {
             format!("WHERE j.layout IN ({})", marks.join(", "))
         });
         let params = rusqlite::params_from_iter(layouts.unwrap_or(&[]).iter());
+        let fidelity_column = fidelity_column(store.version);
         let mut runs = store
             .conn
             .prepare(&format!(
                 "SELECT r.job_id, r.run_index, r.train_world, r.agent, r.seed,
                         r.train_truncated, r.visited_states_len, r.visited_states,
-                        r.taken_rows_len, r.taken_rows
+                        r.taken_rows_len, r.taken_rows, {fidelity_column}
                  FROM runs r JOIN jobs j ON j.job_id = r.job_id {filter}
                  ORDER BY j.ordinal, r.run_index"
             ))
@@ -923,7 +946,7 @@ impl Verified<'_> {
                 let job_id: String = r.get(0).at(path)?;
                 let run_index: u32 = r.get(1).at(path)?;
                 batch.push(RawRecord {
-                    fidelity: fidelity.of(&job_id, run_index)?,
+                    fidelity: fidelity.of(&job_id, run_index, r.get(10).at(path)?)?,
                     curves: curves.raw_of(&job_id, run_index)?,
                     train: r.get(2).at(path)?,
                     agent: r.get(3).at(path)?,

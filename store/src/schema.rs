@@ -14,8 +14,9 @@ pub const APPLICATION_ID: i32 = 0x494E_4452;
 /// returns as block means (`runs.train_block_means`), the per-episode `runs.train_returns`
 /// only when the sweep asks for them. Stores of versions 1 and 2 are read as before (version
 /// 1 with nothing to verify its results against) but never written; any other version is
-/// refused; none is migrated in place.
-pub const SCHEMA_VERSION: u32 = 3;
+/// refused; none is migrated in place. Version 4 records each run's variant set
+/// (`runs.fidelity`), which readers of older stores recover from the job's spec.
+pub const SCHEMA_VERSION: u32 = 4;
 
 /// The oldest schema version this indoor reads (status, digest, report, merge).
 pub const OLDEST_READABLE_VERSION: u32 = 1;
@@ -28,20 +29,28 @@ pub fn digest_format(version: u32) -> u32 {
     if version < 3 { 1 } else { 2 }
 }
 
-/// The schema of a store of `version`: [`SCHEMA_SQL`] for version 3, and for version 2
-/// (which `indoor merge` writes from shards of versions 1 and 2) the same tables with
-/// version 2's `runs.train_returns` in place of the block means.
+/// The schema of a store of `version`: [`SCHEMA_SQL`] for version 4; for version 3 (which
+/// `indoor merge` writes from shards of version 3) the same tables without `runs.fidelity`;
+/// for version 2 (merged from shards of versions 1 and 2) also with version 2's
+/// `runs.train_returns` in place of the block means.
 pub fn schema_sql(version: u32) -> String {
-    if version >= 3 {
-        SCHEMA_SQL.to_string()
-    } else {
-        let v3 = "    train_block_means    BLOB NOT NULL,\n    train_returns        BLOB,\n";
-        assert!(
-            SCHEMA_SQL.contains(v3),
-            "schema_sql: the runs table changed"
+    let mut sql = SCHEMA_SQL.to_string();
+    let edit = |sql: &mut String, from: &str, to: &str| {
+        assert!(sql.contains(from), "schema_sql: the runs table changed");
+        *sql = sql.replace(from, to);
+    };
+    if version < 4 {
+        edit(
+            &mut sql,
+            ",\n    fidelity             TEXT NOT NULL,\n",
+            ",\n",
         );
-        SCHEMA_SQL.replace(v3, "    train_returns        BLOB NOT NULL,\n")
     }
+    if version < 3 {
+        let v3 = "    train_block_means    BLOB NOT NULL,\n    train_returns        BLOB,\n";
+        edit(&mut sql, v3, "    train_returns        BLOB NOT NULL,\n");
+    }
+    sql
 }
 
 /// Tables and views a store of this version has.
@@ -140,6 +149,7 @@ CREATE TABLE runs (
     taken_rows_count     INTEGER NOT NULL,
     taken_rows           BLOB NOT NULL,
     steps                INTEGER NOT NULL,
+    fidelity             TEXT NOT NULL,
     PRIMARY KEY (job_id, run_index)
 );
 
@@ -176,8 +186,9 @@ ORDER BY j.ordinal, r.run_index, t.target_index;
 
 /// The columns of `runs` and `run_targets` that the digest (and each job's results checksum)
 /// hashes, in this order: every column of both tables (a test checks that none is missing),
-/// none of them about timing. The checksums live in `jobs`, not in these tables, so that this
-/// rule stays simple: every column of a result table is a result.
+/// none of them about timing, but `runs.fidelity` (schema version 4), which only the
+/// checksums hash ([`checksum_run_columns`]). The checksums live in `jobs`, not in these
+/// tables, so that this rule stays simple: every column of a result table is a result.
 pub const RUN_COLUMNS: &[&str] = &[
     "job_id",
     "run_index",
@@ -200,14 +211,29 @@ pub const RUN_COLUMNS: &[&str] = &[
     "steps",
 ];
 
-/// The columns of `runs` of a store of schema version `version`: [`RUN_COLUMNS`], less the
-/// block means before version 3.
+/// The columns of `runs` the digest hashes in a store of schema version `version`:
+/// [`RUN_COLUMNS`], less the block means before version 3.
 pub fn run_columns(version: u32) -> Vec<&'static str> {
     RUN_COLUMNS
         .iter()
         .copied()
         .filter(|&c| version >= 3 || c != "train_block_means")
         .collect()
+}
+
+/// The columns of `runs` a job's results checksum hashes in a store of schema `version`: the
+/// digest's ([`run_columns`]) and, from version 4 on, the run's variant set `fidelity`.
+///
+/// The digest leaves `fidelity` out: it is the job spec's variant set of the run, written down
+/// for readers (and under the checksum against damage), and already in the results through
+/// `run_identity` wherever it acts. So the same results have the same digest in a store of
+/// version 3 and of version 4.
+pub fn checksum_run_columns(version: u32) -> Vec<&'static str> {
+    let mut columns = run_columns(version);
+    if version >= 4 {
+        columns.push("fidelity");
+    }
+    columns
 }
 
 /// The blob columns stored zlib-compressed from schema version 3 on (`jobs.spec` too).

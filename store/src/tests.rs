@@ -563,7 +563,11 @@ fn the_digest_covers_every_result_column() {
     let version_2 = Connection::open_in_memory().unwrap();
     version_2.execute_batch(&schema::schema_sql(2)).unwrap();
     for (conn, table, columns) in [
-        (&store.conn, "runs", schema::run_columns(SCHEMA_VERSION)),
+        (
+            &store.conn,
+            "runs",
+            schema::checksum_run_columns(SCHEMA_VERSION),
+        ),
         (&store.conn, "run_targets", schema::TARGET_COLUMNS.to_vec()),
         (&version_2, "runs", schema::run_columns(2)),
         (&version_2, "run_targets", schema::TARGET_COLUMNS.to_vec()),
@@ -861,7 +865,8 @@ fn crash_child() {
         "INSERT INTO runs SELECT ?1, run_index + 100, train_world, train_layout,
             train_dynamics, train_sigma, agent, seed, run_identity, train_block_means,
             train_returns, train_truncated, visited_states_len, visited_states_count, visited_states,
-            taken_rows_len, taken_rows_count, taken_rows, steps FROM runs WHERE job_id = ?2",
+            taken_rows_len, taken_rows_count, taken_rows, steps, fidelity FROM runs
+         WHERE job_id = ?2",
         [&jobs[2].id, &jobs[0].id],
     )
     .unwrap();
@@ -878,12 +883,7 @@ fn a_writer_killed_mid_transaction_loses_nothing_committed() {
     let dir = TempDir::new("crash");
     let path = dir.join("s.sqlite");
     let status = std::process::Command::new(std::env::current_exe().unwrap())
-        .args([
-            "--exact",
-            "tests::crash_child",
-            "--ignored",
-            "--nocapture",
-        ])
+        .args(["--exact", "tests::crash_child", "--ignored", "--nocapture"])
         .env("INDOOR_STORE_CRASH_PATH", &path)
         .stderr(std::process::Stdio::null())
         .stdout(std::process::Stdio::null())
@@ -1425,7 +1425,11 @@ fn shards_of_versions_1_and_2_merge_into_a_version_2_store() {
     )
     .unwrap_err();
     assert!(matches!(e, StoreError::Merge { .. }), "{e}");
-    assert!(e.to_string().contains("schema version 3"), "{e}");
+    assert!(
+        e.to_string()
+            .contains(&format!("schema version {SCHEMA_VERSION}")),
+        "{e}"
+    );
     // A damaged shard is refused, named.
     let plan = s.plan();
     let first = s.shard_jobs(&plan, Shard { index: 0, count: 2 })[0]
@@ -1613,4 +1617,110 @@ fn job_specs_keep_the_layout_older_stores_wrote() {
     // Damage is an error, not a misread job.
     assert!(decode_job(&bytes[..bytes.len() - 3]).is_err());
     assert!(decode_job(&old_bytes[..old_bytes.len() / 2]).is_err());
+}
+
+/// The store at `path` as schema version 3 wrote it, before runs recorded their variant set:
+/// without `runs.fidelity`, its checksums as version 3 computes them.
+fn as_version_3(path: &Path) {
+    let conn = Connection::open(path).unwrap();
+    conn.execute_batch(
+        "ALTER TABLE runs DROP COLUMN fidelity;
+         UPDATE meta SET value = '3' WHERE key = 'schema_version';
+         PRAGMA user_version = 3;",
+    )
+    .unwrap();
+    let done: Vec<String> = conn
+        .prepare("SELECT job_id FROM jobs WHERE state = 'done'")
+        .unwrap()
+        .query_map([], |r| r.get(0))
+        .unwrap()
+        .map(|r| r.unwrap())
+        .collect();
+    for id in done {
+        let checksum = results::job_checksum(&conn, path, 3, &id).unwrap();
+        conn.execute(
+            "UPDATE jobs SET results_checksum = ?1 WHERE job_id = ?2",
+            [&checksum, &id],
+        )
+        .unwrap();
+    }
+}
+
+/// Every run's (train world, agent, seed, variant set), in the readers' order.
+fn run_fidelities(store: &Store) -> Vec<(String, String, u64, String)> {
+    let mut out = Vec::new();
+    store
+        .for_each_record(|r| {
+            out.push((r.train, r.agent, r.seed, r.fidelity.to_string()));
+            Ok(())
+        })
+        .unwrap();
+    out
+}
+
+#[test]
+fn runs_record_their_variant_set_and_version_3_stores_read_as_before() {
+    let dir = TempDir::new("version-3");
+    let o = [r#"fidelity=["exact", "authors"]"#];
+    let s = sweep(&o);
+    let path = dir.join("v4.sqlite");
+    let (mut store, _) = Store::create_or_open(&path, &init(&s, &o)).unwrap();
+    let jobs = s.plan().jobs;
+    store.insert_jobs(&jobs).unwrap();
+    for job in &jobs {
+        lease_and_complete(&mut store, job, "w");
+    }
+    // Each run's effective set, as the job's spec has it (the authors' set reduced to what
+    // acts on each game and algorithm).
+    let stored: Vec<String> = store
+        .conn
+        .prepare("SELECT r.fidelity FROM runs r JOIN jobs j USING (job_id) ORDER BY j.ordinal, r.run_index")
+        .unwrap()
+        .query_map([], |r| r.get(0))
+        .unwrap()
+        .map(|r| r.unwrap())
+        .collect();
+    let expected: Vec<String> = jobs
+        .iter()
+        .flat_map(|j| j.runs.iter().map(|r| r.effective_fidelity().to_string()))
+        .collect();
+    assert_eq!(stored, expected);
+    assert!(stored.iter().any(|f| f == "exact") && stored.iter().any(|f| f != "exact"));
+    let runs = run_fidelities(&store);
+    assert_eq!(
+        runs.iter().map(|r| r.3.clone()).collect::<Vec<_>>(),
+        expected
+    );
+    let digest = store.digest().unwrap();
+    drop(store);
+
+    // The same results in a version 3 store: the same digest and the same variant sets, read
+    // from the job specs; verified against version 3's checksums; read, never resumed.
+    let old = dir.join("v3.sqlite");
+    std::fs::copy(&path, &old).unwrap();
+    as_version_3(&old);
+    let v3 = Store::open_read_only(&old).unwrap();
+    assert_eq!(v3.schema_version(), 3);
+    let check = v3.verify_results().unwrap();
+    assert!(check.damaged.is_empty() && check.verified == jobs.len() as u64);
+    assert_eq!(v3.digest().unwrap(), digest);
+    assert_eq!(run_fidelities(&v3), runs);
+    drop(v3);
+    let resumed = Store::create_or_open(&old, &init(&s, &o));
+    assert!(matches!(resumed, Err(StoreError::OldSchema { .. })));
+
+    // The column is under the checksum: an edited variant set is damage, named.
+    let conn = Connection::open(&path).unwrap();
+    let edited = conn
+        .execute(
+            "UPDATE runs SET fidelity = 'exact'
+             WHERE rowid = (SELECT rowid FROM runs WHERE fidelity <> 'exact' LIMIT 1)",
+            [],
+        )
+        .unwrap();
+    assert_eq!(edited, 1);
+    drop(conn);
+    let store = Store::open_read_only(&path).unwrap();
+    assert!(!store.verify_results().unwrap().damaged.is_empty());
+    assert!(store.digest().is_err());
 }
