@@ -66,7 +66,7 @@ pub fn write_for_store(
     }
     // R*, the optimal returns of the targets (regret): the sweep keeps them in the store
     // (`meta.optimal_returns`). A store without them (an older indoor's, an interrupted first
-    // session's) has them solved here, on threads of their own while the runs are read and
+    // `indoor run`'s) has them solved here, on threads of their own while the runs are read and
     // analysed: its dynamic programming is then most of the report's work and needs no run.
     //
     // The runs are read one group of layouts at a time (a store's jobs are by layout; only a

@@ -191,7 +191,7 @@ pub fn run_sweep(
     let _ = purge_unless_live(&id);
     let ending = ending?;
     if let Some(solving) = solving {
-        // An interrupted sweep keeps R* if it is solved already; else the next session
+        // An interrupted sweep keeps R* if it is solved already; else the next `indoor run` on the store
         // solves it again (the report would too).
         if !matches!(ending, Ending::Interrupted) || solving.is_finished() {
             let stars = solving

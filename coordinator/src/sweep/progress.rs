@@ -13,8 +13,8 @@ use indoor_store::JobCounts;
 pub struct Progress {
     bar: Option<ProgressBar>,
     start: Instant,
-    /// Jobs finished (done or failed) before this session: the ETA counts only this
-    /// session's pace, as the bar's does.
+    /// Jobs finished (done or failed) before this start of the coordinator: the ETA
+    /// counts only this start's pace, as the bar's does.
     finished_before: u64,
     episodes: Cell<u64>,
     last_line: Cell<Instant>,
@@ -60,7 +60,7 @@ impl Progress {
         self.episodes.set(self.episodes.get() + episodes);
     }
 
-    /// Episodes per second since this session started.
+    /// Episodes per second since this start of the coordinator.
     pub fn rate(&self) -> f64 {
         self.episodes.get() as f64 / self.start.elapsed().as_secs_f64().max(1e-9)
     }
@@ -108,8 +108,8 @@ impl Progress {
 }
 
 /// A non-terminal progress line: `[elapsed] jobs D/T (P %), ETA E: <jobs>`. The ETA is the
-/// time the remaining jobs take at this session's pace so far (jobs finished per second of
-/// this session); unknown (`?`) until a job of this session finished.
+/// time the remaining jobs take at this start's pace so far (jobs finished per second since
+/// the coordinator started); unknown (`?`) until a job finished since then.
 fn log_line(elapsed: f64, counts: JobCounts, finished_before: u64, jobs: &str) -> String {
     let total = counts.total();
     let finished = counts.done + counts.failed;
@@ -155,7 +155,7 @@ mod tests {
 
     #[test]
     fn log_lines_carry_elapsed_time_and_eta_at_this_sessions_pace() {
-        // 100 jobs, 40 finished before a resume, 20 more in this session's 600 s: the other
+        // 100 jobs, 40 finished before a resume, 20 more in this start's 600 s: the other
         // 40 take 1,200 s more.
         assert_eq!(
             log_line(600.0, counts(58, 2, 2, 38), 40, "x"),
