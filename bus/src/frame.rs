@@ -1,7 +1,8 @@
 //! The coordinator ↔ worker wire protocol: message types and their encoding, no I/O.
 //!
 //! Both binaries speak it over one iceoryx2 request-response service per sweep (the transport
-//! glue lives in `coordinator/src/bus.rs` and `worker/src/bus.rs`). Every message is a
+//! around it is this crate's [`crate::server`], the coordinator's end, and [`crate::client`],
+//! the worker's). Every message is a
 //! [`FrameHeader`] (carried as the iceoryx2 *user header*) plus a byte payload (the iceoryx2
 //! `[u8]` slice payload).
 //!

@@ -1,6 +1,6 @@
 //! The transport between the sweep coordinator and its workers: iceoryx2 shared memory on one
 //! host, and the wire format spoken over it. Both binaries use this crate and nothing else for
-//! it; the core library (`indoor`) knows nothing of the transport.
+//! it; the core library (`indoor_core`) knows nothing of the transport.
 //!
 //! One file a role, as in iceoryx2's own examples:
 //!
