@@ -41,6 +41,58 @@ pub fn write_for_store(
     reparse: impl FnOnce(&SweepInfo) -> Result<Sweep>,
 ) -> Result<PathBuf> {
     let store = Store::open_read_only(store_path)?;
+    let Analysed {
+        sweep,
+        info,
+        analyses,
+        claims,
+    } = analyse_store(&store, store_path, claims, reparse)?;
+    let counts = store.counts()?;
+    let out = out.unwrap_or_else(|| default_out(store_path));
+    let report_info = ReportInfo {
+        sweep_id: info.sweep_id.clone(),
+        store: store_path.display().to_string(),
+        jobs_done: counts.done,
+        jobs_total: counts.total(),
+        generated_at: now_utc(),
+        provenance: format!(
+            "config {}{}; git {}; host {}; {}",
+            info.config_path,
+            if info.overrides.is_empty() {
+                String::new()
+            } else {
+                format!(" with --set {}", info.overrides.join(" "))
+            },
+            info.git_commit.as_deref().unwrap_or("unknown"),
+            info.host,
+            info.versions
+                .iter()
+                .map(|(k, v)| format!("{k} {v}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    };
+    write_report(&sweep, &analyses, &claims, &report_info, &out)
+}
+
+/// A store's sweep analysed: what the report shows, before any of it is written.
+pub struct Analysed {
+    pub sweep: Sweep,
+    pub info: SweepInfo,
+    /// One analysis per variant set of the sweep.
+    pub analyses: Vec<analysis::Analysis>,
+    pub claims: Vec<indoor_core::claims::ClaimRow>,
+}
+
+/// Reads and analyses an open store as [`write_for_store`] does (`claims` and `reparse` as
+/// there), without writing anything: for readers of a store's tables other than the report
+/// (the Python package's `Store.summary()`).
+pub fn analyse_store(
+    store: &Store,
+    store_path: &Path,
+    claims: Option<Vec<Claim>>,
+    reparse: impl FnOnce(&SweepInfo) -> Result<Sweep>,
+) -> Result<Analysed> {
     let info = store.sweep_info()?;
     let mut sweep = match store.stored_sweep()? {
         Some(sweep) => sweep,
@@ -143,30 +195,10 @@ pub fn write_for_store(
         analysed
     })?;
     let claims = indoor_core::claims::check_all(&sweep, &analyses);
-    let counts = store.counts()?;
-    let out = out.unwrap_or_else(|| default_out(store_path));
-    let report_info = ReportInfo {
-        sweep_id: info.sweep_id.clone(),
-        store: store_path.display().to_string(),
-        jobs_done: counts.done,
-        jobs_total: counts.total(),
-        generated_at: now_utc(),
-        provenance: format!(
-            "config {}{}; git {}; host {}; {}",
-            info.config_path,
-            if info.overrides.is_empty() {
-                String::new()
-            } else {
-                format!(" with --set {}", info.overrides.join(" "))
-            },
-            info.git_commit.as_deref().unwrap_or("unknown"),
-            info.host,
-            info.versions
-                .iter()
-                .map(|(k, v)| format!("{k} {v}"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        ),
-    };
-    write_report(&sweep, &analyses, &claims, &report_info, &out)
+    Ok(Analysed {
+        sweep,
+        info,
+        analyses,
+        claims,
+    })
 }

@@ -6,7 +6,7 @@
 //!
 //! See docs/report.md for what each figure and column means.
 
-mod csv;
+pub mod csv;
 mod figures;
 mod fmt;
 pub mod from_store;
