@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from functools import cached_property
-from typing import Any, SupportsFloat
+from typing import Any, Callable, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -45,6 +45,34 @@ _COLOURS: dict[str, tuple[int, int, int]] = {
 
 #: Pixels per cell in ``rgb_array`` pictures.
 CELL_PIXELS = 8
+
+
+class LegalActions(spaces.Discrete):
+    """``Discrete(A)`` whose ``sample()`` without a mask draws a legal action (stepping an
+    illegal action is an error): one of the current state's, or, for the first sample after
+    the space is seeded, one of the start state's. Seeding a space starts its samples over,
+    as for a new episode: gymnasium's checker seeds the space, samples, then resets the
+    environment and steps that action. With a ``mask`` or a ``probability`` it is
+    ``Discrete``'s sample."""
+
+    def __init__(
+        self, n: int, legal: Callable[[bool], npt.NDArray[np.int8]], seed: int | None = None
+    ) -> None:
+        self._legal = legal
+        self._fresh = False
+        super().__init__(n, seed=seed)
+
+    def seed(self, seed: int | None = None) -> int:  # type: ignore[override]
+        self._fresh = True
+        return super().seed(seed)
+
+    def sample(  # type: ignore[override]
+        self, mask: npt.NDArray[np.int8] | None = None, probability: npt.NDArray[np.float64] | None = None
+    ) -> np.int64:
+        if mask is None and probability is None:
+            mask = self._legal(self._fresh)
+            self._fresh = False
+        return super().sample(mask=mask, probability=probability)
 
 
 def check_obs(obs: str) -> str:
@@ -93,8 +121,9 @@ class IndoorEnv(gym.Env[Any, np.int64]):
         self._env = NativeEnv(self.world)
         self._seeded = False
         w = self.world
-        self.action_space = spaces.Discrete(w.num_actions)
         self._masks = w.legal_mask().astype(np.int8)
+        masks, native = self._masks, self._env
+        self.action_space = LegalActions(w.num_actions, lambda fresh: masks[0 if fresh else native.state])
         self._texts = w.state_texts()
         self._channels = w.channels
         if self.obs_mode == "state":
