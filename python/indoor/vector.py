@@ -62,7 +62,6 @@ class IndoorVectorEnv(VectorEnv[Any, npt.NDArray[np.int64], npt.NDArray[np.int64
         self._env = NativeVecEnv(self.world, self.num_envs, seeds)
         self._seeded = False
         w = self.world
-        self._masks = w.legal_mask().astype(np.int8)
         self._texts = np.array(w.state_texts(), dtype=object)
         self._all = np.ones(self.num_envs, dtype=bool)
         self.single_action_space = spaces.Discrete(w.num_actions)
@@ -83,9 +82,9 @@ class IndoorVectorEnv(VectorEnv[Any, npt.NDArray[np.int64], npt.NDArray[np.int64
     def _obs(self, states: npt.NDArray[np.int64]) -> Any:
         return states if self._grids is None else self._grids[states]
 
-    def _infos(self, states: npt.NDArray[np.int64]) -> dict[str, Any]:
+    def _infos(self, states: npt.NDArray[np.int64], masks: npt.NDArray[np.int8]) -> dict[str, Any]:
         return {
-            "action_mask": self._masks[states],
+            "action_mask": masks,
             "_action_mask": self._all,
             "state": self._texts[states],
             "_state": self._all,
@@ -108,8 +107,8 @@ class IndoorVectorEnv(VectorEnv[Any, npt.NDArray[np.int64], npt.NDArray[np.int64
                 [native_seed(seeding.np_random(k)[0]) if k is not None else native_seed(self.np_random) for k in seeds]
             )
             self._seeded = True
-        states = self._env.reset()
-        return self._obs(states), self._infos(states)
+        states, masks = self._env.reset()
+        return self._obs(states), self._infos(states, masks)
 
     def step(
         self, actions: npt.ArrayLike
@@ -117,5 +116,5 @@ class IndoorVectorEnv(VectorEnv[Any, npt.NDArray[np.int64], npt.NDArray[np.int64
         a = np.asarray(actions)
         if a.shape != (self.num_envs,) or not np.issubdtype(a.dtype, np.integer):
             raise ValueError(f"actions must be {self.num_envs} integers, got an array of shape {a.shape} and dtype {a.dtype}")
-        states, rewards, terminated, truncated = self._env.step(a.astype(np.int64, copy=False))
-        return self._obs(states), rewards, terminated, truncated, self._infos(states)
+        states, rewards, terminated, truncated, masks = self._env.step(a.astype(np.int64, copy=False))
+        return self._obs(states), rewards, terminated, truncated, self._infos(states, masks)

@@ -16,7 +16,7 @@ mod world;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::Arc;
 
-use numpy::{PyArray1, PyReadonlyArray1};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 
@@ -116,6 +116,11 @@ pub struct NativeVecEnv {
     /// One world per sub-environment (the same `Arc` when the δ draw is shared).
     worlds: Vec<Arc<Built>>,
     players: Vec<Player>,
+    /// Per state, its legal actions as 0/1 bytes (num_actions a state): the action masks of
+    /// the infos, written here rather than gathered by NumPy (a third of a step's time at
+    /// N = 256).
+    masks: Vec<i8>,
+    num_actions: usize,
 }
 
 /// The outputs of a vector step, filled without the GIL.
@@ -124,6 +129,7 @@ struct VecStep {
     rewards: Vec<f64>,
     terminated: Vec<bool>,
     truncated: Vec<bool>,
+    masks: Vec<i8>,
 }
 
 #[pymethods]
@@ -167,7 +173,20 @@ impl NativeVecEnv {
             .map(|w| w.player())
             .collect::<Result<Vec<_>, _>>()
             .map_err(value_error)?;
-        Ok(NativeVecEnv { worlds, players })
+        let m = &world.built.mdp;
+        let num_actions = m.game.action_names().len();
+        let mut masks = vec![0i8; m.n_states() * num_actions];
+        for st in 0..m.n_states() {
+            for r in m.rows(st) {
+                masks[st * num_actions + m.row_action[r] as usize] = 1;
+            }
+        }
+        Ok(NativeVecEnv {
+            worlds,
+            players,
+            masks,
+            num_actions,
+        })
     }
 
     #[getter]
@@ -190,8 +209,11 @@ impl NativeVecEnv {
         Ok(())
     }
 
-    /// Starts an episode in every sub-environment; returns their states.
-    fn reset<'py>(&mut self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
+    /// Starts an episode in every sub-environment; returns their states and action masks.
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyArray1<i64>>, Bound<'py, PyArray2<i8>>)> {
         let obs: Vec<i64> = self
             .players
             .iter_mut()
@@ -200,7 +222,8 @@ impl NativeVecEnv {
                 p.state as i64
             })
             .collect();
-        PyArray1::from_vec(py, obs)
+        let masks = self.masks_of(&obs);
+        Ok((PyArray1::from_vec(py, obs), self.mask_array(py, masks)?))
     }
 
     /// (states, rewards, terminated, truncated) of one step of every sub-environment.
@@ -214,6 +237,7 @@ impl NativeVecEnv {
         Bound<'py, PyArray1<f64>>,
         Bound<'py, PyArray1<bool>>,
         Bound<'py, PyArray1<bool>>,
+        Bound<'py, PyArray2<i8>>,
     )> {
         let actions = actions.as_slice()?;
         let n = self.players.len();
@@ -229,11 +253,32 @@ impl NativeVecEnv {
             PyArray1::from_vec(py, out.rewards),
             PyArray1::from_vec(py, out.terminated),
             PyArray1::from_vec(py, out.truncated),
+            self.mask_array(py, out.masks)?,
         ))
     }
 }
 
 impl NativeVecEnv {
+    fn masks_of(&self, states: &[i64]) -> Vec<i8> {
+        let a = self.num_actions;
+        let mut out = Vec::with_capacity(states.len() * a);
+        for &s in states {
+            out.extend_from_slice(&self.masks[s as usize * a..(s as usize + 1) * a]);
+        }
+        out
+    }
+
+    fn mask_array<'py>(
+        &self,
+        py: Python<'py>,
+        masks: Vec<i8>,
+    ) -> PyResult<Bound<'py, PyArray2<i8>>> {
+        let shape = (self.players.len(), self.num_actions);
+        let a = numpy::ndarray::Array2::from_shape_vec(shape, masks)
+            .map_err(|e| value_error(e.to_string()))?;
+        Ok(a.into_pyarray(py))
+    }
+
     fn step_all(&mut self, actions: &[i64]) -> Result<VecStep, String> {
         let n = self.players.len();
         // Every action is checked before any sub-environment moves: an error leaves them all
@@ -255,6 +300,7 @@ impl NativeVecEnv {
             rewards: Vec::with_capacity(n),
             terminated: Vec::with_capacity(n),
             truncated: Vec::with_capacity(n),
+            masks: Vec::new(),
         };
         for ((p, w), r) in self.players.iter_mut().zip(&self.worlds).zip(rows) {
             if r == usize::MAX {
@@ -271,6 +317,7 @@ impl NativeVecEnv {
                 out.truncated.push(o.truncated);
             }
         }
+        out.masks = self.masks_of(&out.obs);
         Ok(out)
     }
 }

@@ -117,13 +117,13 @@ def random_policy_score(env: gym.Env, episodes: int, seed: int, rng: np.random.G
 
 
 def test_plain_python_q_learning_learns_v3() -> None:
-    """20 seeds of 300 episodes: the learnt greedy policy's mean return beats the random
-    policy's by more than 300 (a win is +500, a loss -500; the random policy mostly loses)."""
+    """20 seeds of 150 episodes: the learnt greedy policy's mean return beats the random
+    policy's by more than 600 (a win is +500, a loss -500; the random policy mostly loses)."""
     learnt, chance = [], []
     for seed in range(20):
         env = gym.make("indoor/PacMan-v3")
         rng = np.random.default_rng(seed)
-        learnt.append(q_learning_scores(env, 300, seed, rng))
+        learnt.append(q_learning_scores(env, 150, seed, rng))
         chance.append(random_policy_score(env, 20, seed + 1000, rng))
     margin = np.mean(learnt) - np.mean(chance)
-    assert margin > 300, f"Q-learning {np.mean(learnt):.1f} vs random {np.mean(chance):.1f}"
+    assert margin > 600, f"Q-learning {np.mean(learnt):.1f} vs random {np.mean(chance):.1f}"
