@@ -329,6 +329,13 @@ fn sweep_noise_seed(sweep_seed: u64, k: u64) -> u64 {
     world::sweep_noise_seed(sweep_seed, k)
 }
 
+/// Panics inside the guard: what a bug in the engine would do, for the test that it becomes a
+/// `RuntimeError` and not an abort.
+#[pyfunction]
+fn _panic_inside(message: &str) -> PyResult<()> {
+    guard(|| panic!("{message}"))
+}
+
 /// The built-in layouts' names.
 #[pyfunction]
 fn builtin_layouts() -> Vec<&'static str> {
@@ -344,6 +351,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("StoreError", m.py().get_type::<StoreError>())?;
     m.add_function(wrap_pyfunction!(sweep_noise_seed, m)?)?;
     m.add_function(wrap_pyfunction!(builtin_layouts, m)?)?;
+    m.add_function(wrap_pyfunction!(_panic_inside, m)?)?;
     m.add_function(wrap_pyfunction!(train::train, m)?)?;
     m.add("VERSION", env!("CARGO_PKG_VERSION"))?;
     Ok(())
