@@ -123,6 +123,9 @@ pub struct NativeVecEnv {
     num_actions: usize,
 }
 
+/// States and their action masks.
+type States<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray2<i8>>);
+
 /// The outputs of a vector step, filled without the GIL.
 struct VecStep {
     obs: Vec<i64>,
@@ -210,10 +213,7 @@ impl NativeVecEnv {
     }
 
     /// Starts an episode in every sub-environment; returns their states and action masks.
-    fn reset<'py>(
-        &mut self,
-        py: Python<'py>,
-    ) -> PyResult<(Bound<'py, PyArray1<i64>>, Bound<'py, PyArray2<i8>>)> {
+    fn reset<'py>(&mut self, py: Python<'py>) -> PyResult<States<'py>> {
         let obs: Vec<i64> = self
             .players
             .iter_mut()

@@ -34,46 +34,35 @@ fn agent_spec(name: &str, hyper: &[(String, f64)]) -> Result<AgentSpec, String> 
             "agent dqn-egreedy: the Python package trains the tabular agents (qlearning-boltzmann, qlearning-egreedy, sarsa-boltzmann, sarsa-egreedy); train the DQN with `indoor train --agent dqn-egreedy`".into(),
         );
     }
+    let keys = match agent.exploration {
+        Exploration::Boltzmann(_) => "alpha, gamma, temperature",
+        Exploration::EpsilonGreedy(_) => "alpha, gamma, epsilon_first, epsilon_later",
+    };
     for (key, value) in hyper {
         let v = *value;
         let unit = (0.0..=1.0).contains(&v);
-        match (key.as_str(), &mut agent.exploration) {
-            ("alpha", _) if v > 0.0 && v <= 1.0 => agent.alpha = v,
-            ("gamma", _) if unit => agent.gamma = v,
-            ("temperature", Exploration::Boltzmann(b)) if v.is_finite() && v > 0.0 => {
-                b.temperature = v
+        let (slot, fits) = match (key.as_str(), &mut agent.exploration) {
+            ("alpha", _) => (&mut agent.alpha, v > 0.0 && v <= 1.0),
+            ("gamma", _) => (&mut agent.gamma, unit),
+            ("temperature", Exploration::Boltzmann(b)) => {
+                (&mut b.temperature, v.is_finite() && v > 0.0)
             }
-            ("epsilon_first", Exploration::EpsilonGreedy(e)) if unit => e.first_episode = v,
-            ("epsilon_later", Exploration::EpsilonGreedy(e)) if unit => e.later = v,
-            ("alpha" | "gamma" | "epsilon_first" | "epsilon_later" | "temperature", expl)
-                if is_key_of(key, expl) =>
-            {
-                return Err(format!(
-                    "hyper {key}={v}: out of range (alpha in (0, 1], gamma and epsilons in [0, 1], temperature > 0)"
-                ));
-            }
+            ("epsilon_first", Exploration::EpsilonGreedy(e)) => (&mut e.first_episode, unit),
+            ("epsilon_later", Exploration::EpsilonGreedy(e)) => (&mut e.later, unit),
             _ => {
                 return Err(format!(
-                    "hyper {key:?}: not a hyper-parameter of {name}: {}",
-                    match agent.exploration {
-                        Exploration::Boltzmann(_) => "alpha, gamma, temperature",
-                        Exploration::EpsilonGreedy(_) =>
-                            "alpha, gamma, epsilon_first, epsilon_later",
-                    }
+                    "hyper {key:?}: not a hyper-parameter of {name}: {keys}"
                 ));
             }
+        };
+        if !fits {
+            return Err(format!(
+                "hyper {key}={v}: out of range (alpha in (0, 1], gamma and the epsilons in [0, 1], temperature > 0)"
+            ));
         }
+        *slot = v;
     }
     Ok(agent)
-}
-
-fn is_key_of(key: &str, exploration: &Exploration) -> bool {
-    match (key, exploration) {
-        ("alpha" | "gamma", _) => true,
-        ("temperature", Exploration::Boltzmann(_)) => true,
-        ("epsilon_first" | "epsilon_later", Exploration::EpsilonGreedy(_)) => true,
-        _ => false,
-    }
 }
 
 /// Trains `seeds` agents; returns a dict: per target its name, `scores` (seeds × blocks),
