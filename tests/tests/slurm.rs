@@ -290,3 +290,204 @@ fn merge_refuses_a_missing_shard_and_a_shard_of_another_sweep() {
     let local = local_digest(&dir, &[]);
     assert_eq!(digest(&dir, "merged.sqlite"), local);
 }
+
+/// The arguments of a batch script's `#SBATCH` lines, read back as sbatch reads them
+/// (`_opt_batch_script` and `get_argument` of Slurm's src/sbatch/opt.c): the directives end at
+/// the first line that is neither blank nor a comment; in a line, `\` escapes the next
+/// character, '...' and "..." group (with `\` still escaping), an unquoted `#` ends the line.
+fn directives(script: &str) -> Vec<String> {
+    let mut args = Vec::new();
+    for line in script.lines() {
+        let Some(rest) = line.strip_prefix("#SBATCH") else {
+            let t = line.trim_start();
+            if t.is_empty() || t.starts_with('#') {
+                continue;
+            }
+            break;
+        };
+        let mut chars = rest.chars().peekable();
+        'line: loop {
+            while chars.peek().is_some_and(|c| c.is_whitespace()) {
+                chars.next();
+            }
+            if chars.peek().is_none() {
+                break;
+            }
+            let (mut arg, mut quote, mut comment) = (String::new(), None, false);
+            while let Some(&c) = chars.peek() {
+                if quote.is_none() && c.is_whitespace() {
+                    break;
+                }
+                chars.next();
+                match (c, quote) {
+                    ('\\', _) => arg.extend(chars.next()),
+                    (c, Some(q)) if c == q => quote = None,
+                    (c, Some(_)) => arg.push(c),
+                    ('"' | '\'', None) => quote = Some(c),
+                    ('#', None) => {
+                        comment = true;
+                        break;
+                    }
+                    (c, None) => arg.push(c),
+                }
+            }
+            assert!(quote.is_none(), "sbatch refuses an unmatched quote: {line:?}");
+            if !arg.is_empty() {
+                args.push(arg);
+            }
+            if comment {
+                break 'line;
+            }
+        }
+    }
+    args
+}
+
+/// The value of `--key=value` among the directives (None when absent).
+fn directive<'a>(args: &'a [String], key: &str) -> Option<&'a str> {
+    args.iter()
+        .find_map(|a| a.strip_prefix(&format!("--{key}="))?.into())
+}
+
+/// A folder name with everything a shell, sbatch's directive parser or Slurm's file-name
+/// patterns read specially: spaces, `#`, `%j`/`%a`, both quotes, `$(...)`, backticks, `;&|<>`,
+/// globs, `=`, `,`, `~`, `!`. (A backslash and control characters are refused: see below.)
+const HOSTILE: &str = "we ird #1 %j %a 'q' \"d\" $(touch PWNED) `touch PWNED` ;&|<>*?[] =,~!";
+
+fn pwned(dir: &Path) -> bool {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .any(|e| e.file_name().to_string_lossy().contains("PWNED"))
+}
+
+#[test]
+fn scripts_from_hostile_paths_parse_back_as_written_and_run() {
+    // The working folder (--chdir), the sweep file and the store all under hostile names.
+    let dir = scratch("hostile").join(HOSTILE);
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("sweep #2 'x'.toml");
+    std::fs::copy(quick(), &config).unwrap();
+    let store_rel = format!("runs {HOSTILE}/q %x.sqlite");
+    let mut cmd = vec!["slurm".to_string(), "submit".into()];
+    cmd.extend(indoor_tests::small_run(&config, Path::new(&store_rel), &[]).split_off(1));
+    cmd.extend(["--shards", "2", "--dry-run"].map(String::from));
+    let o = indoor_in(&dir, &cmd);
+    assert!(o.status.success(), "{}", text(&o));
+    let store = dir.join(&store_rel);
+    let run_dir = dir.join(format!("runs {HOSTILE}/q %x.slurm"));
+    let logs = format!("{}/logs", run_dir.display()).replace('%', "%%");
+    for (name, log) in [("array.sbatch", "shard-%a.log"), ("merge.sbatch", "merge.log")] {
+        let path = run_dir.join(name);
+        let script = std::fs::read_to_string(&path).unwrap();
+        let check = Command::new("bash").arg("-n").arg(&path).output().unwrap();
+        assert!(check.status.success(), "bash -n {name}: {}\n{script}", text(&check));
+        let args = directives(&script);
+        let chdir = dir.display().to_string();
+        assert_eq!(directive(&args, "chdir"), Some(chdir.as_str()), "{script}");
+        let output = format!("{logs}/{log}");
+        assert_eq!(directive(&args, "output"), Some(output.as_str()), "{script}");
+        let job = directive(&args, "job-name").unwrap_or_default();
+        assert!(job.starts_with("indoor-q %x"), "{job:?}\n{script}");
+        assert!(args.contains(&"--open-mode=append".to_string()), "{script}");
+        if name == "array.sbatch" {
+            assert_eq!(directive(&args, "array"), Some("0-1"), "{script}");
+            assert!(args.contains(&"--requeue".to_string()), "{script}");
+        } else {
+            assert_eq!(directive(&args, "dependency"), Some("afterok:ARRAY_JOB_ID"));
+        }
+    }
+    // The scripts run as Slurm would run them (from --chdir, with the task's variables): the
+    // shard stores and the merged store land at the hostile paths, and nothing is injected.
+    let bash = |name: &str, task: &str| {
+        let o = Command::new("bash")
+            .arg(run_dir.join(name))
+            .current_dir(&dir)
+            .env("SLURM_ARRAY_TASK_ID", task)
+            .env("SLURM_ARRAY_JOB_ID", "7")
+            .env("SLURM_CPUS_PER_TASK", "1")
+            .env_remove("RUST_BACKTRACE")
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{name} task {task}: {}", text(&o));
+    };
+    bash("array.sbatch", "0");
+    bash("array.sbatch", "1");
+    for i in 0..2 {
+        let shard = store.with_file_name(format!("q %x.shard-{i}-of-2.sqlite"));
+        assert!(shard.is_file(), "no {}", shard.display());
+    }
+    bash("merge.sbatch", "0");
+    let merged = indoor_tests::status(&store);
+    assert!(merged.contains("merged   from 2 shards"), "{merged}");
+    assert!(!pwned(&dir) && !pwned(&run_dir), "a command in a path ran");
+}
+
+#[test]
+fn control_characters_in_a_scripted_path_are_refused_before_anything_is_written() {
+    let base = scratch("control");
+    let submit = |dir: &Path, config: &Path, store: &str| {
+        let mut cmd = vec!["slurm".to_string(), "submit".into()];
+        cmd.extend(indoor_tests::small_run(config, Path::new(store), &[]).split_off(1));
+        cmd.extend(["--shards", "2", "--dry-run"].map(String::from));
+        indoor_in(dir, &cmd)
+    };
+    let refused = |o: Output, keyword: &str| {
+        assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.contains(keyword), "{err} lacks {keyword:?}");
+        assert!(!err.contains("INJECTED\n"), "{err}");
+    };
+    // The issue's injection: a newline in `--set store=...` put `echo INJECTED` into both
+    // scripts and ended sbatch's directives before --array.
+    let o = submit(&base, &quick(), "/x/a\necho INJECTED\nb.sqlite");
+    refused(o, "the store path");
+    // The same in a sweep file's `store`, a tab, and a carriage return.
+    let text_of = std::fs::read_to_string(quick()).unwrap();
+    for (name, bad) in [("nl", "a\\nb.sqlite"), ("tab", "a\\tb.sqlite"), ("cr", "a\\rb.sqlite")] {
+        let config = base.join(format!("{name}.toml"));
+        let body: String = text_of
+            .lines()
+            .filter(|l| !l.starts_with("store"))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        std::fs::write(&config, format!("store = \"{bad}\"\n{body}")).unwrap();
+        let mut cmd = vec!["slurm".to_string(), "submit".into(), config.display().to_string()];
+        cmd.extend(["--shards", "2", "--dry-run"].map(String::from));
+        refused(indoor_in(&base, &cmd), "control character");
+    }
+    // A newline in the working folder (the scripts' --chdir) and in the sweep file's path.
+    let odd = base.join("odd\nfolder");
+    std::fs::create_dir_all(&odd).unwrap();
+    refused(submit(&odd, &quick(), "q.sqlite"), "the working folder");
+    let config = odd.join("quick.toml");
+    std::fs::copy(quick(), &config).unwrap();
+    refused(submit(&base, &config, "q.sqlite"), "the sweep file");
+    // A backslash in the run folder: Slurm's file-name patterns (--output) take `\` to mean
+    // "no replacements" and drop it, so the logs would go to another folder.
+    refused(submit(&base, &quick(), "a\\b/q.sqlite"), "backslash");
+    // A path that is not UTF-8 would be written into the scripts as another path.
+    use std::os::unix::ffi::OsStrExt;
+    let latin = base.join(std::ffi::OsStr::from_bytes(b"caf\xe9"));
+    std::fs::create_dir_all(&latin).unwrap();
+    refused(submit(&latin, &quick(), "q.sqlite"), "UTF-8");
+    // Nothing was written anywhere: no run folder, no script.
+    let written: Vec<_> = walk(&base)
+        .into_iter()
+        .filter(|p| p.extension().is_some_and(|e| e == "sbatch" || e == "slurm"))
+        .collect();
+    assert!(written.is_empty(), "{written:?}");
+}
+
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        }
+        out.push(p);
+    }
+    out
+}
