@@ -7,6 +7,7 @@
 //! and its report. Both scripts, their logs and `submission.json` (the job ids) live in the
 //! sweep's run folder beside its store (`runs/quick.slurm/` for `runs/quick.sqlite`).
 
+use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
@@ -28,6 +29,13 @@ pub enum SlurmError {
     },
     #[error("`{command}` printed {output:?}, not a job id")]
     BadJobId { command: String, output: String },
+    #[error("{what} {shown}: {reason}")]
+    Unscriptable {
+        what: String,
+        /// The value as Rust's `{:?}` shows it: control characters escaped, on one line.
+        shown: String,
+        reason: &'static str,
+    },
     #[error("{}: {source}", path.display())]
     Io {
         path: PathBuf,
@@ -81,14 +89,43 @@ impl Submission {
         format!("indoor-{stem}")
     }
 
+    /// Refuses, before anything is written, every value the scripts would carry but cannot
+    /// (see [`scriptable`]); the run folder also holds no backslash (see [`log_pattern`]).
+    pub fn check(&self, run_dir: &Path) -> Result<(), SlurmError> {
+        scriptable("the working folder", self.workdir.as_os_str())?;
+        scriptable("the indoor binary", self.indoor.as_os_str())?;
+        scriptable("the sweep file", self.config.as_os_str())?;
+        scriptable("the store path", self.store.as_os_str())?;
+        let folder = scriptable("the run folder", run_dir.as_os_str())?;
+        if folder.contains('\\') {
+            return Err(SlurmError::Unscriptable {
+                what: "the run folder".into(),
+                shown: format!("{folder:?}"),
+                reason: "holds a backslash: Slurm's file-name patterns (the logs' --output) read `\\` as \"no replacements\" and drop it, so the logs would go to another folder",
+            });
+        }
+        for shard in &self.shard_stores {
+            scriptable("the shard store", shard.as_os_str())?;
+        }
+        for set in &self.sets {
+            scriptable("the override --set", OsStr::new(set))?;
+        }
+        for (what, value) in [("--partition", &self.partition), ("--time", &self.time)] {
+            if let Some(v) = value {
+                scriptable(what, OsStr::new(v))?;
+            }
+        }
+        Ok(())
+    }
+
     fn common_lines(&self, out: &mut String) {
         if let Some(p) = &self.partition {
-            out.push_str(&format!("#SBATCH --partition={p}\n"));
+            out.push_str(&directive("partition", p));
         }
         if let Some(t) = &self.time {
-            out.push_str(&format!("#SBATCH --time={t}\n"));
+            out.push_str(&directive("time", t));
         }
-        out.push_str(&format!("#SBATCH --chdir={}\n", self.workdir.display()));
+        out.push_str(&directive("chdir", &self.workdir.display().to_string()));
     }
 
     fn run_args(&self) -> String {
@@ -107,19 +144,19 @@ impl Submission {
             "#!/bin/bash\n\
              # The sweep {config} on Slurm, one array task per shard (written by\n\
              # `indoor slurm submit`; every setting is on the lines below).\n\
-             #SBATCH --job-name={name}\n\
+             {name}\
              #SBATCH --array=0-{last}\n\
              # A preempted or requeued task starts again from the top and resumes its shard.\n\
              #SBATCH --requeue\n\
              #SBATCH --cpus-per-task={cpus}\n",
             config = self.config.display(),
-            name = self.job_name(),
+            name = directive("job-name", &self.job_name()),
             last = n - 1,
             cpus = self.cpus_per_task,
         );
         self.common_lines(&mut s);
         s.push_str(&format!(
-            "#SBATCH --output={}/logs/shard-%a.log\n\
+            "{output}\
              # Append: a requeued task's log follows its first run's.\n\
              #SBATCH --open-mode=append\n\
              set -u\n\
@@ -132,7 +169,7 @@ impl Submission {
              # merge reports them (exiting 1 itself); ending the task with 0 lets the merge run.\n\
              if [ \"$status\" -eq 1 ]; then status=0; fi\n\
              exit \"$status\"\n",
-            run_dir.display(),
+            output = directive("output", &log_pattern(run_dir, "shard-%a.log")),
             indoor = quote(&self.indoor.display().to_string()),
             args = self.run_args(),
         ));
@@ -145,14 +182,14 @@ impl Submission {
             "#!/bin/bash\n\
              # Merges the shards of {config} into {store} and writes its report (written by\n\
              # `indoor slurm submit`).\n\
-             #SBATCH --job-name={name}-merge\n\
+             {name}\
              #SBATCH --dependency=afterok:{array_job}\n\
              # If a shard task fails, Slurm cancels this job instead of keeping it pending.\n\
              #SBATCH --kill-on-invalid-dep=yes\n\
              #SBATCH --cpus-per-task=1\n",
             config = self.config.display(),
             store = self.store.display(),
-            name = self.job_name(),
+            name = directive("job-name", &format!("{}-merge", self.job_name())),
         );
         self.common_lines(&mut s);
         let shards: Vec<String> = self
@@ -161,7 +198,7 @@ impl Submission {
             .map(|p| quote(&p.display().to_string()))
             .collect();
         s.push_str(&format!(
-            "#SBATCH --output={}/logs/merge.log\n\
+            "{output}\
              #SBATCH --open-mode=append\n\
              set -u\n\
              echo \"indoor: merging {n} shards on $(hostname), $(date -u +%FT%TZ)\"\n\
@@ -172,7 +209,7 @@ impl Submission {
              \x20   {indoor} report {store} || exit $?\n\
              fi\n\
              exit \"$status\"\n",
-            run_dir.display(),
+            output = directive("output", &log_pattern(run_dir, "merge.log")),
             n = self.shards,
             indoor = quote(&self.indoor.display().to_string()),
             store = quote(&self.store.display().to_string()),
@@ -180,6 +217,57 @@ impl Submission {
         ));
         s
     }
+}
+
+/// The text of a path (or another value) that goes into a batch script, or why it cannot.
+///
+/// sbatch reads a script's `#SBATCH` lines, and bash its commands, line by line: a newline (or
+/// another control character) in a path would end a line in the middle of a directive or a
+/// quoted word and put what follows on a line of its own, a command that bash runs (and the
+/// end of sbatch's directives, losing `--array` and `--requeue`). A path that is not UTF-8
+/// would be written as another path.
+pub fn scriptable<'a>(what: &str, value: &'a OsStr) -> Result<&'a str, SlurmError> {
+    let refuse = |reason| SlurmError::Unscriptable {
+        what: what.into(),
+        shown: format!("{:?}", value.to_string_lossy()),
+        reason,
+    };
+    let text = value
+        .to_str()
+        .ok_or_else(|| refuse("is not UTF-8: a batch script would name another path"))?;
+    if text.chars().any(char::is_control) {
+        return Err(refuse(
+            "holds a control character: sbatch reads a script's directives and bash its commands line by line, so a newline in a path would start a line (a command) of its own",
+        ));
+    }
+    Ok(text)
+}
+
+/// `#SBATCH --KEY="VALUE"` with the value read back whole by sbatch's directive parser
+/// (`get_argument` in Slurm's src/sbatch/opt.c): double quotes keep spaces and `#` (an
+/// unquoted `#` starts a comment), and `\` escapes the next character, inside quotes too, so
+/// `\` and `"` are escaped. The value holds no control character ([`scriptable`]).
+fn directive(key: &str, value: &str) -> String {
+    let mut line = format!("#SBATCH --{key}=\"");
+    for c in value.chars() {
+        if c == '\\' || c == '"' {
+            line.push('\\');
+        }
+        line.push(c);
+    }
+    line.push_str("\"\n");
+    line
+}
+
+/// The file-name pattern of a log in the run folder's `logs/`: `file` may use Slurm's
+/// replacements (`%a`, the array index); the folder's own `%` are doubled (`%%` is a literal
+/// `%`), so that a `%j` in a path stays `%j`. A backslash in a pattern turns the replacements
+/// off and is dropped, so [`Submission::check`] refuses one in the run folder.
+fn log_pattern(run_dir: &Path, file: &str) -> String {
+    format!(
+        "{}/logs/{file}",
+        run_dir.display().to_string().replace('%', "%%")
+    )
 }
 
 /// A word for bash: as it is when it holds only safe characters, else in single quotes.

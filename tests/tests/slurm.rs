@@ -331,7 +331,10 @@ fn directives(script: &str) -> Vec<String> {
                     (c, None) => arg.push(c),
                 }
             }
-            assert!(quote.is_none(), "sbatch refuses an unmatched quote: {line:?}");
+            assert!(
+                quote.is_none(),
+                "sbatch refuses an unmatched quote: {line:?}"
+            );
             if !arg.is_empty() {
                 args.push(arg);
             }
@@ -354,11 +357,9 @@ fn directive<'a>(args: &'a [String], key: &str) -> Option<&'a str> {
 /// globs, `=`, `,`, `~`, `!`. (A backslash and control characters are refused: see below.)
 const HOSTILE: &str = "we ird #1 %j %a 'q' \"d\" $(touch PWNED) `touch PWNED` ;&|<>*?[] =,~!";
 
+/// Whether `touch PWNED` ran in `dir` (the hostile names hold it as text, never as a file).
 fn pwned(dir: &Path) -> bool {
-    std::fs::read_dir(dir)
-        .unwrap()
-        .flatten()
-        .any(|e| e.file_name().to_string_lossy().contains("PWNED"))
+    dir.join("PWNED").exists()
 }
 
 #[test]
@@ -377,16 +378,27 @@ fn scripts_from_hostile_paths_parse_back_as_written_and_run() {
     let store = dir.join(&store_rel);
     let run_dir = dir.join(format!("runs {HOSTILE}/q %x.slurm"));
     let logs = format!("{}/logs", run_dir.display()).replace('%', "%%");
-    for (name, log) in [("array.sbatch", "shard-%a.log"), ("merge.sbatch", "merge.log")] {
+    for (name, log) in [
+        ("array.sbatch", "shard-%a.log"),
+        ("merge.sbatch", "merge.log"),
+    ] {
         let path = run_dir.join(name);
         let script = std::fs::read_to_string(&path).unwrap();
         let check = Command::new("bash").arg("-n").arg(&path).output().unwrap();
-        assert!(check.status.success(), "bash -n {name}: {}\n{script}", text(&check));
+        assert!(
+            check.status.success(),
+            "bash -n {name}: {}\n{script}",
+            text(&check)
+        );
         let args = directives(&script);
         let chdir = dir.display().to_string();
         assert_eq!(directive(&args, "chdir"), Some(chdir.as_str()), "{script}");
         let output = format!("{logs}/{log}");
-        assert_eq!(directive(&args, "output"), Some(output.as_str()), "{script}");
+        assert_eq!(
+            directive(&args, "output"),
+            Some(output.as_str()),
+            "{script}"
+        );
         let job = directive(&args, "job-name").unwrap_or_default();
         assert!(job.starts_with("indoor-q %x"), "{job:?}\n{script}");
         assert!(args.contains(&"--open-mode=append".to_string()), "{script}");
@@ -445,7 +457,11 @@ fn control_characters_in_a_scripted_path_are_refused_before_anything_is_written(
     refused(o, "the store path");
     // The same in a sweep file's `store`, a tab, and a carriage return.
     let text_of = std::fs::read_to_string(quick()).unwrap();
-    for (name, bad) in [("nl", "a\\nb.sqlite"), ("tab", "a\\tb.sqlite"), ("cr", "a\\rb.sqlite")] {
+    for (name, bad) in [
+        ("nl", "a\\nb.sqlite"),
+        ("tab", "a\\tb.sqlite"),
+        ("cr", "a\\rb.sqlite"),
+    ] {
         let config = base.join(format!("{name}.toml"));
         let body: String = text_of
             .lines()
@@ -453,7 +469,11 @@ fn control_characters_in_a_scripted_path_are_refused_before_anything_is_written(
             .map(|l| format!("{l}\n"))
             .collect();
         std::fs::write(&config, format!("store = \"{bad}\"\n{body}")).unwrap();
-        let mut cmd = vec!["slurm".to_string(), "submit".into(), config.display().to_string()];
+        let mut cmd = vec![
+            "slurm".to_string(),
+            "submit".into(),
+            config.display().to_string(),
+        ];
         cmd.extend(["--shards", "2", "--dry-run"].map(String::from));
         refused(indoor_in(&base, &cmd), "control character");
     }
@@ -490,4 +510,31 @@ fn walk(dir: &Path) -> Vec<PathBuf> {
         out.push(p);
     }
     out
+}
+
+#[test]
+fn a_sweep_under_a_hostile_path_runs_through_slurm_with_its_logs_in_place() {
+    let _one = CLUSTER.lock().unwrap_or_else(|e| e.into_inner());
+    if !cluster() {
+        return;
+    }
+    let dir = scratch("hostile-cluster").join(HOSTILE);
+    std::fs::create_dir_all(&dir).unwrap();
+    let want = local_digest(&dir, &[]);
+    let store_rel = format!("runs {HOSTILE}/q %x.sqlite");
+    let o = indoor_in(
+        &dir,
+        &args(
+            &["slurm", "submit"],
+            small(&store_rel, &["--shards", "2", "--wait"]),
+        ),
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(digest(&dir, &store_rel), want);
+    // Slurm wrote the logs where the scripts say, `%j` and `%a` of the path kept as text.
+    let logs = dir.join(format!("runs {HOSTILE}/q %x.slurm/logs"));
+    for log in ["shard-0.log", "shard-1.log", "merge.log"] {
+        assert!(logs.join(log).is_file(), "no {log} in {}", logs.display());
+    }
+    assert!(!pwned(&dir), "a command in a path ran");
 }

@@ -99,12 +99,6 @@ fn submit(args: &SubmitArgs) -> Result<Exit> {
         })
         .collect();
     let run_dir = slurm::run_dir(&store);
-    if !args.dry_run {
-        // Before anything is written: a machine without Slurm gets one clear error.
-        slurm::find_program("sbatch")?;
-        slurm::check_controller()?;
-        refuse_live_submission(&run_dir)?;
-    }
     let mut sub = Submission {
         config: absolute(&path)?,
         sets: args.set.clone(),
@@ -119,6 +113,14 @@ fn submit(args: &SubmitArgs) -> Result<Exit> {
         array_job: None,
         merge_job: None,
     };
+    // Before anything is written: a path the scripts cannot carry, or a machine without Slurm,
+    // gets one clear error.
+    sub.check(&run_dir)?;
+    if !args.dry_run {
+        slurm::find_program("sbatch")?;
+        slurm::check_controller()?;
+        refuse_live_submission(&run_dir)?;
+    }
     std::fs::create_dir_all(run_dir.join("logs"))
         .with_context(|| format!("cannot create the run folder {}", run_dir.display()))?;
     let array = run_dir.join("array.sbatch");
