@@ -652,6 +652,45 @@ fn a_flood_of_bad_frames_is_logged_a_few_times() {
     assert!(log.contains(&format!("{n} requests refused")), "{log}");
 }
 
+/// A coordinator paused for longer than a lease (issue 20: `kill -STOP` of it or of its
+/// process group for 5 s with 2 s leases, as `scontrol suspend` or a paused VM does) blamed
+/// its workers when it continued: their leases had run out on its clock while it could not
+/// read their heartbeats, and with `--max-attempts 1` the sweep exited 1 with jobs failed.
+/// Time the coordinator did not look does not count against a lease.
+#[test]
+fn a_coordinator_paused_longer_than_a_lease_blames_no_worker() {
+    let want = reference(SLOW);
+    for (name, group) in [("pause-group", true), ("pause-coordinator", false)] {
+        let store = scratch(name).join("p.sqlite");
+        let started = start(&sweep_args(
+            &store,
+            SLOW,
+            &[
+                "--workers",
+                "2",
+                "--lease-seconds",
+                "2",
+                "--max-attempts",
+                "1",
+                "--no-report",
+            ],
+        ));
+        let pid = started.child.id() as i32;
+        assert!(
+            wait_until(Duration::from_secs(60), || done(&store) >= 1),
+            "{name}: no job done"
+        );
+        let target = if group { -pid } else { pid };
+        kill(target, "STOP");
+        std::thread::sleep(Duration::from_secs(5));
+        kill(target, "CONT");
+        let (status, log) = started.finish();
+        assert!(status.success(), "{name}: {status}\n{log}");
+        assert!(!log.contains("within the lease"), "{name}: {log}");
+        assert_eq!(digest(&store), want, "{name}");
+    }
+}
+
 /// A coordinator stopped and continued (Ctrl-Z and `fg`, `kill -STOP`/`-CONT`, Slurm's
 /// `scontrol suspend`/`resume`) goes on: SIGCONT interrupts its wait for requests, which is
 /// not a termination signal. (It exited 2 with "iceoryx2 failed while waiting for requests:
