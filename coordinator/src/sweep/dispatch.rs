@@ -12,6 +12,8 @@
 //! worker holds moves the deadline to a full `lease` from now, in memory and in the store
 //! (`renew_lease`). So the lease runs out only for a worker that sent no heartbeat for a whole
 //! lease: hung, stopped (SIGSTOP) or starved of CPU for that long, however long its job is.
+//! Time the coordinator itself did not look (stopped, suspended, starved) does not count
+//! against the workers: after such a pause every lease runs a full lease again.
 //!
 //! A result is checked against the store's job it names, not against what its sender was
 //! given: a correct result for a pending or leased job is taken whoever sends it (a worker
@@ -113,6 +115,8 @@ pub struct Dispatcher<'a> {
     /// Connections no longer served, with the reason they are told.
     banned: HashMap<String, String>,
     refusals: RefusalLog,
+    /// When this coordinator last looked at its queue and leases (see `forgive_pause`).
+    last_look: Instant,
 }
 
 impl<'a> Dispatcher<'a> {
@@ -147,6 +151,7 @@ impl<'a> Dispatcher<'a> {
             strikes: HashMap::new(),
             banned: HashMap::new(),
             refusals: RefusalLog::new(Instant::now()),
+            last_look: Instant::now(),
         })
     }
 
@@ -157,7 +162,9 @@ impl<'a> Dispatcher<'a> {
         }
         let mut last_check = Instant::now();
         let mut draining_logged = false;
+        self.last_look = Instant::now();
         loop {
+            self.forgive_pause()?;
             let signals = self.bus.termination_signals();
             if signals >= 2 {
                 self.progress
@@ -532,8 +539,39 @@ impl<'a> Dispatcher<'a> {
         Ok(())
     }
 
+    /// Gives every lease out a full lease from now when this coordinator has not looked for
+    /// longer than a heartbeat interval: it was stopped (`kill -STOP`, `scontrol suspend`),
+    /// paused with its VM or starved of CPU. Meanwhile the workers' heartbeats waited unread
+    /// on the bus, so a lease running out on this coordinator's clock would charge the workers
+    /// an attempt for its own pause (and kill them mid-job). A worker that is really hung is
+    /// still seen a lease later. Called every turn of the loop and before leases are checked.
+    fn forgive_pause(&mut self) -> Result<()> {
+        let now = Instant::now();
+        let gap = now - self.last_look;
+        self.last_look = now;
+        if gap <= heartbeat_interval(self.options.lease) || self.out.is_empty() {
+            return Ok(());
+        }
+        let deadline_ms = now_ms() + self.options.lease.as_millis() as i64;
+        for (worker, out) in &mut self.out {
+            out.deadline = now + self.options.lease;
+            self.store.renew_lease(&out.job_id, worker, deadline_ms)?;
+        }
+        // Short stalls (a slow disk, a busy machine) are forgiven without a word; a pause
+        // that would have ended leases is worth a line.
+        if gap > self.options.lease {
+            self.progress.log(&format!(
+                "this coordinator was paused for {:.1} s (stopped, suspended or starved of CPU): the {} leases out run a full lease from now, no worker is blamed",
+                gap.as_secs_f64(),
+                self.out.len()
+            ));
+        }
+        Ok(())
+    }
+
     /// Child exits, vanished nodes and expired leases.
     fn check_workers(&mut self) -> Result<()> {
+        self.forgive_pause()?;
         for (id, status) in self.local.reap()? {
             if self.out.contains_key(&id) {
                 self.lose(&id, &format!("the process exited ({status}) holding a job"))?;
