@@ -652,6 +652,36 @@ fn a_flood_of_bad_frames_is_logged_a_few_times() {
     assert!(log.contains(&format!("{n} requests refused")), "{log}");
 }
 
+/// `--workers` was not capped (issue 20): 128 workers for 5 jobs took 45 s to start, run and
+/// stop on 2 cores (2 workers: 3.6 s), 200 did not finish in 90 s. A coordinator starts no
+/// more local workers than jobs are left, and refuses more than `MAX_LOCAL_WORKERS`.
+#[test]
+fn more_workers_than_jobs_left_start_as_many_as_the_jobs_and_too_many_are_refused() {
+    let store = scratch("workers-capped").join("w.sqlite");
+    let (status, log) = run_sweep(&sweep_args(
+        &store,
+        SMALL,
+        &["--workers", "40", "--no-report"],
+    ));
+    assert!(status.success(), "{log}");
+    let start = log
+        .lines()
+        .find(|l| l.starts_with("sweep "))
+        .unwrap_or_default();
+    assert!(
+        start.contains("; 15 workers (--workers 40, capped at the 15 jobs left)"),
+        "{start}"
+    );
+    assert_eq!(digest(&store), reference(SMALL));
+    let o = run(&sweep_args(&store, SMALL, &["--workers", "257"]));
+    assert_eq!(code(&o), Some(2), "{}", text(&o));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--workers 257: at most 256 local workers"),
+        "{err}"
+    );
+}
+
 /// A coordinator paused for longer than a lease (issue 20: `kill -STOP` of it or of its
 /// process group for 5 s with 2 s leases, as `scontrol suspend` or a paused VM does) blamed
 /// its workers when it continued: their leases had run out on its clock while it could not
