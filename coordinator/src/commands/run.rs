@@ -13,6 +13,7 @@ use crate::report::from_store::write_for_store;
 use indoor_core::plan::Shard;
 
 use crate::sweep::config::{load_sweep, shard_store_path, sweep_path};
+use crate::sweep::workers::MAX_LOCAL_WORKERS;
 use crate::sweep::{SweepEnd, SweepOptions, run_sweep};
 
 #[derive(Debug, Args)]
@@ -20,8 +21,9 @@ pub struct RunArgs {
     /// The sweep file (default: configs/quick.toml).
     #[arg(value_name = "CONFIG")]
     pub config: Option<PathBuf>,
-    /// Worker processes to start here (default: the number of cores); 0 waits for workers
-    /// started by hand with `indoor-worker --sweep ID`.
+    /// Worker processes to start here (default: the number of cores), at most 256 and never
+    /// more than jobs are left; 0 waits for workers started by hand with
+    /// `indoor-worker --sweep ID`.
     #[arg(long)]
     pub workers: Option<usize>,
     /// Override a sweep-file value, e.g. --set seeds=50 --set store=runs/x.sqlite.
@@ -64,8 +66,15 @@ pub struct RunArgs {
 
 pub fn execute(args: &RunArgs) -> Result<Exit> {
     let path = sweep_path(&args.config);
-    // The shard is checked before anything is read or written.
+    // The shard and the workers are checked before anything is read or written.
     let shard: Option<Shard> = args.shard.as_deref().map(str::parse).transpose()?;
+    if let Some(n) = args.workers
+        && n > MAX_LOCAL_WORKERS
+    {
+        bail!(
+            "--workers {n}: at most {MAX_LOCAL_WORKERS} local workers (more than the cores only slow every job down); run more coordinators for more (--shard I/N, indoor slurm submit)"
+        );
+    }
     let mut loaded = load_sweep(&path, &args.set)?;
     if let Some(shard) = shard {
         // From here on the sweep's store is the shard's (its fingerprint ignores the store).

@@ -132,13 +132,14 @@ pub fn run_sweep(
         eprintln!("{n} failed jobs back in the queue");
     }
     let counts = store.counts()?;
+    let local = workers::local_workers(options.workers, counts.pending + counts.leased);
     // The files of sweeps whose processes are all gone (killed sweeps, crashed workers) would
     // stay until that very sweep is resumed, and a damaged store's sweep never is.
     let leftovers = remove_leftovers();
     let bus = CoordinatorBus::open(
         &id,
         &BusOptions {
-            max_workers: options.workers.max(64),
+            max_workers: local.max(64),
             ..BusOptions::default()
         },
     )?;
@@ -157,8 +158,13 @@ pub fn run_sweep(
         sweep.store,
         if options.workers == 0 {
             format!("; start workers with: indoor-worker --sweep {id}")
+        } else if local < options.workers {
+            format!(
+                "; {local} workers (--workers {}, capped at the {local} jobs left)",
+                options.workers
+            )
         } else {
-            format!("; {} workers", options.workers)
+            format!("; {local} workers")
         }
     );
     match leftovers {
@@ -177,12 +183,12 @@ pub fn run_sweep(
     let solving = solve_optimal_returns(&store, sweep, options.shard)?;
     let progress = Progress::new(counts.total(), counts.done + counts.failed);
     let dispatch = DispatchOptions {
-        workers: options.workers,
+        workers: local,
         worker_exe: exe,
         lease: options.lease,
         max_attempts: options.max_attempts.max(1),
         worker_args: options.worker_args.clone(),
-        max_restarts: 4 * options.workers.max(1),
+        max_restarts: 4 * local.max(1),
     };
     let ending = Dispatcher::new(&mut store, &bus, dispatch, progress)?.run();
     let _ = bus.close();

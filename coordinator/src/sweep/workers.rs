@@ -21,6 +21,19 @@ pub fn worker_exe() -> Result<PathBuf> {
     Ok(exe)
 }
 
+/// Most local workers one coordinator starts (`indoor run --workers`). Each is a process with
+/// its own share of the bus's shared memory, whose segments grow with the number of worker
+/// slots, and all of them start, connect and stop at once; far more workers than cores only
+/// slows every job down (128 workers for 5 jobs took 45 s on 2 cores, 2 workers 3.6 s). A
+/// machine with more cores than this runs more coordinators (shards, `indoor slurm submit`).
+pub const MAX_LOCAL_WORKERS: usize = 256;
+
+/// The local workers to start for `requested` and the jobs left to do: never more than
+/// there are jobs, since a worker with no job to take only waits to be told to stop.
+pub fn local_workers(requested: usize, jobs_left: u64) -> usize {
+    requested.min(usize::try_from(jobs_left).unwrap_or(usize::MAX))
+}
+
 struct LocalWorker {
     id: String,
     child: Child,
