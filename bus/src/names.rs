@@ -120,6 +120,22 @@ mod tests {
         assert!(validate_sweep_id("a_b").is_err());
         assert!(validate_id("worker id", "a_b").is_ok());
         assert_eq!(worker_id_of_node(&worker_node_name("7")), Some("7"));
+    }
+
+    /// The sweep id's message said "'-' and '_' are allowed", and `a_b` was then refused
+    /// (issue 20): each kind of id names the characters it takes.
+    #[test]
+    fn each_id_names_the_characters_it_takes() {
+        let sweep = validate_sweep_id("a b").unwrap_err().to_string();
+        assert!(
+            sweep.contains("only ASCII letters, digits and '-' are allowed"),
+            "{sweep}"
+        );
+        let worker = validate_id("worker id", "a b").unwrap_err().to_string();
+        assert!(
+            worker.contains("only ASCII letters, digits, '-' and '_' are allowed"),
+            "{worker}"
+        );
         assert_eq!(worker_id_of_node(COORDINATOR_NODE_NAME), None);
         assert!(
             RequestRef {

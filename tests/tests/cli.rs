@@ -411,6 +411,31 @@ fn bad_input_is_one_line_and_exit_status_2() {
     }
 }
 
+/// Issue 20: a 100 KB `--fidelity` value was echoed whole in its error; a layout whose
+/// border is of spaces was reported as "0 x 6"; `--max-attempts 0` was taken (as 1).
+#[test]
+fn a_huge_value_is_cut_in_its_error_and_blank_borders_and_zero_attempts_are_named() {
+    let huge = "x".repeat(100_000);
+    for value in [huge.clone(), format!("exact,{huge}"), format!(",{huge}")] {
+        let r = indoor(&["mdp", "v2", "--fidelity", &value]);
+        assert_eq!(r.code, 2, "{}", &r.stderr[..r.stderr.len().min(300)]);
+        assert!(r.stderr.len() < 600, "{} bytes of error", r.stderr.len());
+        assert!(r.stderr.contains("(100"), "says how long: {}", r.stderr);
+    }
+    let dir = scratch("blank-border");
+    let spaces = dir.join("spaces.lay");
+    std::fs::write(&spaces, "      \n %P.G \n      \n").unwrap();
+    let spaces = spaces.to_str().unwrap();
+    assert_bad(
+        &["mdp", spaces],
+        &format!("{spaces}:1:1: malformed layout: row 1 is blank"),
+    );
+    assert_bad(
+        &["run", "--max-attempts", "0", "--no-report"],
+        "--max-attempts 0: a job needs at least 1 attempt",
+    );
+}
+
 #[test]
 fn a_too_large_noisy_export_is_refused() {
     let dir = scratch("too-large");

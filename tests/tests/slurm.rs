@@ -538,3 +538,40 @@ fn a_sweep_under_a_hostile_path_runs_through_slurm_with_its_logs_in_place() {
     }
     assert!(!pwned(&dir), "a command in a path ran");
 }
+
+/// `--shards 100000` for the quick sweep's 30 jobs wrote a 100000-task array and a merge
+/// command line of 5 MB, past the kernel's limit on one argument list (issue 20): the shards
+/// are capped at the jobs, and the cap is said.
+#[test]
+fn more_shards_than_jobs_are_capped_at_the_jobs() {
+    let dir = scratch("many-shards");
+    let o = indoor_in(
+        &dir,
+        &args(
+            &["slurm", "submit"],
+            vec![
+                quick().display().to_string(),
+                "--set".into(),
+                "store=q.sqlite".into(),
+                "--shards".into(),
+                "100000".into(),
+                "--dry-run".into(),
+            ],
+        ),
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--shards 100000: the sweep has 30 jobs; 30 shards"),
+        "{err}"
+    );
+    let array = std::fs::read_to_string(dir.join("q.slurm/array.sbatch")).unwrap();
+    assert_eq!(
+        directive(&directives(&array), "array"),
+        Some("0-29"),
+        "{array}"
+    );
+    let merge = std::fs::read_to_string(dir.join("q.slurm/merge.sbatch")).unwrap();
+    assert_eq!(merge.matches(".shard-").count(), 30, "{merge}");
+    assert!(merge.contains("q.shard-29-of-30.sqlite"), "{merge}");
+}
