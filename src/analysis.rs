@@ -13,12 +13,13 @@ use crate::agents::{AgentSpec, BitSet};
 use crate::dp;
 use crate::fidelity::Fidelity;
 use crate::games::GameError;
-use crate::layout::{GameKind, Layout};
+use crate::layout::GameKind;
 use crate::mdp::Mdp;
 use crate::noise::{DeltaEnv, Sign, UnitNoise};
-use crate::plan::{Comparison, ComparisonKind, Sweep, comparison_game};
-use crate::run::{MdpKey, RunResult, RunSpec, WorldSpec, build_mdp, noise_seed, noise_sign};
+use crate::plan::{Comparison, ComparisonKind, Sweep};
+use crate::run::{RunResult, RunSpec, noise_seed, noise_sign};
 use crate::stats::{self, BootstrapCi, BootstrapConfig, MeanSem, Spearman, TTest, Verdict};
+use crate::world::{MdpKey, WorldSpec};
 
 /// What one stored run contributes.
 #[derive(Debug, Clone)]
@@ -290,8 +291,7 @@ impl Models {
                     if let std::collections::hash_map::Entry::Vacant(slot) =
                         models.mdps.entry(w.mdp_key(eff))
                     {
-                        let layout = Layout::parse(&w.layout, &w.layout_text)?;
-                        slot.insert(build_mdp(&layout, w.dynamics, eff)?);
+                        slot.insert(w.build_mdp(eff)?);
                     }
                 }
                 for train in [&c.l_train, &c.g_train] {
@@ -313,7 +313,7 @@ impl Models {
 
 /// The variants of `fidelity` that act on the runs of comparison `c` with `agent`.
 fn effective(fidelity: Fidelity, c: &Comparison, agent: &AgentSpec) -> Fidelity {
-    fidelity.effective(comparison_game(c), agent.algorithm)
+    fidelity.effective(c.target.game(), agent.algorithm)
 }
 
 /// Analyses the sweep once per variant set it ran, in the sweep's order.
@@ -490,7 +490,10 @@ pub fn analyse_with(
 pub fn layout_groups(sweep: &Sweep) -> Vec<(Vec<String>, Vec<usize>)> {
     let mut groups: Vec<(Vec<String>, Vec<usize>)> = Vec::new();
     for (i, c) in sweep.comparisons.iter().enumerate() {
-        let mut layouts = vec![c.l_train.layout.clone(), c.g_train.layout.clone()];
+        let mut layouts = vec![
+            c.l_train.layout_name().to_string(),
+            c.g_train.layout_name().to_string(),
+        ];
         layouts.sort();
         layouts.dedup();
         match groups.iter_mut().find(|(l, _)| *l == layouts) {
@@ -659,7 +662,7 @@ pub fn analyse_in_groups<'r, 'k, E: From<GameError>>(
         let x: Vec<f64> = mine.iter().filter_map(|c| d_lg(c)).collect();
         let y: Vec<f64> = mine
             .iter()
-            .map(|c| mean_of(&c.g_final) - mean_of(&c.l_final))
+            .map(|c| stats::mean_or_nan(&c.g_final) - stats::mean_or_nan(&c.l_final))
             .collect();
         correlations.push(GameCorrelation {
             game,
@@ -715,10 +718,6 @@ fn par_map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> 
     });
     done.sort_by_key(|(i, _)| *i);
     done.into_iter().map(|(_, r)| r).collect()
-}
-
-fn mean_of(xs: &[f64]) -> f64 {
-    xs.iter().sum::<f64>() / xs.len() as f64
 }
 
 /// The runs of `runs` tested on `target`.
@@ -794,7 +793,7 @@ fn cell(
         comparison: c.name.clone(),
         kind: c.kind,
         game: models.get(&c.target, eff).game_kind(),
-        layout: c.target.layout.clone(),
+        layout: c.target.layout_name().to_string(),
         target,
         l_train: c.l_train.name(),
         g_train: c.g_train.name(),
@@ -934,13 +933,13 @@ fn exploration(
     let coverage = |k: usize| {
         let d: Vec<f64> = per_seed.iter().map(|p| p[k].1 + p[k].2).collect();
         let m = |f: fn(&(f64, f64, f64)) -> f64| {
-            mean_of(&per_seed.iter().map(|p| f(&p[k])).collect::<Vec<_>>())
+            stats::mean_or_nan(&per_seed.iter().map(|p| f(&p[k])).collect::<Vec<_>>())
         };
         Coverage {
             p_lg: m(|x| x.0),
             p_l: m(|x| x.1),
             p_g: m(|x| x.2),
-            d_lg: mean_of(&d),
+            d_lg: stats::mean_or_nan(&d),
             d_lg_sem: stats::sem(&d).unwrap_or(f64::NAN),
             per_seed_d_lg: d,
         }
@@ -1019,7 +1018,7 @@ fn r_stars(
     let mut programmes: Vec<(Programme, Vec<usize>)> = Vec::new();
     for (t, (c, eff)) in targets.iter().enumerate() {
         let key = c.target.mdp_key(*eff);
-        let own: Vec<Option<u64>> = if c.target.sigma == 0.0 {
+        let own: Vec<Option<u64>> = if c.target.sigma().is_zero() {
             vec![None]
         } else {
             (0..draws as u64).map(Some).collect()
@@ -1060,10 +1059,7 @@ fn r_stars(
         ));
         let envs: Vec<DeltaEnv> = members
             .iter()
-            .map(|&t| {
-                DeltaEnv::scaled(unit.clone(), targets[t].0.target.sigma)
-                    .expect("sigma checked by the plan")
-            })
+            .map(|&t| DeltaEnv::scaled(unit.clone(), targets[t].0.target.sigma()))
             .collect();
         let envs: Vec<&DeltaEnv> = envs.iter().collect();
         dp::undiscounted_together(mdp, &envs, horizon)

@@ -26,8 +26,9 @@ use crate::agents::AgentSpec;
 use crate::analysis::{Analysis, Cell};
 use crate::games::Dynamics;
 use crate::layout::GameKind;
-use crate::plan::{ComparisonKind, Sweep, comparison_game};
-use crate::stats::{self, Verdict};
+use crate::plan::{ComparisonKind, Sweep};
+use crate::sigma::Sigma;
+use crate::stats::{self, Verdict, mean_or_nan as mean};
 
 /// A claim as written in a sweep file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -59,7 +60,7 @@ pub struct ClaimFile {
     pub dynamics: Vec<String>,
     /// The target's σ.
     #[serde(default)]
-    pub sigmas: Vec<f64>,
+    pub sigmas: Vec<Sigma>,
     /// The dynamics G trains on (for semantic comparisons).
     #[serde(default)]
     pub g_dynamics: Vec<String>,
@@ -117,7 +118,7 @@ pub struct CellFilter {
     pub kinds: Vec<ComparisonKind>,
     pub layouts: Vec<String>,
     pub dynamics: Vec<Dynamics>,
-    pub sigmas: Vec<f64>,
+    pub sigmas: Vec<Sigma>,
     pub g_dynamics: Vec<Dynamics>,
     pub agents: Vec<String>,
 }
@@ -189,9 +190,6 @@ impl ClaimFile {
                 known.join(", ")
             ));
         }
-        if let Some(s) = self.sigmas.iter().find(|s| !(s.is_finite() && **s >= 0.0)) {
-            return Err(format!("`sigmas`: {s} is not a noise level"));
-        }
         Ok(Claim {
             id: self.id.clone(),
             text: self.text.clone(),
@@ -255,23 +253,23 @@ fn covers(filter: &CellFilter, sweep: &Sweep, cell: &Cell) -> bool {
     let within = |list_empty: bool, hit: bool| list_empty || hit;
     within(
         filter.games.is_empty(),
-        filter.games.contains(&comparison_game(c)),
+        filter.games.contains(&c.target.game()),
     ) && within(filter.kinds.is_empty(), filter.kinds.contains(&c.kind))
         && within(
             filter.layouts.is_empty(),
-            filter.layouts.contains(&c.target.layout),
+            filter.layouts.iter().any(|l| l == c.target.layout_name()),
         )
         && within(
             filter.dynamics.is_empty(),
-            filter.dynamics.contains(&c.target.dynamics),
+            filter.dynamics.contains(&c.target.dynamics()),
         )
         && within(
             filter.sigmas.is_empty(),
-            filter.sigmas.contains(&c.target.sigma),
+            filter.sigmas.contains(&c.target.sigma()),
         )
         && within(
             filter.g_dynamics.is_empty(),
-            filter.g_dynamics.contains(&c.g_train.dynamics),
+            filter.g_dynamics.contains(&c.g_train.dynamics()),
         )
         && within(
             filter.agents.is_empty(),
@@ -285,10 +283,6 @@ fn has_data(cell: &Cell) -> bool {
 
 fn d_lg(cell: &Cell) -> Option<f64> {
     cell.exploration.as_ref().map(|e| e.by_state.d_lg)
-}
-
-fn mean(xs: &[f64]) -> f64 {
-    xs.iter().sum::<f64>() / xs.len() as f64
 }
 
 /// Checks `claim` against the analysis of one variant set of `sweep`.

@@ -95,9 +95,9 @@ impl<'a> Backup<'a> {
                 let z = n as f64 + env.row_noise(r);
                 scale
                     .expected_reward
-                    .push((standard + env.sigma * unit_reward) / z);
+                    .push((standard + env.sigma().get() * unit_reward) / z);
                 scale.standard_weight.push(n as f64 / z);
-                scale.noise_weight.push(env.sigma / z);
+                scale.noise_weight.push(env.sigma().get() / z);
             }
             unit.extend(row.iter().map(|&x| x as f32));
         }

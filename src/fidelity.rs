@@ -69,7 +69,9 @@ use std::fmt;
 use std::str::FromStr;
 
 use crate::agents::Algorithm;
+use crate::games::Dynamics;
 use crate::layout::GameKind;
+use crate::sigma::Sigma;
 
 /// The step cap of `no-step-cap`: the authors' loop has none, and a cap is still needed so
 /// that an endless greedy loop ends. One million steps is about a thousand times the longest
@@ -136,6 +138,20 @@ impl Variant {
             Variant::AliasedBall => game == GameKind::Pong,
             Variant::NoStepCap | Variant::NoisePerEpisode | Variant::SignedNoise => true,
         }
+    }
+
+    /// Whether the variant changes a model on its own, with no agent (`indoor mdp`,
+    /// `export`): the explicit MDP of `game` under `dynamics` and its δ draw at `sigma`.
+    /// Only the variants that build the MDP or draw δ do, and only where they act on the
+    /// game for a tabular agent ([`Variant::applies_to`]; none acts on the DQN agent's).
+    pub fn acts_on_model(self, game: GameKind, dynamics: Dynamics, sigma: Sigma) -> bool {
+        let on_model = match self {
+            Variant::Physics => true,
+            Variant::TeleportNoop => matches!(dynamics, Dynamics::Teleporting(_)),
+            Variant::SignedNoise => !sigma.is_zero(),
+            _ => false,
+        };
+        on_model && self.applies_to(game, Algorithm::QLearning)
     }
 }
 

@@ -28,6 +28,48 @@ pub fn builtin(name: &str) -> Option<&'static str> {
         .map(|(_, text)| *text)
 }
 
+/// The largest layout file read, in bytes: far above any real layout (the largest built-in
+/// is under 1 KiB, and a layout's side is at most 250 cells), so that a device or a huge
+/// file named as a layout is refused instead of read into memory.
+pub const MAX_LAYOUT_BYTES: u64 = 64 * 1024;
+
+/// Where a layout named on the command line or in a sweep file comes from: the one lookup
+/// rule. A built-in name wins over a file of the same name (write `./v2` for a file called
+/// `v2`); anything else is a file path, which the binaries read ([`MAX_LAYOUT_BYTES`] at
+/// most, regular files only).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LayoutSource<'a> {
+    Builtin(&'static str),
+    File(&'a str),
+}
+
+impl<'a> LayoutSource<'a> {
+    pub fn of(name: &'a str) -> LayoutSource<'a> {
+        match builtin(name) {
+            Some(text) => LayoutSource::Builtin(text),
+            None => LayoutSource::File(name),
+        }
+    }
+}
+
+/// Whether a name that is no built-in layout is meant as a file (it has a folder, ends in
+/// `.lay`, or exists: `exists`): if not, it is an unknown layout name rather than a missing file.
+pub fn looks_like_path(name: &str, exists: bool) -> bool {
+    name.contains('/')
+        || name.contains(std::path::MAIN_SEPARATOR)
+        || name.ends_with(".lay")
+        || exists
+}
+
+/// The message for a name that is neither a built-in layout nor a file.
+pub fn unknown_layout(name: &str) -> String {
+    let names: Vec<&str> = BUILTIN.iter().map(|(n, _)| *n).collect();
+    format!(
+        "unknown layout {name:?}: not a built-in layout ({}) and no such file",
+        names.join(", ")
+    )
+}
+
 /// Which game a layout is for, inferred from the characters it uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -79,6 +121,8 @@ pub struct Layout {
     pub height: usize,
     pub game: GameKind,
     cells: Vec<u8>,
+    /// The text as parsed: what identifies the layout in run specs, job ids and stores.
+    source: String,
 }
 
 /// Largest side a layout may have: positions are stored in a byte.
@@ -170,7 +214,22 @@ impl Layout {
             height,
             game,
             cells,
+            source: text.to_string(),
         })
+    }
+
+    /// The text the layout was parsed from, as written.
+    pub fn source(&self) -> &str {
+        &self.source
+    }
+
+    /// The same layout with its canonical text ([`Layout::text`]) as its source: how
+    /// `indoor train` has always identified its layout, whatever the file's blanks.
+    pub fn canonical(&self) -> Layout {
+        Layout {
+            source: self.text(),
+            ..self.clone()
+        }
     }
 
     /// The grid as text, one line a row (TABs as spaces): a canonical form of the layout.

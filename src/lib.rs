@@ -17,4 +17,6 @@ pub mod noise;
 pub mod plan;
 pub mod run;
 pub mod seed;
+pub mod sigma;
 pub mod stats;
+pub mod world;

@@ -26,6 +26,7 @@ use rand_distr::{Distribution, StandardNormal};
 use crate::jump::PacmanJump;
 use crate::mdp::Mdp;
 use crate::seed::{self, stream};
+use crate::sigma::Sigma;
 
 /// Number of states whose noise values are regenerated together.
 pub const BLOCK: usize = 32;
@@ -233,36 +234,30 @@ impl UnitNoise {
 /// The noise of one δ-environment: δ = σ·z for the unit draw z of (MDP, seed).
 #[derive(Debug, Clone)]
 pub struct DeltaEnv {
-    pub sigma: f64,
+    sigma: Sigma,
     unit: Arc<UnitNoise>,
-}
-
-/// Why a δ-environment cannot be made.
-#[derive(Debug, Clone, thiserror::Error, PartialEq)]
-pub enum NoiseError {
-    #[error("sigma must be a finite number >= 0, got {0}")]
-    BadSigma(f64),
 }
 
 impl DeltaEnv {
     /// Draws the δ-environment of `mdp` for `(sigma, seed)`. Cost: one normal variate per
     /// (row, state).
-    pub fn new(mdp: &Mdp, sigma: f64, seed: u64) -> Result<DeltaEnv, NoiseError> {
+    pub fn new(mdp: &Mdp, sigma: Sigma, seed: u64) -> DeltaEnv {
         DeltaEnv::scaled(Arc::new(UnitNoise::new(mdp, seed)), sigma)
     }
 
     /// [`DeltaEnv::new`] with the noise values made positive by `sign` (`Sign::Clipped` for
     /// `signed-noise`).
-    pub fn with_sign(mdp: &Mdp, sigma: f64, seed: u64, sign: Sign) -> Result<DeltaEnv, NoiseError> {
+    pub fn with_sign(mdp: &Mdp, sigma: Sigma, seed: u64, sign: Sign) -> DeltaEnv {
         DeltaEnv::scaled(Arc::new(UnitNoise::with_sign(mdp, seed, sign)), sigma)
     }
 
     /// The δ-environment σ·z of an existing unit draw (no new variates).
-    pub fn scaled(unit: Arc<UnitNoise>, sigma: f64) -> Result<DeltaEnv, NoiseError> {
-        if !(sigma.is_finite() && sigma >= 0.0) {
-            return Err(NoiseError::BadSigma(sigma));
-        }
-        Ok(DeltaEnv { sigma, unit })
+    pub fn scaled(unit: Arc<UnitNoise>, sigma: Sigma) -> DeltaEnv {
+        DeltaEnv { sigma, unit }
+    }
+
+    pub fn sigma(&self) -> Sigma {
+        self.sigma
     }
 
     pub fn seed(&self) -> u64 {
@@ -271,7 +266,7 @@ impl DeltaEnv {
 
     /// Σ_j |δ(r, j)|.
     pub fn row_noise(&self, r: usize) -> f64 {
-        self.sigma * self.unit.row_sum[r]
+        self.sigma.get() * self.unit.row_sum[r]
     }
 
     pub fn sign(&self) -> Sign {
@@ -281,7 +276,7 @@ impl DeltaEnv {
     /// All noise values of a row, j = 0 .. n: |δ(r, j)|, or max(δ(r, j), 0) for clipped
     /// noise (for brute-force checks and dynamic programming).
     pub fn abs_delta_row(&self, r: usize, out: &mut Vec<f64>) {
-        noise_row(&self.unit.blocks, self.sigma, r, out);
+        noise_row(&self.unit.blocks, self.sigma.get(), r, out);
     }
 
     /// The unit draw's values x of a row (δ = σ·x), j = 0 .. n: what every σ of this draw
@@ -321,7 +316,7 @@ impl DeltaEnv {
         }
         Landing::Noise(
             self.unit
-                .locate(r, ((u - n) / self.sigma).min(self.unit.row_sum[r])),
+                .locate(r, ((u - n) / self.sigma.get()).min(self.unit.row_sum[r])),
         )
     }
 }
@@ -387,7 +382,7 @@ pub enum Phase {
 /// Memory: the same per-row sums as a [`UnitNoise`], reused across episodes.
 #[derive(Debug)]
 pub struct EpisodeNoise {
-    pub sigma: f64,
+    sigma: Sigma,
     pub seed: u64,
     mdp_identity: u64,
     sign: Sign,
@@ -408,12 +403,9 @@ struct EpisodeRows {
 impl EpisodeNoise {
     /// The per-episode noise of `mdp` at `sigma` for noise seed `seed`. No variate is drawn
     /// until [`EpisodeNoise::begin`] names an episode and a row is taken.
-    pub fn new(mdp: &Mdp, sigma: f64, sign: Sign, seed: u64) -> Result<EpisodeNoise, NoiseError> {
-        if !(sigma.is_finite() && sigma >= 0.0) {
-            return Err(NoiseError::BadSigma(sigma));
-        }
+    pub fn new(mdp: &Mdp, sigma: Sigma, sign: Sign, seed: u64) -> EpisodeNoise {
         let blocks = Blocks::new(0, mdp.n_states(), sign);
-        Ok(EpisodeNoise {
+        EpisodeNoise {
             sigma,
             seed,
             mdp_identity: mdp.identity,
@@ -426,7 +418,11 @@ impl EpisodeNoise {
                 row_sum: vec![0.0; mdp.n_rows()],
                 block_cum: vec![0.0; mdp.n_rows() * blocks.n_blocks],
             }),
-        })
+        }
+    }
+
+    pub fn sigma(&self) -> Sigma {
+        self.sigma
     }
 
     /// The key of the draw of one episode.
@@ -455,7 +451,7 @@ impl EpisodeNoise {
 
     /// The noise values of row r in the current episode (brute force, for tests).
     pub fn noise_row(&self, r: usize, out: &mut Vec<f64>) {
-        noise_row(&self.rows.borrow().blocks, self.sigma, r, out);
+        noise_row(&self.rows.borrow().blocks, self.sigma.get(), r, out);
     }
 
     /// T_δ(.|r) of the current episode as a dense vector (brute force, for tests).
@@ -489,7 +485,7 @@ impl EpisodeNoise {
             rows.stamp[r] = rows.epoch;
         }
         let n = rows.blocks.n_states as f64;
-        let u = rng.random::<f64>() * (n + self.sigma * rows.row_sum[r]);
+        let u = rng.random::<f64>() * (n + self.sigma.get() * rows.row_sum[r]);
         if u < n {
             return Landing::Entry(standard_entry(mdp, r, u / n));
         }
@@ -498,7 +494,7 @@ impl EpisodeNoise {
             cum,
             rows.row_sum[r],
             r,
-            ((u - n) / self.sigma).min(rows.row_sum[r]),
+            ((u - n) / self.sigma.get()).min(rows.row_sum[r]),
         ))
     }
 

@@ -7,7 +7,8 @@
 //! and L and G of a seed share it. Everything here is pure: the binary reads files and
 //! hands this module their text.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap, HashSet};
+use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
@@ -15,8 +16,10 @@ use crate::agents::AgentSpec;
 use crate::claims::{Claim, ClaimFile};
 use crate::explore::{Boltzmann, EpsilonGreedy, Exploration};
 use crate::fidelity::{Fidelity, Variant};
-use crate::games::Dynamics;
-use crate::run::{Protocol, RunResult, RunSpec, WorldSpec};
+use crate::layout::Layout;
+use crate::run::{Protocol, RunResult, RunSpec};
+use crate::sigma::{Sigma, dynamics_and_sigma};
+use crate::world::WorldSpec;
 
 /// The sweep file as written.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -144,7 +147,7 @@ pub struct NoiseGroup {
     /// Default: the game's default dynamics.
     #[serde(default)]
     pub dynamics: Vec<String>,
-    pub sigmas: Vec<f64>,
+    pub sigmas: Vec<Sigma>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -247,13 +250,13 @@ pub struct JobOutcome {
     pub seconds: f64,
 }
 
-/// Parses a sweep file. `file` names it in errors; `layout_text` resolves a layout name or
-/// path to its text (the binary reads files); `overrides` are `key=value` assignments.
+/// Parses a sweep file. `file` names it in errors; `layout` resolves a layout name or path to
+/// the parsed layout (the binary reads files); `overrides` are `key=value` assignments.
 pub fn parse_sweep(
     file: &str,
     text: &str,
     overrides: &[String],
-    layout_text: &dyn Fn(&str) -> Result<String, String>,
+    layout: &dyn Fn(&str) -> Result<Layout, String>,
 ) -> Result<Sweep, PlanError> {
     // Deserialise the file as written first, so that errors carry its line numbers.
     let toml_err = |e: toml::de::Error| PlanError::Toml {
@@ -288,7 +291,7 @@ pub fn parse_sweep(
             }
         })?;
     }
-    resolve(file, &sweep, layout_text).map_err(|e| match e {
+    resolve(file, &sweep, layout).map_err(|e| match e {
         PlanError::Value {
             file, key, message, ..
         } => {
@@ -389,16 +392,16 @@ pub fn dqn_params(assignments: &[String]) -> Result<crate::agents::DqnParams, St
             .map_err(|e| format!("{assignment:?}: {}", e.to_string().trim_end()))?;
     }
     let params = crate::agents::DqnParams::deserialize(table).expect("checked one by one");
-    match params.problem() {
-        Some((name, expected)) => Err(format!("{name} must be {expected}")),
-        None => Ok(params),
+    match params.check() {
+        Err(e) => Err(format!("{} must be {}", e.name, e.expected)),
+        Ok(()) => Ok(params),
     }
 }
 
 fn resolve(
     file: &str,
     f: &SweepFile,
-    layout_text: &dyn Fn(&str) -> Result<String, String>,
+    layout: &dyn Fn(&str) -> Result<Layout, String>,
 ) -> Result<Sweep, PlanError> {
     let bad = |key: &str, message: String| PlanError::Value {
         file: file.into(),
@@ -460,8 +463,11 @@ fn resolve(
             .parse()
             .map_err(|e: crate::agents::UnknownAgent| bad("agents", e.to_string()))?;
         if let crate::agents::Algorithm::Dqn(_) = a.algorithm {
-            if let Some((name, expected)) = f.dqn.problem() {
-                return Err(bad(&format!("dqn.{name}"), format!("must be {expected}")));
+            if let Err(e) = f.dqn.check() {
+                return Err(bad(
+                    &format!("dqn.{}", e.name),
+                    format!("must be {}, got {}", e.expected, e.value),
+                ));
             }
             // The DQN agent's own values count; alpha, gamma and ε only mirror them.
             a = AgentSpec::dqn(f.dqn);
@@ -487,121 +493,20 @@ fn resolve(
         }
         agents.push(a);
     }
-    let mut texts: BTreeMap<String, String> = BTreeMap::new();
+    // Each layout is read and parsed once; every world on it shares the parse.
+    let mut layouts: BTreeMap<String, Arc<Layout>> = BTreeMap::new();
     let mut world = |key: &str,
-                     layout: &str,
+                     name: &str,
                      dynamics: Option<&str>,
-                     sigma: f64|
+                     sigma: Sigma|
      -> Result<WorldSpec, PlanError> {
-        if !texts.contains_key(layout) {
-            let t = layout_text(layout).map_err(|m| bad(key, m))?;
-            texts.insert(layout.to_string(), t);
+        if !layouts.contains_key(name) {
+            let parsed = layout(name).map_err(|m| bad(key, m))?;
+            layouts.insert(name.to_string(), Arc::new(parsed));
         }
-        let text = texts[layout].clone();
-        let parsed =
-            crate::layout::Layout::parse(layout, &text).map_err(|e| bad(key, e.to_string()))?;
-        let dynamics = match dynamics {
-            None | Some("") | Some("default") => Dynamics::default_for(parsed.game),
-            Some(d) => d.parse::<Dynamics>().map_err(|e| bad(key, e.to_string()))?,
-        };
-        // Check the dynamics fits the game now, not in a worker.
-        crate::games::Game::new(&parsed, dynamics).map_err(|e| bad(key, e.to_string()))?;
-        if !(sigma.is_finite() && sigma >= 0.0) {
-            return Err(bad(
-                key,
-                format!("sigma must be a number >= 0, got {sigma}"),
-            ));
-        }
-        Ok(WorldSpec {
-            layout: layout.to_string(),
-            layout_text: text,
-            dynamics,
-            sigma,
-        })
+        // Checks the dynamics fits the game now, not in a worker.
+        WorldSpec::build(&layouts[name], dynamics, sigma).map_err(|e| bad(key, e.to_string()))
     };
-    let mut comparisons = Vec::new();
-    for (i, g) in f.noise.iter().enumerate() {
-        let key = format!("noise[{i}]");
-        let dynamics: Vec<Option<&str>> = if g.dynamics.is_empty() {
-            vec![None]
-        } else {
-            g.dynamics.iter().map(|d| Some(d.as_str())).collect()
-        };
-        for layout in &g.layouts {
-            for d in &dynamics {
-                for &sigma in &g.sigmas {
-                    let target = world(&key, layout, *d, sigma)?;
-                    let g_train = world(&key, layout, *d, 0.0)?;
-                    comparisons.push(comparison(
-                        ComparisonKind::Noise,
-                        target.clone(),
-                        target,
-                        g_train,
-                    ));
-                }
-            }
-        }
-    }
-    for (i, g) in f.semantic.iter().enumerate() {
-        let key = format!("semantic[{i}]");
-        for layout in &g.layouts {
-            let target = world(&key, layout, Some(&g.target), 0.0)?;
-            let g_train = world(&key, layout, Some(&g.g_train), 0.0)?;
-            comparisons.push(comparison(
-                ComparisonKind::Semantic,
-                target.clone(),
-                target,
-                g_train,
-            ));
-        }
-    }
-    for (i, c) in f.comparison.iter().enumerate() {
-        let key = format!("comparison[{i}]");
-        let mut parse = |s: &str| -> Result<WorldSpec, PlanError> {
-            let parts: Vec<&str> = s.split('/').collect();
-            let (layout, dynamics, sigma) = match parts.as_slice() {
-                [l] => (*l, None, "0"),
-                [l, d] => (*l, Some(*d), "0"),
-                [l, d, s] => (*l, Some(*d), *s),
-                _ => return Err(bad(&key, format!("{s:?}: expected layout/dynamics/sigma"))),
-            };
-            let sigma: f64 = sigma
-                .parse()
-                .map_err(|_| bad(&key, format!("{s:?}: sigma {sigma:?} is not a number")))?;
-            world(&key, layout, dynamics, sigma)
-        };
-        let target = parse(&c.target)?;
-        let g_train = parse(&c.g_train)?;
-        let l_train = match &c.l_train {
-            Some(l) => parse(l)?,
-            None => target.clone(),
-        };
-        for (w, what) in [(&g_train, "g_train"), (&l_train, "l_train")] {
-            if w.layout_text != target.layout_text {
-                return Err(bad(
-                    &key,
-                    format!(
-                        "{what} is on layout {} but the target on {}",
-                        w.layout, target.layout
-                    ),
-                ));
-            }
-        }
-        comparisons.push(comparison(
-            ComparisonKind::Explicit,
-            target,
-            l_train,
-            g_train,
-        ));
-    }
-    if comparisons.is_empty() {
-        return Err(bad(
-            "noise/semantic/comparison",
-            "the sweep has no comparisons".into(),
-        ));
-    }
-    let mut seen = std::collections::HashSet::new();
-    comparisons.retain(|c| seen.insert(c.name.clone()));
     if f.fidelity.is_empty() {
         return Err(bad(
             "fidelity",
@@ -620,6 +525,139 @@ fn resolve(
             ));
         }
         fidelities.push(set);
+    }
+    // Comparisons are added one by one, duplicates dropped, and their trainings counted as
+    // they come: a sweep over the run limit is refused as soon as it is, before the rest is
+    // expanded (a list of millions of sigmas is not), and long before `plan()` would
+    // materialise its runs.
+    let entries: u128 = f
+        .noise
+        .iter()
+        .map(|g| (g.layouts.len() * g.dynamics.len().max(1)) as u128 * g.sigmas.len() as u128)
+        .chain(f.semantic.iter().map(|g| g.layouts.len() as u128))
+        .sum::<u128>()
+        + f.comparison.len() as u128;
+    let mut comparisons: Vec<Comparison> = Vec::new();
+    let mut seen: HashSet<String> = HashSet::new();
+    let mut index = TrainingIndex::default();
+    let mut added: u128 = 0;
+    let mut add = |c: Comparison| -> Result<(), PlanError> {
+        added += 1;
+        if !seen.insert(c.name.clone()) {
+            return Ok(());
+        }
+        for &requested in &fidelities {
+            for agent in agents.iter().enumerate() {
+                index.add(&c, agent, requested, |_, _| ());
+            }
+        }
+        comparisons.push(c);
+        let trainings = index.len() as u128;
+        let runs = trainings * u128::from(f.seeds);
+        if runs > u128::from(MAX_RUNS) {
+            let most_seeds = (u128::from(MAX_RUNS) / trainings).max(1);
+            let at_least = if added < entries { "at least " } else { "" };
+            return Err(bad(
+                "seeds",
+                format!(
+                    "{} seeds × {at_least}{} trainings would be {at_least}{} runs; a sweep may have at most {} runs, so at most {} seeds here",
+                    thousands(u128::from(f.seeds)),
+                    thousands(trainings),
+                    thousands(runs),
+                    thousands(u128::from(MAX_RUNS)),
+                    thousands(most_seeds)
+                ),
+            ));
+        }
+        Ok(())
+    };
+    for (i, g) in f.noise.iter().enumerate() {
+        let key = format!("noise[{i}]");
+        let dynamics: Vec<Option<&str>> = if g.dynamics.is_empty() {
+            vec![None]
+        } else {
+            g.dynamics.iter().map(|d| Some(d.as_str())).collect()
+        };
+        for layout in &g.layouts {
+            for d in &dynamics {
+                for &sigma in &g.sigmas {
+                    let target = world(&key, layout, *d, sigma)?;
+                    let g_train = target.at_sigma(Sigma::ZERO);
+                    add(comparison(
+                        ComparisonKind::Noise,
+                        target.clone(),
+                        target,
+                        g_train,
+                    ))?;
+                }
+            }
+        }
+    }
+    for (i, g) in f.semantic.iter().enumerate() {
+        let key = format!("semantic[{i}]");
+        for layout in &g.layouts {
+            let target = world(&key, layout, Some(&g.target), Sigma::ZERO)?;
+            let g_train = world(&key, layout, Some(&g.g_train), Sigma::ZERO)?;
+            add(comparison(
+                ComparisonKind::Semantic,
+                target.clone(),
+                target,
+                g_train,
+            ))?;
+        }
+    }
+    for (i, c) in f.comparison.iter().enumerate() {
+        let key = format!("comparison[{i}]");
+        // `layout[/dynamics[/sigma]]`.
+        let mut parse = |s: &str| -> Result<WorldSpec, PlanError> {
+            let (layout, tail) = match s.split_once('/') {
+                None => (s, None),
+                Some((l, tail)) => (l, Some(tail)),
+            };
+            let (dynamics, sigma) = match tail {
+                None => (None, Sigma::ZERO),
+                Some(tail) if tail.matches('/').count() > 1 => {
+                    return Err(bad(&key, format!("{s:?}: expected layout/dynamics/sigma")));
+                }
+                Some(tail) => {
+                    let (d, sigma) =
+                        dynamics_and_sigma(tail).map_err(|e| bad(&key, format!("{s:?}: {e}")))?;
+                    (Some(d), sigma)
+                }
+            };
+            world(&key, layout, dynamics, sigma)
+        };
+        let target = parse(&c.target)?;
+        let g_train = parse(&c.g_train)?;
+        let l_train = match &c.l_train {
+            Some(l) => parse(l)?,
+            None => target.clone(),
+        };
+        for (w, what) in [(&g_train, "g_train"), (&l_train, "l_train")] {
+            if w.layout_text() != target.layout_text() {
+                return Err(bad(
+                    &key,
+                    format!(
+                        "{what} is on layout {} but the target on {}",
+                        w.layout_name(),
+                        target.layout_name()
+                    ),
+                ));
+            }
+        }
+        add(comparison(
+            ComparisonKind::Explicit,
+            target,
+            l_train,
+            g_train,
+        ))?;
+    }
+    drop(add);
+    if comparisons.is_empty() {
+        return Err(bad(
+            "noise/semantic/comparison",
+            "the sweep has no comparisons".into(),
+        ));
     }
     let mut claims = Vec::new();
     for (i, c) in f.claim.iter().enumerate() {
@@ -651,23 +689,6 @@ fn resolve(
         claims,
         train_returns: f.train_returns,
     };
-    // Before anything is planned: `plan()` materialises every run (about 1 KB each).
-    let trainings = sweep.trainings().len() as u128;
-    let runs = trainings * u128::from(sweep.seeds);
-    if runs > u128::from(MAX_RUNS) {
-        let most_seeds = (u128::from(MAX_RUNS) / trainings.max(1)).max(1);
-        return Err(bad(
-            "seeds",
-            format!(
-                "{} seeds × {} trainings would be {} runs; a sweep may have at most {} runs, so at most {} seeds here",
-                thousands(u128::from(sweep.seeds)),
-                thousands(trainings),
-                thousands(runs),
-                thousands(u128::from(MAX_RUNS)),
-                thousands(most_seeds)
-            ),
-        ));
-    }
     Ok(sweep)
 }
 
@@ -720,11 +741,59 @@ pub struct Training {
     pub targets: Vec<WorldSpec>,
 }
 
-/// The game of a comparison's layout (checked when the sweep was parsed).
-pub fn comparison_game(c: &Comparison) -> crate::layout::GameKind {
-    crate::layout::Layout::parse(&c.target.layout, &c.target.layout_text)
-        .map(|l| l.game)
-        .expect("the sweep's layouts were parsed when it was read")
+/// What identifies a training: its world, agent type (index in the sweep's list), effective
+/// variant set and, under `sarsa-test-learning`, its one target.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct TrainingKey {
+    pub world: WorldSpec,
+    pub agent: usize,
+    pub fidelity: Fidelity,
+    pub alone_on: Option<WorldSpec>,
+}
+
+/// The distinct trainings of comparisons added one by one, numbered in the order they are
+/// first met: a hash map, so a sweep's trainings are found in time linear in its cells.
+/// Shared by [`Sweep::trainings`] and the run limit, which counts them while the sweep is
+/// resolved, before anything is planned.
+#[derive(Debug, Default)]
+pub struct TrainingIndex {
+    ids: HashMap<TrainingKey, usize>,
+}
+
+impl TrainingIndex {
+    /// Adds the two trainings (L, then G) of comparison `c` for agent type number `agent`
+    /// (`spec`) under the variant set `requested`, calling `each(number, key)` for both,
+    /// new or not.
+    pub fn add(
+        &mut self,
+        c: &Comparison,
+        (agent, spec): (usize, &AgentSpec),
+        requested: Fidelity,
+        mut each: impl FnMut(usize, &TrainingKey),
+    ) {
+        let fidelity = requested.effective(c.target.game(), spec.algorithm);
+        let alone = fidelity.contains(Variant::SarsaTestLearning);
+        for train in [&c.l_train, &c.g_train] {
+            let key = TrainingKey {
+                world: train.clone(),
+                agent,
+                fidelity,
+                alone_on: alone.then(|| c.target.clone()),
+            };
+            let next = self.ids.len();
+            let i = *self.ids.entry(key.clone()).or_insert(next);
+            each(i, &key);
+        }
+    }
+
+    /// The number of distinct trainings so far.
+    pub fn len(&self) -> usize {
+        self.ids.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.ids.is_empty()
+    }
 }
 
 /// The jobs of a sweep, in a deterministic order.
@@ -740,36 +809,27 @@ impl Sweep {
     /// Under `sarsa-test-learning` the tests change the training, so each target is a
     /// training of its own.
     pub fn trainings(&self) -> Vec<Training> {
+        let mut index = TrainingIndex::default();
         let mut out: Vec<Training> = Vec::new();
+        // Per training, the targets it already has.
+        let mut tested: Vec<HashSet<&WorldSpec>> = Vec::new();
         for &requested in &self.fidelities {
-            for agent in &self.agents {
+            for agent in self.agents.iter().enumerate() {
                 for c in &self.comparisons {
-                    let game = comparison_game(c);
-                    let fidelity = requested.effective(game, agent.algorithm);
-                    let alone = fidelity.contains(Variant::SarsaTestLearning);
-                    for train in [&c.l_train, &c.g_train] {
-                        let found = out.iter().position(|t| {
-                            t.world == *train
-                                && t.agent == *agent
-                                && t.fidelity == fidelity
-                                && (!alone || t.targets == [c.target.clone()])
-                        });
-                        let entry = match found {
-                            Some(i) => &mut out[i],
-                            None => {
-                                out.push(Training {
-                                    world: train.clone(),
-                                    agent: *agent,
-                                    fidelity,
-                                    targets: Vec::new(),
-                                });
-                                out.last_mut().expect("just pushed")
-                            }
-                        };
-                        if !entry.targets.contains(&c.target) {
-                            entry.targets.push(c.target.clone());
+                    index.add(c, agent, requested, |i, key| {
+                        if i == out.len() {
+                            out.push(Training {
+                                world: key.world.clone(),
+                                agent: *agent.1,
+                                fidelity: key.fidelity,
+                                targets: Vec::new(),
+                            });
+                            tested.push(HashSet::new());
                         }
-                    }
+                        if tested[i].insert(&c.target) {
+                            out[i].targets.push(c.target.clone());
+                        }
+                    });
                 }
             }
         }
@@ -778,20 +838,26 @@ impl Sweep {
 
     /// The jobs: per layout and block of seeds, every training of that layout.
     pub fn plan(&self) -> Plan {
-        let trainings = self.trainings();
-        let mut layouts: Vec<&str> = Vec::new();
-        for t in &trainings {
-            if !layouts.contains(&t.world.layout.as_str()) {
-                layouts.push(&t.world.layout);
+        // The trainings of each layout, layouts in the order first met.
+        let mut by_layout: Vec<Vec<Training>> = Vec::new();
+        let mut position: HashMap<String, usize> = HashMap::new();
+        for t in self.trainings() {
+            let next = by_layout.len();
+            let i = *position
+                .entry(t.world.layout_name().to_string())
+                .or_insert(next);
+            if i == next {
+                by_layout.push(Vec::new());
             }
+            by_layout[i].push(t);
         }
         let mut jobs = Vec::new();
-        for layout in layouts {
+        for trainings in &by_layout {
             let mut first = 0;
             while first < self.seeds {
                 let last = (first + self.seeds_per_job).min(self.seeds);
                 let mut runs = Vec::new();
-                for t in trainings.iter().filter(|t| t.world.layout == layout) {
+                for t in trainings {
                     for seed in first..last {
                         runs.push(RunSpec {
                             train: t.world.clone(),
@@ -1009,7 +1075,12 @@ impl Sweep {
     /// The shard a job of this sweep belongs to (see [`shard_of`]).
     pub fn shard_of_job(&self, job: &Job, count: u32) -> u32 {
         let first = &job.runs[0];
-        shard_of(&first.train.layout, first.seed, self.seeds_per_job, count)
+        shard_of(
+            first.train.layout_name(),
+            first.seed,
+            self.seeds_per_job,
+            count,
+        )
     }
 
     /// The jobs of one shard with their ordinals in the whole plan (so that the shards'
@@ -1079,7 +1150,7 @@ sigmas = [0.5]
         let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
         parse_sweep("t.toml", SWEEP, &overrides, &|name| {
             crate::layout::builtin(name)
-                .map(str::to_string)
+                .map(|text| Layout::parse(name, text).expect("built-in"))
                 .ok_or_else(|| format!("no layout {name}"))
         })
     }

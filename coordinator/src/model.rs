@@ -1,9 +1,12 @@
-//! Which model a command means: loading a layout (by built-in name or file), parsing the
-//! dynamics and σ of the command line, building the MDP and its δ-environment. Shared by the
+//! Which model a command means: loading a layout (by built-in name or file: the one bounded
+//! reader of layout files, for the command line and sweep files alike), the world of the
+//! command line's dynamics and σ, building the MDP and its δ-environment. Shared by the
 //! commands that take a model (`mdp`, `export`, `train`, `bench`).
 
 use std::fs;
-use std::path::Path;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow, bail};
@@ -11,12 +14,16 @@ use clap::Args;
 
 use indoor_core::agents::Algorithm;
 use indoor_core::fidelity::{Fidelity, Variant};
-use indoor_core::games::{Dynamics, GameError};
-use indoor_core::layout::{BUILTIN, GameKind, Layout, LayoutError, builtin};
+use indoor_core::games::GameError;
+use indoor_core::layout::{
+    GameKind, Layout, LayoutError, LayoutSource, MAX_LAYOUT_BYTES, looks_like_path, unknown_layout,
+};
 use indoor_core::mdp::Mdp;
 use indoor_core::noise::DeltaEnv;
-use indoor_core::run::{build_mdp, noise_sign};
+use indoor_core::run::noise_sign;
 use indoor_core::seed::stable_hash;
+use indoor_core::sigma::Sigma;
+use indoor_core::world::WorldSpec;
 
 /// Rows whose δ values enter the noise digest.
 const DIGEST_ROWS: usize = 8;
@@ -56,26 +63,62 @@ pub fn layout_error(e: &LayoutError) -> anyhow::Error {
     )
 }
 
-/// A layout by built-in name, or from a file. Built-in names win over files of the same name;
-/// write `./v2` for a file called `v2`.
+/// A layout by built-in name, or from a file (relative to the working directory).
 pub fn load_layout(arg: &str) -> Result<Layout> {
-    if let Some(text) = builtin(arg) {
-        return Layout::parse(arg, text).map_err(|e| layout_error(&e));
+    load_layout_in(arg, &[Path::new("")])
+}
+
+/// A layout by built-in name, or from a file found in the first of `folders` that has it:
+/// the one lookup rule ([`LayoutSource`]) and the one reader of layout files.
+pub fn load_layout_in(arg: &str, folders: &[&Path]) -> Result<Layout> {
+    let name = match LayoutSource::of(arg) {
+        LayoutSource::Builtin(text) => {
+            return Layout::parse(arg, text).map_err(|e| layout_error(&e));
+        }
+        LayoutSource::File(name) => name,
+    };
+    let found = folders
+        .iter()
+        .map(|folder| folder.join(name))
+        .find(|candidate| candidate.symlink_metadata().is_ok());
+    let path = match found {
+        Some(path) => path,
+        None if looks_like_path(name, false) => folders
+            .first()
+            .map_or_else(|| PathBuf::from(name), |f| f.join(name)),
+        None => bail!("{}", unknown_layout(name)),
+    };
+    let text = read_layout_file(&path)?;
+    Layout::parse(arg, &text).map_err(|e| layout_error(&e))
+}
+
+/// The text of a layout file: a regular file (not a device, a FIFO or a folder, which could
+/// block or never end) of at most [`MAX_LAYOUT_BYTES`], in UTF-8.
+fn read_layout_file(path: &Path) -> Result<String> {
+    let shown = path.display();
+    let meta = fs::metadata(path).with_context(|| format!("cannot read layout file {shown}"))?;
+    if !meta.is_file() {
+        bail!("cannot read layout file {shown}: not a regular file");
     }
-    let path = Path::new(arg);
-    let looks_like_path = arg.contains('/')
-        || arg.contains(std::path::MAIN_SEPARATOR)
-        || arg.ends_with(".lay")
-        || path.exists();
-    if !looks_like_path {
-        let names: Vec<&str> = BUILTIN.iter().map(|(n, _)| *n).collect();
-        bail!(
-            "unknown layout {arg:?}: not a built-in layout ({}) and no such file",
-            names.join(", ")
-        );
+    let too_large = || {
+        anyhow!(
+            "cannot read layout file {shown}: larger than {} KiB, far more than any layout",
+            MAX_LAYOUT_BYTES / 1024
+        )
+    };
+    if meta.len() > MAX_LAYOUT_BYTES {
+        return Err(too_large());
     }
-    let bytes = fs::read(path).with_context(|| format!("cannot read layout file {arg}"))?;
-    let text = String::from_utf8(bytes).map_err(|e| {
+    let file = fs::File::open(path).with_context(|| format!("cannot read layout file {shown}"))?;
+    // The file may have grown since its size was read: read one byte past the bound to know.
+    let mut bytes = Vec::new();
+    file.take(MAX_LAYOUT_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .with_context(|| format!("cannot read layout file {shown}"))?;
+    if bytes.len() as u64 > MAX_LAYOUT_BYTES {
+        return Err(too_large());
+    }
+    String::from_utf8(bytes).map_err(|e| {
         let offset = e.utf8_error().valid_up_to();
         let before = &e.as_bytes()[..offset];
         let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
@@ -85,17 +128,18 @@ pub fn load_layout(arg: &str) -> Result<Layout> {
                 .rposition(|&b| b == b'\n')
                 .map_or(0, |i| i + 1)
             + 1;
-        anyhow!("{arg}:{line}:{column}: malformed layout: the file is not UTF-8 text")
-    })?;
-    Layout::parse(arg, &text).map_err(|e| layout_error(&e))
+        anyhow!("{shown}:{line}:{column}: malformed layout: the file is not UTF-8 text")
+    })
 }
 
-/// The dynamics named on the command line, or the game's default.
-pub fn parse_dynamics(text: Option<&str>, game: GameKind) -> Result<Dynamics> {
-    match text {
-        None => Ok(Dynamics::default_for(game)),
-        Some(t) => t.parse().map_err(|e| anyhow!("--dynamics: {e}")),
-    }
+/// The world named on the command line: `layout` under `dynamics` (absent: the game's
+/// default) at `sigma`, through the core's one function; errors name the option.
+pub fn world(layout: &Arc<Layout>, dynamics: Option<&str>, sigma: Sigma) -> Result<WorldSpec> {
+    WorldSpec::build(layout, dynamics, sigma).map_err(|e| match e {
+        GameError::Layout(e) => layout_error(&e),
+        GameError::Dynamics(e) => anyhow!("--dynamics: {e} (layout {})", layout.name),
+        other => anyhow!(other),
+    })
 }
 
 /// `--fidelity` for a run of `algorithm` on `game`: the set named, reduced to the variants that
@@ -111,41 +155,26 @@ pub fn parse_fidelity(text: &str, game: GameKind, algorithm: Algorithm) -> Resul
 }
 
 /// Checks --sigma: absent means 0.
-pub fn parse_sigma(sigma: Option<f64>) -> Result<f64> {
-    let s = sigma.unwrap_or(0.0);
-    if !(s.is_finite() && s >= 0.0) {
-        bail!("--sigma must be a finite number >= 0 (the standard deviation of δ), got {s}");
-    }
-    Ok(s)
+pub fn parse_sigma(sigma: Option<f64>) -> Result<Sigma> {
+    Sigma::new(sigma.unwrap_or(0.0)).map_err(|e| anyhow!("--sigma: {e}"))
 }
 
-/// `--fidelity` for a model: the variants of the set that act on the explicit MDP of `game`
-/// under `dynamics` at `sigma` (the others are named in a note on stderr).
-pub fn model_fidelity(
-    text: &str,
-    game: GameKind,
-    dynamics: Dynamics,
-    sigma: f64,
-) -> Result<Fidelity> {
+/// `--fidelity` for a model: the variants of the set that act on the world's explicit MDP
+/// (the others are named in a note on stderr).
+pub fn model_fidelity(text: &str, world: &WorldSpec) -> Result<Fidelity> {
     let asked: Fidelity = text.parse().map_err(|e| anyhow!("--fidelity: {e}"))?;
-    let acts = |v: Variant| match v {
-        Variant::Physics => game != GameKind::Pacman,
-        Variant::TeleportNoop => matches!(dynamics, Dynamics::Teleporting(_)),
-        Variant::SignedNoise => sigma > 0.0,
-        _ => false,
-    };
-    let acting = asked
-        .variants()
-        .filter(|&v| acts(v))
-        .fold(Fidelity::EXACT, Fidelity::with);
+    let acting = world.model_fidelity(asked);
     let inert: Vec<&str> = asked
         .variants()
-        .filter(|&v| !acts(v))
+        .filter(|&v| !acting.contains(v))
         .map(Variant::name)
         .collect();
     if !inert.is_empty() {
         eprintln!(
-            "note: --fidelity {asked}: no effect on this model ({game}, {dynamics}, sigma {sigma}): {}",
+            "note: --fidelity {asked}: no effect on this model ({}, {}, sigma {}): {}",
+            world.game(),
+            world.dynamics(),
+            world.sigma(),
             inert.join(", ")
         );
     }
@@ -154,12 +183,12 @@ pub fn model_fidelity(
 
 /// An MDP built from command-line arguments, with its δ-environment if σ > 0.
 pub struct Built {
-    pub layout: Layout,
+    pub layout: Arc<Layout>,
     /// The variants that acted on the model.
     pub fidelity: Fidelity,
     pub mdp: Mdp,
     pub env: Option<DeltaEnv>,
-    pub sigma: f64,
+    pub sigma: Sigma,
     pub seed: u64,
     pub build_seconds: f64,
     pub noise_seconds: f64,
@@ -168,24 +197,21 @@ pub struct Built {
 pub fn build(args: &ModelArgs) -> Result<Built> {
     let sigma = parse_sigma(args.sigma)?;
     let seed = args.seed.unwrap_or(0);
-    let layout = load_layout(&args.layout)?;
-    let dynamics = parse_dynamics(args.dynamics.as_deref(), layout.game)?;
-    let fidelity = model_fidelity(&args.fidelity, layout.game, dynamics, sigma)?;
+    let layout = Arc::new(load_layout(&args.layout)?);
+    let world = world(&layout, args.dynamics.as_deref(), sigma)?;
+    let fidelity = model_fidelity(&args.fidelity, &world)?;
     let started = Instant::now();
-    let mdp = build_mdp(&layout, dynamics, fidelity).map_err(|e| match e {
+    let mdp = world.build_mdp(fidelity).map_err(|e| match e {
         GameError::Layout(e) => layout_error(&e),
         GameError::Dynamics(e) => anyhow!("--dynamics: {e} (layout {})", layout.name),
         other => anyhow!(other),
     })?;
     let build_seconds = started.elapsed().as_secs_f64();
     let started = Instant::now();
-    let env = if sigma > 0.0 {
-        Some(
-            DeltaEnv::with_sign(&mdp, sigma, seed, noise_sign(fidelity))
-                .map_err(|e| anyhow!("--sigma: {e}"))?,
-        )
-    } else {
+    let env = if sigma.is_zero() {
         None
+    } else {
+        Some(DeltaEnv::with_sign(&mdp, sigma, seed, noise_sign(fidelity)))
     };
     let noise_seconds = if env.is_some() {
         started.elapsed().as_secs_f64()

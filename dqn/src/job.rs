@@ -1,17 +1,20 @@
 //! Jobs: runs grouped by everything but their seed, each group trained in lockstep; and the
 //! throughput bench.
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use indoor_core::agents::{Algorithm, DqnParams, Streams};
 use indoor_core::games::Dynamics;
 use indoor_core::layout::{Layout, builtin};
-use indoor_core::run::{Protocol, RunResult, RunSpec, TargetCurve, WorldSpec, Worlds};
+use indoor_core::run::{Protocol, RunError, RunResult, RunSpec, TargetCurve, Worlds};
 use indoor_core::seed::{self, stream};
+use indoor_core::sigma::Sigma;
+use indoor_core::world::WorldSpec;
 
 use crate::dqn::{Legal, Seed, Target, Trainer};
 use crate::obs::Observations;
-use crate::{DqnError, Timers, device, validate};
+use crate::{DqnError, Timers, device};
 
 /// Labels of the DQN's own streams, next to the core's `agent` and `env` ones.
 const INIT: u64 = 0x696e_6974; // "init"
@@ -65,7 +68,7 @@ pub fn run_job(
     for (index, r) in runs.iter().enumerate() {
         match r.agent.algorithm {
             Algorithm::Dqn(p) => {
-                validate(&p)?;
+                p.check()?;
                 params.push(p);
             }
             _ => {
@@ -109,10 +112,8 @@ pub fn run_job(
 
 /// Observations and legal actions of a world's MDP.
 fn observe(w: &WorldSpec, worlds: &Worlds) -> Result<(Observations, Legal), DqnError> {
-    let layout = Layout::parse(&w.layout, &w.layout_text)
-        .map_err(|e| DqnError::Layout(w.layout.clone(), e))?;
     let mdp = worlds.mdp(w)?;
-    Ok((Observations::new(&layout, mdp)?, Legal::new(mdp)))
+    Ok((Observations::new(w.layout(), mdp)?, Legal::new(mdp)))
 }
 
 /// Trains runs that differ only by their seed, in lockstep.
@@ -223,12 +224,10 @@ pub struct BenchReport {
 /// SPEC 7 network and minibatch; learning starts at once so every step is a learning step).
 pub fn bench(layout: &str, seed_counts: &[usize], ticks: usize) -> Result<BenchReport, DqnError> {
     let text = builtin(layout).ok_or_else(|| DqnError::NotPacman(layout.to_string()))?;
-    let world = WorldSpec {
-        layout: layout.to_string(),
-        layout_text: text.to_string(),
-        dynamics: Dynamics::Random,
-        sigma: 0.0,
-    };
+    // A built-in PacMan layout: it parses, and the random ghost fits it.
+    let parsed = Layout::parse(layout, text).map_err(|e| RunError::Game(e.into()))?;
+    let world =
+        WorldSpec::new(Arc::new(parsed), Dynamics::Random, Sigma::ZERO).map_err(RunError::Game)?;
     let params = DqnParams {
         learning_starts: 1,
         ..DqnParams::default()

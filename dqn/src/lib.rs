@@ -51,14 +51,8 @@ pub enum DqnError {
     NotDqn { index: usize, agent: &'static str },
     #[error("DQN plays PacMan only (SPEC 7); {0} is not a PacMan MDP")]
     NotPacman(String),
-    #[error("DQN hyper-parameter {name} = {value}: {expected}")]
-    BadParam {
-        name: &'static str,
-        value: String,
-        expected: &'static str,
-    },
-    #[error("layout {0}: {1}")]
-    Layout(String, indoor_core::layout::LayoutError),
+    #[error("DQN hyper-parameter {0}")]
+    BadParam(#[from] indoor_core::agents::DqnParamError),
 }
 
 /// The device tensors live on: the first CUDA GPU with the `cuda` feature when there is
@@ -72,51 +66,4 @@ pub fn device() -> Result<candle_core::Device, DqnError> {
     {
         Ok(candle_core::Device::Cpu)
     }
-}
-
-/// Checks that the hyper-parameters make a trainable agent.
-pub fn validate(p: &indoor_core::agents::DqnParams) -> Result<(), DqnError> {
-    let bad = |name, value: String, expected| {
-        Err(DqnError::BadParam {
-            name,
-            value,
-            expected,
-        })
-    };
-    if !(p.learning_rate.is_finite() && p.learning_rate > 0.0) {
-        return bad(
-            "learning_rate",
-            p.learning_rate.to_string(),
-            "must be a positive number",
-        );
-    }
-    if !(0.0..=1.0).contains(&p.gamma) {
-        return bad("gamma", p.gamma.to_string(), "must be in [0, 1]");
-    }
-    for (name, v) in [
-        ("epsilon_start", p.epsilon_start),
-        ("epsilon_end", p.epsilon_end),
-    ] {
-        if !(0.0..=1.0).contains(&v) {
-            return bad(name, v.to_string(), "must be in [0, 1]");
-        }
-    }
-    for (name, v) in [
-        ("batch_size", p.batch_size),
-        ("replay_capacity", p.replay_capacity),
-        ("target_update_period", p.target_update_period),
-        ("train_period", p.train_period),
-    ] {
-        if v == 0 {
-            return bad(name, v.to_string(), "must be at least 1");
-        }
-    }
-    if p.learning_starts == 0 {
-        return bad(
-            "learning_starts",
-            "0".into(),
-            "must be at least 1: a minibatch is drawn from stored transitions",
-        );
-    }
-    Ok(())
 }

@@ -96,20 +96,37 @@ impl Default for DqnParams {
     }
 }
 
+/// An impossible DQN hyper-parameter: its name (a key of the sweep file's `[dqn]` table),
+/// its value and what it must be.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{name} = {value}: must be {expected}")]
+pub struct DqnParamError {
+    pub name: &'static str,
+    pub value: String,
+    pub expected: &'static str,
+}
+
 impl DqnParams {
-    /// The first impossible value, as (name, what it must be); `None` when all are fine.
-    pub fn problem(&self) -> Option<(&'static str, &'static str)> {
-        let unit = |x: f64| (0.0..=1.0).contains(&x);
+    /// Checks that the hyper-parameters make a trainable agent: the one rule, used where a
+    /// sweep file or the command line is read and again where a worker trains.
+    pub fn check(&self) -> Result<(), DqnParamError> {
+        let bad = |name, value: &dyn std::fmt::Display, expected| {
+            Err(DqnParamError {
+                name,
+                value: value.to_string(),
+                expected,
+            })
+        };
         if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
-            return Some(("learning_rate", "a positive number"));
+            return bad("learning_rate", &self.learning_rate, "a positive number");
         }
         for (name, v) in [
             ("gamma", self.gamma),
             ("epsilon_start", self.epsilon_start),
             ("epsilon_end", self.epsilon_end),
         ] {
-            if !unit(v) {
-                return Some((name, "in [0, 1]"));
+            if !(0.0..=1.0).contains(&v) {
+                return bad(name, &v, "in [0, 1]");
             }
         }
         for (name, v) in [
@@ -119,13 +136,24 @@ impl DqnParams {
             ("train_period", self.train_period),
         ] {
             if v == 0 {
-                return Some((name, "at least 1"));
+                return bad(name, &v, "at least 1");
             }
         }
-        if self.replay_capacity < self.batch_size {
-            return Some(("replay_capacity", "at least batch_size"));
+        if self.learning_starts == 0 {
+            return bad(
+                "learning_starts",
+                &0,
+                "at least 1 (a minibatch is drawn from stored transitions)",
+            );
         }
-        None
+        if self.replay_capacity < self.batch_size {
+            return bad(
+                "replay_capacity",
+                &self.replay_capacity,
+                "at least batch_size",
+            );
+        }
+        Ok(())
     }
 }
 

@@ -7,9 +7,7 @@ use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use serde::{Deserialize, Serialize};
 
-fn sample_mean(xs: &[f64]) -> f64 {
-    xs.iter().sum::<f64>() / xs.len() as f64
-}
+use super::summary::mean_or_nan as sample_mean;
 
 /// Hedges' g of `a` against `b`: Cohen's d with the pooled standard deviation,
 /// times the small-sample bias correction,

@@ -30,7 +30,7 @@ mod ttest;
 pub use correlation::{Spearman, average_ranks, spearman};
 pub use effect::{BootstrapCi, BootstrapConfig, bootstrap_mean_diff_ci, hedges_g};
 pub use multiple::{ALPHA, Verdict, holm_adjust, verdict};
-pub use summary::{MeanSem, curve_mean_sem, mean, mean_sem, sem};
+pub use summary::{MeanSem, curve_mean_sem, mean, mean_or_nan, mean_sem, sem};
 pub use ttest::{TTest, paired_t_test, student_t_test, welch_t_test};
 
 /// Why a statistic could not be computed from the given input.

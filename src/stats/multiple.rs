@@ -72,7 +72,7 @@ pub fn verdict(g: &[f64], l: &[f64], p_adjusted: f64, alpha: f64) -> Result<Verd
     if !(0.0..=1.0).contains(&p_adjusted) {
         return Err(StatsError::InvalidPValue(p_adjusted));
     }
-    let diff = g.iter().sum::<f64>() / g.len() as f64 - l.iter().sum::<f64>() / l.len() as f64;
+    let diff = super::summary::mean_or_nan(g) - super::summary::mean_or_nan(l);
     Ok(if p_adjusted >= alpha || diff == 0.0 {
         Verdict::NoDifference
     } else if diff > 0.0 {

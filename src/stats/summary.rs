@@ -6,7 +6,13 @@ use serde::{Deserialize, Serialize};
 /// Arithmetic mean of a non-empty sample.
 pub fn mean(xs: &[f64]) -> Result<f64> {
     require_nonempty(xs, "sample")?;
-    Ok(xs.iter().sum::<f64>() / xs.len() as f64)
+    Ok(mean_or_nan(xs))
+}
+
+/// The mean where an empty sample is degenerate data rather than an error: NaN when empty.
+/// The one place the project sums and divides (every other mean calls it or [`mean`]).
+pub fn mean_or_nan(xs: &[f64]) -> f64 {
+    xs.iter().sum::<f64>() / xs.len() as f64
 }
 
 /// Sum of squared deviations from the mean, `Σ (x - mean)²`.
@@ -16,7 +22,7 @@ pub(super) fn sum_sq_dev(xs: &[f64]) -> f64 {
     if is_constant(xs) {
         return 0.0;
     }
-    let m = xs.iter().sum::<f64>() / xs.len() as f64;
+    let m = mean_or_nan(xs);
     xs.iter().map(|&x| (x - m) * (x - m)).sum()
 }
 

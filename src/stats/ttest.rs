@@ -50,9 +50,7 @@ pub(super) fn two_sided_p(t: f64, df: f64) -> f64 {
     (2.0 * dist.sf(t.abs())).min(1.0)
 }
 
-fn sample_mean(xs: &[f64]) -> f64 {
-    xs.iter().sum::<f64>() / xs.len() as f64
-}
+use super::summary::mean_or_nan as sample_mean;
 
 /// Student's two-sample t-test assuming equal variances
 /// (`scipy.stats.ttest_ind(a, b)`).

@@ -265,13 +265,14 @@ pub fn chi_square(dense: &[f64], mut sample: impl FnMut() -> usize, draws: usize
 
 /// The world of a built-in layout under `dynamics` (e.g. `random`, `following:0.3`) at
 /// noise `sigma`.
-pub fn world(name: &str, dynamics: &str, sigma: f64) -> indoor_core::run::WorldSpec {
-    indoor_core::run::WorldSpec {
-        layout: name.into(),
-        layout_text: indoor_core::layout::builtin(name)
-            .unwrap_or_else(|| panic!("no built-in layout {name}"))
-            .into(),
-        dynamics: dynamics.parse().unwrap(),
-        sigma,
-    }
+pub fn world(name: &str, dynamics: &str, sigma: f64) -> indoor_core::world::WorldSpec {
+    let text =
+        indoor_core::layout::builtin(name).unwrap_or_else(|| panic!("no built-in layout {name}"));
+    let layout = indoor_core::layout::Layout::parse(name, text).unwrap();
+    indoor_core::world::WorldSpec::build(
+        &std::sync::Arc::new(layout),
+        Some(dynamics),
+        indoor_core::sigma::Sigma::new(sigma).unwrap(),
+    )
+    .unwrap()
 }

@@ -933,3 +933,90 @@ fn every_command_survives_a_closed_output() {
         );
     }
 }
+
+/// `indoor ARGS` in a shell whose address space is capped at 2 GB (a read that does not stop
+/// fails there instead of taking the machine's memory), killed after 20 s (a read that
+/// blocks): (exit status, stderr); `None` for the status when it had to be killed.
+fn indoor_bounded(args: &[&str]) -> (Option<i32>, String) {
+    use std::time::{Duration, Instant};
+    let mut child = Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -v 2000000; exec \"$0\" \"$@\"")
+        .arg(indoor_tests::indoor())
+        .args(args)
+        .env_remove("RUST_BACKTRACE")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("sh runs");
+    let started = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status.code();
+        }
+        if started.elapsed() > Duration::from_secs(20) {
+            child.kill().unwrap();
+            child.wait().unwrap();
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut stderr).unwrap();
+    (status, stderr)
+}
+
+#[test]
+fn layout_reads_are_bounded_to_regular_files_of_64_kib() {
+    let dir = scratch("bounded-layout");
+    let fifo = dir.join("layout.fifo");
+    let made = Command::new("mkfifo").arg(&fifo).status().unwrap();
+    assert!(made.success());
+    let big = dir.join("big.lay");
+    // A valid first row, then more than 64 KiB: refused for its size, not its content.
+    std::fs::write(&big, format!("%%%%%\n{}", " ".repeat(70 * 1024))).unwrap();
+    let sweep = dir.join("sweep.toml");
+    std::fs::write(
+        &sweep,
+        "store = \"x.sqlite\"\nseeds = 1\nagents = [\"qlearning-boltzmann\"]\n[[noise]]\nlayouts = [\"/dev/zero\"]\nsigmas = [0.5]\n",
+    )
+    .unwrap();
+    let (fifo, big, sweep) = (
+        fifo.to_str().unwrap(),
+        big.to_str().unwrap(),
+        sweep.to_str().unwrap(),
+    );
+    let cases: Vec<(Vec<&str>, &str, &str)> = vec![
+        (vec!["mdp", "/dev/zero"], "/dev/zero", "not a regular file"),
+        (
+            vec!["mdp", "/dev/urandom"],
+            "/dev/urandom",
+            "not a regular file",
+        ),
+        (vec!["mdp", fifo], fifo, "not a regular file"),
+        (vec!["mdp", big], big, "64 KiB"),
+        (
+            vec!["train", fifo, "--episodes", "10", "--block-size", "10"],
+            fifo,
+            "not a regular file",
+        ),
+        (
+            vec!["plan", sweep, "--no-estimate"],
+            "/dev/zero",
+            "not a regular file",
+        ),
+    ];
+    for (args, file, why) in cases {
+        let (status, stderr) = indoor_bounded(&args);
+        assert_eq!(status, Some(2), "indoor {args:?}: {stderr}");
+        let line = stderr.trim_end();
+        assert!(
+            !line.contains('\n'),
+            "indoor {args:?}: not one line: {stderr}"
+        );
+        assert!(
+            line.starts_with("error: ") && line.contains(file) && line.contains(why),
+            "indoor {args:?}: {line:?} should name {file} and say {why:?}"
+        );
+    }
+}

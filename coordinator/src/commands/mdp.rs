@@ -75,7 +75,7 @@ pub fn execute(args: &MdpArgs) -> Result<()> {
         height: b.layout.height,
         dynamics: m.dynamics.to_string(),
         fidelity: b.fidelity.to_string(),
-        sigma: b.sigma,
+        sigma: b.sigma.get(),
         seed: b.seed,
         noise_digest: b.env.as_ref().map(|env| noise_digest(m, env)),
         mdp_identity: format!("{:016x}", m.identity),

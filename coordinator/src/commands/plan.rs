@@ -41,7 +41,7 @@ pub fn execute(args: &PlanArgs) -> Result<()> {
     for c in &sweep.comparisons {
         for w in [&c.target, &c.l_train, &c.g_train] {
             worlds.insert(w.name());
-            mdps.insert(format!("{}/{}", w.layout, w.dynamics));
+            mdps.insert(format!("{}/{}", w.layout_name(), w.dynamics()));
         }
     }
     let count = |k: ComparisonKind| sweep.comparisons.iter().filter(|c| c.kind == k).count();

@@ -1,17 +1,21 @@
 //! `indoor train`: seeds of one agent type trained in-process (rayon) on one world and
 //! tested on one or more targets of the same layout; prints the final scores.
 
-use anyhow::{Context, Result, bail};
+use std::sync::Arc;
+
+use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
 use rayon::prelude::*;
 use serde::Serialize;
 
 use indoor_core::agents::{AgentSpec, Algorithm};
-use indoor_core::run::{Protocol, RunSpec, WorldSpec};
+use indoor_core::run::{Protocol, RunSpec};
+use indoor_core::sigma::{Sigma, dynamics_and_sigma};
 use indoor_core::stats;
+use indoor_core::world::WorldSpec;
 use indoor_dqn::run_any_job as run_job;
 
-use crate::model::{load_layout, parse_dynamics, parse_fidelity};
+use crate::model::{load_layout, parse_fidelity};
 
 /// The most seeds one `indoor train` runs: 200 times the paper's 500 per cell. Every seed's
 /// run spec and result (its learning curve per target, its visited-state sets) are held in
@@ -154,38 +158,27 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
             args.episodes
         );
     }
-    let world = |dynamics: Option<&str>, sigma: f64, what: &str| -> Result<WorldSpec> {
-        if !(sigma.is_finite() && sigma >= 0.0) {
-            bail!("{what}: sigma must be a finite number >= 0, got {sigma}");
-        }
-        let dynamics = parse_dynamics(dynamics, layout.game).with_context(|| what.to_string())?;
-        indoor_core::games::Game::new(&layout, dynamics).with_context(|| what.to_string())?;
-        Ok(WorldSpec {
-            layout: layout.name.clone(),
-            layout_text: layout.text(),
-            dynamics,
-            sigma,
-        })
+    // Worlds on the layout's canonical text: what `indoor train` has always identified it by.
+    let layout = Arc::new(layout.canonical());
+    let world = |dynamics: Option<&str>, sigma: Sigma, what: &str| -> Result<WorldSpec> {
+        crate::model::world(&layout, dynamics, sigma).with_context(|| what.to_string())
     };
-    let train = world(args.dynamics.as_deref(), args.sigma, "--dynamics")?;
+    let sigma = Sigma::new(args.sigma).map_err(|e| anyhow!("--sigma: {e}"))?;
+    let train = world(args.dynamics.as_deref(), sigma, "--dynamics")?;
     let mut targets = Vec::new();
     for t in &args.test_on {
         let what = format!("--test-on {t:?}");
-        // DYNAMICS/SIGMA, or LAYOUT/DYNAMICS/SIGMA with the training layout.
-        let parts: Vec<&str> = t.split('/').collect();
-        let (dynamics, sigma) = match parts.as_slice() {
-            [d] => (*d, "0"),
-            [d, s] => (*d, *s),
-            [l, d, s] if *l == layout.name => (*d, *s),
+        // DYNAMICS[/SIGMA], or LAYOUT/DYNAMICS/SIGMA with the training layout.
+        let tail = match t.split('/').collect::<Vec<_>>().as_slice() {
+            [_] | [_, _] => t.as_str(),
+            [l, _, _] if *l == layout.name => &t[l.len() + 1..],
             [l, _, _] => bail!(
                 "{what}: the target is on layout {l} but the agent trains on {}: targets must share the training layout",
                 layout.name
             ),
             _ => bail!("{what}: write DYNAMICS/SIGMA, e.g. random/0.5"),
         };
-        let sigma: f64 = sigma
-            .parse()
-            .with_context(|| format!("{what}: sigma {sigma:?} is not a number"))?;
+        let (dynamics, sigma) = dynamics_and_sigma(tail).map_err(|e| anyhow!("{what}: {e}"))?;
         targets.push(world(Some(dynamics), sigma, &what)?);
     }
     if targets.is_empty() {

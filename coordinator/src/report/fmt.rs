@@ -110,13 +110,7 @@ pub fn verdict_code(v: Verdict) -> &'static str {
 }
 
 /// Mean of a sample, NaN when empty.
-pub fn mean(xs: &[f64]) -> f64 {
-    if xs.is_empty() {
-        f64::NAN
-    } else {
-        xs.iter().sum::<f64>() / xs.len() as f64
-    }
-}
+pub use indoor_core::stats::mean_or_nan as mean;
 
 /// Standard error of the mean (ddof = 1), NaN for fewer than two values.
 pub fn sem(xs: &[f64]) -> f64 {

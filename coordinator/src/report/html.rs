@@ -143,20 +143,20 @@ fn groups<'a>(sweep: &'a Sweep, analysis: &'a Analysis) -> Vec<Group<'a>> {
         match by_name.get(name) {
             Some(c) if c.kind == ComparisonKind::Noise && c.l_train == c.target => {
                 let key = (
-                    c.target.layout_text.clone() + &c.target.layout,
-                    c.target.dynamics.to_string(),
+                    c.target.layout_text().to_string() + c.target.layout_name(),
+                    c.target.dynamics().to_string(),
                     c.g_train.name(),
                 );
-                let label = format!("σ = {}", c.target.sigma);
-                let member = (name, label, c.target.sigma);
+                let label = format!("σ = {}", c.target.sigma());
+                let member = (name, label, c.target.sigma().get());
                 if let Some((_, g)) = out.iter_mut().find(|(k, _)| k.as_ref() == Some(&key)) {
                     g.members.push(member);
                 } else {
                     let title = format!(
                         "{} {} · {} · noise on the target, G trained on {}",
                         game_name(cell),
-                        c.target.layout,
-                        c.target.dynamics,
+                        c.target.layout_name(),
+                        c.target.dynamics(),
                         c.g_train.name()
                     );
                     out.push((
@@ -305,11 +305,12 @@ fn phase_lines(sweep: &Sweep, analysis: &Analysis) -> Vec<(String, Vec<PhaseLine
         let title = format!("{} · {}", game_name(c), c.agent);
         let label = format!(
             "{} {}",
-            comparison.target.layout, comparison.target.dynamics
+            comparison.target.layout_name(),
+            comparison.target.dynamics()
         );
         let (g, l) = (mean(&c.g_final), mean(&c.l_final));
         let point = PhasePoint {
-            sigma: comparison.target.sigma,
+            sigma: comparison.target.sigma().get(),
             gap: g - l,
             lower: c.bootstrap.map_or(f64::NAN, |b| b.lower),
             upper: c.bootstrap.map_or(f64::NAN, |b| b.upper),

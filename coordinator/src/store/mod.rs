@@ -38,7 +38,8 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use indoor_core::agents::AgentSpec;
 use indoor_core::agents::BitSet;
 use indoor_core::plan::{ComparisonKind, Job, Shard, Sweep, TrainReturns};
-use indoor_core::run::{Protocol, RunResult, RunSpec, WorldSpec};
+use indoor_core::run::{Protocol, RunResult, RunSpec};
+use indoor_core::world::WorldSpec;
 use rusqlite::{Connection, ErrorCode, OpenFlags, OptionalExtension, TransactionBehavior, params};
 
 pub use merge::{MergeOptions, MergeSummary, merge_shards};

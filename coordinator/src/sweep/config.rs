@@ -1,12 +1,15 @@
 //! Reading a sweep file: the text, `--set` overrides, and layouts named by built-in name or
-//! by a path (relative to the sweep file's folder, then to the working directory).
+//! by a path (relative to the sweep file's folder, then to the working directory), read by
+//! the command line's one layout reader.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
-use indoor_core::layout::builtin;
+use indoor_core::layout::Layout;
 use indoor_core::plan::{Shard, Sweep, parse_sweep};
+
+use crate::model::load_layout_in;
 
 /// The sweep file used when none is named.
 pub const DEFAULT_SWEEP: &str = "configs/quick.toml";
@@ -37,19 +40,8 @@ pub fn load_sweep(path: &Path, overrides: &[String]) -> Result<LoadedSweep> {
 /// Parses a sweep file's text; layout files resolve relative to `path`'s folder first.
 pub fn parse_sweep_file(path: &Path, text: &str, overrides: &[String]) -> Result<Sweep> {
     let folder = path.parent().map(Path::to_path_buf).unwrap_or_default();
-    let resolve = |name: &str| -> Result<String, String> {
-        if let Some(text) = builtin(name) {
-            return Ok(text.to_string());
-        }
-        for candidate in [folder.join(name), PathBuf::from(name)] {
-            if candidate.is_file() {
-                return std::fs::read_to_string(&candidate)
-                    .map_err(|e| format!("cannot read layout {}: {e}", candidate.display()));
-            }
-        }
-        Err(format!(
-            "unknown layout {name:?}: not a built-in layout and no such file"
-        ))
+    let resolve = |name: &str| -> Result<Layout, String> {
+        load_layout_in(name, &[&folder, Path::new("")]).map_err(|e| format!("{e:#}"))
     };
     Ok(parse_sweep(
         &path.display().to_string(),

@@ -212,7 +212,7 @@ impl<'a> Dispatcher<'a> {
                     .job
                     .runs
                     .first()
-                    .map_or(String::new(), |r| r.train.layout.clone());
+                    .map_or(String::new(), |r| r.train.layout_name().to_string());
                 (w.clone(), layout, o.since.elapsed().as_secs_f64())
             })
             .collect()

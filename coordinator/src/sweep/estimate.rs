@@ -24,7 +24,7 @@ pub fn estimate_seconds(sweep: &Sweep, plan: &Plan) -> Result<(f64, usize)> {
 pub fn job_seconds(per_seed: &BTreeMap<String, f64>, job: &Job) -> f64 {
     let seeds = job.runs.iter().map(|r| r.seed).max().unwrap_or(0) - job.runs[0].seed + 1;
     per_seed
-        .get(&job.runs[0].train.layout)
+        .get(job.runs[0].train.layout_name())
         .copied()
         .unwrap_or(0.0)
         * seeds as f64
@@ -42,7 +42,7 @@ pub fn estimate_per_seed(sweep: &Sweep, plan: &Plan) -> Result<(BTreeMap<String,
     );
     let mut layouts: Vec<&str> = Vec::new();
     for job in &plan.jobs {
-        let l = job.runs[0].train.layout.as_str();
+        let l = job.runs[0].train.layout_name();
         if !layouts.contains(&l) {
             layouts.push(l);
         }
@@ -52,7 +52,7 @@ pub fn estimate_per_seed(sweep: &Sweep, plan: &Plan) -> Result<(BTreeMap<String,
         let jobs: Vec<_> = plan
             .jobs
             .iter()
-            .filter(|j| j.runs[0].train.layout == layout)
+            .filter(|j| j.runs[0].train.layout_name() == layout)
             .collect();
         let first_seed = jobs[0].runs[0].seed;
         let (dqn, tabular): (Vec<RunSpec>, Vec<RunSpec>) = jobs[0]

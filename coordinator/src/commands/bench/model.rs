@@ -19,6 +19,7 @@ use indoor_core::layout::{BUILTIN, Layout, builtin};
 use indoor_core::mdp::Mdp;
 use indoor_core::noise::{DeltaEnv, sample_standard};
 use indoor_core::seed;
+use indoor_core::sigma::Sigma;
 
 use clap::Args;
 
@@ -126,7 +127,7 @@ pub fn execute(args: &BenchModelArgs) -> Result<()> {
         let mdp = build(name, d)?;
         let values = mdp.n_rows() * mdp.n_states();
         let secs = time(&budget, || {
-            DeltaEnv::new(&mdp, 0.5, 1).map(|e| e.row_noise(0))
+            DeltaEnv::new(&mdp, Sigma::new(0.5).expect("a noise level"), 1).row_noise(0)
         });
         writeln!(
             out,
@@ -168,7 +169,7 @@ pub fn execute(args: &BenchModelArgs) -> Result<()> {
         let plain = per_step(&mut |r, rng| sample_standard(mdp, r, rng.random::<f64>()));
         let mut noisy_ns = Vec::new();
         for sigma in [0.1, 0.5] {
-            let env = DeltaEnv::new(mdp, sigma, 1).map_err(|e| anyhow!(e))?;
+            let env = DeltaEnv::new(mdp, Sigma::new(sigma).expect("a noise level"), 1);
             noisy_ns.push(per_step(&mut |r, rng| env.sample(mdp, r, rng)));
         }
         writeln!(

@@ -24,8 +24,10 @@ use indoor_core::fidelity::Fidelity;
 use indoor_core::layout::builtin;
 use indoor_core::mdp::Mdp;
 use indoor_core::noise::{DeltaEnv, Draw};
-use indoor_core::run::{Protocol, RunSpec, WorldSpec, Worlds, run};
+use indoor_core::run::{Protocol, RunSpec, Worlds, run};
 use indoor_core::seed::{self, Rng};
+use indoor_core::sigma::Sigma;
+use indoor_core::world::WorldSpec;
 
 #[derive(Debug, Args)]
 pub struct BenchTrainArgs {
@@ -60,14 +62,15 @@ struct Row {
 }
 
 fn world(layout: &str, sigma: f64) -> WorldSpec {
+    // A built-in layout on its canonical text, as the bench has always identified it.
     let l = indoor_core::layout::Layout::parse(layout, builtin(layout).expect("built-in"))
         .expect("valid");
-    WorldSpec {
-        layout: layout.into(),
-        layout_text: l.text(),
-        dynamics: indoor_core::games::Dynamics::default_for(l.game),
-        sigma,
-    }
+    WorldSpec::build(
+        &std::sync::Arc::new(l.canonical()),
+        None,
+        Sigma::new(sigma).expect("a noise level"),
+    )
+    .expect("the default dynamics fits")
 }
 
 /// The worlds of `runs` (MDPs and δ-environments), built; and the seconds the builds took.
