@@ -1173,6 +1173,37 @@ sigmas = [0.5]
     }
 
     #[test]
+    fn a_sweep_over_the_limit_is_refused_before_the_rest_is_expanded() {
+        // 10,000 noise levels: 10,001 trainings (L on each, one G on σ = 0). At 1,000 seeds the
+        // limit allows 5,000; the refusal comes at the 5,001st, the other 5,000 never made.
+        let sigmas: Vec<String> = (1..=10_000)
+            .map(|i| format!("{}", i as f64 / 1e4))
+            .collect();
+        let text = SWEEP.replace(
+            "sigmas = [0.5]",
+            &format!("sigmas = [{}]", sigmas.join(", ")),
+        );
+        let parse = |seeds: &str| {
+            parse_sweep("t.toml", &text, &[seeds.to_string()], &|name| {
+                Ok(Layout::parse(name, crate::layout::builtin(name).unwrap()).unwrap())
+            })
+        };
+        let e = parse("seeds=1000").unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "t.toml: key `seeds` (from --set): 1,000 seeds × at least 5,001 trainings would be at least 5,001,000 runs; a sweep may have at most 5,000,000 runs, so at most 999 seeds here"
+        );
+        // Within the limit, every comparison is there and each training found once.
+        let sweep = parse("seeds=10").unwrap();
+        assert_eq!(sweep.comparisons.len(), 10_000);
+        let trainings = sweep.trainings();
+        assert_eq!(trainings.len(), 10_001);
+        // G, trained on σ = 0, is tested on every target; each L on its own.
+        assert_eq!(trainings[1].targets.len(), 10_000);
+        assert!(trainings.iter().filter(|t| t.targets.len() == 1).count() == 10_000);
+    }
+
+    #[test]
     fn an_override_error_quotes_only_the_override_to_blame() {
         let e = parse(&["seeds=3", "=5"]).unwrap_err().to_string();
         assert_eq!(

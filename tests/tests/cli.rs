@@ -996,7 +996,7 @@ fn layout_reads_are_bounded_to_regular_files_of_64_kib() {
         (vec!["mdp", fifo], fifo, "not a regular file"),
         (vec!["mdp", big], big, "64 KiB"),
         (
-            vec!["train", fifo, "--episodes", "10", "--block-size", "10"],
+            vec!["train", fifo, "--agent", "qlearning-boltzmann"],
             fifo,
             "not a regular file",
         ),
