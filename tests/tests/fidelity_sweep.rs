@@ -4,9 +4,10 @@
 use std::collections::HashSet;
 
 use indoor_core::analysis::{Options, RunRecord, analyse, analyse_all};
-use indoor_core::claims::{Statement, Status, check_all};
+use indoor_core::claims::{Status, check_all};
 use indoor_core::fidelity::{Fidelity, Variant};
 use indoor_core::layout::builtin;
+use indoor_core::plan::Statement;
 use indoor_core::plan::{PlanError, Sweep, parse_sweep};
 use indoor_core::run::run_job;
 use indoor_core::stats::Verdict;
