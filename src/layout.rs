@@ -61,6 +61,12 @@ pub fn looks_like_path(name: &str, exists: bool) -> bool {
         || exists
 }
 
+/// A built-in layout, parsed: the resolver of a sweep that reads no files (tests, bindings).
+pub fn builtin_layout(name: &str) -> Result<Layout, String> {
+    let text = builtin(name).ok_or_else(|| unknown_layout(name))?;
+    Layout::parse(name, text).map_err(|e| e.to_string())
+}
+
 /// The message for a name that is neither a built-in layout nor a file.
 pub fn unknown_layout(name: &str) -> String {
     let names: Vec<&str> = BUILTIN.iter().map(|(n, _)| *n).collect();

@@ -6,18 +6,18 @@ use indoor_core::agents::{AgentSpec, DqnParams};
 use indoor_core::games::Dynamics;
 use indoor_core::layout::{Layout, builtin};
 use indoor_core::mdp::Mdp;
-use indoor_core::run::{Protocol, RunResult, RunSpec, WorldSpec};
+use std::sync::Arc;
+
+use indoor_core::run::{Protocol, RunResult, RunSpec};
+use indoor_core::sigma::Sigma;
+use indoor_core::world::WorldSpec;
 use indoor_dqn::net::masked_max;
 use indoor_dqn::obs::{CHANNELS, FOOD, GHOST, Observations, PACMAN, WALL};
 use indoor_dqn::run_job;
 
 fn world(layout: &str, dynamics: Dynamics, sigma: f64) -> WorldSpec {
-    WorldSpec {
-        layout: layout.into(),
-        layout_text: builtin(layout).unwrap().into(),
-        dynamics,
-        sigma,
-    }
+    let parsed = Layout::parse(layout, builtin(layout).unwrap()).unwrap();
+    WorldSpec::new(Arc::new(parsed), dynamics, Sigma::new(sigma).unwrap()).unwrap()
 }
 
 /// A short schedule: learning from step 20, ε down to 0.1 over 100 steps.

@@ -5,8 +5,9 @@ use indoor_core::games::Dynamics;
 use indoor_core::layout::{Layout, builtin};
 use indoor_core::mdp::Mdp;
 use indoor_core::noise::World;
-use indoor_core::run::{Protocol, RunSpec, WorldSpec};
+use indoor_core::run::{Protocol, RunSpec};
 use indoor_core::seed;
+use indoor_core::world::WorldSpec;
 use rand::RngExt;
 
 /// Mean return of the uniformly random policy on v3 (about −485).
@@ -39,12 +40,12 @@ fn dqn_learns_v3_far_above_random() {
     let mdp = Mdp::build(&Layout::parse("v3", text).unwrap(), Dynamics::Random).unwrap();
     let random = random_policy_score(&mdp);
     assert!((-500.0..-450.0).contains(&random), "random policy {random}");
-    let w = WorldSpec {
-        layout: "v3".into(),
-        layout_text: text.into(),
-        dynamics: Dynamics::Random,
-        sigma: 0.0,
-    };
+    let w = WorldSpec::new(
+        std::sync::Arc::new(Layout::parse("v3", text).unwrap()),
+        Dynamics::Random,
+        indoor_core::sigma::Sigma::ZERO,
+    )
+    .unwrap();
     // SPEC 7's network, minibatch, γ and replay; a shortened schedule: a larger step size,
     // learning from step 200, ε to 0.1 over 1,500 steps, a gradient step every 2
     // environment steps, the target copied every 100 gradient steps. Measured at this seed:

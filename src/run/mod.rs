@@ -200,3 +200,76 @@ fn validate(spec: &RunSpec, fidelity: Fidelity) -> Result<(), RunError> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use std::sync::Arc;
+
+    use super::*;
+    use crate::layout::Layout;
+    use crate::sigma::Sigma;
+
+    pub(crate) fn world(name: &str, dynamics: &str, sigma: f64) -> WorldSpec {
+        let layout = Layout::parse(name, crate::layout::builtin(name).unwrap()).unwrap();
+        WorldSpec::build(
+            &Arc::new(layout),
+            Some(dynamics),
+            Sigma::new(sigma).unwrap(),
+        )
+        .unwrap()
+    }
+
+    pub(crate) fn spec(train: WorldSpec, targets: Vec<WorldSpec>, seed: u64) -> RunSpec {
+        RunSpec {
+            train,
+            targets,
+            agent: "qlearning-boltzmann".parse().unwrap(),
+            protocol: Protocol {
+                blocks: 2,
+                train_episodes_per_block: 3,
+                test_episodes: 2,
+                max_steps: 60,
+            },
+            sweep_seed: 7,
+            seed,
+            fidelity: Fidelity::EXACT,
+        }
+    }
+
+    #[test]
+    fn an_exact_runs_identity_does_not_depend_on_its_targets() {
+        let clean = world("v2", "random", 0.0);
+        let noisy = world("v2", "random", 0.5);
+        let a = spec(clean.clone(), vec![clean.clone()], 3);
+        let b = spec(clean.clone(), vec![clean.clone(), noisy], 3);
+        assert_eq!(a.identity(), b.identity());
+        assert_ne!(a.identity(), spec(clean.clone(), vec![clean], 4).identity());
+        assert_eq!(a.game(), GameKind::Pacman);
+    }
+
+    #[test]
+    fn a_spec_that_cannot_run_is_refused_naming_why() {
+        let v2 = world("v2", "random", 0.0);
+        let v3 = world("v3", "random", 0.0);
+        let check = |s: &RunSpec| validate(s, s.effective_fidelity());
+        assert_eq!(
+            check(&spec(v2.clone(), vec![], 0)),
+            Err(RunError::NoTargets)
+        );
+        assert!(matches!(
+            check(&spec(v2.clone(), vec![v3], 0)),
+            Err(RunError::OtherLayout { .. })
+        ));
+        let mut empty = spec(v2.clone(), vec![v2.clone()], 0);
+        empty.protocol.test_episodes = 0;
+        assert_eq!(check(&empty), Err(RunError::EmptyProtocol("test episode")));
+        let mut learning = spec(
+            v2.clone(),
+            vec![v2.clone(), v2.at_sigma(Sigma::new(0.5).unwrap())],
+            0,
+        );
+        learning.agent = "sarsa-egreedy".parse().unwrap();
+        learning.fidelity = Fidelity::of(&[Variant::SarsaTestLearning]);
+        assert_eq!(check(&learning), Err(RunError::TestLearningTargets(2)));
+    }
+}

@@ -337,3 +337,40 @@ pub fn run_job(
             .collect(),
     ))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::tests::{spec, world};
+    use super::*;
+
+    #[test]
+    fn a_run_is_the_same_alone_or_in_a_job_and_a_job_keeps_its_order() {
+        let clean = world("v2", "random", 0.0);
+        let noisy = world("v2", "random", 0.5);
+        let runs = vec![
+            spec(noisy.clone(), vec![noisy.clone()], 1),
+            spec(clean.clone(), vec![noisy.clone(), clean.clone()], 0),
+            spec(clean.clone(), vec![noisy.clone(), clean.clone()], 1),
+        ];
+        let together = run_job(&runs, &|| false).unwrap().unwrap();
+        assert_eq!(together.len(), 3);
+        for (r, result) in runs.iter().zip(&together) {
+            let alone = run_job(std::slice::from_ref(r), &|| false)
+                .unwrap()
+                .unwrap();
+            assert_eq!(&alone[0], result);
+            assert_eq!(result.targets.len(), r.targets.len());
+            assert_eq!(result.train_returns.len(), 6);
+            assert!(result.targets.iter().all(|t| t.scores.len() == 2));
+        }
+        // Seeds differ, so do their runs.
+        assert_ne!(together[1].train_returns, together[2].train_returns);
+    }
+
+    #[test]
+    fn a_job_told_to_stop_returns_none() {
+        let clean = world("v2", "random", 0.0);
+        let runs = vec![spec(clean.clone(), vec![clean], 0)];
+        assert_eq!(run_job(&runs, &|| true).unwrap(), None);
+    }
+}

@@ -241,3 +241,45 @@ pub fn match_rows_by(
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use super::super::tests::{spec, world};
+    use super::*;
+    use crate::sigma::Sigma;
+
+    #[test]
+    fn each_model_is_built_once_and_shared_by_the_runs_that_need_it() {
+        let clean = world("v2", "random", 0.0);
+        let noisy = clean.at_sigma(Sigma::new(0.5).unwrap());
+        let mut worlds = Worlds::new();
+        worlds
+            .prepare(&spec(noisy.clone(), vec![noisy.clone()], 0))
+            .unwrap();
+        let first = worlds.mdp(&clean).unwrap().clone();
+        worlds
+            .prepare(&spec(clean.clone(), vec![noisy.clone()], 0))
+            .unwrap();
+        // σ does not change the MDP: one build for both worlds.
+        assert!(Arc::ptr_eq(&first, worlds.mdp(&noisy).unwrap()));
+        assert_eq!(worlds.mdps.len(), 1);
+        // One δ draw for the seed, shared by L (trained on it) and G (tested on it).
+        assert_eq!(worlds.noise.len(), 1);
+        assert!(
+            worlds
+                .exact_world(&noisy, spec(clean.clone(), vec![], 0).noise_seed())
+                .is_ok()
+        );
+        // Another seed's draw was not made.
+        let other = spec(clean.clone(), vec![], 1).noise_seed();
+        assert!(matches!(
+            worlds.exact_world(&noisy, other),
+            Err(RunError::NotPrepared(_))
+        ));
+        worlds.clear_noise();
+        assert!(worlds.noise.is_empty() && worlds.units.is_empty());
+        assert_eq!(worlds.mdps.len(), 1);
+    }
+}

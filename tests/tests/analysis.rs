@@ -5,7 +5,7 @@ use indoor_core::agents::BitSet;
 use indoor_core::analysis::{Options, RunRecord, analyse};
 use indoor_core::dp;
 use indoor_core::fidelity::Fidelity;
-use indoor_core::layout::{Layout, builtin};
+use indoor_core::layout::{Layout, builtin, builtin_layout};
 use indoor_core::mdp::Mdp;
 use indoor_core::plan::{Sweep, parse_sweep};
 use indoor_core::stats::{self, Verdict};
@@ -23,10 +23,7 @@ sigmas = [0.5, 0.0]
 "#;
 
 fn sweep() -> Sweep {
-    parse_sweep("test.toml", SWEEP, &[], &|n| {
-        builtin(n).map(String::from).ok_or(format!("no {n}"))
-    })
-    .unwrap()
+    parse_sweep("test.toml", SWEEP, &[], &builtin_layout).unwrap()
 }
 
 fn v3() -> Mdp {

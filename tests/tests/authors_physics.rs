@@ -12,6 +12,7 @@ use indoor_core::layout::{BUILTIN, Layout, builtin};
 use indoor_core::mdp::{Mdp, mdp_identity};
 use indoor_core::noise::{DeltaEnv, Noise, World};
 use indoor_core::seed;
+use indoor_core::sigma::Sigma;
 
 fn layout(name: &str) -> Layout {
     Layout::parse(name, builtin(name).unwrap()).unwrap()
@@ -605,7 +606,7 @@ fn picture_drops_only_the_ball_direction() {
 #[test]
 fn noise_and_dp_work_on_the_authors_mdps() {
     let p1 = authors("p1", "random");
-    let env = DeltaEnv::new(&p1, 0.5, 7).unwrap();
+    let env = DeltaEnv::new(&p1, Sigma::new(0.5).unwrap(), 7);
     let world = World {
         mdp: &p1,
         noise: Some(Noise::fixed(&env)),
@@ -627,7 +628,7 @@ fn noise_and_dp_work_on_the_authors_mdps() {
         "V*(start) = {}",
         sol.v[0]
     );
-    let noisy = DeltaEnv::new(&b1, 0.1, 3).unwrap();
+    let noisy = DeltaEnv::new(&b1, Sigma::new(0.1).unwrap(), 3);
     assert!(dp::discounted(&b1, Some(&noisy), 0.9, 1e-8).v[0].is_finite());
 }
 

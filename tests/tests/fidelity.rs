@@ -20,6 +20,7 @@ use indoor_core::run::{
     test_learning_starts,
 };
 use indoor_core::seed;
+use indoor_core::sigma::Sigma;
 use indoor_tests::{chi_square, world};
 use std::sync::Arc;
 
@@ -507,7 +508,7 @@ fn the_authors_sarsa_bootstraps_on_and_remembers_the_second_draw() {
 #[test]
 fn keyed_learners_with_their_own_rows_are_the_plain_learners() {
     let mdp = build("v3", "random");
-    let env = DeltaEnv::new(&mdp, 0.5, 4).unwrap();
+    let env = DeltaEnv::new(&mdp, Sigma::new(0.5).unwrap(), 4);
     let world = World {
         mdp: &mdp,
         noise: Some(Noise::fixed(&env)),
@@ -584,7 +585,7 @@ fn a_jump_to_a_standard_successor_is_the_normal_step() {
     assert_eq!(checked, 1600);
     // And by sampling with noise: wherever the draw is a standard successor, the step with
     // jump gives the same (state, reward) as without.
-    let env = DeltaEnv::new(&mdp, 0.5, 9).unwrap();
+    let env = DeltaEnv::new(&mdp, Sigma::new(0.5).unwrap(), 9);
     let plain = World {
         mdp: &mdp,
         noise: Some(Noise::fixed(&env)),
@@ -715,7 +716,7 @@ fn learners_end_the_episode_where_a_jump_ends_it() {
     // state, a jump that ends the game gives the target r alone, even when the table has
     // the recorded state as live.
     let mdp = build("v3", "random");
-    let env = DeltaEnv::new(&mdp, 1.0, 21).unwrap();
+    let env = DeltaEnv::new(&mdp, Sigma::new(1.0).unwrap(), 21);
     let jump = PacmanJump::new(&mdp).unwrap();
     let world = World {
         mdp: &mdp,
@@ -813,12 +814,11 @@ fn signed_noise_is_clipped_and_sampled_exactly() {
     let m = build("v3", "random");
     let n = m.n_states() as f64;
     for (sigma, seed) in [(0.5, 2u64), (1.0, 3)] {
-        let abs = DeltaEnv::new(&m, sigma, seed).unwrap();
+        let abs = DeltaEnv::new(&m, Sigma::new(sigma).unwrap(), seed);
         let clipped = DeltaEnv::scaled(
             Arc::new(UnitNoise::with_sign(&m, seed, Sign::Clipped)),
-            sigma,
-        )
-        .unwrap();
+            Sigma::new(sigma).unwrap(),
+        );
         assert_eq!(clipped.sign(), Sign::Clipped);
         let r = 5;
         let (mut a, mut c) = (Vec::new(), Vec::new());
@@ -856,7 +856,7 @@ fn signed_noise_is_clipped_and_sampled_exactly() {
 #[test]
 fn noise_per_episode_draws_afresh_and_exactly() {
     let m = build("v3", "random");
-    let per = EpisodeNoise::new(&m, 0.5, Sign::Abs, 11).unwrap();
+    let per = EpisodeNoise::new(&m, Sigma::new(0.5).unwrap(), Sign::Abs, 11);
     let r = 40;
     per.begin(Phase::Train, 0);
     let train0 = per.dense_row(&m, r);
@@ -867,9 +867,12 @@ fn noise_per_episode_draws_afresh_and_exactly() {
     assert_ne!(train0, train1, "two episodes, two draws");
     assert_ne!(train0, test0, "training and test episodes are apart");
     // Not the fixed draw of the same (MDP, seed) either.
-    assert_ne!(train0, DeltaEnv::new(&m, 0.5, 11).unwrap().dense_row(&m, r));
+    assert_ne!(
+        train0,
+        DeltaEnv::new(&m, Sigma::new(0.5).unwrap(), 11).dense_row(&m, r)
+    );
     // Another agent of the same seed on the same target: the same draw, episode by episode.
-    let other = EpisodeNoise::new(&m, 0.5, Sign::Abs, 11).unwrap();
+    let other = EpisodeNoise::new(&m, Sigma::new(0.5).unwrap(), Sign::Abs, 11);
     other.begin(Phase::Train, 1);
     assert_eq!(other.dense_row(&m, r), train1);
     assert_eq!(
@@ -889,7 +892,7 @@ fn noise_per_episode_draws_afresh_and_exactly() {
     let (chi2, crit) = chi_square(&dense, || per.sample(&m, r, &mut rng), 200_000);
     assert!(chi2 < crit, "chi2 {chi2:.1}, critical {crit:.1}");
     // With clipped noise too.
-    let clipped = EpisodeNoise::new(&m, 1.0, Sign::Clipped, 11).unwrap();
+    let clipped = EpisodeNoise::new(&m, Sigma::new(1.0).unwrap(), Sign::Clipped, 11);
     clipped.begin(Phase::Test, 3);
     let dense = clipped.dense_row(&m, r);
     assert!(dense.iter().filter(|&&p| p == 0.0).count() > 100);

@@ -6,7 +6,7 @@ use std::collections::HashSet;
 use indoor_core::analysis::{Options, RunRecord, analyse, analyse_all};
 use indoor_core::claims::{Status, check_all};
 use indoor_core::fidelity::{Fidelity, Variant};
-use indoor_core::layout::builtin;
+use indoor_core::layout::builtin_layout;
 use indoor_core::plan::Statement;
 use indoor_core::plan::{PlanError, Sweep, parse_sweep};
 use indoor_core::run::run_job;
@@ -14,9 +14,7 @@ use indoor_core::stats::Verdict;
 use indoor_tests::{indoor, run, scratch, text};
 
 fn parse(text: &str) -> Result<Sweep, PlanError> {
-    parse_sweep("test.toml", text, &[], &|n| {
-        builtin(n).map(String::from).ok_or(format!("no {n}"))
-    })
+    parse_sweep("test.toml", text, &[], &builtin_layout)
 }
 
 fn sweep(text: &str) -> Sweep {
@@ -61,14 +59,16 @@ fn a_variant_set_that_does_not_act_adds_no_runs() {
     let physics = sweep(&with_sets(r#"["exact", "physics"]"#)).trainings();
     // physics acts on Pong only: p1's trainings double, v3's do not.
     let count = |ts: &[indoor_core::plan::Training], layout: &str| {
-        ts.iter().filter(|t| t.world.layout == layout).count()
+        ts.iter()
+            .filter(|t| t.world.layout_name() == layout)
+            .count()
     };
     assert_eq!(count(&physics, "v3"), count(&exact, "v3"));
     assert_eq!(count(&physics, "p1"), 2 * count(&exact, "p1"));
     assert!(
         physics
             .iter()
-            .all(|t| t.world.layout == "p1" || t.fidelity.is_exact())
+            .all(|t| t.world.layout_name() == "p1" || t.fidelity.is_exact())
     );
     // authors on Q-learning PacMan: jump, teleport-noop and no-step-cap act (not the SARSA
     // variants); the effective set is what the run carries.
@@ -76,10 +76,13 @@ fn a_variant_set_that_does_not_act_adds_no_runs() {
     for t in &authors {
         let q = t.agent.name().starts_with("qlearning");
         assert_eq!(t.fidelity.contains(Variant::SarsaUpdate), !q, "{t:?}");
-        assert_eq!(t.fidelity.contains(Variant::Jump), t.world.layout == "v3");
+        assert_eq!(
+            t.fidelity.contains(Variant::Jump),
+            t.world.layout_name() == "v3"
+        );
         assert_eq!(
             t.fidelity.contains(Variant::Physics),
-            t.world.layout == "p1"
+            t.world.layout_name() == "p1"
         );
     }
 }
@@ -125,7 +128,7 @@ fn sarsa_test_learning_gives_each_target_its_own_training() {
     let g: Vec<_> = s
         .trainings()
         .into_iter()
-        .filter(|t| t.world.layout == "v3" && t.world.sigma == 0.0)
+        .filter(|t| t.world.layout_name() == "v3" && t.world.sigma().is_zero())
         .collect();
     assert_eq!(
         g.iter()

@@ -7,6 +7,7 @@ use indoor_core::layout::{BUILTIN, Layout, builtin};
 use indoor_core::mdp::Mdp;
 use indoor_core::noise::{DeltaEnv, expected_off_support_share};
 use indoor_core::seed;
+use indoor_core::sigma::Sigma;
 
 fn build(name: &str, dynamics: &str) -> Mdp {
     let layout = Layout::parse(name, builtin(name).unwrap()).unwrap();
@@ -197,7 +198,7 @@ fn worlds_solved_together_are_solved_as_alone() {
     let unit = std::sync::Arc::new(indoor_core::noise::UnitNoise::new(&m, 11));
     let envs: Vec<DeltaEnv> = [0.1, 0.5, 1.0, 0.25]
         .iter()
-        .map(|&sigma| DeltaEnv::scaled(unit.clone(), sigma).unwrap())
+        .map(|&sigma| DeltaEnv::scaled(unit.clone(), Sigma::new(sigma).unwrap()))
         .collect();
     let alone: Vec<dp::Solution> = envs
         .iter()
@@ -207,7 +208,7 @@ fn worlds_solved_together_are_solved_as_alone() {
         let refs: Vec<&DeltaEnv> = group.iter().map(|&i| &envs[i]).collect();
         let together = dp::undiscounted_together(&m, &refs, 1000);
         for (&i, sol) in group.iter().zip(&together) {
-            assert_eq!(sol.v, alone[i].v, "sigma {}", envs[i].sigma);
+            assert_eq!(sol.v, alone[i].v, "sigma {}", envs[i].sigma());
             assert_eq!(sol.q, alone[i].q);
             assert_eq!(sol.iterations, alone[i].iterations);
         }
@@ -232,7 +233,7 @@ fn worlds_solved_together_are_solved_as_alone() {
 #[test]
 fn noisy_dynamic_programming_satisfies_the_dense_bellman_equation() {
     let m = corridor();
-    let env = DeltaEnv::new(&m, 0.5, 3).unwrap();
+    let env = DeltaEnv::new(&m, Sigma::new(0.5).unwrap(), 3);
     let sol = dp::discounted(&m, Some(&env), 0.9, 1e-10);
     for s in 0..m.n_states() {
         if m.rows(s).is_empty() {
@@ -251,7 +252,7 @@ fn noisy_dynamic_programming_satisfies_the_dense_bellman_equation() {
 #[test]
 fn dense_noisy_rows_are_distributions() {
     let m = build("v3", "random");
-    let env = DeltaEnv::new(&m, 1.0, 11).unwrap();
+    let env = DeltaEnv::new(&m, Sigma::new(1.0).unwrap(), 11);
     for r in (0..m.n_rows()).step_by(37) {
         let row = env.dense_row(&m, r);
         assert_eq!(row.len(), m.n_states());
@@ -265,7 +266,7 @@ fn sampler_matches_brute_force_distribution() {
     // v3: 466 states, so a row's noise spans 15 regenerated blocks.
     let m = build("v3", "random");
     for (sigma, seed) in [(0.1, 1u64), (0.5, 2), (1.0, 3)] {
-        let env = DeltaEnv::new(&m, sigma, seed).unwrap();
+        let env = DeltaEnv::new(&m, Sigma::new(sigma).unwrap(), seed);
         let r = 5;
         let dense = env.dense_row(&m, r);
         let mut rng = seed::rng(&[99, seed]);
@@ -283,7 +284,7 @@ fn off_support_mass_matches_its_exact_expectation() {
     let m = build("v3", "random");
     let n = m.n_states();
     for sigma in [0.1, 0.5, 1.0] {
-        let env = DeltaEnv::new(&m, sigma, 5).unwrap();
+        let env = DeltaEnv::new(&m, Sigma::new(sigma).unwrap(), 5);
         let (mut measured, mut expected) = (0.0, 0.0);
         let mut deltas = Vec::new();
         for r in 0..m.n_rows() {
@@ -319,9 +320,9 @@ fn off_support_mass_matches_its_exact_expectation() {
 #[test]
 fn noise_is_a_pure_function_of_mdp_sigma_and_seed() {
     let m = build("v3", "random");
-    let a = DeltaEnv::new(&m, 0.5, 7).unwrap();
-    let b = DeltaEnv::new(&m, 0.5, 7).unwrap();
-    let c = DeltaEnv::new(&m, 0.5, 8).unwrap();
+    let a = DeltaEnv::new(&m, Sigma::new(0.5).unwrap(), 7);
+    let b = DeltaEnv::new(&m, Sigma::new(0.5).unwrap(), 7);
+    let c = DeltaEnv::new(&m, Sigma::new(0.5).unwrap(), 8);
     let (mut ra, mut rb, mut rc) = (Vec::new(), Vec::new(), Vec::new());
     a.abs_delta_row(100, &mut ra);
     b.abs_delta_row(100, &mut rb);
@@ -329,7 +330,7 @@ fn noise_is_a_pure_function_of_mdp_sigma_and_seed() {
     assert_eq!(ra, rb);
     assert_ne!(ra, rc);
     // Another dynamics of the same layout is another MDP identity, so other noise.
-    let d = DeltaEnv::new(&build("v3", "directional:0.3"), 0.5, 7).unwrap();
+    let d = DeltaEnv::new(&build("v3", Sigma::new("directional:0.3")).unwrap(), 0.5, 7);
     let mut rd = Vec::new();
     d.abs_delta_row(100, &mut rd);
     assert_ne!(ra, rd);

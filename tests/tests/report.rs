@@ -23,11 +23,12 @@ fn sweep(overrides: &[&str]) -> Sweep {
     let file = indoor_tests::quick();
     let text = std::fs::read_to_string(&file).expect("configs/quick.toml");
     let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
-    parse_sweep("quick.toml", &text, &overrides, &|name| {
-        indoor_core::layout::builtin(name)
-            .map(String::from)
-            .ok_or_else(|| format!("no built-in layout {name}"))
-    })
+    parse_sweep(
+        "quick.toml",
+        &text,
+        &overrides,
+        &indoor_core::layout::builtin_layout,
+    )
     .expect("the sweep parses")
 }
 

@@ -96,11 +96,12 @@ fn overrides(o: &[&str]) -> Vec<String> {
 }
 
 fn sweep(o: &[&str]) -> Sweep {
-    parse_sweep("test.toml", TOML, &overrides(o), &|name| {
-        indoor_core::layout::builtin(name)
-            .map(str::to_string)
-            .ok_or_else(|| format!("no layout {name}"))
-    })
+    parse_sweep(
+        "test.toml",
+        TOML,
+        &overrides(o),
+        &indoor_core::layout::builtin_layout,
+    )
     .unwrap()
 }
 
@@ -603,7 +604,7 @@ fn results_round_trip() {
         assert_eq!(run.job_id, jobs[j].id);
         assert_eq!((run.job_ordinal, run.run_index), (j as u64, i as u32));
         assert_eq!(run.train_world, spec.train.name());
-        assert_eq!(run.train_sigma, spec.train.sigma);
+        assert_eq!(run.train_sigma, spec.train.sigma().get());
         assert_eq!(run.agent, spec.agent.name());
         assert_eq!(run.seed, spec.seed);
         assert_eq!(run.identity, spec.identity());
@@ -673,7 +674,7 @@ fn a_job_is_retried_then_failed() {
         [FailedJob {
             job_id: id.clone(),
             ordinal: 0,
-            layout: jobs[0].runs[0].train.layout.clone(),
+            layout: jobs[0].runs[0].train.layout_name().to_string(),
             attempts: 3,
             error: Some("boom 3".into()),
         }]

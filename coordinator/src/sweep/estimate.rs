@@ -163,11 +163,12 @@ mod tests {
     fn dqn_runs_are_timed_briefly_and_scaled_to_their_protocol() {
         let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/dqn.toml");
         let text = std::fs::read_to_string(file).unwrap();
-        let sweep = indoor_core::plan::parse_sweep("dqn.toml", &text, &[], &|name| {
-            indoor_core::layout::builtin(name)
-                .map(String::from)
-                .ok_or_else(|| name.to_string())
-        })
+        let sweep = indoor_core::plan::parse_sweep(
+            "dqn.toml",
+            &text,
+            &[],
+            &indoor_core::layout::builtin_layout,
+        )
         .unwrap();
         let plan = sweep.plan();
         let runs: Vec<RunSpec> = plan.jobs[0].runs.iter().take(3).cloned().collect();

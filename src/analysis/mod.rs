@@ -1,0 +1,333 @@
+//! From a sweep's results to the paper's numbers (SPEC 6): per comparison and agent type
+//! the L and G curves, the final-point tests and verdict, exploration overlap (D_LG),
+//! regret against the DP optimum; across comparisons the Holm adjustment, D_LG by verdict
+//! and the Spearman correlation between D_LG and R_G - R_L per game.
+//!
+//! Pure: it takes the sweep and the runs' results in memory and rebuilds the MDPs it needs.
+//!
+//! Here: the analysis and its entry points; `records` (what a run and a cell hold),
+//! `exploration` (coverage grids and D_LG), `models` (the MDPs and matchings, built once),
+//! `cell` (one comparison and agent type), `optimal` (R*).
+
+mod cell;
+mod exploration;
+mod models;
+mod optimal;
+mod records;
+
+pub use exploration::{Coverage, Exploration, Grid};
+pub use optimal::{OptimalReturn, OptimalReturns};
+pub use records::{Cell, GameCorrelation, GameVerdictGroups, Regret, RunRecord, VerdictGroups};
+
+use std::collections::HashMap;
+
+use rayon::prelude::*;
+
+use cell::cell;
+use models::Models;
+use optimal::{StarKey, r_stars, star_key};
+
+use serde::Serialize;
+
+use crate::agents::AgentSpec;
+use crate::fidelity::Fidelity;
+use crate::games::GameError;
+use crate::layout::GameKind;
+use crate::plan::{Comparison, Sweep};
+use crate::stats::{self, MeanSem, Verdict};
+
+/// The analysis of one variant set of a sweep.
+#[derive(Debug, Clone, Serialize)]
+pub struct Analysis {
+    /// The variant set (canonical name, as the sweep file names it: `exact`, `authors`, ...).
+    pub fidelity: String,
+    pub cells: Vec<Cell>,
+    pub d_lg_by_verdict: VerdictGroups,
+    pub d_lg_by_verdict_per_game: Vec<GameVerdictGroups>,
+    pub correlations: Vec<GameCorrelation>,
+    pub regret_noise_draws: usize,
+    pub bootstrap_seed: u64,
+}
+
+/// Options of the analysis.
+#[derive(Debug, Clone, Copy)]
+pub struct Options {
+    /// δ draws (the first seeds' draws) R* of a noisy target is averaged over.
+    pub regret_noise_draws: usize,
+    pub bootstrap_seed: u64,
+    pub bootstrap_resamples: usize,
+}
+
+impl Default for Options {
+    fn default() -> Options {
+        Options {
+            regret_noise_draws: 2,
+            bootstrap_seed: 20250,
+            bootstrap_resamples: 2000,
+        }
+    }
+}
+
+/// The variants of `fidelity` that act on the runs of comparison `c` with `agent`.
+pub(super) fn effective(fidelity: Fidelity, c: &Comparison, agent: &AgentSpec) -> Fidelity {
+    fidelity.effective(c.target.game(), agent.algorithm)
+}
+
+/// Analyses the sweep once per variant set it ran, in the sweep's order.
+pub fn analyse_all(
+    sweep: &Sweep,
+    runs: &[RunRecord],
+    options: Options,
+) -> Result<Vec<Analysis>, GameError> {
+    analyse_all_with(sweep, runs, options, &OptimalReturns::default())
+}
+
+/// [`analyse_all`] with R* values computed beforehand ([`OptimalReturns::of_sweep`]).
+pub fn analyse_all_with(
+    sweep: &Sweep,
+    runs: &[RunRecord],
+    options: Options,
+    known: &OptimalReturns,
+) -> Result<Vec<Analysis>, GameError> {
+    sweep
+        .fidelities
+        .iter()
+        .map(|&f| analyse_with(sweep, f, runs, options, known))
+        .collect()
+}
+
+/// Analyses every comparison × agent type of the sweep under the variant set `fidelity`,
+/// from the runs present (a partial sweep gives cells with fewer seeds). A cell's runs are
+/// those whose effective set is what `fidelity` reduces to on the cell's game and agent.
+pub fn analyse(
+    sweep: &Sweep,
+    fidelity: Fidelity,
+    runs: &[RunRecord],
+    options: Options,
+) -> Result<Analysis, GameError> {
+    analyse_with(sweep, fidelity, runs, options, &OptimalReturns::default())
+}
+
+/// [`analyse`], taking R* from `known` where it holds it.
+pub fn analyse_with(
+    sweep: &Sweep,
+    fidelity: Fidelity,
+    runs: &[RunRecord],
+    options: Options,
+    known: &OptimalReturns,
+) -> Result<Analysis, GameError> {
+    let all = vec![(0..sweep.comparisons.len()).collect()];
+    analyse_in_groups(
+        sweep,
+        fidelity,
+        options,
+        || Ok(known),
+        &all,
+        |_| Ok::<_, GameError>(std::borrow::Cow::Borrowed(runs)),
+    )
+}
+
+/// The comparisons of a sweep grouped by the layouts their L and G train on, in the order of
+/// the first comparison of each group: `(layouts, comparison indices)`. A group's cells need
+/// only the runs of its layouts (a store's jobs are by layout), so a large sweep can be
+/// analysed one group at a time ([`analyse_in_groups`]).
+pub fn layout_groups(sweep: &Sweep) -> Vec<(Vec<String>, Vec<usize>)> {
+    let mut groups: Vec<(Vec<String>, Vec<usize>)> = Vec::new();
+    for (i, c) in sweep.comparisons.iter().enumerate() {
+        let mut layouts = vec![
+            c.l_train.layout_name().to_string(),
+            c.g_train.layout_name().to_string(),
+        ];
+        layouts.sort();
+        layouts.dedup();
+        match groups.iter_mut().find(|(l, _)| *l == layouts) {
+            Some((_, members)) => members.push(i),
+            None => groups.push((layouts, vec![i])),
+        }
+    }
+    groups
+}
+
+/// [`analyse_with`], reading the runs group by group: `groups` partitions the comparisons
+/// (e.g. [`layout_groups`]), and `runs_of(g)` gives (at least) the runs the comparisons of
+/// group `g` train on. Only one group's runs are held at a time; the analysis is the same as
+/// of all runs at once. `known` gives the R* known beforehand; it is asked for once, after
+/// every cell was computed, so that R* may be computed meanwhile elsewhere (the report does
+/// it on another thread while it reads the store).
+pub fn analyse_in_groups<'r, 'k, E: From<GameError>>(
+    sweep: &Sweep,
+    fidelity: Fidelity,
+    options: Options,
+    known: impl FnOnce() -> Result<&'k OptimalReturns, E>,
+    groups: &[Vec<usize>],
+    mut runs_of: impl FnMut(usize) -> Result<std::borrow::Cow<'r, [RunRecord]>, E>,
+) -> Result<Analysis, E> {
+    let models = Models::new(sweep, fidelity)?;
+    // Cells are independent of each other until the Holm adjustment, and R* depends only on
+    // the target: both are computed on every core. Each value is computed exactly as in
+    // sequence and put in its place, so the analysis is the same on any number of cores.
+    let n_agents = sweep.agents.len();
+    let pairs: Vec<(&Comparison, &AgentSpec)> = sweep
+        .comparisons
+        .iter()
+        .flat_map(|c| sweep.agents.iter().map(move |a| (c, a)))
+        .collect();
+    let mut slots: Vec<Option<Cell>> = vec![None; pairs.len()];
+    for (g, members) in groups.iter().enumerate() {
+        let runs = runs_of(g)?;
+        let mut by_training: HashMap<(&str, &str, Fidelity), Vec<&RunRecord>> = HashMap::new();
+        for r in runs.iter() {
+            by_training
+                .entry((r.train.as_str(), r.agent.as_str(), r.fidelity))
+                .or_default()
+                .push(r);
+        }
+        for list in by_training.values_mut() {
+            list.sort_by_key(|r| r.seed);
+        }
+        let mine: Vec<usize> = members
+            .iter()
+            .flat_map(|&c| (0..n_agents).map(move |a| c * n_agents + a))
+            .collect();
+        let empty = Vec::new();
+        let done: Vec<Cell> = mine
+            .par_iter()
+            .map(|&i| {
+                let (c, agent) = pairs[i];
+                let name = agent.name();
+                let eff = effective(fidelity, c, agent);
+                let (l_name, g_name) = (c.l_train.name(), c.g_train.name());
+                let l = by_training
+                    .get(&(l_name.as_str(), name, eff))
+                    .unwrap_or(&empty);
+                let g = by_training
+                    .get(&(g_name.as_str(), name, eff))
+                    .unwrap_or(&empty);
+                cell(sweep, c, name, eff, l, g, &models, options)
+            })
+            .collect();
+        for (i, cell) in mine.into_iter().zip(done) {
+            slots[i] = Some(cell);
+        }
+    }
+    let mut cells: Vec<Cell> = slots
+        .into_iter()
+        .map(|c| c.expect("the groups cover every comparison"))
+        .collect();
+    // R* of every target a cell with both curves needs and `known` does not hold.
+    let known = known()?;
+    let mut needed: Vec<(StarKey, (&Comparison, Fidelity))> = Vec::new();
+    for (&(c, agent), cell) in pairs.iter().zip(&cells) {
+        let key = star_key(fidelity, c, agent, options.regret_noise_draws);
+        if !cell.l_curve.is_empty()
+            && !cell.g_curve.is_empty()
+            && !known.values.contains_key(&key)
+            && !needed.iter().any(|(k, _)| *k == key)
+        {
+            needed.push((key, (c, effective(fidelity, c, agent))));
+        }
+    }
+    let targets: Vec<(&Comparison, Fidelity)> = needed.iter().map(|(_, t)| *t).collect();
+    let stars = r_stars(sweep, &targets, &models, options.regret_noise_draws);
+    let computed: HashMap<&StarKey, (f64, usize)> =
+        needed.iter().map(|(k, _)| k).zip(stars).collect();
+    let r_star_of = |key: &StarKey| known.values.get(key).or(computed.get(key)).copied();
+    for (&(c, agent), cell) in pairs.iter().zip(&mut cells) {
+        if cell.l_curve.is_empty() || cell.g_curve.is_empty() {
+            continue;
+        }
+        let (r_star, draws) = r_star_of(&star_key(fidelity, c, agent, options.regret_noise_draws))
+            .expect("computed above when not known");
+        let regret = |curve: &[MeanSem]| curve.iter().map(|b| r_star - b.mean).sum::<f64>();
+        let (lr, gr) = (regret(&cell.l_curve), regret(&cell.g_curve));
+        cell.regret = Some(Regret {
+            r_star,
+            noise_draws: draws,
+            l_regret: lr,
+            g_regret: gr,
+            ratio: lr / gr,
+        });
+    }
+    // Holm across the non-trivial cells that have a p-value.
+    let idx: Vec<usize> = (0..cells.len()).filter(|&i| !cells[i].trivial).collect();
+    let ps: Vec<f64> = idx
+        .iter()
+        .map(|&i| cells[i].student.as_ref().map_or(f64::NAN, |t| t.p_value))
+        .collect();
+    let adjusted = stats::holm_adjust(&ps).unwrap_or_else(|_| vec![f64::NAN; ps.len()]);
+    for (&i, &p) in idx.iter().zip(&adjusted) {
+        let c = &mut cells[i];
+        c.p_holm = p;
+        c.verdict = if c.g_final.is_empty() || c.l_final.is_empty() {
+            Verdict::Undetermined
+        } else {
+            stats::verdict(&c.g_final, &c.l_final, p, stats::ALPHA).unwrap_or(Verdict::Undetermined)
+        };
+    }
+    let d_lg = |c: &Cell| c.exploration.as_ref().map(|e| e.by_state.d_lg);
+    let live: Vec<&Cell> = cells
+        .iter()
+        .filter(|c| !c.trivial && d_lg(c).is_some())
+        .collect();
+    let g_better: Vec<f64> = live
+        .iter()
+        .filter(|c| c.verdict == Verdict::GBetter)
+        .filter_map(|c| d_lg(c))
+        .collect();
+    let others: Vec<f64> = live
+        .iter()
+        .filter(|c| c.verdict != Verdict::GBetter)
+        .filter_map(|c| d_lg(c))
+        .collect();
+    let test = stats::student_t_test(&g_better, &others).ok();
+    let mut per_game = Vec::new();
+    for game in [GameKind::Pacman, GameKind::Pong, GameKind::Breakout] {
+        let of = |v: Verdict| -> Vec<f64> {
+            live.iter()
+                .filter(|c| c.game == game && c.verdict == v)
+                .filter_map(|c| d_lg(c))
+                .collect()
+        };
+        let (g_better, l_better) = (of(Verdict::GBetter), of(Verdict::LBetter));
+        if g_better.is_empty() && l_better.is_empty() {
+            continue;
+        }
+        let test = stats::student_t_test(&g_better, &l_better).ok();
+        per_game.push(GameVerdictGroups {
+            game,
+            g_better_d_lg: g_better,
+            l_better_d_lg: l_better,
+            test,
+        });
+    }
+    let mut correlations = Vec::new();
+    for game in [GameKind::Pacman, GameKind::Pong, GameKind::Breakout] {
+        let mine: Vec<&&Cell> = live.iter().filter(|c| c.game == game).collect();
+        if mine.is_empty() {
+            continue;
+        }
+        let x: Vec<f64> = mine.iter().filter_map(|c| d_lg(c)).collect();
+        let y: Vec<f64> = mine
+            .iter()
+            .map(|c| stats::mean_or_nan(&c.g_final) - stats::mean_or_nan(&c.l_final))
+            .collect();
+        correlations.push(GameCorrelation {
+            game,
+            spearman: stats::spearman(&x, &y).ok(),
+            n: x.len(),
+        });
+    }
+    Ok(Analysis {
+        fidelity: fidelity.to_string(),
+        cells,
+        d_lg_by_verdict_per_game: per_game,
+        d_lg_by_verdict: VerdictGroups {
+            g_better_d_lg: g_better,
+            others_d_lg: others,
+            test,
+        },
+        correlations,
+        regret_noise_draws: options.regret_noise_draws,
+        bootstrap_seed: options.bootstrap_seed,
+    })
+}

@@ -1,0 +1,129 @@
+//! What one stored run contributes, and what the analysis finds per cell.
+
+use super::exploration::{Exploration, as_f32s};
+use serde::Serialize;
+
+use crate::agents::BitSet;
+use crate::fidelity::Fidelity;
+use crate::layout::GameKind;
+use crate::plan::ComparisonKind;
+use crate::run::{RunResult, RunSpec};
+use crate::stats::{BootstrapCi, MeanSem, Spearman, TTest, Verdict};
+
+/// What one stored run contributes.
+#[derive(Debug, Clone)]
+pub struct RunRecord {
+    /// The training world's name (`WorldSpec::name`).
+    pub train: String,
+    pub agent: String,
+    /// The variants that acted on the run (its effective set).
+    pub fidelity: Fidelity,
+    pub seed: u64,
+    /// (target name, scores per block, truncated test episodes). The scores are f32, the
+    /// precision a store keeps (docs/store.md): a sweep's runs take half the memory, and an
+    /// analysis of results in memory is the one of the same results read from a store.
+    pub curves: Vec<(String, Vec<f32>, u32)>,
+    pub train_truncated: u32,
+    pub visited_states: BitSet,
+    pub taken_rows: BitSet,
+}
+
+impl RunRecord {
+    /// The record of a run's result.
+    pub fn from_run(spec: &RunSpec, result: &RunResult) -> RunRecord {
+        RunRecord {
+            train: spec.train.name(),
+            agent: spec.agent.name().to_string(),
+            fidelity: spec.effective_fidelity(),
+            seed: spec.seed,
+            curves: result
+                .targets
+                .iter()
+                .map(|t| {
+                    let scores = t.scores.iter().map(|&x| x as f32).collect();
+                    (t.target.clone(), scores, t.truncated)
+                })
+                .collect(),
+            train_truncated: result.train_truncated,
+            visited_states: result.visited_states.clone(),
+            taken_rows: result.taken_rows.clone(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Regret {
+    /// Optimal expected undiscounted return of the target within the step cap.
+    pub r_star: f64,
+    /// δ draws R* is averaged over (0 for a noise-free target).
+    pub noise_draws: usize,
+    /// Σ over blocks of (R* - mean score).
+    pub l_regret: f64,
+    pub g_regret: f64,
+    /// L regret / G regret: above 1, G came closer to the optimum.
+    pub ratio: f64,
+}
+
+/// One comparison for one agent type.
+#[derive(Debug, Clone, Serialize)]
+pub struct Cell {
+    pub comparison: String,
+    pub kind: ComparisonKind,
+    pub game: GameKind,
+    pub layout: String,
+    pub target: String,
+    pub l_train: String,
+    pub g_train: String,
+    pub agent: String,
+    /// L and G are the same training (σ = 0 target): identical by construction.
+    pub trivial: bool,
+    pub n_l: usize,
+    pub n_g: usize,
+    pub n_paired: usize,
+    pub l_curve: Vec<MeanSem>,
+    pub g_curve: Vec<MeanSem>,
+    /// The seeds' final scores: f32 values (the last points of their curves), serialised as
+    /// f32.
+    #[serde(serialize_with = "as_f32s")]
+    pub l_final: Vec<f64>,
+    #[serde(serialize_with = "as_f32s")]
+    pub g_final: Vec<f64>,
+    pub student: Option<TTest>,
+    pub welch: Option<TTest>,
+    pub paired: Option<TTest>,
+    pub hedges_g: f64,
+    pub bootstrap: Option<BootstrapCi>,
+    /// Student p-value, Holm-adjusted across the non-trivial cells of the sweep.
+    pub p_holm: f64,
+    pub verdict: Verdict,
+    pub l_truncated: u64,
+    pub g_truncated: u64,
+    pub exploration: Option<Exploration>,
+    pub regret: Option<Regret>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct VerdictGroups {
+    /// Mean D_LG (state coverage) of the cells with G > L, and of the others.
+    pub g_better_d_lg: Vec<f64>,
+    pub others_d_lg: Vec<f64>,
+    pub test: Option<TTest>,
+}
+
+/// The paper's Fig. 6 e/f: per game, mean D_LG of the cells where G > L against those where
+/// L > G ("vice-versa"), with a two-sided Student t-test.
+#[derive(Debug, Clone, Serialize)]
+pub struct GameVerdictGroups {
+    pub game: GameKind,
+    pub g_better_d_lg: Vec<f64>,
+    pub l_better_d_lg: Vec<f64>,
+    pub test: Option<TTest>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct GameCorrelation {
+    pub game: GameKind,
+    /// Spearman ρ between D_LG and R_G - R_L over the game's non-trivial cells.
+    pub spearman: Option<Spearman>,
+    pub n: usize,
+}
