@@ -115,7 +115,7 @@ impl NativeWorld {
     }
     #[getter]
     fn sigma(&self) -> f64 {
-        self.built.sigma
+        self.built.sigma.get()
     }
     #[getter]
     fn noise_seed(&self) -> u64 {

@@ -15,9 +15,9 @@ use rayon::prelude::*;
 use indoor_core::agents::{AgentSpec, Algorithm};
 use indoor_core::explore::Exploration;
 use indoor_core::fidelity::Fidelity;
-use indoor_core::games::Game;
-use indoor_core::run::{Protocol, RunResult, RunSpec, WorldSpec, run_job};
+use indoor_core::run::{Protocol, RunResult, RunSpec, run_job};
 use indoor_core::stats;
+use indoor_core::world::WorldSpec;
 
 use crate::world::{check_sigma, load_layout, parse_dynamics};
 use crate::{guard, value_error};
@@ -100,16 +100,11 @@ pub fn train<'py>(
             "blocks, block_size, test_episodes and max_steps must be at least 1".into(),
         ));
     }
+    let layout = std::sync::Arc::new(layout);
     let world = |dynamics: Option<&str>, sigma: f64, what: &str| -> Result<WorldSpec, String> {
-        check_sigma(sigma).map_err(|e| format!("{what}: {e}"))?;
+        let sigma = check_sigma(sigma).map_err(|e| format!("{what}: {e}"))?;
         let dynamics = parse_dynamics(dynamics, layout.game).map_err(|e| format!("{what}: {e}"))?;
-        Game::new(&layout, dynamics).map_err(|e| format!("{what}: {e}"))?;
-        Ok(WorldSpec {
-            layout: layout.name.clone(),
-            layout_text: layout.text(),
-            dynamics,
-            sigma,
-        })
+        WorldSpec::new(layout.clone(), dynamics, sigma).map_err(|e| format!("{what}: {e}"))
     };
     let train_world = world(dynamics, sigma, "dynamics").map_err(value_error)?;
     let mut targets = Vec::new();

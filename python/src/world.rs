@@ -5,17 +5,23 @@
 //! inside its learners; a gymnasium environment needs them one step at a time).
 
 use std::fs;
+use std::io::Read;
 use std::path::Path;
 use std::sync::{Arc, Mutex, PoisonError};
 
 use indoor_core::fidelity::{Fidelity, NO_STEP_CAP, Variant};
 use indoor_core::games::{Dynamics, GameError};
 use indoor_core::jump::PacmanJump;
-use indoor_core::layout::{BUILTIN, GameKind, Layout, LayoutError, builtin};
+use indoor_core::layout::{
+    BUILTIN, GameKind, Layout, LayoutError, LayoutSource, MAX_LAYOUT_BYTES, looks_like_path,
+    unknown_layout,
+};
 use indoor_core::mdp::Mdp;
 use indoor_core::noise::{DeltaEnv, Draw, EpisodeNoise, Noise, Phase, Sign, UnitNoise, World};
-use indoor_core::run::{build_mdp, noise_sign};
+use indoor_core::run::noise_sign;
 use indoor_core::seed;
+use indoor_core::sigma::Sigma;
+use indoor_core::world::build_mdp;
 
 /// The step cap of an episode when none is named (the protocol's `max_steps`).
 pub const DEFAULT_MAX_STEPS: usize = 1000;
@@ -29,21 +35,35 @@ pub fn layout_error(e: &LayoutError) -> String {
 }
 
 /// A layout by built-in name, or from a file (built-in names win; write `./v2` for a file
-/// called `v2`), with the command line's messages.
+/// called `v2`), by the core's rule ([`LayoutSource`]) and with the command line's messages.
+/// Only a regular file of at most [`MAX_LAYOUT_BYTES`] is read (a device or a FIFO could never
+/// end or block).
 pub fn load_layout(arg: &str) -> Result<Layout, String> {
-    if let Some(text) = builtin(arg) {
-        return Layout::parse(arg, text).map_err(|e| layout_error(&e));
+    let name = match LayoutSource::of(arg) {
+        LayoutSource::Builtin(text) => {
+            return Layout::parse(arg, text).map_err(|e| layout_error(&e));
+        }
+        LayoutSource::File(name) => name,
+    };
+    let path = Path::new(name);
+    let meta = match fs::metadata(path) {
+        Ok(meta) => meta,
+        Err(_) if !looks_like_path(name, false) => return Err(unknown_layout(name)),
+        Err(e) => return Err(format!("cannot read layout file {arg}: {e}")),
+    };
+    if !meta.is_file() {
+        return Err(format!("cannot read layout file {arg}: not a regular file"));
     }
-    let path = Path::new(arg);
-    let looks_like_path = arg.contains('/') || arg.ends_with(".lay") || path.exists();
-    if !looks_like_path {
-        let names: Vec<&str> = BUILTIN.iter().map(|(n, _)| *n).collect();
+    let mut bytes = Vec::new();
+    fs::File::open(path)
+        .and_then(|f| f.take(MAX_LAYOUT_BYTES + 1).read_to_end(&mut bytes))
+        .map_err(|e| format!("cannot read layout file {arg}: {e}"))?;
+    if bytes.len() as u64 > MAX_LAYOUT_BYTES {
         return Err(format!(
-            "unknown layout {arg:?}: not a built-in layout ({}) and no such file",
-            names.join(", ")
+            "cannot read layout file {arg}: larger than {} KiB, far more than any layout",
+            MAX_LAYOUT_BYTES / 1024
         ));
     }
-    let bytes = fs::read(path).map_err(|e| format!("cannot read layout file {arg}: {e}"))?;
     let text = String::from_utf8(bytes)
         .map_err(|_| format!("{arg}: malformed layout: the file is not UTF-8 text"))?;
     Layout::parse(arg, &text).map_err(|e| layout_error(&e))
@@ -62,14 +82,9 @@ pub fn parse_dynamics(text: Option<&str>, game: GameKind) -> Result<Dynamics, St
     }
 }
 
-/// σ: a finite number ≥ 0.
-pub fn check_sigma(sigma: f64) -> Result<f64, String> {
-    if !(sigma.is_finite() && sigma >= 0.0) {
-        return Err(format!(
-            "sigma must be a finite number >= 0 (the standard deviation of δ), got {sigma}"
-        ));
-    }
-    Ok(sigma)
+/// σ, checked by the core's [`Sigma`] (a finite number ≥ 0).
+pub fn check_sigma(sigma: f64) -> Result<Sigma, String> {
+    Sigma::new(sigma).map_err(|e| e.to_string())
 }
 
 /// What a caller asks for: the arguments of `indoor.make` and `indoor.mdp`.
@@ -92,7 +107,7 @@ pub enum NoiseSpec {
     /// A fresh draw for every episode (`noise-per-episode`, SPEC 8.8); each player makes its
     /// own [`EpisodeNoise`] (it caches rows as they are taken).
     PerEpisode {
-        sigma: f64,
+        sigma: Sigma,
         sign: Sign,
     },
 }
@@ -108,18 +123,18 @@ pub struct Built {
     pub fidelity: Fidelity,
     /// The variants asked for that change nothing here (agent variants, or none of this game).
     pub inert: Vec<&'static str>,
-    pub sigma: f64,
+    pub sigma: Sigma,
     pub noise_seed: u64,
     pub max_steps: usize,
 }
 
 /// Whether a variant acts on a world (rather than on how agents learn in it).
-fn acts_on_world(v: Variant, game: GameKind, dynamics: Dynamics, sigma: f64) -> bool {
+fn acts_on_world(v: Variant, game: GameKind, dynamics: Dynamics, sigma: Sigma) -> bool {
     match v {
         Variant::Physics => game != GameKind::Pacman,
         Variant::TeleportNoop => matches!(dynamics, Dynamics::Teleporting(_)),
-        Variant::SignedNoise | Variant::NoisePerEpisode => sigma > 0.0,
-        Variant::Jump => sigma > 0.0 && game == GameKind::Pacman,
+        Variant::SignedNoise | Variant::NoisePerEpisode => !sigma.is_zero(),
+        Variant::Jump => !sigma.is_zero() && game == GameKind::Pacman,
         Variant::NoStepCap => true,
         Variant::SarsaUpdate | Variant::SarsaTestLearning | Variant::AliasedBall => false,
     }
@@ -154,15 +169,13 @@ pub fn build(args: &WorldArgs) -> Result<Built, String> {
         other => other.to_string(),
     })?;
     let sign = noise_sign(acting);
-    let noise = if sigma == 0.0 {
+    let noise = if sigma.is_zero() {
         NoiseSpec::None
     } else if acting.contains(Variant::NoisePerEpisode) {
         NoiseSpec::PerEpisode { sigma, sign }
     } else {
         let unit = Arc::new(UnitNoise::with_sign(&mdp, args.noise_seed, sign));
-        NoiseSpec::Fixed(Arc::new(
-            DeltaEnv::scaled(unit, sigma).map_err(|e| format!("sigma: {e}"))?,
-        ))
+        NoiseSpec::Fixed(Arc::new(DeltaEnv::scaled(unit, sigma)))
     };
     let jump = if acting.contains(Variant::Jump) {
         PacmanJump::new(&mdp).map(Arc::new)
@@ -190,9 +203,7 @@ impl Built {
         out.noise_seed = noise_seed;
         if let NoiseSpec::Fixed(env) = &self.noise {
             let unit = Arc::new(UnitNoise::with_sign(&self.mdp, noise_seed, env.sign()));
-            out.noise = NoiseSpec::Fixed(Arc::new(
-                DeltaEnv::scaled(unit, self.sigma).map_err(|e| format!("sigma: {e}"))?,
-            ));
+            out.noise = NoiseSpec::Fixed(Arc::new(DeltaEnv::scaled(unit, self.sigma)));
         }
         Ok(out)
     }
@@ -224,11 +235,9 @@ impl Built {
     /// Player state for one episode stream of this world.
     pub fn player(&self) -> Result<Player, String> {
         let episode_noise = match self.noise {
-            NoiseSpec::PerEpisode { sigma, sign } => Some(
-                EpisodeNoise::new(&self.mdp, sigma, sign, self.noise_seed)
-                    .map(Mutex::new)
-                    .map_err(|e| format!("sigma: {e}"))?,
-            ),
+            NoiseSpec::PerEpisode { sigma, sign } => {
+                Some(EpisodeNoise::new(&self.mdp, sigma, sign, self.noise_seed).into())
+            }
             _ => None,
         };
         Ok(Player {

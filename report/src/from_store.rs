@@ -12,7 +12,7 @@ use anyhow::{Context, Result, bail};
 
 use indoor_core::analysis::{self, RunRecord};
 
-use indoor_core::claims::Claim;
+use indoor_core::plan::Claim;
 use indoor_core::plan::Sweep;
 use indoor_store::{Store, SweepInfo};
 

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use clap::Args;
-use indoor_core::claims::Claim;
+use indoor_core::plan::Claim;
 use indoor_report::from_store::write_for_store;
 use indoor_store::SweepInfo;
 
