@@ -7,13 +7,20 @@ fn main() {
     let ticks = args
         .next()
         .map_or(20, |t| t.parse().expect("ticks: a number"));
-    match indoor_dqn::bench(&layout, &[1, 10, 50], ticks) {
+    match indoor_dqn::bench(&[&layout], &[1, 10, 50], ticks) {
         Ok(report) => {
+            let p = report.peak;
+            println!(
+                "{}; peak {:.1} GFLOP/s ({} threads, {}³)",
+                report.network, p.gflops, p.threads, p.size
+            );
             for r in report.rows {
                 println!(
-                    "{layout} seeds {:>2}: {:7.1} agent steps/s; network {:.1} %, replay {:.2} %, env {:.3} %",
+                    "{layout} seeds {:>2}: {:7.1} agent steps/s, {:5.1} GFLOP/s ({:.0} % of peak); network {:.1} %, replay {:.2} %, env {:.3} %",
                     r.seeds,
                     r.steps_per_second,
+                    r.gflops,
+                    100.0 * r.peak_share,
                     100.0 * r.network_share,
                     100.0 * r.replay_share,
                     100.0 * r.env_share

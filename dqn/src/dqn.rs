@@ -21,8 +21,6 @@
 
 use std::time::{Duration, Instant};
 
-use candle_core::{D, Device, Tensor};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use indoor_core::agents::{BitSet, DqnParams, Streams, Trace};
 use indoor_core::explore::greedy;
 use indoor_core::games::StateKind;
@@ -31,7 +29,7 @@ use indoor_core::noise::World;
 use indoor_core::run::{Protocol, TargetCurve};
 use rand::RngExt;
 
-use crate::net::{ACTIONS, QNet, masked_max};
+use crate::net::{ACTIONS, Minibatch, QNetwork};
 use crate::obs::Observations;
 use crate::replay::{Replay, Transition};
 use crate::{DqnError, Rng};
@@ -178,22 +176,22 @@ pub struct Trainer<'a> {
     pub params: DqnParams,
     pub protocol: Protocol,
     pub seeds: Vec<Seed<'a>>,
-    device: Device,
-    online: QNet,
-    target: QNet,
-    adam: AdamW,
+    net: Box<dyn QNetwork>,
+    /// Buffers reused every step: the acting observations and Q values, the minibatch.
+    act_x: Vec<f32>,
+    act_q: Vec<f32>,
+    batch: Minibatch,
     train_obs: &'a Observations,
     train_legal: &'a Legal,
     target_obs: &'a [(Observations, Legal)],
     /// Steps taken by every seed still training.
     pub t: usize,
-    gradient_steps: usize,
+    pub gradient_steps: usize,
     pub timers: Timers,
 }
 
 impl<'a> Trainer<'a> {
     /// `init_rngs[k]` draws seed k's initial θ (θ⁻ = θ).
-    #[allow(clippy::too_many_arguments)]
     pub fn new(
         params: DqnParams,
         protocol: Protocol,
@@ -202,27 +200,26 @@ impl<'a> Trainer<'a> {
         train_obs: &'a Observations,
         train_legal: &'a Legal,
         target_obs: &'a [(Observations, Legal)],
-        device: Device,
     ) -> Result<Trainer<'a>, DqnError> {
-        let (online, vars) = QNet::init(train_obs.grid, init_rngs, &device)?.into_vars()?;
-        let target = online.snapshot()?;
-        // Adam = AdamW without weight decay; candle's defaults β = (0.9, 0.999), ε = 1e-8.
-        let adam = AdamW::new(
-            vars,
-            ParamsAdamW {
-                lr: params.learning_rate,
-                weight_decay: 0.0,
-                ..Default::default()
-            },
-        )?;
+        let net = crate::net::build(train_obs.grid, &params, init_rngs)?;
+        let (n, rows) = (seeds.len(), seeds.len() * params.batch_size);
+        let len = train_obs.grid.len();
+        let batch = Minibatch {
+            x: Vec::with_capacity(rows * len),
+            x_next: Vec::with_capacity(rows * len),
+            actions: Vec::with_capacity(rows),
+            rewards: Vec::with_capacity(rows),
+            discount: Vec::with_capacity(rows),
+            legal_next: Vec::with_capacity(rows),
+        };
         Ok(Trainer {
             params,
             protocol,
             seeds,
-            device,
-            online,
-            target,
-            adam,
+            net,
+            act_x: vec![0.0; n * len],
+            act_q: vec![0.0; n * ACTIONS],
+            batch,
             train_obs,
             train_legal,
             target_obs,
@@ -236,38 +233,20 @@ impl<'a> Trainer<'a> {
         self.seeds.iter().all(|s| s.finished)
     }
 
-    /// Seed k's Q values of the states `states` of the MDP observed by `obs`.
-    fn q_values(
-        &self,
-        net: &QNet,
-        obs: &Observations,
-        states: &[usize],
-    ) -> Result<Vec<f32>, DqnError> {
-        let n = obs.grid.len();
-        let mut x = Vec::with_capacity(states.len() * n);
-        for &s in states {
-            x.extend_from_slice(obs.get(s));
-        }
-        let g = obs.grid;
-        let x = Tensor::from_vec(
-            x,
-            (
-                net.seeds,
-                states.len() / net.seeds,
-                g.height,
-                g.width,
-                crate::obs::CHANNELS,
-            ),
-            &self.device,
-        )?;
-        Ok(net.forward(&x)?.flatten_all()?.to_vec1::<f32>()?)
+    /// What computes the network.
+    pub fn network(&self) -> &'static str {
+        self.net.name()
     }
 
     /// One step of every seed still training, then learning, then the ends of episodes.
     pub fn tick(&mut self) -> Result<(), DqnError> {
         let clock = Instant::now();
-        let states: Vec<usize> = self.seeds.iter().map(|s| s.state).collect();
-        let q = self.q_values(&self.online, self.train_obs, &states)?;
+        let len = self.train_obs.grid.len();
+        for (x, seed) in self.act_x.chunks_exact_mut(len).zip(&self.seeds) {
+            x.copy_from_slice(self.train_obs.get(seed.state));
+        }
+        self.net.q_values(&self.act_x, 1, &mut self.act_q)?;
+        let q = &self.act_q;
         self.timers.network += clock.elapsed();
 
         let clock = Instant::now();
@@ -316,7 +295,7 @@ impl<'a> Trainer<'a> {
             self.gradient_steps += 1;
             if self.gradient_steps.is_multiple_of(p.target_update_period) {
                 let clock = Instant::now();
-                self.target = self.online.snapshot()?;
+                self.net.sync_target()?;
                 self.timers.network += clock.elapsed();
             }
         }
@@ -342,57 +321,36 @@ impl<'a> Trainer<'a> {
     /// One gradient step of every seed on a minibatch from its own replay memory.
     fn learn(&mut self) -> Result<(), DqnError> {
         let clock = Instant::now();
-        let (n_seeds, batch) = (self.seeds.len(), self.params.batch_size);
-        let n = self.train_obs.grid.len();
-        let rows = n_seeds * batch;
-        let (mut x, mut x_next) = (Vec::with_capacity(rows * n), Vec::with_capacity(rows * n));
-        let (mut actions, mut rewards) = (Vec::with_capacity(rows), Vec::with_capacity(rows));
-        let (mut discount, mut legal_next) =
-            (Vec::with_capacity(rows), Vec::with_capacity(rows * ACTIONS));
+        let b = &mut self.batch;
+        b.clear();
         for seed in &mut self.seeds {
-            for tr in seed.replay.sample(batch, &mut seed.replay_rng) {
-                x.extend_from_slice(self.train_obs.get(tr.s as usize));
-                x_next.extend_from_slice(self.train_obs.get(tr.next as usize));
-                actions.push(tr.action as u32);
-                rewards.push(tr.reward);
-                discount.push(if tr.terminal {
+            for tr in seed
+                .replay
+                .sample(self.params.batch_size, &mut seed.replay_rng)
+            {
+                b.x.extend_from_slice(self.train_obs.get(tr.s as usize));
+                b.x_next
+                    .extend_from_slice(self.train_obs.get(tr.next as usize));
+                b.actions.push(tr.action);
+                b.rewards.push(tr.reward);
+                b.discount.push(if tr.terminal {
                     0.0
                 } else {
                     self.params.gamma as f32
                 });
-                legal_next.extend_from_slice(self.train_legal.mask(tr.next as usize));
+                b.legal_next.push(*self.train_legal.mask(tr.next as usize));
             }
         }
-        let g = self.train_obs.grid;
-        let shape = (n_seeds, batch, g.height, g.width, crate::obs::CHANNELS);
-        let dev = &self.device;
-        let x = Tensor::from_vec(x, shape, dev)?;
-        let x_next = Tensor::from_vec(x_next, shape, dev)?;
-        let actions = Tensor::from_vec(actions, (n_seeds, batch, 1), dev)?;
-        let rewards = Tensor::from_vec(rewards, (n_seeds, batch), dev)?;
-        let discount = Tensor::from_vec(discount, (n_seeds, batch), dev)?;
-        let legal_next = Tensor::from_vec(legal_next, (n_seeds, batch, ACTIONS), dev)?;
         self.timers.replay += clock.elapsed();
 
         let clock = Instant::now();
-        // y = r + γ (1 − terminal) max_{a' legal} Q(o(s'), a'; θ⁻); θ⁻ is detached.
-        let best_next = masked_max(&self.target.forward(&x_next)?, &legal_next)?;
-        let y = (rewards + (discount * best_next)?)?.detach();
-        let q_taken = self
-            .online
-            .forward(&x)?
-            .gather(&actions, D::Minus1)?
-            .squeeze(D::Minus1)?;
-        // Each seed's mean over its minibatch; summed over seeds, each gradient is its own.
-        let loss = (q_taken - y)?.sqr()?.mean(D::Minus1)?.sum_all()?;
-        self.adam.backward_step(&loss)?;
+        self.net.learn(&self.batch)?;
         self.timers.network += clock.elapsed();
         Ok(())
     }
 
     /// Seed k's greedy test episodes on every target: no learning, no exploration.
     fn test(&mut self, k: usize) -> Result<(), DqnError> {
-        let net = self.online.seed(k)?;
         let (tests, max_steps) = (self.protocol.test_episodes, self.protocol.max_steps);
         for j in 0..self.seeds[k].targets.len() {
             let (obs, _) = &self.target_obs[self.seeds[k].targets[j].obs];
@@ -408,9 +366,8 @@ impl<'a> Trainer<'a> {
                         Some(q) => q,
                         None => {
                             let clock = Instant::now();
-                            let v = self.q_values(&net, obs, &[s])?;
+                            let q = self.net.seed_q_values(k, obs.get(s))?;
                             self.timers.network += clock.elapsed();
-                            let q = [v[0], v[1], v[2], v[3]];
                             cache[s] = Some(q);
                             q
                         }

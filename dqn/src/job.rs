@@ -1,21 +1,17 @@
-//! Jobs: runs grouped by everything but their seed, each group trained in lockstep; and the
-//! throughput bench.
-
-use std::time::Instant;
+//! Jobs: runs grouped by everything but their seed, each group trained in lockstep.
 
 use indoor_core::agents::{Algorithm, DqnParams, Streams};
-use indoor_core::games::Dynamics;
-use indoor_core::layout::{Layout, builtin};
-use indoor_core::run::{Protocol, RunResult, RunSpec, TargetCurve, WorldSpec, Worlds};
+use indoor_core::layout::Layout;
+use indoor_core::run::{RunResult, RunSpec, TargetCurve, WorldSpec, Worlds};
 use indoor_core::seed::{self, stream};
 
 use crate::dqn::{Legal, Seed, Target, Trainer};
 use crate::obs::Observations;
-use crate::{DqnError, Timers, device, validate};
+use crate::{DqnError, validate};
 
 /// Labels of the DQN's own streams, next to the core's `agent` and `env` ones.
-const INIT: u64 = 0x696e_6974; // "init"
-const REPLAY: u64 = 0x7265_706c_6179; // "replay"
+pub(crate) const INIT: u64 = 0x696e_6974; // "init"
+pub(crate) const REPLAY: u64 = 0x7265_706c_6179; // "replay"
 
 /// How often (in ticks) `should_stop` is polled.
 const POLL_TICKS: usize = 256;
@@ -108,7 +104,7 @@ pub fn run_job(
 }
 
 /// Observations and legal actions of a world's MDP.
-fn observe(w: &WorldSpec, worlds: &Worlds) -> Result<(Observations, Legal), DqnError> {
+pub(crate) fn observe(w: &WorldSpec, worlds: &Worlds) -> Result<(Observations, Legal), DqnError> {
     let layout = Layout::parse(&w.layout, &w.layout_text)
         .map_err(|e| DqnError::Layout(w.layout.clone(), e))?;
     let mdp = worlds.mdp(w)?;
@@ -174,7 +170,6 @@ fn run_group(
         &train_obs,
         &train_legal,
         &target_obs,
-        device()?,
     )?;
     while !trainer.done() {
         if trainer.t.is_multiple_of(POLL_TICKS) && should_stop() {
@@ -196,115 +191,4 @@ fn run_group(
             })
             .collect(),
     ))
-}
-
-/// Throughput at one number of batched seeds.
-#[derive(Debug, Clone, PartialEq)]
-pub struct BenchRow {
-    pub seeds: usize,
-    /// Agent steps (one seed, one environment step, one gradient step) per second.
-    pub steps_per_second: f64,
-    /// Shares of the measured time.
-    pub network_share: f64,
-    pub replay_share: f64,
-    pub env_share: f64,
-}
-
-#[derive(Debug, Clone, PartialEq)]
-pub struct BenchReport {
-    pub layout: String,
-    /// Ticks measured per row (after a warm-up of `ticks / 10`).
-    pub ticks: usize,
-    pub rows: Vec<BenchRow>,
-}
-
-/// Measures DQN training throughput on a built-in PacMan layout (random ghost, σ = 0) for
-/// each number of batched seeds: `ticks` lockstep steps with a gradient step every step (the
-/// SPEC 7 network and minibatch; learning starts at once so every step is a learning step).
-pub fn bench(layout: &str, seed_counts: &[usize], ticks: usize) -> Result<BenchReport, DqnError> {
-    let text = builtin(layout).ok_or_else(|| DqnError::NotPacman(layout.to_string()))?;
-    let world = WorldSpec {
-        layout: layout.to_string(),
-        layout_text: text.to_string(),
-        dynamics: Dynamics::Random,
-        sigma: 0.0,
-    };
-    let params = DqnParams {
-        learning_starts: 1,
-        ..DqnParams::default()
-    };
-    // Never finishes within the measured ticks.
-    let protocol = Protocol {
-        blocks: usize::MAX / 2,
-        train_episodes_per_block: 1,
-        test_episodes: 1,
-        max_steps: 1000,
-    };
-    let mut rows = Vec::new();
-    for &n in seed_counts {
-        let specs: Vec<RunSpec> = (0..n as u64)
-            .map(|k| RunSpec {
-                train: world.clone(),
-                targets: vec![world.clone()],
-                agent: indoor_core::agents::AgentSpec::dqn(params),
-                protocol,
-                sweep_seed: 0,
-                seed: k,
-                fidelity: indoor_core::fidelity::Fidelity::EXACT,
-            })
-            .collect();
-        let mut worlds = Worlds::new();
-        worlds.prepare(&specs[0])?;
-        let (obs, legal) = observe(&world, &worlds)?;
-        let targets = [];
-        let seeds = specs
-            .iter()
-            .map(|s| {
-                Ok(Seed::new(
-                    worlds.exact_world(&world, 0)?,
-                    Streams {
-                        agent: seed::rng(&[s.seed, stream::AGENT]),
-                        env: seed::rng(&[s.seed, stream::ENV]),
-                    },
-                    seed::rng(&[s.seed, REPLAY]),
-                    Vec::new(),
-                    &params,
-                ))
-            })
-            .collect::<Result<Vec<_>, DqnError>>()?;
-        let mut init: Vec<_> = (0..n as u64).map(|k| seed::rng(&[k, INIT])).collect();
-        let mut trainer = Trainer::new(
-            params,
-            protocol,
-            seeds,
-            &mut init,
-            &obs,
-            &legal,
-            &targets,
-            device()?,
-        )?;
-        for _ in 0..ticks / 10 + 1 {
-            trainer.tick()?;
-        }
-        trainer.timers = Timers::default();
-        let clock = Instant::now();
-        for _ in 0..ticks {
-            trainer.tick()?;
-        }
-        let wall = clock.elapsed().as_secs_f64();
-        let t = trainer.timers;
-        let total = (t.network + t.replay + t.env).as_secs_f64();
-        rows.push(BenchRow {
-            seeds: n,
-            steps_per_second: (n * ticks) as f64 / wall,
-            network_share: t.network.as_secs_f64() / total,
-            replay_share: t.replay.as_secs_f64() / total,
-            env_share: t.env.as_secs_f64() / total,
-        });
-    }
-    Ok(BenchReport {
-        layout: layout.to_string(),
-        ticks,
-        rows,
-    })
 }

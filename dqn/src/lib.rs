@@ -3,39 +3,52 @@
 //! δ-environments, stepped by `World::step`), recording the same traces, and returning the
 //! core's `RunResult`, so that the store, the analysis and the report take it unchanged.
 //!
-//! The many seeds of a job that share a training world and agent train in lockstep as one
-//! batched computation (a leading seed dimension on every tensor, see `net`); each keeps its
-//! own weights, Adam moments, replay memory, random streams and δ draw.
+//! The many seeds of a job that share a training world and agent train in lockstep, their
+//! networks computed together (see `net`); each keeps its own weights, Adam moments, replay
+//! memory, random streams and δ draw.
 //!
-//! Tensor library: candle (CPU; the `cuda` feature trains on a GPU where there is one).
-//! Measured on the project's 2-core machine, one Adam step of the SPEC 7 network at batch
-//! 32, one thread: candle 20 ms (7×7×4) / 45 ms (11×7×4); burn 0.22 with its ndarray backend
-//! 70 / 105 ms (and that backend is deprecated upstream). burn's new `flex` backend measured
-//! 6.3 / 9.2 ms and is the candidate to switch to once its API settles.
+//! The network (`net`): written for its four layers, im2col and `matrixmultiply`'s f32
+//! GEMM, the backward pass by hand, Adam in place, no allocation per step, the seeds of a
+//! batch in parallel on rayon's pool. Chosen by measurement: candle 0.11's graph reached a
+//! few per cent of this machine's GEMM rate (framework cost per operation, for products of
+//! a few million multiply-adds); `indoor bench dqn` gives the figures against the peak it
+//! measures in the same run. `matrixmultiply` rather than `gemm`: on these shapes neither
+//! was faster in all (gemm faster for the small convolution and the one-row products,
+//! matrixmultiply for the weight gradients), and matrixmultiply is one small crate where
+//! gemm is seven with generated kernels (over two minutes of build here).
 //!
-//! Throughput (`bench`, v2, one thread, on the shared 2-core machine under load): 18 agent
-//! steps/s for 1 seed, 14.5 for 10 batched seeds, 10.9 for 50: a step (one environment step
-//! and one gradient step) is ~99.9 % network. Batching gives no gain on the CPU: candle's
-//! cost here is per element (the 401k-weight dense layer, its gradient, Adam), not per
-//! operation. It keeps one code path for the CPU and a GPU, where the batch is what pays.
+//! What is tested, and what is not:
+//! - the native network's gradients against central finite differences (`tests/net.rs`);
+//! - with `--features candle`, its forward pass, gradients and one Adam step against the
+//!   same network on candle's CPU backend within 1e-4 relative (`tests/candle_reference.rs`).
+//!   candle is an optional dependency, not built by default;
+//! - the `cuda` feature trains with that candle network on the first CUDA GPU when there is
+//!   one. It needs the CUDA toolkit to build, and neither it nor a GPU run is built or
+//!   tested here: only the candle CPU network it runs is (above).
+//!
+//! Determinism: a run's numbers are a pure function of its spec on one CPU: each seed is
+//! computed by one thread start to end, with single-threaded products, so neither the
+//! number of seeds batched nor the thread count changes a bit. Another CPU (matrixmultiply
+//! picks its kernel by the CPU's features, so another summation order inside the products)
+//! may give other low bits, and from there other greedy choices: curves agree in
+//! distribution, not bit for bit. On candle (`cuda`), the GPU's products give their own.
 //!
 //! Wiring: the sweep planner (`indoor_core::plan`) overwrites an agent's `alpha`, `gamma` and
 //! ε with the sweep's tabular values; for DQN those fields are only mirrors, and the
 //! hyper-parameters that count are `Algorithm::Dqn(DqnParams)`.
-//!
-//! Determinism: a run's numbers are a pure function of its spec on one machine and thread
-//! count (`RAYON_NUM_THREADS`, which candle's matrix products read). Another CPU (other SIMD
-//! width, so other summation order inside the products) may give other low bits, and from
-//! there other greedy choices: curves agree in distribution, not bit for bit.
 
+pub mod bench;
+#[cfg(feature = "candle")]
+pub mod candle_net;
 pub mod dqn;
 pub mod job;
 pub mod net;
 pub mod obs;
 pub mod replay;
 
+pub use bench::{BenchReport, BenchRow, bench};
 pub use dqn::{Timers, Trainer};
-pub use job::{BenchReport, BenchRow, bench, run_any_job, run_job};
+pub use job::{run_any_job, run_job};
 
 /// Every random stream's generator (the core's).
 pub type Rng = indoor_core::seed::Rng;
@@ -45,6 +58,7 @@ pub type Rng = indoor_core::seed::Rng;
 pub enum DqnError {
     #[error(transparent)]
     Run(#[from] indoor_core::run::RunError),
+    #[cfg(feature = "candle")]
     #[error("tensor computation failed: {0}")]
     Tensor(#[from] candle_core::Error),
     #[error("run {index} of the job has agent {agent}: indoor-dqn runs dqn-egreedy only")]
@@ -59,19 +73,6 @@ pub enum DqnError {
     },
     #[error("layout {0}: {1}")]
     Layout(String, indoor_core::layout::LayoutError),
-}
-
-/// The device tensors live on: the first CUDA GPU with the `cuda` feature when there is
-/// one, else the CPU.
-pub fn device() -> Result<candle_core::Device, DqnError> {
-    #[cfg(feature = "cuda")]
-    {
-        Ok(candle_core::Device::cuda_if_available(0)?)
-    }
-    #[cfg(not(feature = "cuda"))]
-    {
-        Ok(candle_core::Device::Cpu)
-    }
 }
 
 /// Checks that the hyper-parameters make a trainable agent.

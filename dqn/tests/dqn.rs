@@ -1,7 +1,6 @@
 //! The DQN agent: masked max, observation encoding, batched = one by one, determinism, and
 //! learning on v3.
 
-use candle_core::{Device, Tensor};
 use indoor_core::agents::{AgentSpec, DqnParams};
 use indoor_core::games::Dynamics;
 use indoor_core::layout::{Layout, builtin};
@@ -58,20 +57,15 @@ const SMALL: Protocol = Protocol {
 
 #[test]
 fn masked_max_ignores_illegal_actions() {
-    let dev = Device::Cpu;
-    let q = Tensor::new(
-        &[[5f32, 1., 9., 2.], [-7., -3., -4., -8.], [3., 4., 5., 6.]],
-        &dev,
-    )
-    .unwrap();
     // Row 0: the largest value (9) is illegal. Row 1: only the smallest is legal.
     // Row 2: a terminal state, nothing legal: 0, never bootstrapped on.
-    let legal = Tensor::new(
-        &[[1f32, 1., 0., 1.], [0., 0., 0., 1.], [0., 0., 0., 0.]],
-        &dev,
-    )
-    .unwrap();
-    let m = masked_max(&q, &legal).unwrap().to_vec1::<f32>().unwrap();
+    let q = [[5f32, 1., 9., 2.], [-7., -3., -4., -8.], [3., 4., 5., 6.]];
+    let legal = [[1f32, 1., 0., 1.], [0., 0., 0., 1.], [0., 0., 0., 0.]];
+    let m: Vec<f32> = q
+        .iter()
+        .zip(&legal)
+        .map(|(q, l)| masked_max(q, l))
+        .collect();
     assert_eq!(m, vec![5.0, -8.0, 0.0]);
 }
 
