@@ -245,8 +245,9 @@ pub struct SeedNet {
     /// Adam steps taken.
     steps: i32,
     learning_rate: f32,
-    /// Sized for a minibatch.
+    /// Sized for a minibatch: the online network's, and the target network's.
     acts: Activations,
+    target_acts: Activations,
     deltas: Deltas,
     /// Sized for one observation (acting, tests).
     one: Activations,
@@ -427,6 +428,7 @@ impl SeedNet {
             steps: 0,
             learning_rate: learning_rate as f32,
             acts: Activations::new(cells, batch),
+            target_acts: Activations::new(cells, batch),
             deltas: Deltas::new(cells, batch),
             one: Activations::new(cells, 1),
         }
@@ -451,23 +453,21 @@ impl SeedNet {
         &acts.q[..rows * ACTIONS]
     }
 
-    /// The minibatch's targets y under θ⁻ (into `deltas.y`), then the online forward pass
-    /// (into `acts`); returns the loss mean_B (y − Q(o(s), a; θ))².
+    /// The minibatch's targets y under θ⁻ (into `deltas.y`) and the online forward pass
+    /// (into `acts`), the two passes in parallel; returns the loss mean_B (y − Q(o(s), a; θ))².
     fn loss(&mut self, b: &SeedBatch) -> f32 {
         let rows = b.rewards.len();
-        forward(
-            self.grid,
-            self.at,
-            &self.target,
-            b.x_next,
-            rows,
-            &mut self.acts,
+        let (grid, at) = (self.grid, self.at);
+        let (target, target_acts) = (&self.target, &mut self.target_acts);
+        let (theta, acts) = (&self.theta, &mut self.acts);
+        rayon::join(
+            || forward(grid, at, target, b.x_next, rows, target_acts),
+            || forward(grid, at, theta, b.x, rows, acts),
         );
         for (i, y) in self.deltas.y[..rows].iter_mut().enumerate() {
-            let q = &self.acts.q[i * ACTIONS..(i + 1) * ACTIONS];
+            let q = &self.target_acts.q[i * ACTIONS..(i + 1) * ACTIONS];
             *y = b.rewards[i] + b.discount[i] * masked_max(q, &b.legal_next[i]);
         }
-        forward(self.grid, self.at, &self.theta, b.x, rows, &mut self.acts);
         let mut loss = 0.0;
         for i in 0..rows {
             let e = self.acts.q[i * ACTIONS + b.actions[i] as usize] - self.deltas.y[i];
@@ -540,24 +540,27 @@ impl SeedNet {
     }
 
     /// One Adam step on `grad`, in place (candle's AdamW without weight decay, in the same
-    /// order of operations).
+    /// order of operations), in chunks on rayon's pool: each element's update is its own,
+    /// so the chunking changes no bit.
     fn adam(&mut self) {
+        const CHUNK: usize = 1 << 15;
         self.steps += 1;
         let scale_m = 1.0 / (1.0 - (BETA1 as f64).powi(self.steps)) as f32;
         let scale_v = 1.0 / (1.0 - (BETA2 as f64).powi(self.steps)) as f32;
         let lr = self.learning_rate;
-        for (((theta, &g), m), v) in self
-            .theta
-            .iter_mut()
-            .zip(&self.grad)
-            .zip(&mut self.m)
-            .zip(&mut self.v)
-        {
-            *m = *m * BETA1 + g * (1.0 - BETA1);
-            *v = *v * BETA2 + g * g * (1.0 - BETA2);
-            let (m_hat, v_hat) = (*m * scale_m, *v * scale_v);
-            *theta -= m_hat / (v_hat.sqrt() + ADAM_EPS) * lr;
-        }
+        self.theta
+            .par_chunks_mut(CHUNK)
+            .zip(self.grad.par_chunks(CHUNK))
+            .zip(self.m.par_chunks_mut(CHUNK))
+            .zip(self.v.par_chunks_mut(CHUNK))
+            .for_each(|(((theta, grad), m), v)| {
+                for (((theta, &g), m), v) in theta.iter_mut().zip(grad).zip(m).zip(v) {
+                    *m = *m * BETA1 + g * (1.0 - BETA1);
+                    *v = *v * BETA2 + g * g * (1.0 - BETA2);
+                    let (m_hat, v_hat) = (*m * scale_m, *v * scale_v);
+                    *theta -= m_hat / (v_hat.sqrt() + ADAM_EPS) * lr;
+                }
+            });
     }
 
     fn learn(&mut self, b: &SeedBatch) {

@@ -61,9 +61,12 @@ pub fn estimate_per_seed(sweep: &Sweep, plan: &Plan) -> Result<(BTreeMap<String,
             .filter(|r| r.seed < first_seed + SEEDS)
             .cloned()
             .partition(|r| matches!(r.agent.algorithm, Algorithm::Dqn(_)));
+        // On one thread: the estimate is of one core's seconds, and the DQN network would
+        // run a job's seeds on every thread of rayon's pool.
+        let one_thread = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
         let time = |runs: &[RunSpec]| -> Result<f64> {
             let start = Instant::now();
-            run_job(runs, &|| false)?;
+            one_thread.install(|| run_job(runs, &|| false))?;
             Ok(start.elapsed().as_secs_f64())
         };
         let mut seconds = 0.0;
