@@ -16,11 +16,12 @@ use indoor_core::layout::{GameKind, Layout, builtin};
 use indoor_core::mdp::Mdp;
 use indoor_core::noise::{DeltaEnv, Draw, EpisodeNoise, Noise, Phase, Sign, UnitNoise, World};
 use indoor_core::run::{
-    Protocol, RunError, RunResult, RunSpec, WorldSpec, Worlds, alias_starts, match_rows_by, run,
+    Protocol, RunError, RunResult, RunSpec, Worlds, alias_starts, match_rows_by, run,
     test_learning_starts,
 };
 use indoor_core::seed;
 use indoor_core::sigma::Sigma;
+use indoor_core::world::WorldSpec;
 use indoor_tests::{chi_square, world};
 use std::sync::Arc;
 

@@ -330,7 +330,7 @@ fn noise_is_a_pure_function_of_mdp_sigma_and_seed() {
     assert_eq!(ra, rb);
     assert_ne!(ra, rc);
     // Another dynamics of the same layout is another MDP identity, so other noise.
-    let d = DeltaEnv::new(&build("v3", Sigma::new("directional:0.3")).unwrap(), 0.5, 7);
+    let d = DeltaEnv::new(&build("v3", "directional:0.3"), Sigma::new(0.5).unwrap(), 7);
     let mut rd = Vec::new();
     d.abs_delta_row(100, &mut rd);
     assert_ne!(ra, rd);
