@@ -34,8 +34,7 @@ fn main() -> ExitCode {
         // `indoor ... | head` closing the pipe early is not an error of ours.
         Err(e) if is_broken_pipe(&e) => Exit::Success.into(),
         Err(e) => {
-            // `{:#}` joins the context chain on one line: "what: why".
-            let message = format!("{e:#}").replace('\n', " ");
+            let message = one_line(&e);
             let _ = writeln!(std::io::stderr(), "error: {message}");
             if is_io_failure(&e) {
                 Exit::Io.into()
@@ -44,6 +43,24 @@ fn main() -> ExitCode {
             }
         }
     }
+}
+
+/// The error and its causes on one line, "what: why", as `{:#}` joins them, but without a
+/// cause whose text the message before already holds (errors that show their source in their
+/// own message, as SQLite's and the store's do, would otherwise say it two or three times).
+fn one_line(e: &anyhow::Error) -> String {
+    let mut message = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if message.contains(&text) {
+            continue;
+        }
+        if !message.is_empty() {
+            message.push_str(": ");
+        }
+        message.push_str(&text);
+    }
+    message.replace('\n', " ")
 }
 
 /// Whether the error's cause is the medium failing (the disk filled up, a quota, an I/O

@@ -19,7 +19,8 @@
 //! | `merge.rs` | merging the stores of a sweep's shards into one store |
 //! | `leftovers.rs` | files being made beside their final name (a new store, a merge, a report) and what a killed maker left of them |
 //! | `host.rs` | this machine's name, recorded with a sweep and in the names of files being made |
-//! | `optimal.rs` | R* kept with the sweep (`meta.optimal_returns`), so that a report need not solve it again |
+//! | `optimal.rs` | R* kept with the sweep (`meta.optimal_returns`, under a checksum and within the rewards' bounds), so that a report need not solve it again |
+//! | `values.rs` | the stored results' lengths, counts and names checked against what the sweep implies, before anything is allocated for them |
 //! | `schema.rs`, `blob.rs` | the tables and the blob encodings (docs/store.md) |
 
 mod blob;
@@ -33,6 +34,7 @@ mod results;
 mod schema;
 #[cfg(test)]
 mod tests;
+mod values;
 
 use std::collections::BTreeMap;
 use std::fs::{self, File};
@@ -132,8 +134,22 @@ pub enum StoreError {
         /// What was asked for.
         wanted: String,
     },
+    #[error(
+        "{}: the kept optimal returns R* (meta.optimal_returns) are damaged: {reason}; they are not used (the report refuses them): `indoor run CONFIG --rerun-damaged` (with the store's --set store=...) solves and keeps them again",
+        path.display()
+    )]
+    DamagedOptimal { path: PathBuf, reason: String },
     #[error("{}: cannot merge: {reason}", path.display())]
     Merge { path: PathBuf, reason: String },
+    #[error(
+        "{}: the folder cannot be written ({source}); name a store in a folder that can",
+        dir.display()
+    )]
+    FolderNotWritable {
+        dir: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
     #[error("{}: the store was opened read-only", path.display())]
     ReadOnly { path: PathBuf },
     #[error("no job {0} in the store")]

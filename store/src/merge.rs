@@ -11,9 +11,18 @@
 //! 1 has none, and its done jobs' checksums are computed from the copied rows. The shards' sessions are copied too,
 //! and `meta.merged_from` records every shard (store, sweep id, hosts, sessions).
 //!
+//! Every shard's rows are checked against what its sweep implies before they are copied
+//! (`Store::check_values`: a crafted or damaged value is named with its shard and job), and the
+//! merged store is verified (checksums, values, digest) before it is put in place: a refused
+//! merge leaves no OUT.
+//!
 //! Crash safety as for a new store: the merged store is built under a temporary name beside
 //! OUT and renamed into place when complete. OUT may only be replaced if it is itself a merged
-//! store of the same sweep (a merge run again); anything else there is refused untouched.
+//! store of the same sweep (a merge run again) that no coordinator resumed: a merge takes the
+//! writer's lock on it first (refusing while a coordinator writes it), refuses one that a
+//! coordinator resumed since (its results beyond the shards' would be lost), and never unlinks
+//! its journal: SQLite checkpoints it into OUT and removes it, or, while a reader has OUT open,
+//! the merge is refused. Anything else at OUT is refused untouched.
 
 use super::*;
 
@@ -32,6 +41,9 @@ pub struct MergeSummary {
     pub digest: String,
     /// OUT held an earlier merge of the same sweep, now replaced.
     pub replaced: bool,
+    /// The builds that wrote the shards (indoor version and git commit of every session),
+    /// when there is more than one: the merge goes on, and the caller warns.
+    pub mixed_builds: Vec<String>,
 }
 
 struct ShardStore {
@@ -42,6 +54,8 @@ struct ShardStore {
     counts: JobCounts,
     comparisons: Vec<ComparisonRow>,
     sessions: Vec<(String, String, i64, i64)>,
+    /// The builds of its sessions ([`builds`]).
+    builds: Vec<String>,
 }
 
 /// Merges `shards` into a new store at `out`. `sweep_id` names the merged store's sweep
@@ -66,6 +80,9 @@ pub fn merge_shards(
         // damaged shard must not be merged.
         store.check_integrity()?;
         store.ensure_undamaged()?;
+        // Values its checksums cannot vouch for (a crafted store), named with the shard's
+        // path and the job before anything is copied.
+        store.check_values()?;
         let info = store.sweep_info()?;
         let Some(shard) = store.shard_info()? else {
             return Err(refuse(
@@ -87,6 +104,7 @@ pub fn merge_shards(
             ));
         }
         stores.push(ShardStore {
+            builds: builds(&store)?,
             comparisons: read_comparisons(&store)?,
             sessions: store.sessions()?,
             version: store.schema_version(),
@@ -206,8 +224,16 @@ pub fn merge_shards(
             }
         }
     }
-    let replaced = check_out(out, &first.info.fingerprint)?;
+    // Held until the merged store is in place: no coordinator opens OUT meanwhile.
+    let out_lock = check_out(out, &first.info.fingerprint)?;
+    let replaced = out_lock.is_some();
     open::remove_dead_leftovers(out);
+    let mut mixed_builds: Vec<String> = stores.iter().flat_map(|s| s.builds.clone()).collect();
+    mixed_builds.sort();
+    mixed_builds.dedup();
+    if mixed_builds.len() < 2 {
+        mixed_builds.clear();
+    }
     // The resolved sweep, from the first shard that recorded it (shards of older stores
     // did not: the merged store then falls back to its config as they do).
     let mut sweep_json = None;
@@ -248,43 +274,128 @@ pub fn merge_shards(
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "store".into());
     let tmp = dir.join(crate::leftovers::temp_name(&name, "merging"));
+    open::claim_temp(&tmp, &dir)?;
     let remove = |p: &Path| {
         for suffix in ["", "-wal", "-shm", "-journal"] {
             let _ = fs::remove_file(sibling(p, suffix));
         }
     };
     let ordered: Vec<&ShardStore> = by_index.values().copied().collect();
-    if let Err(e) = open::build(&tmp, &init, version).and_then(|()| fill(&tmp, &ordered, version)) {
-        remove(&tmp);
-        return Err(e);
-    }
-    if replaced {
-        // The old merged store's side files must not be read with the new file.
-        for suffix in ["-wal", "-shm"] {
-            let _ = fs::remove_file(sibling(out, suffix));
+    let made = open::build(&tmp, &init, version)
+        .and_then(|()| fill(&tmp, &ordered, version))
+        .and_then(|()| verify_merged(&tmp, out))
+        .and_then(|(counts, digest)| {
+            if replaced {
+                retire_journal(out)?;
+            }
+            Ok((counts, digest))
+        });
+    let (counts, digest) = match made {
+        Ok(m) => m,
+        Err(e) => {
+            remove(&tmp);
+            return Err(e);
         }
-    }
+    };
     if let Err(e) = fs::rename(&tmp, out) {
         remove(&tmp);
         return Err(io(out, e));
     }
+    drop(out_lock);
     if let Ok(d) = File::open(&dir) {
         let _ = d.sync_all();
     }
-    let merged = Store::open_read_only(out)?;
     Ok(MergeSummary {
         shards: count,
-        counts: merged.counts()?,
-        digest: merged.digest()?,
+        counts,
+        digest,
         replaced,
+        mixed_builds,
     })
 }
 
-/// Whether OUT holds an earlier merge of the same sweep (true: it may be replaced); false if
-/// there is no file; an error for anything else.
-fn check_out(out: &Path, fingerprint: &str) -> Result<bool> {
+/// The merged store at `tmp`, checked as every reader checks it (checksums, values, digest)
+/// before it is put in place at `out`: its counts and digest.
+fn verify_merged(tmp: &Path, out: &Path) -> Result<(JobCounts, String)> {
+    let check = || -> Result<(JobCounts, String)> {
+        let merged = Store::open_read_only(tmp)?;
+        Ok((merged.counts()?, merged.digest()?))
+    };
+    check().map_err(|e| StoreError::Merge {
+        path: out.to_path_buf(),
+        reason: format!("the merged store failed its check ({e}); nothing was put in place"),
+    })
+}
+
+/// Has SQLite fold OUT's write-ahead log into OUT and remove it with its index (`-shm`), as
+/// the last connection to close does, before OUT is replaced (the caller holds the writer's
+/// lock): a log left beside the new file would be read with it. While another process has
+/// OUT open (a reader), the log stays, and the merge is refused rather than unlink it.
+fn retire_journal(out: &Path) -> Result<()> {
+    let conn = Connection::open_with_flags(
+        out,
+        OpenFlags::SQLITE_OPEN_READ_WRITE | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+    )
+    .at(out)?;
+    conn.busy_timeout(BUSY_TIMEOUT).at(out)?;
+    conn.query_row("PRAGMA wal_checkpoint(TRUNCATE)", [], |_| Ok(()))
+        .at(out)?;
+    conn.close().map_err(|(_, e)| sql_error(out, e))?;
+    let open: Vec<String> = ["-wal", "-shm"]
+        .iter()
+        .map(|suffix| sibling(out, suffix))
+        .filter(|p| p.exists())
+        .map(|p| p.display().to_string())
+        .collect();
+    if !open.is_empty() {
+        return Err(StoreError::Merge {
+            path: out.to_path_buf(),
+            reason: format!(
+                "another process has the store open (a reader such as `indoor status` or a report: {} in use); merge again once it is closed; the file was left untouched",
+                open.join(", ")
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// The builds that wrote a store: indoor's version and the git commit of every session.
+fn builds(store: &Store) -> Result<Vec<String>> {
+    let mut stmt = store
+        .conn
+        .prepare("SELECT DISTINCT git_commit, versions FROM sessions")
+        .at(&store.path)?;
+    let rows = stmt
+        .query_map([], |r| {
+            Ok((r.get::<_, Option<String>>(0)?, r.get::<_, String>(1)?))
+        })
+        .at(&store.path)?;
+    let mut out = Vec::new();
+    for row in rows {
+        let (commit, versions) = row.at(&store.path)?;
+        let versions: BTreeMap<String, String> =
+            serde_json::from_str(&versions).unwrap_or_default();
+        out.push(format!(
+            "indoor {} (git {})",
+            versions.get("indoor").map_or("unknown", String::as_str),
+            commit
+                .as_deref()
+                .filter(|c| !c.is_empty())
+                .unwrap_or("unknown")
+        ));
+    }
+    out.sort();
+    out.dedup();
+    Ok(out)
+}
+
+/// Whether OUT holds an earlier merge of the same sweep that may be replaced (then the
+/// writer's lock on it, held by the caller until it is replaced); None if there is no file; an
+/// error for anything else: another file, a store a coordinator is writing (the lock is held)
+/// or resumed since the merge.
+fn check_out(out: &Path, fingerprint: &str) -> Result<Option<File>> {
     match fs::symlink_metadata(out) {
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(false),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
         Err(e) => {
             return Err(StoreError::Io {
                 path: out.to_path_buf(),
@@ -297,19 +408,41 @@ fn check_out(out: &Path, fingerprint: &str) -> Result<bool> {
         path: out.to_path_buf(),
         reason: format!("{reason}; the file was left untouched"),
     };
+    // The lock first, as a coordinator takes it: none may open OUT while it is replaced.
+    let lock = match open::lock(out) {
+        Err(StoreError::Locked { .. }) => {
+            return Err(refuse(
+                "another coordinator is writing this store (it resumed the merged sweep): wait until it ends, then merge into a new output".into(),
+            ));
+        }
+        other => other?,
+    };
     let existing = Store::open_read_only(out)
         .map_err(|e| refuse(format!("the output exists and is not a merged store ({e})")))?;
-    if existing.meta("merged_from")?.is_none() {
+    let Some(merged_from) = existing.meta("merged_from")? else {
         return Err(refuse(
             "the output exists and is not a merged store (name a new output)".into(),
         ));
-    }
+    };
     if existing.sweep_info()?.fingerprint != fingerprint {
         return Err(refuse(
             "the output exists and holds the merge of another sweep".into(),
         ));
     }
-    Ok(true)
+    // The merge copied the shards' sessions; a coordinator that resumed OUT added its own.
+    let merged_sessions: usize = serde_json::from_str::<Vec<serde_json::Value>>(&merged_from)
+        .unwrap_or_default()
+        .iter()
+        .map(|s| s["sessions"].as_array().map_or(0, Vec::len))
+        .sum();
+    let sessions = existing.sessions()?.len();
+    if sessions > merged_sessions {
+        return Err(refuse(format!(
+            "the output is a merged store that `indoor run` resumed since ({} session(s) after the merge): it may hold results no shard has, which a merge would drop; merge into a new output",
+            sessions - merged_sessions
+        )));
+    }
+    Ok(Some(lock))
 }
 
 fn read_comparisons(store: &Store) -> Result<Vec<ComparisonRow>> {
@@ -332,7 +465,12 @@ fn read_comparisons(store: &Store) -> Result<Vec<ComparisonRow>> {
 }
 
 /// The columns of a table of a database (`main`, `shard`), in schema order.
-fn columns(conn: &Connection, path: &Path, schema: &str, table: &str) -> Result<Vec<String>> {
+pub(crate) fn columns(
+    conn: &Connection,
+    path: &Path,
+    schema: &str,
+    table: &str,
+) -> Result<Vec<String>> {
     let mut stmt = conn
         .prepare(&format!(
             "SELECT name FROM pragma_table_info('{table}', '{schema}')"
@@ -387,7 +525,10 @@ fn fill(tmp: &Path, shards: &[&ShardStore], version: u32) -> Result<()> {
                 &format!("INSERT INTO main.{table} ({cols}) SELECT {cols} FROM shard.{table}"),
                 [],
             )
-            .at(&s.path)?;
+            .map_err(|e| StoreError::Merge {
+                path: s.path.clone(),
+                reason: format!("copying its table {table}: {e}"),
+            })?;
         }
         let unsummed: Vec<String> = {
             let mut stmt = tx
@@ -466,8 +607,13 @@ fn fill(tmp: &Path, shards: &[&ShardStore], version: u32) -> Result<()> {
         ("merged_on", host_name()),
     ]
     .into_iter()
-    .chain(optimal.map(|text| (super::optimal::KEY, text)))
-    {
+    .chain(optimal.into_iter().flat_map(|text| {
+        let checksum = super::optimal::checksum(&text);
+        [
+            (super::optimal::KEY, text),
+            (super::optimal::CHECKSUM_KEY, checksum),
+        ]
+    })) {
         tx.execute(
             "INSERT INTO meta (key, value) VALUES (?1, ?2)",
             params![k, v],

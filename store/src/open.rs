@@ -189,6 +189,7 @@ fn create(path: &Path, init: &SweepInit) -> Result<bool> {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "store".into());
     let tmp = dir.join(crate::leftovers::temp_name(&name, "creating"));
+    claim_temp(&tmp, &dir)?;
     let cleanup = |tmp: &Path| {
         for suffix in ["", "-wal", "-shm", "-journal"] {
             let _ = fs::remove_file(sibling(tmp, suffix));
@@ -210,6 +211,31 @@ fn create(path: &Path, init: &SweepInit) -> Result<bool> {
         }
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(false),
         Err(e) => Err(io(e)),
+    }
+}
+
+/// Makes the (empty) file `tmp` in `dir` that a new store is built in, so that a folder that
+/// cannot be written is said to be one, once, before SQLite tries (which says only "unable
+/// to open database file").
+pub(super) fn claim_temp(tmp: &Path, dir: &Path) -> Result<()> {
+    use std::io::ErrorKind;
+    match File::create_new(tmp) {
+        Ok(_) => Ok(()),
+        Err(e)
+            if matches!(
+                e.kind(),
+                ErrorKind::PermissionDenied | ErrorKind::ReadOnlyFilesystem
+            ) =>
+        {
+            Err(StoreError::FolderNotWritable {
+                dir: dir.to_path_buf(),
+                source: e,
+            })
+        }
+        Err(e) => Err(StoreError::Io {
+            path: tmp.to_path_buf(),
+            source: e,
+        }),
     }
 }
 
@@ -461,7 +487,7 @@ pub(super) fn read_sweep(conn: &Connection, path: &Path) -> Result<SweepInfo> {
 /// (`fcntl`) locks are independent, so this one neither blocks readers nor is released
 /// when SQLite closes a descriptor of the file. The file is opened read-only: locking
 /// writes nothing, not even to a file that turns out not to be ours.
-fn lock(path: &Path) -> Result<File> {
+pub(super) fn lock(path: &Path) -> Result<File> {
     let file = File::open(path).map_err(|source| StoreError::Io {
         path: path.to_path_buf(),
         source,

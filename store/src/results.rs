@@ -166,10 +166,13 @@ impl Store {
 
     /// The repair of `indoor run --rerun-damaged`: every damaged job's results are deleted
     /// and the job goes back to pending with a fresh attempt count (its `last_error` says
-    /// why); results of jobs not in the store are deleted. One transaction. Returns the
-    /// damaged jobs.
+    /// why); results of jobs not in the store are deleted. One transaction. Damaged kept R*
+    /// is deleted too (the sweep solves it again). Returns the damaged jobs.
     pub fn rerun_damaged(&mut self) -> Result<Vec<DamagedJob>> {
         self.writable()?;
+        // Damaged R* too: the sweep solves it again (`solve_optimal_returns`).
+        let fingerprint = self.sweep_info()?.fingerprint;
+        self.forget_damaged_optimal_returns(&fingerprint)?;
         let path = self.path.clone();
         let tx = self
             .conn
@@ -227,25 +230,45 @@ impl Store {
                  ORDER BY j.ordinal, r.run_index"
             ))
             .at(path)?;
+        let limits = self.limits()?;
         let mut curves_stmt = self.conn.prepare(CURVES_SQL).at(path)?;
-        let mut curves = CurveReader::new(&mut curves_stmt, [], path, version)?;
+        let mut curves = CurveReader::new(&mut curves_stmt, [], path, version, limits)?;
         let mut fidelity = FidelityOfRuns::new(&self.conn, path, version);
         let mut rows = runs.query([]).at(path)?;
         let mut inflater = blob::Inflater::new();
-        let f32s_of = |blob: Vec<u8>| blob::f32s(&inflated(version, blob, MAX_RETURNS_BYTES)?);
         while let Some(r) = rows.next().at(path)? {
-            let identity: String = r.get(9).at(path)?;
             let job_id: String = r.get(0).at(path)?;
             let run_index: u32 = r.get(1).at(path)?;
+            let place = values::Place {
+                table: "runs",
+                job_id: &job_id,
+                run_index: i64::from(run_index),
+                target_index: None,
+            };
+            let identity: String = column(r, 9, &place, path)?;
+            // Exactly the values the sweep's protocol implies, else refused before inflating.
+            let mut f32s_of = |column: &str, blob: Vec<u8>, values: usize| -> Result<Vec<f32>> {
+                let bytes = values_of(version, blob, values * 4, &mut inflater)
+                    .and_then(|b| {
+                        if b.len() == values * 4 {
+                            Ok(b)
+                        } else {
+                            Err(format!(
+                                "{} bytes where its values have {}",
+                                b.len(),
+                                values * 4
+                            ))
+                        }
+                    })
+                    .map_err(|e| place.corrupt(path, format!("{column}: {e}")))?;
+                blob::f32s(&bytes).map_err(|e| place.corrupt(path, format!("{column}: {e}")))
+            };
             let targets = curves.of(&job_id, run_index)?;
-            let train_returns = r
-                .get::<_, Option<Vec<u8>>>(11)
-                .at(path)?
-                .map(f32s_of)
-                .transpose()
-                .map_err(corrupt)?;
-            let train_block_means = match r.get::<_, Option<Vec<u8>>>(10).at(path)? {
-                Some(blob) => f32s_of(blob).map_err(corrupt)?,
+            let train_returns = column::<Option<Vec<u8>>>(r, 11, &place, path)?
+                .map(|b| f32s_of("train_returns", b, limits.episodes))
+                .transpose()?;
+            let train_block_means = match column::<Option<Vec<u8>>>(r, 10, &place, path)? {
+                Some(blob) => f32s_of("train_block_means", blob, limits.blocks)?,
                 None => {
                     let returns = train_returns.as_deref().unwrap_or_default();
                     let blocks = targets.first().map_or(0, |t| t.scores.len());
@@ -261,25 +284,31 @@ impl Store {
                 }
             };
             let run = StoredRun {
-                fidelity: fidelity.of(&job_id, run_index, r.get(18).at(path)?)?,
+                fidelity: fidelity.of(&job_id, run_index, column(r, 18, &place, path)?)?,
                 targets,
-                job_id,
                 job_ordinal: r.get::<_, i64>(2).at(path)? as u64,
                 run_index,
-                train_world: r.get(3).at(path)?,
-                train_layout: r.get(4).at(path)?,
-                train_dynamics: r.get(5).at(path)?,
-                train_sigma: r.get(6).at(path)?,
-                agent: r.get(7).at(path)?,
-                seed: r.get::<_, i64>(8).at(path)? as u64,
+                train_world: column(r, 3, &place, path)?,
+                train_layout: column(r, 4, &place, path)?,
+                train_dynamics: column(r, 5, &place, path)?,
+                train_sigma: column(r, 6, &place, path)?,
+                agent: column(r, 7, &place, path)?,
+                seed: values::check_seed(&place, path, column(r, 8, &place, path)?, &limits)?,
                 identity: u64::from_str_radix(&identity, 16)
-                    .map_err(|_| corrupt(format!("run identity {identity:?}")))?,
+                    .map_err(|_| place.corrupt(path, format!("run identity {identity:?}")))?,
                 train_block_means,
                 train_returns,
-                train_truncated: r.get(12).at(path)?,
-                visited_states: bits(r, (13, 14), path, version, &mut inflater)?,
-                taken_rows: bits(r, (15, 16), path, version, &mut inflater)?,
-                steps: r.get::<_, i64>(17).at(path)? as u64,
+                train_truncated: values::check_count(
+                    &place,
+                    path,
+                    "train_truncated",
+                    column(r, 12, &place, path)?,
+                    limits.episodes as u64,
+                )?,
+                visited_states: bits(r, (13, 14), &place, path, version, &mut inflater)?,
+                taken_rows: bits(r, (15, 16), &place, path, version, &mut inflater)?,
+                steps: column::<i64>(r, 17, &place, path)?.max(0) as u64,
+                job_id: job_id.clone(),
             };
             f(run)?;
         }
@@ -328,6 +357,7 @@ impl Store {
     pub fn digest(&self) -> Result<String> {
         self.snapshot(|| {
             self.ensure_undamaged()?;
+            self.check_values()?;
             self.digest_unchecked()
         })
     }
@@ -593,58 +623,83 @@ fn corrupt(path: &Path, reason: String) -> StoreError {
 fn bits(
     r: &rusqlite::Row<'_>,
     columns: (usize, usize),
+    place: &values::Place<'_>,
     path: &Path,
     version: u32,
     inflater: &mut blob::Inflater,
 ) -> Result<BitSet> {
-    bits_of(raw_bits(r, columns, path)?, path, version, inflater)
+    let raw = raw_bits(r, columns, place, path)?;
+    bits_of(raw, place, path, version, inflater)
 }
 
-/// A bitset as stored: (length, blob).
-type RawBits = (i64, Vec<u8>);
+/// A bitset as stored: (column, length, blob), its length checked against the largest MDP.
+type RawBits = (&'static str, i64, Vec<u8>);
 
 fn raw_bits(
     r: &rusqlite::Row<'_>,
     (len_col, blob_col): (usize, usize),
+    place: &values::Place<'_>,
     path: &Path,
 ) -> Result<RawBits> {
-    Ok((r.get(len_col).at(path)?, r.get(blob_col).at(path)?))
+    let name = if r
+        .as_ref()
+        .column_name(blob_col)
+        .is_ok_and(|n| n.ends_with("visited_states"))
+    {
+        "visited_states"
+    } else {
+        "taken_rows"
+    };
+    let len: i64 = column(r, len_col, place, path)?;
+    values::check_bits_len(place, path, name, len)?;
+    Ok((name, len, column(r, blob_col, place, path)?))
 }
 
 fn bits_of(
-    (len, blob): RawBits,
+    (name, len, blob): RawBits,
+    place: &values::Place<'_>,
     path: &Path,
     version: u32,
     inflater: &mut blob::Inflater,
 ) -> Result<BitSet> {
     let Ok(len) = usize::try_from(len) else {
-        return Err(corrupt(path, format!("a bitset of length {len}")));
+        return Err(place.corrupt(path, format!("{name}_len {len}")));
     };
     let bytes = values_of(version, blob, len.div_ceil(64) * 8, inflater)
-        .map_err(|reason| corrupt(path, reason))?;
-    let words = blob::u64s(&bytes).map_err(|reason| corrupt(path, reason))?;
+        .map_err(|reason| place.corrupt(path, format!("{name}: {reason}")))?;
+    let words =
+        blob::u64s(&bytes).map_err(|reason| place.corrupt(path, format!("{name}: {reason}")))?;
     if words.len() != len.div_ceil(64) {
-        return Err(corrupt(
+        return Err(place.corrupt(
             path,
-            format!("a bitset of length {len} with {} words", words.len()),
+            format!(
+                "{name}: a bitset of length {len} with {} words",
+                words.len()
+            ),
         ));
     }
-    Ok(BitSet { len, words })
+    let bits = BitSet { len, words };
+    values::check_bits_within(place, path, name, &bits)?;
+    Ok(bits)
+}
+
+/// Column `c` of a result row as a `T`, or `Corrupt` naming the table, job, run and column
+/// (SQLite stores any type in any column).
+fn column<T: rusqlite::types::FromSql>(
+    r: &rusqlite::Row<'_>,
+    c: usize,
+    place: &values::Place<'_>,
+    path: &Path,
+) -> Result<T> {
+    r.get(c).map_err(|e| {
+        let name = r.as_ref().column_name(c).unwrap_or("?").to_string();
+        place.corrupt(path, format!("{name}: {e}"))
+    })
 }
 
 /// The most bytes a training-returns blob may inflate to (16 M episodes a run; the paper's
 /// runs have 1,000): a damaged blob is refused before it can make the reader allocate more.
 const MAX_RETURNS_BYTES: usize = 64 << 20;
-
-/// A result blob as its values' bytes: inflated (to at most `limit` bytes) in a store of
-/// schema version 3 or later, which compresses them; as stored in older ones.
-fn inflated(version: u32, blob: Vec<u8>, limit: usize) -> Result<Vec<u8>, String> {
-    if version < 3 {
-        Ok(blob)
-    } else {
-        blob::unzlib(&blob, limit)
-    }
-}
 
 /// A curve's or a bitset's blob as its values' bytes, `len` of them: inflated (exactly) in a
 /// store of schema version 3 or later; as stored in older ones (the caller checks the length).
@@ -672,7 +727,9 @@ fn block_means(returns: &[f64], per_block: usize) -> Vec<f64> {
         .collect()
 }
 
-type TargetRow = (String, u32, String, i64, Vec<u8>, u32);
+/// A row of [`CURVES_SQL`]: the job id and run index, then (target, blocks, curve, truncated)
+/// as stored, of any type (checked, and named when wrong, by [`CurveReader::raw_of`]).
+type TargetRow = (String, u32, [rusqlite::types::Value; 4]);
 type TargetRows<'s> =
     rusqlite::MappedRows<'s, fn(&rusqlite::Row<'_>) -> rusqlite::Result<TargetRow>>;
 
@@ -682,6 +739,7 @@ struct CurveReader<'s> {
     rows: std::iter::Peekable<TargetRows<'s>>,
     path: &'s Path,
     version: u32,
+    limits: values::Limits,
     inflater: blob::Inflater,
 }
 
@@ -698,15 +756,13 @@ impl<'s> CurveReader<'s> {
         params: impl rusqlite::Params,
         path: &'s Path,
         version: u32,
+        limits: values::Limits,
     ) -> Result<CurveReader<'s>> {
         let map: fn(&rusqlite::Row<'_>) -> rusqlite::Result<TargetRow> = |r| {
             Ok((
                 r.get(0)?,
                 r.get(1)?,
-                r.get(2)?,
-                r.get(3)?,
-                r.get(4)?,
-                r.get(5)?,
+                [r.get(2)?, r.get(3)?, r.get(4)?, r.get(5)?],
             ))
         };
         let rows = stmt.query_map(params, map).at(path)?.peekable();
@@ -714,6 +770,7 @@ impl<'s> CurveReader<'s> {
             rows,
             path,
             version,
+            limits,
             inflater: blob::Inflater::new(),
         })
     }
@@ -741,9 +798,42 @@ impl<'s> CurveReader<'s> {
                 }
                 _ => return Ok(out),
             }
-            let (_, _, target, blocks, blob, truncated) =
+            let (_, _, [target, blocks, blob, truncated]) =
                 self.rows.next().expect("peeked").expect("peeked");
+            let place = values::Place {
+                table: "run_targets",
+                job_id,
+                run_index: i64::from(run_index),
+                target_index: Some(out.len() as i64),
+            };
+            use rusqlite::types::Value;
+            let wrong = |column: &str, v: &Value| {
+                place.corrupt(self.path, format!("{column} is a {}", v.data_type()))
+            };
+            let target = match target {
+                Value::Text(t) => t,
+                v => return Err(wrong("target", &v)),
+            };
+            let blocks = match blocks {
+                Value::Integer(b) => b,
+                v => return Err(wrong("blocks", &v)),
+            };
+            let blob = match blob {
+                Value::Blob(b) => b,
+                v => return Err(wrong("curve", &v)),
+            };
+            let truncated = match truncated {
+                Value::Integer(t) => t,
+                v => return Err(wrong("truncated", &v)),
+            };
+            // Before anything is allocated for the curve.
+            values::check_blocks(&place, self.path, blocks, &self.limits)?;
+            let most = (self.limits.blocks * self.limits.test_episodes) as u64;
+            let truncated = values::check_count(&place, self.path, "truncated", truncated, most)?;
             out.push(RawCurve {
+                job_id: job_id.to_string(),
+                run_index: i64::from(run_index),
+                target_index: out.len() as i64,
                 target,
                 blocks,
                 blob,
@@ -755,6 +845,9 @@ impl<'s> CurveReader<'s> {
 
 /// A target curve as stored: its blob not decoded yet.
 struct RawCurve {
+    job_id: String,
+    run_index: i64,
+    target_index: i64,
     target: String,
     blocks: i64,
     blob: Vec<u8>,
@@ -768,10 +861,23 @@ impl RawCurve {
         version: u32,
         inflater: &mut blob::Inflater,
     ) -> Result<StoredCurve> {
-        let len = usize::try_from(self.blocks).unwrap_or(0).saturating_mul(4);
+        let place = values::Place {
+            table: "run_targets",
+            job_id: &self.job_id,
+            run_index: self.run_index,
+            target_index: Some(self.target_index),
+        };
+        // `blocks` was checked against the sweep's when the row was read.
+        let len = usize::try_from(self.blocks).unwrap_or(0) * 4;
         let scores = values_of(version, self.blob, len, inflater)
-            .and_then(|bytes| blob::f32s(&bytes))
-            .map_err(|reason| corrupt(path, reason))?;
+            .and_then(|bytes| {
+                if bytes.len() == len {
+                    blob::f32s(&bytes)
+                } else {
+                    Err(format!("{} bytes for {} blocks", bytes.len(), self.blocks))
+                }
+            })
+            .map_err(|reason| place.corrupt(path, format!("curve: {reason}")))?;
         Ok(StoredCurve {
             target: self.target,
             scores,
@@ -783,6 +889,8 @@ impl RawCurve {
 /// What the analysis needs of a run ([`RunRecord`]), as read from the store, its blobs not
 /// decoded yet: the SQL is read on one thread, the blobs are inflated on every core.
 struct RawRecord {
+    job_id: String,
+    run_index: i64,
     fidelity: indoor_core::fidelity::Fidelity,
     curves: Vec<RawCurve>,
     train: String,
@@ -795,6 +903,13 @@ struct RawRecord {
 
 impl RawRecord {
     fn decode(self, path: &Path, version: u32, inflater: &mut blob::Inflater) -> Result<RunRecord> {
+        let job_id = self.job_id;
+        let place = values::Place {
+            table: "runs",
+            job_id: &job_id,
+            run_index: self.run_index,
+            target_index: None,
+        };
         Ok(RunRecord {
             fidelity: self.fidelity,
             curves: self
@@ -809,8 +924,8 @@ impl RawRecord {
             agent: self.agent,
             seed: self.seed,
             train_truncated: self.train_truncated,
-            visited_states: bits_of(self.visited_states, path, version, inflater)?,
-            taken_rows: bits_of(self.taken_rows, path, version, inflater)?,
+            visited_states: bits_of(self.visited_states, &place, path, version, inflater)?,
+            taken_rows: bits_of(self.taken_rows, &place, path, version, inflater)?,
         })
     }
 }
@@ -929,7 +1044,14 @@ impl Verified<'_> {
                  ORDER BY j.ordinal, t.run_index, t.target_index"
             ))
             .at(path)?;
-        let mut curves = CurveReader::new(&mut curves_stmt, params.clone(), path, store.version)?;
+        let limits = store.limits()?;
+        let mut curves = CurveReader::new(
+            &mut curves_stmt,
+            params.clone(),
+            path,
+            store.version,
+            limits,
+        )?;
         let mut fidelity = FidelityOfRuns::new(&store.conn, path, store.version);
         let mut rows = runs.query(params).at(path)?;
         // The rows are read in batches (SQLite on this thread) and each batch's blobs are
@@ -945,15 +1067,30 @@ impl Verified<'_> {
                 };
                 let job_id: String = r.get(0).at(path)?;
                 let run_index: u32 = r.get(1).at(path)?;
+                let place = values::Place {
+                    table: "runs",
+                    job_id: &job_id,
+                    run_index: i64::from(run_index),
+                    target_index: None,
+                };
+                let train_truncated = column(r, 5, &place, path)?;
                 batch.push(RawRecord {
-                    fidelity: fidelity.of(&job_id, run_index, r.get(10).at(path)?)?,
+                    fidelity: fidelity.of(&job_id, run_index, column(r, 10, &place, path)?)?,
                     curves: curves.raw_of(&job_id, run_index)?,
-                    train: r.get(2).at(path)?,
-                    agent: r.get(3).at(path)?,
-                    seed: r.get::<_, i64>(4).at(path)? as u64,
-                    train_truncated: r.get(5).at(path)?,
-                    visited_states: raw_bits(r, (6, 7), path)?,
-                    taken_rows: raw_bits(r, (8, 9), path)?,
+                    train: column(r, 2, &place, path)?,
+                    agent: column(r, 3, &place, path)?,
+                    seed: values::check_seed(&place, path, column(r, 4, &place, path)?, &limits)?,
+                    train_truncated: values::check_count(
+                        &place,
+                        path,
+                        "train_truncated",
+                        train_truncated,
+                        limits.episodes as u64,
+                    )?,
+                    visited_states: raw_bits(r, (6, 7), &place, path)?,
+                    taken_rows: raw_bits(r, (8, 9), &place, path)?,
+                    job_id: job_id.clone(),
+                    run_index: i64::from(run_index),
                 });
             }
             for record in decode_all(batch, path, store.version)? {

@@ -1724,3 +1724,417 @@ fn runs_record_their_variant_set_and_version_3_stores_read_as_before() {
     assert!(!store.verify_results().unwrap().damaged.is_empty());
     assert!(store.digest().is_err());
 }
+
+// Issue 20: the store's defects found by a hostile pass, each reproduced here.
+
+/// Runs `sql` (with `?1` the job id) on the store at `path`, then recomputes the job's
+/// checksum, as someone crafting a store would: only the store's own checks of the values
+/// can tell.
+fn craft(path: &Path, job_id: &str, sql: &str, values: &[&dyn rusqlite::ToSql]) {
+    let conn = Connection::open(path).unwrap();
+    let mut all: Vec<&dyn rusqlite::ToSql> = vec![&job_id];
+    all.extend_from_slice(values);
+    conn.execute(sql, all.as_slice()).unwrap();
+    let version: u32 = conn
+        .pragma_query_value(None, "user_version", |r| r.get(0))
+        .unwrap();
+    let checksum = results::job_checksum(&conn, path, version, job_id).unwrap();
+    conn.execute(
+        "UPDATE jobs SET results_checksum = ?1 WHERE job_id = ?2",
+        [&checksum, job_id],
+    )
+    .unwrap();
+}
+
+/// Item 1: a merge run again while a coordinator writes OUT (it resumed the merged sweep)
+/// is refused, and touches neither OUT nor its write-ahead log: the writer's results stay.
+#[test]
+fn a_merge_over_a_store_being_written_is_refused_and_touches_nothing() {
+    let dir = TempDir::new("merge-live");
+    // 3 seed blocks of each of the 2 layouts: every shard gets one job of each.
+    let s = sweep(&["seeds=6"]);
+    let shard = |index| Shard { index, count: 3 };
+    let shards: Vec<PathBuf> = (0..3).map(|i| dir.join(&format!("s{i}.sqlite"))).collect();
+    shard_store(&shards[0], &s, 0, 3, None);
+    shard_store(&shards[1], &s, 1, 3, Some(0));
+    shard_store(&shards[2], &s, 2, 3, None);
+    let out = dir.join("m.sqlite");
+    let unfinished = MergeOptions {
+        allow_unfinished: true,
+    };
+    let sweep_id = |f: &str| format!("id-{f}");
+    merge_shards(&out, &shards, &unfinished, &sweep_id).unwrap();
+    // A coordinator resumes the merged store and finishes one of shard 1's jobs.
+    let (mut writer, opened) = Store::create_or_open(&out, &init(&s, &["seeds=6"])).unwrap();
+    assert_eq!(opened, Opened::Resumed);
+    let plan = s.plan();
+    let left = s.shard_jobs(&plan, shard(1));
+    assert!(lease_and_complete(&mut writer, left[0].1, "w"));
+    let done = writer.counts().unwrap().done;
+    let without_shm = || {
+        let mut files = snapshot(&dir.0);
+        files.retain(|name, _| !name.ends_with("-shm"));
+        files
+    };
+    let before = without_shm();
+    assert!(before.contains_key("m.sqlite-wal"), "{before:?}");
+    let e = merge_shards(&out, &shards, &unfinished, &sweep_id)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("m.sqlite") && e.contains("another coordinator is writing"),
+        "{e}"
+    );
+    assert_eq!(without_shm(), before, "OUT and its journal untouched");
+    // The writer goes on, and what it wrote is in the file on disk.
+    assert!(lease_and_complete(&mut writer, left[1].1, "w"));
+    assert_eq!(
+        Store::open_read_only(&out).unwrap().counts().unwrap().done,
+        done + 1
+    );
+    drop(writer);
+    // Once it is done, OUT holds results no shard has: a merge would drop them.
+    let e = merge_shards(&out, &shards, &unfinished, &sweep_id)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("resumed"), "{e}");
+    assert_eq!(
+        Store::open_read_only(&out).unwrap().counts().unwrap().done,
+        done + 1
+    );
+}
+
+/// Item 3: kept R* is under a checksum (a plausible edit is damage, named) and within the
+/// bounds the rewards and the step cap allow.
+#[test]
+fn kept_optimal_returns_are_checksummed_and_bounded() {
+    let dir = TempDir::new("optimal-checked");
+    let path = dir.join("s.sqlite");
+    let (store, _) = open(&path);
+    let fingerprint = sweep(&[]).fingerprint();
+    store
+        .save_optimal_returns(
+            &fingerprint,
+            &OptimalReturns::from_entries([optimal("a", 401.5)]),
+        )
+        .unwrap();
+    drop(store);
+    let kept = |path: &Path| {
+        Store::open_read_only(path)
+            .unwrap()
+            .optimal_returns(&fingerprint)
+            .map(|o| o.map(|o| o.entries()))
+    };
+    assert_eq!(kept(&path).unwrap(), Some(vec![optimal("a", 401.5)]));
+    let text = Store::open_read_only(&path)
+        .unwrap()
+        .meta(optimal::KEY)
+        .unwrap()
+        .unwrap();
+    for (name, edited) in [
+        ("plausible", text.replace("401.5", "401.6")),
+        ("999", text.replace("401.5", "999.0")),
+        ("huge", text.replace("401.5", "1e308")),
+    ] {
+        let p = dir.join(&format!("{name}.sqlite"));
+        fs::copy(&path, &p).unwrap();
+        Connection::open(&p)
+            .unwrap()
+            .execute(
+                "UPDATE meta SET value = ?1 WHERE key = ?2",
+                [&edited, optimal::KEY],
+            )
+            .unwrap();
+        let e = kept(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("meta.optimal_returns") && e.contains("damaged"),
+            "{name}: {e}"
+        );
+    }
+    // A value outside what the rewards allow (50 steps of the test sweep: at most
+    // 50 × (10 × 64 − 1) + 500) is not kept, like a value that is not a number.
+    let (store, _) = open(&path);
+    store
+        .save_optimal_returns(
+            &fingerprint,
+            &OptimalReturns::from_entries([optimal("a", 1e308), optimal("b", -2.5)]),
+        )
+        .unwrap();
+    drop(store);
+    assert_eq!(kept(&path).unwrap(), Some(vec![optimal("b", -2.5)]));
+}
+
+/// The first job of the test sweep (done in a `filled_store`).
+fn first_job() -> String {
+    jobs()[0].id.clone()
+}
+
+/// Item 5: lengths and counts read from a store (checksums recomputed) are checked against
+/// what the sweep implies before anything is allocated: every reader says the store is
+/// corrupted, naming the table and the job.
+#[test]
+fn crafted_lengths_and_bits_are_refused_naming_the_table_and_job() {
+    let dir = TempDir::new("crafted");
+    let path = filled_store(&dir, "s.sqlite");
+    let job = first_job();
+    let past_len = blob::zlib(&blob::u64_blob(&[0, u64::MAX]));
+    let cases: [(&str, &str, &[&dyn rusqlite::ToSql], &str); 6] = [
+        (
+            "blocks",
+            "UPDATE run_targets SET blocks = 1099511627776 WHERE job_id = ?1 AND run_index = 0 AND target_index = 0",
+            &[],
+            "run_targets",
+        ),
+        (
+            "few-blocks",
+            "UPDATE run_targets SET blocks = 2 WHERE job_id = ?1 AND run_index = 0 AND target_index = 0",
+            &[],
+            "run_targets",
+        ),
+        (
+            "states",
+            "UPDATE runs SET visited_states_len = 35184372088832 WHERE job_id = ?1 AND run_index = 0",
+            &[],
+            "runs",
+        ),
+        (
+            "bits-past-len",
+            "UPDATE runs SET visited_states_len = 65, visited_states = ?2 WHERE job_id = ?1 AND run_index = 0",
+            &[&past_len],
+            "runs",
+        ),
+        (
+            "seed",
+            "UPDATE runs SET seed = 1000000 WHERE job_id = ?1 AND run_index = 0",
+            &[],
+            "runs",
+        ),
+        (
+            "count",
+            "UPDATE runs SET taken_rows_count = taken_rows_count + 1 WHERE job_id = ?1 AND run_index = 0",
+            &[],
+            "runs",
+        ),
+    ];
+    for (name, sql, values, table) in cases {
+        let p = dir.join(&format!("{name}.sqlite"));
+        fs::copy(&path, &p).unwrap();
+        craft(&p, &job, sql, values);
+        let store = Store::open_read_only(&p).unwrap();
+        let readers = [
+            ("digest", store.digest().map(drop)),
+            ("runs", store.load_results().map(drop)),
+            ("records", store.for_each_record(|_| Ok(()))),
+        ];
+        for (reader, got) in readers {
+            // The count is read by the digest only (the others read the bits themselves).
+            if name == "count" && reader != "digest" {
+                continue;
+            }
+            let e = got.expect_err(&format!("{name}: {reader}")).to_string();
+            assert!(
+                e.contains("corrupted") && e.contains(table) && e.contains(&job),
+                "{name}: {reader}: {e}"
+            );
+        }
+    }
+}
+
+/// Item 6: a shard whose blob is a zlib bomb (its checksum valid) is refused before anything
+/// is renamed into place: no OUT, and the error names the shard and the job.
+#[test]
+fn a_refused_merge_leaves_no_out_and_names_the_shard_and_job() {
+    let dir = TempDir::new("merge-bomb");
+    let s = sweep(&[]);
+    let shards: Vec<PathBuf> = (0..3).map(|i| dir.join(&format!("s{i}.sqlite"))).collect();
+    for (i, p) in shards.iter().enumerate() {
+        shard_store(p, &s, i as u32, 3, None);
+    }
+    let plan = s.plan();
+    let job = s.shard_jobs(&plan, Shard { index: 1, count: 3 })[0]
+        .1
+        .id
+        .clone();
+    let bomb = blob::zlib(&vec![0u8; 100 << 20]);
+    craft(
+        &shards[1],
+        &job,
+        "UPDATE run_targets SET curve = ?2 WHERE job_id = ?1 AND run_index = 0 AND target_index = 0",
+        &[&bomb],
+    );
+    let out = dir.join("m.sqlite");
+    let e = merge(&out, &shards).unwrap_err().to_string();
+    assert!(!out.exists(), "no OUT: {e}");
+    assert!(
+        e.contains("s1.sqlite") && e.contains(&job) && e.contains("run_targets"),
+        "{e}"
+    );
+    let left: Vec<String> = fs::read_dir(&dir.0)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains("merging"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+}
+
+/// The largest single allocation made by this test binary so far: the fuzz test's bound on
+/// what a reader of a crafted store may allocate (SQLite's own allocations are not counted;
+/// it bounds them itself).
+static LARGEST_ALLOCATION: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+struct TrackingAllocator;
+
+// SAFETY: every call is passed on to the system allocator unchanged; only sizes are noted.
+// The workspace denies unsafe code; a global allocator cannot be written without it, and this
+// one is the test binary's only (no crate in the lock file measures allocations as simply).
+#[allow(unsafe_code)]
+unsafe impl std::alloc::GlobalAlloc for TrackingAllocator {
+    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
+        LARGEST_ALLOCATION.fetch_max(layout.size(), Ordering::Relaxed);
+        // SAFETY: the caller's contract is the system allocator's.
+        unsafe { std::alloc::System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: std::alloc::Layout) -> *mut u8 {
+        LARGEST_ALLOCATION.fetch_max(layout.size(), Ordering::Relaxed);
+        // SAFETY: as above.
+        unsafe { std::alloc::System.alloc_zeroed(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
+        // SAFETY: as above.
+        unsafe { std::alloc::System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: std::alloc::Layout, size: usize) -> *mut u8 {
+        LARGEST_ALLOCATION.fetch_max(size, Ordering::Relaxed);
+        // SAFETY: as above.
+        unsafe { std::alloc::System.realloc(ptr, layout, size) }
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: TrackingAllocator = TrackingAllocator;
+
+/// Item 5, the fuzz test of the readers: every column of one row of `runs`, `run_targets`
+/// and `jobs` of a real store set to each of a list of hostile values (the job's checksum
+/// recomputed, so that only the checks of the values can tell), then every reader run on
+/// it. None may panic, abort, or allocate more than 512 MiB at once (a crafted length would
+/// ask for terabytes); an impossible value is an error, never a digest or a result.
+#[test]
+fn fuzz_the_readers_of_crafted_stores() {
+    let dir = TempDir::new("fuzz");
+    let base = filled_store(&dir, "base.sqlite");
+    let job = first_job();
+    let reference = Store::open_read_only(&base).unwrap().digest().unwrap();
+    let bomb = blob::zlib(&vec![0u8; 80 << 20]);
+    let garbage = blob::zlib(&[7u8; 13]);
+    let values: Vec<rusqlite::types::Value> = {
+        use rusqlite::types::Value::*;
+        vec![
+            Null,
+            Integer(0),
+            Integer(-1),
+            Integer(1),
+            Integer(65),
+            Integer(1 << 40),
+            Integer(i64::MAX),
+            Integer(i64::MIN),
+            Real(1e308),
+            Real(f64::NAN),
+            Text("x".into()),
+            Blob(Vec::new()),
+            Blob(vec![0xFF; 9]),
+            Blob(garbage),
+            Blob(bomb),
+        ]
+    };
+    let rows = [
+        ("runs", "job_id = ?1 AND run_index = 0"),
+        (
+            "run_targets",
+            "job_id = ?1 AND run_index = 0 AND target_index = 0",
+        ),
+        ("jobs", "job_id = ?1"),
+    ];
+    let mut cases = 0;
+    LARGEST_ALLOCATION.store(0, Ordering::Relaxed);
+    for (table, row) in rows {
+        let conn = Connection::open(&base).unwrap();
+        let columns = merge::columns(&conn, &base, "main", table).unwrap();
+        drop(conn);
+        for column in &columns {
+            for (v, value) in values.iter().enumerate() {
+                let p = dir.join(&format!("{table}-{column}-{v}.sqlite"));
+                fs::copy(&base, &p).unwrap();
+                {
+                    let conn = Connection::open(&p).unwrap();
+                    let sql = format!("UPDATE {table} SET {column} = ?2 WHERE {row}");
+                    if conn.execute(&sql, params![job, value]).is_err() {
+                        // A constraint refused it: not a store anyone can make.
+                        drop(conn);
+                        let _ = fs::remove_file(&p);
+                        continue;
+                    }
+                    if let Ok(version) =
+                        conn.pragma_query_value(None, "user_version", |r| r.get::<_, u32>(0))
+                        && let Ok(checksum) = results::job_checksum(&conn, &p, version, &job)
+                    {
+                        let _ = conn.execute(
+                            "UPDATE jobs SET results_checksum = ?1 WHERE job_id = ?2",
+                            [&checksum, &job],
+                        );
+                    }
+                }
+                cases += 1;
+                let read = std::panic::catch_unwind(|| {
+                    let Ok(store) = Store::open_read_only(&p) else {
+                        return Vec::new();
+                    };
+                    vec![
+                        store.check_integrity().map(drop),
+                        store.verify_results().map(drop),
+                        store.digest().map(drop),
+                        store.load_results().map(drop),
+                        store.for_each_record(|_| Ok(())),
+                        store.counts().map(drop),
+                        store.failed_jobs().map(drop),
+                    ]
+                });
+                let outcomes = read
+                    .unwrap_or_else(|_| panic!("{table}.{column} = {value:?}: a reader panicked"));
+                // The digest of the crafted store is either refused or, for a column it does
+                // not read (timing, worker), the reference's.
+                if let Some(Ok(())) = outcomes.get(2) {
+                    let digest = Store::open_read_only(&p).unwrap().digest().unwrap();
+                    let shown = format!("{table}.{column} = {value:?}");
+                    if digest != reference {
+                        // A changed result value the checks allow (a score, a sigma): the
+                        // checksum was recomputed, so only the value checks could refuse it.
+                        assert!(
+                            ![
+                                "blocks",
+                                "visited_states_len",
+                                "taken_rows_len",
+                                "seed",
+                                "visited_states_count",
+                                "taken_rows_count",
+                                "run_index",
+                                "target_index"
+                            ]
+                            .contains(&column.as_str()),
+                            "{shown}: an impossible value digested"
+                        );
+                    }
+                }
+                let _ = fs::remove_file(&p);
+                for suffix in ["-wal", "-shm"] {
+                    let _ = fs::remove_file(sibling(&p, suffix));
+                }
+            }
+        }
+    }
+    assert!(cases > 300, "{cases} cases");
+    let largest = LARGEST_ALLOCATION.load(Ordering::Relaxed);
+    assert!(
+        largest <= 512 << 20,
+        "a reader allocated {largest} bytes at once"
+    );
+}

@@ -728,9 +728,14 @@ fn bad_shards_and_slurm_input_are_one_line_and_exit_status_2() {
         "seeds=3",
     ];
     other.extend(tiny[2..].iter());
-    assert_bad(
-        &other,
-        "a shard store of another sweep (keys that differ: seeds",
+    // Exit 3, as a whole store of another configuration (issue 20).
+    let r = indoor(&other);
+    assert_eq!(r.code, 3, "indoor {other:?}: {}", r.stderr);
+    assert!(
+        r.stderr
+            .contains("a shard store of another sweep (keys that differ: seeds"),
+        "{}",
+        r.stderr
     );
     let mut wrong = vec![
         "run",

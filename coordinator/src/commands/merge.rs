@@ -36,6 +36,12 @@ pub fn execute(args: &MergeArgs) -> Result<Exit> {
         },
         &|fingerprint| sweep_id_of(fingerprint, &out),
     )?;
+    if !summary.mixed_builds.is_empty() {
+        eprintln!(
+            "warning: the shards were written by different builds: {}; their results were merged as they are",
+            summary.mixed_builds.join("; ")
+        );
+    }
     let c = summary.counts;
     eprintln!(
         "merged {} shards into {}{}: {} jobs, {} done, {} failed, {} left",

@@ -95,12 +95,12 @@ pub fn execute(args: &RunArgs) -> Result<Exit> {
     };
     let counts = match run_sweep(&path, &loaded, &options)? {
         SweepEnd::ConfigChanged { differing_keys } if shard.is_some() => {
-            // A shard store is named for its shard, not chosen: one of another sweep was
-            // given by mistake (bad input), not left over from an earlier config.
-            bail!(
+            // The same exit as a whole store's (3): a script tells the case apart by status.
+            eprintln!(
                 "{store}: a shard store of another sweep (keys that differ: {}); the file was left untouched",
                 differing_keys.join(", ")
             );
+            return Ok(Exit::ConfigChanged);
         }
         SweepEnd::ConfigChanged { differing_keys } => {
             eprintln!(

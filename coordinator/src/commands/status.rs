@@ -1,6 +1,8 @@
 //! `indoor status [STORE]`: a sweep's progress from its store (while it runs or after): jobs by
-//! state, leases, failures; `--check` also checks the database file for damage, and every done
-//! job's results against their checksum (naming the damaged jobs; exit 2 if there are any).
+//! state, leases, failures; `--check` also checks the database file for damage, every done
+//! job's results against their checksum (naming the damaged jobs; exit 2 if there are any),
+//! their values against what the sweep implies, and the kept R* against its checksum and the
+//! rewards' bounds (exit 2, naming what does not fit).
 
 use anyhow::Result;
 use clap::Args;
@@ -64,6 +66,19 @@ pub fn execute(args: &StatusArgs) -> Result<()> {
                 jobs: check.damaged.into_iter().map(|d| d.job_id).collect(),
             }
             .into());
+        }
+        let runs = store.check_values()?;
+        say!("values   ok: the {runs} stored runs fit their jobs and the sweep");
+        match store.optimal_returns(&store.sweep_info()?.fingerprint) {
+            Ok(Some(kept)) => say!(
+                "optimal  ok: {} kept R* values match their checksum and bounds",
+                kept.entries().len()
+            ),
+            Ok(None) => say!("optimal  none kept for this sweep (the report solves R*)"),
+            Err(e) => {
+                say!("  damaged meta.optimal_returns");
+                return Err(e.into());
+            }
         }
     }
     let info = store.sweep_info()?;
