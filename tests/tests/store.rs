@@ -614,15 +614,33 @@ fn r_stars_of(report: &Path) -> Vec<String> {
         .collect()
 }
 
-/// The sweep keeps R*, the targets' optimal returns, in its store (`meta.optimal_returns`),
-/// and the report reads them instead of solving them: the report is the one that solves
-/// them (the key removed), a kept value is the one shown, values of another sweep are not
-/// used, one that does not parse is named, and the digest does not see them.
+/// Kept R* with the checksum an indoor writes beside it (`meta.optimal_returns_checksum`,
+/// docs/store.md), as someone who knows the format would keep an edited value.
+fn set_kept_optimal(store: &Path, text: &str) {
+    let mut h = blake3::Hasher::new();
+    h.update(b"indoor-optimal-returns\0");
+    h.update(text.as_bytes());
+    set_meta(store, "optimal_returns", Some(text));
+    set_meta(
+        store,
+        "optimal_returns_checksum",
+        Some(h.finalize().to_hex().as_str()),
+    );
+}
+
+/// The sweep keeps R*, the targets' optimal returns, in its store (`meta.optimal_returns`,
+/// under a checksum), and the report reads them instead of solving them: the report is the one
+/// that solves them (the key removed), a kept value is the one shown, values of another sweep
+/// are not used, and the digest does not see them. An edited value (its checksum not
+/// recomputed), one outside what the rewards allow, or one that does not parse is damage:
+/// named by `status --check` and the report (exit 2, no report), and solved again by
+/// `indoor run --rerun-damaged` (issue 20, item 3).
 #[test]
 fn the_sweep_keeps_its_optimal_returns_for_the_report() {
     let dir = scratch("optimal-returns");
     let (store, digest_kept) = finished(&dir, "kept.sqlite", &[]);
     let kept = meta(&store, "optimal_returns").expect("the sweep keeps R*");
+    assert!(meta(&store, "optimal_returns_checksum").is_some());
     let report = |store: &Path, name: &str| -> Output {
         let out = dir.join(name);
         cmd(&[
@@ -648,14 +666,14 @@ fn the_sweep_keeps_its_optimal_returns_for_the_report() {
     let truth = r_stars_of(&dir.join("r-solved"));
     assert!(truth.iter().any(|r| !r.is_empty()), "{truth:?}");
 
-    // The kept values are what the report shows: one changed shows changed.
+    // The kept values are what the report shows: one changed (its checksum too) shows changed.
     let mut stored: serde_json::Value = serde_json::from_str(&kept).unwrap();
     let values = stored["values"].as_array_mut().unwrap();
     assert!(!values.is_empty());
     let first = values[0]["r_star"].as_f64().unwrap();
     values[0]["r_star"] = serde_json::json!(first + 1000.0);
     let changed = serde_json::to_string(&stored).unwrap();
-    set_meta(&solved, "optimal_returns", Some(&changed));
+    set_kept_optimal(&solved, &changed);
     assert!(report(&solved, "r-changed").status.success());
     let shown = r_stars_of(&dir.join("r-changed"));
     assert_ne!(shown, truth);
@@ -667,23 +685,61 @@ fn the_sweep_keeps_its_optimal_returns_for_the_report() {
     );
 
     // Values of another sweep (fingerprint) are not used.
-    stored["fingerprint"] = serde_json::json!("0123456789abcdef0123456789abcdef");
-    set_meta(
-        &solved,
-        "optimal_returns",
-        Some(&serde_json::to_string(&stored).unwrap()),
-    );
+    let mut other = stored.clone();
+    other["fingerprint"] = serde_json::json!("0123456789abcdef0123456789abcdef");
+    set_kept_optimal(&solved, &serde_json::to_string(&other).unwrap());
     assert!(report(&solved, "r-other").status.success());
     assert_eq!(r_stars_of(&dir.join("r-other")), truth);
 
-    // A value that does not parse is named, and no report is written.
-    set_meta(
-        &solved,
-        "optimal_returns",
-        Some("{\"solver\": 1, \"values\": 3"),
-    );
-    let o = report(&solved, "r-garbled");
-    assert!(!o.status.success());
-    assert!(text(&o).contains("meta.optimal_returns"), "{}", text(&o));
-    assert!(!dir.join("r-garbled").exists());
+    // Damage: edited without the checksum, beyond the rewards' bounds, not parsing.
+    let mut huge = stored.clone();
+    huge["values"][0]["r_star"] = serde_json::json!(1e308);
+    let edited = kept.replacen(&format!("{first}"), &format!("{}", first + 1.0), 1);
+    assert_ne!(edited, kept);
+    let damaged: [(&str, Box<dyn Fn(&Path)>); 3] = [
+        (
+            "edited",
+            Box::new(|p: &Path| set_meta(p, "optimal_returns", Some(&edited))),
+        ),
+        (
+            "huge",
+            Box::new(|p: &Path| set_kept_optimal(p, &serde_json::to_string(&huge).unwrap())),
+        ),
+        (
+            "garbled",
+            Box::new(|p: &Path| set_kept_optimal(p, "{\"solver\": 1, \"values\": 3")),
+        ),
+    ];
+    for (name, damage) in damaged {
+        let p = dir.join(format!("{name}.sqlite"));
+        std::fs::copy(&store, &p).unwrap();
+        damage(&p);
+        let o = report(&p, &format!("r-{name}"));
+        assert_eq!(code(&o), Some(2), "{name}: {}", text(&o));
+        assert!(
+            text(&o).contains("meta.optimal_returns") && text(&o).contains("damaged"),
+            "{name}: {}",
+            text(&o)
+        );
+        assert!(!dir.join(format!("r-{name}")).exists(), "{name}");
+        let o = cmd(&["status", &p.display().to_string(), "--check"]);
+        assert_eq!(code(&o), Some(2), "{name}: {}", text(&o));
+        assert!(
+            text(&o).contains("meta.optimal_returns"),
+            "{name}: {}",
+            text(&o)
+        );
+        if name == "edited" {
+            // The repair solves them again: the report shows the truth.
+            let o = run(&small(
+                &quick(),
+                &p,
+                &["--workers", "2", "--no-report", "--rerun-damaged"],
+            ));
+            assert!(o.status.success(), "{}", text(&o));
+            assert_eq!(meta(&p, "optimal_returns").as_deref(), Some(kept.as_str()));
+            assert!(report(&p, "r-repaired").status.success());
+            assert_eq!(r_stars_of(&dir.join("r-repaired")), truth);
+        }
+    }
 }
