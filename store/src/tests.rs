@@ -1732,6 +1732,8 @@ fn runs_record_their_variant_set_and_version_3_stores_read_as_before() {
 /// can tell.
 fn craft(path: &Path, job_id: &str, sql: &str, values: &[&dyn rusqlite::ToSql]) {
     let conn = Connection::open(path).unwrap();
+    // As a crafter would: this build of SQLite enforces foreign keys by default.
+    conn.pragma_update(None, "foreign_keys", false).unwrap();
     let mut all: Vec<&dyn rusqlite::ToSql> = vec![&job_id];
     all.extend_from_slice(values);
     conn.execute(sql, all.as_slice()).unwrap();
@@ -2136,5 +2138,83 @@ fn fuzz_the_readers_of_crafted_stores() {
     assert!(
         largest <= 512 << 20,
         "a reader allocated {largest} bytes at once"
+    );
+}
+
+/// Item 10: what the hostile pass saw merge say without a table or a job (a text that is not
+/// UTF-8, a target curve of no run: "FOREIGN KEY constraint failed", a curve stored as text)
+/// is named with the shard, the table and the job; shards of different builds merge with the
+/// builds named (the caller warns).
+#[test]
+fn merge_errors_name_the_shard_table_and_job_and_mixed_builds_are_named() {
+    let dir = TempDir::new("merge-named");
+    let s = sweep(&[]);
+    let shards: Vec<PathBuf> = (0..3).map(|i| dir.join(&format!("s{i}.sqlite"))).collect();
+    for (i, p) in shards.iter().enumerate() {
+        shard_store(p, &s, i as u32, 3, None);
+    }
+    let plan = s.plan();
+    let job = s.shard_jobs(&plan, Shard { index: 2, count: 3 })[0]
+        .1
+        .id
+        .clone();
+    let out = dir.join("m.sqlite");
+    for (name, sql, table) in [
+        (
+            "utf-8",
+            "UPDATE runs SET train_world = CAST(X'FF' AS TEXT) WHERE job_id = ?1 AND run_index = 0",
+            "runs",
+        ),
+        (
+            "no-run",
+            "UPDATE run_targets SET run_index = 1000 WHERE job_id = ?1 AND run_index = 0 AND target_index = 0",
+            "run_targets",
+        ),
+        (
+            "text-curve",
+            "UPDATE run_targets SET curve = 'x' WHERE job_id = ?1 AND run_index = 0 AND target_index = 0",
+            "run_targets",
+        ),
+    ] {
+        let crafted = dir.join(&format!("{name}.sqlite"));
+        fs::copy(&shards[2], &crafted).unwrap();
+        craft(&crafted, &job, sql, &[]);
+        let given = [shards[0].clone(), shards[1].clone(), crafted];
+        let e = merge(&out, &given).unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("{name}.sqlite")) && e.contains(table) && e.contains(&job),
+            "{name}: {e}"
+        );
+        assert!(!out.exists(), "{name}");
+    }
+    let summary = merge(&out, &shards).unwrap();
+    assert!(
+        summary.mixed_builds.is_empty(),
+        "{:?}",
+        summary.mixed_builds
+    );
+    // Shard 1 again, by another build.
+    let other = dir.join("s1-other.sqlite");
+    {
+        let shard = Shard { index: 1, count: 3 };
+        let mut init = shard_init(&s, shard);
+        init.git_commit = None;
+        init.versions.insert("indoor".into(), "0.2.0".into());
+        let (mut store, _) = Store::create_or_open(&other, &init).unwrap();
+        store.insert_jobs_at(&s.shard_jobs(&plan, shard)).unwrap();
+        for (_, job) in s.shard_jobs(&plan, shard) {
+            assert!(lease_and_complete(&mut store, job, "w"));
+        }
+        store.finish_sweep().unwrap();
+    }
+    let fresh = dir.join("m2.sqlite");
+    let summary = merge(&fresh, &[shards[0].clone(), other, shards[2].clone()]).unwrap();
+    assert_eq!(
+        summary.mixed_builds,
+        ["indoor 0.1.0 (git 0123abcd)", "indoor 0.2.0 (git unknown)"]
+    );
+    assert_eq!(
+        summary.digest,
+        Store::open_read_only(&out).unwrap().digest().unwrap()
     );
 }

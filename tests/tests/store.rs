@@ -348,6 +348,21 @@ fn a_finished_store_on_read_only_media_is_read() {
     // names another with --out), not an I/O failure.
     let o = cmd(&["report", &store]);
     assert_eq!(code(&o), exit(Exit::BadInput), "{}", text(&o));
+    // A new store in the folder: it is said not to be writable, once, on one line (SQLite's
+    // "unable to open database file" was printed three times; issue 20, item 10).
+    let new = ro.join("new.sqlite");
+    let o = run(&small(&quick(), &new, &["--workers", "1", "--no-report"]));
+    assert_eq!(code(&o), exit(Exit::BadInput), "{}", text(&o));
+    let err = String::from_utf8_lossy(&o.stderr);
+    let errors: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
+    assert_eq!(errors.len(), 1, "{err}");
+    assert!(errors[0].contains("the folder cannot be written"), "{err}");
+    let cause = if is_root() {
+        "Read-only file system"
+    } else {
+        "Permission denied"
+    };
+    assert_eq!(errors[0].matches(cause).count(), 1, "{err}");
     drop(_mount);
     assert_eq!(files(&dir), before, "nothing was written beside the store");
 }
@@ -696,24 +711,15 @@ fn the_sweep_keeps_its_optimal_returns_for_the_report() {
     huge["values"][0]["r_star"] = serde_json::json!(1e308);
     let edited = kept.replacen(&format!("{first}"), &format!("{}", first + 1.0), 1);
     assert_ne!(edited, kept);
-    let damaged: [(&str, Box<dyn Fn(&Path)>); 3] = [
-        (
-            "edited",
-            Box::new(|p: &Path| set_meta(p, "optimal_returns", Some(&edited))),
-        ),
-        (
-            "huge",
-            Box::new(|p: &Path| set_kept_optimal(p, &serde_json::to_string(&huge).unwrap())),
-        ),
-        (
-            "garbled",
-            Box::new(|p: &Path| set_kept_optimal(p, "{\"solver\": 1, \"values\": 3")),
-        ),
-    ];
-    for (name, damage) in damaged {
+    let huge = serde_json::to_string(&huge).unwrap();
+    for name in ["edited", "huge", "garbled"] {
         let p = dir.join(format!("{name}.sqlite"));
         std::fs::copy(&store, &p).unwrap();
-        damage(&p);
+        match name {
+            "edited" => set_meta(&p, "optimal_returns", Some(&edited)),
+            "huge" => set_kept_optimal(&p, &huge),
+            _ => set_kept_optimal(&p, "{\"solver\": 1, \"values\": 3"),
+        }
         let o = report(&p, &format!("r-{name}"));
         assert_eq!(code(&o), Some(2), "{name}: {}", text(&o));
         assert!(

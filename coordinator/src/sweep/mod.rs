@@ -268,7 +268,8 @@ fn versions() -> BTreeMap<String, String> {
     .collect()
 }
 
-/// The commit of the working directory's repository, if there is one.
+/// The commit of the working directory's repository, if there is one (never an empty text:
+/// without git, the crate versions recorded beside it name the build).
 fn git_commit() -> Option<String> {
     let out = std::process::Command::new("git")
         .args(["rev-parse", "HEAD"])
@@ -277,4 +278,5 @@ fn git_commit() -> Option<String> {
     out.status
         .success()
         .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+        .filter(|c| !c.is_empty())
 }
