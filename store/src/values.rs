@@ -406,13 +406,17 @@ fn check_run(
     let identity = format!("{:016x}", spec.identity());
     let expected: [(usize, &str, Value); 8] = [
         (1, "train_world", Value::Text(spec.train.name())),
-        (2, "train_layout", Value::Text(spec.train.layout.clone())),
+        (
+            2,
+            "train_layout",
+            Value::Text(spec.train.layout_name().to_string()),
+        ),
         (
             3,
             "train_dynamics",
-            Value::Text(spec.train.dynamics.to_string()),
+            Value::Text(spec.train.dynamics().to_string()),
         ),
-        (4, "train_sigma", Value::Real(spec.train.sigma)),
+        (4, "train_sigma", Value::Real(spec.train.sigma().get())),
         (5, "agent", Value::Text(spec.agent.name().to_string())),
         (6, "seed", Value::Integer(spec.seed as i64)),
         (7, "run_identity", Value::Text(identity)),
@@ -528,13 +532,17 @@ fn check_target(
     let get = |c: usize| t.get_ref(c).map_err(|e| at.corrupt(path, e.to_string()));
     let expected: [(usize, &str, Value); 4] = [
         (2, "target", Value::Text(world.name())),
-        (3, "target_layout", Value::Text(world.layout.clone())),
+        (
+            3,
+            "target_layout",
+            Value::Text(world.layout_name().to_string()),
+        ),
         (
             4,
             "target_dynamics",
-            Value::Text(world.dynamics.to_string()),
+            Value::Text(world.dynamics().to_string()),
         ),
-        (5, "target_sigma", Value::Real(world.sigma)),
+        (5, "target_sigma", Value::Real(world.sigma().get())),
     ];
     for (c, column, want) in expected {
         if !same(get(c)?, &want) {
