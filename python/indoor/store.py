@@ -64,7 +64,9 @@ class Store:
     def scores(self, block: int = -1, side: str | None = None) -> dict[str, npt.NDArray[np.float64]]:
         """rliable's input: ``{agent: ndarray[runs, tasks]}``, the score after ``block``
         (default: the last) of each run (seed) on each task (target), agents named
-        ``AGENT/L`` and ``AGENT/G`` (or only one side). A seed missing on a task is NaN."""
+        ``AGENT/L`` and ``AGENT/G`` (or only one side); rows are seeds, columns the targets in
+        sorted order. A seed missing on a task is NaN; several runs of one seed, agent and side
+        on one task (G agents trained in different worlds) are averaged."""
         runs = pd.DataFrame(self._store.run_columns())
         curves = pd.DataFrame(self._store.curve_columns())
         if side is not None:
