@@ -270,7 +270,6 @@ pub(super) fn resolve(
             g_train,
         ))?;
     }
-    drop(add);
     if comparisons.is_empty() {
         return Err(bad(
             "noise/semantic/comparison",
