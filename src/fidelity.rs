@@ -151,17 +151,31 @@ pub struct Fidelity {
     bits: u16,
 }
 
-/// A fidelity string that does not parse.
+/// A fidelity string that does not parse. The text it quotes is cut to its start (a value of
+/// any length may come from the command line; the error stays one readable line).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FidelityError {
     #[error(
-        "unknown fidelity variant {0:?}: expected exact, authors, paper-text or a comma list of jump, sarsa-update, sarsa-test-learning, teleport-noop, physics, aliased-ball, no-step-cap, noise-per-episode, signed-noise"
+        "unknown fidelity variant {}: expected exact, authors, paper-text or a comma list of jump, sarsa-update, sarsa-test-learning, teleport-noop, physics, aliased-ball, no-step-cap, noise-per-episode, signed-noise",
+        quoted(.0)
     )]
     Unknown(String),
-    #[error("fidelity {0:?}: exact means no variant and cannot be combined with others")]
+    #[error(
+        "fidelity {}: exact means no variant and cannot be combined with others",
+        quoted(.0)
+    )]
     ExactCombined(String),
-    #[error("fidelity {0:?}: an empty entry in the list")]
+    #[error("fidelity {}: an empty entry in the list", quoted(.0))]
     Empty(String),
+}
+
+/// `text` quoted, whole when short, else its first 40 characters and its length in bytes.
+fn quoted(text: &str) -> String {
+    const SHOWN: usize = 40;
+    match text.char_indices().nth(SHOWN) {
+        None => format!("{text:?}"),
+        Some((end, _)) => format!("{:?}... ({} bytes)", &text[..end], text.len()),
+    }
 }
 
 impl Fidelity {

@@ -116,6 +116,17 @@ impl Layout {
         }
         // Trailing blanks are not cells: a row ends at its last non-blank character.
         let rows: Vec<&[u8]> = rows.iter().map(|r| r.trim_ascii_end()).collect();
+        // A blank row would be read as a row of no cells (a border of spaces as "0 x N").
+        if let Some(i) = rows.iter().position(|r| r.is_empty()) {
+            return Err(err(
+                i + 1,
+                1,
+                format!(
+                    "row {} is blank: every row is cells, the first and the last a border of wall '%' (blanks at a row's end are not cells)",
+                    i + 1
+                ),
+            ));
+        }
         let width = rows[0].len();
         let height = rows.len();
         if width < 3 || height < 3 {

@@ -20,6 +20,11 @@ pub struct IdError {
 /// Checks that `value` can name a sweep or a worker: 1 to [`MAX_ID_LEN`] bytes of ASCII letters,
 /// digits, `-` and `_`. (`what` is only used in the error.)
 pub fn validate_id(what: &'static str, value: &str) -> Result<(), IdError> {
+    check_id(what, value, true)
+}
+
+/// [`validate_id`], with `_` allowed or not; the message names exactly what is allowed.
+fn check_id(what: &'static str, value: &str, underscore: bool) -> Result<(), IdError> {
     let err = |reason| IdError {
         what,
         value: value.to_owned(),
@@ -33,9 +38,13 @@ pub fn validate_id(what: &'static str, value: &str) -> Result<(), IdError> {
     }
     if !value
         .bytes()
-        .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_')
+        .all(|b| b.is_ascii_alphanumeric() || b == b'-' || (underscore && b == b'_'))
     {
-        return Err(err("only ASCII letters, digits, '-' and '_' are allowed"));
+        return Err(err(if underscore {
+            "only ASCII letters, digits, '-' and '_' are allowed"
+        } else {
+            "only ASCII letters, digits and '-' are allowed (a '_' would end the id in the sweep's file names)"
+        }));
     }
     Ok(())
 }
@@ -44,15 +53,7 @@ pub fn validate_id(what: &'static str, value: &str) -> Result<(), IdError> {
 /// the sweep id in the names of its files (`indoor_<id>_...`, [`shm_prefix`]): with it, one
 /// sweep's prefix could begin another's, and cleaning one would remove the other's files.
 pub fn validate_sweep_id(value: &str) -> Result<(), IdError> {
-    validate_id("sweep id", value)?;
-    if value.contains('_') {
-        return Err(IdError {
-            what: "sweep id",
-            value: value.to_owned(),
-            reason: "'_' is not allowed in a sweep id (it ends the id in the sweep's file names)",
-        });
-    }
-    Ok(())
+    check_id("sweep id", value, false)
 }
 
 /// Name of the sweep's request-response service.

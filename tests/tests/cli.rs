@@ -849,8 +849,9 @@ fn bad_shards_and_slurm_input_are_one_line_and_exit_status_2() {
     for line in [
         "#SBATCH --array=0-1",
         "#SBATCH --requeue",
-        "#SBATCH --partition=long",
-        "#SBATCH --time=1:00:00",
+        // Values that come from the user are quoted as sbatch reads them back.
+        "#SBATCH --partition=\"long\"",
+        "#SBATCH --time=\"1:00:00\"",
         "#SBATCH --cpus-per-task=4",
         "--shard \"$((SLURM_ARRAY_TASK_ID))/2\"",
     ] {

@@ -68,6 +68,11 @@ pub fn execute(args: &RunArgs) -> Result<Exit> {
     let path = sweep_path(&args.config);
     // The shard and the workers are checked before anything is read or written.
     let shard: Option<Shard> = args.shard.as_deref().map(str::parse).transpose()?;
+    if args.max_attempts == 0 {
+        bail!(
+            "--max-attempts 0: a job needs at least 1 attempt (1 records it failed at its first failure)"
+        );
+    }
     if let Some(n) = args.workers
         && n > MAX_LOCAL_WORKERS
     {

@@ -28,7 +28,7 @@ pub struct SubmitArgs {
     /// The sweep file.
     #[arg(value_name = "CONFIG")]
     pub config: Option<PathBuf>,
-    /// Shards, one array task each.
+    /// Shards, one array task each (at most one a job: more are capped at the jobs).
     #[arg(long, value_name = "N")]
     pub shards: u32,
     /// The Slurm partition (default: the cluster's default partition).
@@ -85,15 +85,27 @@ fn submit(args: &SubmitArgs) -> Result<Exit> {
     }
     let path = sweep_path(&args.config);
     let loaded = load_sweep(&path, &args.set)?;
+    // A shard beyond the jobs would be a task with nothing to do, and every shard is a word
+    // of the merge's command line (100000 of them went past the kernel's argument limit).
+    let jobs = u32::try_from(loaded.sweep.plan().jobs.len())
+        .unwrap_or(u32::MAX)
+        .max(1);
+    let shards = args.shards.min(jobs);
+    if shards < args.shards {
+        eprintln!(
+            "--shards {}: the sweep has {jobs} jobs; {shards} shards",
+            args.shards
+        );
+    }
     // Everything the scripts name is absolute: tasks run on other nodes, from --chdir.
     let store = absolute(Path::new(&loaded.sweep.store))?;
-    let shard_stores: Vec<PathBuf> = (0..args.shards)
+    let shard_stores: Vec<PathBuf> = (0..shards)
         .map(|index| {
             shard_store_path(
                 &store,
                 Shard {
                     index,
-                    count: args.shards,
+                    count: shards,
                 },
             )
         })
@@ -102,7 +114,7 @@ fn submit(args: &SubmitArgs) -> Result<Exit> {
     let mut sub = Submission {
         config: absolute(&path)?,
         sets: args.set.clone(),
-        shards: args.shards,
+        shards,
         workdir: std::env::current_dir().context("the working folder")?,
         indoor: std::env::current_exe().context("the indoor binary's path")?,
         store: store.clone(),
@@ -147,7 +159,7 @@ fn submit(args: &SubmitArgs) -> Result<Exit> {
     let merge_job = slurm::sbatch(&merge)?;
     sub.merge_job = Some(merge_job.clone());
     write_record(&record, &sub)?;
-    say!("array job {array_job} ({} shards)", args.shards);
+    say!("array job {array_job} ({shards} shards)");
     say!("merge job {merge_job}");
     eprintln!(
         "run folder {}; progress: indoor slurm status {}",

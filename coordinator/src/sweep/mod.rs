@@ -186,7 +186,7 @@ pub fn run_sweep(
         workers: local,
         worker_exe: exe,
         lease: options.lease,
-        max_attempts: options.max_attempts.max(1),
+        max_attempts: options.max_attempts,
         worker_args: options.worker_args.clone(),
         max_restarts: 4 * local.max(1),
     };
