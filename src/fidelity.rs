@@ -69,6 +69,7 @@ use std::fmt;
 use std::str::FromStr;
 
 use crate::agents::Algorithm;
+use crate::echo::quoted;
 use crate::games::Dynamics;
 use crate::layout::GameKind;
 use crate::sigma::Sigma;
@@ -183,15 +184,6 @@ pub enum FidelityError {
     ExactCombined(String),
     #[error("fidelity {}: an empty entry in the list", quoted(.0))]
     Empty(String),
-}
-
-/// `text` quoted, whole when short, else its first 40 characters and its length in bytes.
-fn quoted(text: &str) -> String {
-    const SHOWN: usize = 40;
-    match text.char_indices().nth(SHOWN) {
-        None => format!("{text:?}"),
-        Some((end, _)) => format!("{:?}... ({} bytes)", &text[..end], text.len()),
-    }
 }
 
 impl Fidelity {

@@ -6,6 +6,7 @@ pub mod agents;
 pub mod analysis;
 pub mod claims;
 pub mod dp;
+pub mod echo;
 pub mod exit;
 pub mod explore;
 pub mod fidelity;

@@ -79,6 +79,9 @@ pub fn run_dir(store: &Path) -> PathBuf {
 /// The name of the submission record in a run folder.
 pub const SUBMISSION: &str = "submission.json";
 
+/// The file in the run folder that lists the shard stores for the merge job.
+pub const SHARD_LIST: &str = "shards.list";
+
 impl Submission {
     fn job_name(&self) -> String {
         let stem = self
@@ -192,17 +195,12 @@ impl Submission {
             name = directive("job-name", &format!("{}-merge", self.job_name())),
         );
         self.common_lines(&mut s);
-        let shards: Vec<String> = self
-            .shard_stores
-            .iter()
-            .map(|p| quote(&p.display().to_string()))
-            .collect();
         s.push_str(&format!(
             "{output}\
              #SBATCH --open-mode=append\n\
              set -u\n\
              echo \"indoor: merging {n} shards on $(hostname), $(date -u +%FT%TZ)\"\n\
-             {indoor} merge {store} {shards}\n\
+             {indoor} merge {store} --shard-list {shard_list}\n\
              status=$?\n\
              # 0 or 1 (some jobs failed): the merged store holds results to report.\n\
              if [ \"$status\" -le 1 ]; then\n\
@@ -213,9 +211,19 @@ impl Submission {
             n = self.shards,
             indoor = quote(&self.indoor.display().to_string()),
             store = quote(&self.store.display().to_string()),
-            shards = shards.join(" "),
+            shard_list = quote(&run_dir.join(SHARD_LIST).display().to_string()),
         ));
         s
+    }
+
+    /// The shard stores the merge job reads, one path a line (the file [`SHARD_LIST`] in the
+    /// run folder): thousands of shards would not fit on one command line, and a path holds
+    /// no newline ([`Submission::check`] refuses control characters).
+    pub fn shard_list(&self) -> String {
+        self.shard_stores
+            .iter()
+            .map(|p| format!("{}\n", p.display()))
+            .collect()
     }
 }
 

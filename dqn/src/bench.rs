@@ -14,9 +14,9 @@ use indoor_core::sigma::Sigma;
 use indoor_core::world::WorldSpec;
 use serde::Serialize;
 
-use crate::dqn::{Seed, Trainer};
 use crate::job::{INIT, REPLAY, observe};
 use crate::net::flops_per_agent_step;
+use crate::trainer::{Seed, Trainer};
 use crate::{DqnError, Timers};
 
 /// Throughput at one layout and number of batched seeds.

@@ -6,8 +6,8 @@ use indoor_core::seed::{self, stream};
 use indoor_core::world::WorldSpec;
 
 use crate::DqnError;
-use crate::dqn::{Legal, Seed, Target, Trainer};
 use crate::obs::Observations;
+use crate::trainer::{Legal, Seed, Target, Trainer};
 
 /// Labels of the DQN's own streams, next to the core's `agent` and `env` ones.
 pub(crate) const INIT: u64 = 0x696e_6974; // "init"
@@ -16,44 +16,11 @@ pub(crate) const REPLAY: u64 = 0x7265_706c_6179; // "replay"
 /// How often (in ticks) `should_stop` is polled.
 const POLL_TICKS: usize = 256;
 
-/// Runs a job of any agent types: its tabular runs through `indoor_core::run::run_job`, its DQN
-/// runs through [`run_job`]; results in the job's order. `Ok(None)` when `should_stop` said
-/// stop. This is what the worker, `indoor train` and the time estimate call.
-pub fn run_any_job(
-    runs: &[RunSpec],
-    should_stop: &dyn Fn() -> bool,
-) -> Result<Option<Vec<RunResult>>, DqnError> {
-    let is_dqn = |r: &RunSpec| matches!(r.agent.algorithm, Algorithm::Dqn(_));
-    let (dqn, tabular): (Vec<usize>, Vec<usize>) = (0..runs.len()).partition(|&i| is_dqn(&runs[i]));
-    if dqn.is_empty() {
-        return Ok(indoor_core::run::run_job(runs, should_stop)?);
-    }
-    let pick = |idx: &[usize]| -> Vec<RunSpec> { idx.iter().map(|&i| runs[i].clone()).collect() };
-    let Some(tabular_results) = indoor_core::run::run_job(&pick(&tabular), should_stop)? else {
-        return Ok(None);
-    };
-    let Some(dqn_results) = run_job(&pick(&dqn), should_stop)? else {
-        return Ok(None);
-    };
-    let mut out: Vec<Option<RunResult>> = vec![None; runs.len()];
-    for (i, r) in tabular.into_iter().zip(tabular_results) {
-        out[i] = Some(r);
-    }
-    for (i, r) in dqn.into_iter().zip(dqn_results) {
-        out[i] = Some(r);
-    }
-    Ok(Some(
-        out.into_iter()
-            .map(|r| r.expect("every run was run"))
-            .collect(),
-    ))
-}
-
-/// Runs a job's DQN runs, the same contract as `indoor_core::run::run_job`: results in the job's
+/// Runs a job's DQN runs, the same contract as `indoor_core::run::run_tabular_job`: results in the job's
 /// order, `Ok(None)` if `should_stop` said stop. Runs that differ only by their seed are
 /// trained together, batched; each run's result is the same as if it were trained alone (up
 /// to the summation order of the batched products, see `net`).
-pub fn run_job(
+pub fn run_dqn_job(
     runs: &[RunSpec],
     should_stop: &dyn Fn() -> bool,
 ) -> Result<Option<Vec<RunResult>>, DqnError> {

@@ -40,15 +40,15 @@
 pub mod bench;
 #[cfg(feature = "candle")]
 pub mod candle_net;
-pub mod dqn;
 pub mod job;
 pub mod net;
 pub mod obs;
 pub mod replay;
+pub mod trainer;
 
 pub use bench::{BenchReport, BenchRow, bench};
-pub use dqn::{Timers, Trainer};
-pub use job::{run_any_job, run_job};
+pub use job::run_dqn_job;
+pub use trainer::{Timers, Trainer};
 
 /// Every random stream's generator (the core's).
 pub type Rng = indoor_core::seed::Rng;

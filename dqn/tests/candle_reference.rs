@@ -9,9 +9,9 @@ use indoor_core::layout::{Layout, builtin};
 use indoor_core::mdp::Mdp;
 use indoor_core::seed;
 use indoor_dqn::candle_net::CandleNet;
-use indoor_dqn::dqn::Legal;
 use indoor_dqn::net::{ACTIONS, Minibatch, Native, QNetwork, shapes};
 use indoor_dqn::obs::Observations;
+use indoor_dqn::trainer::Legal;
 use rand::RngExt;
 
 /// Largest difference over largest magnitude, per tensor: both sum products of up to 1,568

@@ -12,7 +12,7 @@ use indoor_core::sigma::Sigma;
 use indoor_core::world::WorldSpec;
 use indoor_dqn::net::masked_max;
 use indoor_dqn::obs::{CHANNELS, FOOD, GHOST, Observations, PACMAN, WALL};
-use indoor_dqn::run_job;
+use indoor_dqn::run_dqn_job;
 
 fn world(layout: &str, dynamics: Dynamics, sigma: f64) -> WorldSpec {
     let parsed = Layout::parse(layout, builtin(layout).unwrap()).unwrap();
@@ -123,9 +123,9 @@ fn batched_seeds_equal_seeds_trained_alone() {
     // exactly unless a greedy choice flipped, which would take a Q gap below f32 rounding
     // (~1e-7 relative) — not the case over this short run.
     let specs = runs(0..3, small_params(), SMALL);
-    let together = run_job(&specs, &|| false).unwrap().unwrap();
+    let together = run_dqn_job(&specs, &|| false).unwrap().unwrap();
     for (k, spec) in specs.iter().enumerate() {
-        let alone = run_job(std::slice::from_ref(spec), &|| false)
+        let alone = run_dqn_job(std::slice::from_ref(spec), &|| false)
             .unwrap()
             .unwrap();
         assert_eq!(alone[0], together[k], "seed {k}");
@@ -142,8 +142,8 @@ fn batched_seeds_equal_seeds_trained_alone() {
 #[test]
 fn same_spec_same_bits() {
     let specs = runs(3..5, small_params(), SMALL);
-    let a = run_job(&specs, &|| false).unwrap().unwrap();
-    let b = run_job(&specs, &|| false).unwrap().unwrap();
+    let a = run_dqn_job(&specs, &|| false).unwrap().unwrap();
+    let b = run_dqn_job(&specs, &|| false).unwrap().unwrap();
     for (x, y) in a.iter().zip(&b) {
         assert_eq!(bits(x), bits(y));
         assert_eq!(x, y);
@@ -154,16 +154,16 @@ fn same_spec_same_bits() {
 fn tabular_agents_are_refused() {
     let mut specs = runs(0..1, small_params(), SMALL);
     specs[0].agent = "qlearning-egreedy".parse().unwrap();
-    let err = run_job(&specs, &|| false).unwrap_err().to_string();
+    let err = run_dqn_job(&specs, &|| false).unwrap_err().to_string();
     assert!(err.contains("qlearning-egreedy"), "{err}");
     let dqn = runs(0..1, small_params(), SMALL);
-    let err = indoor_core::run::run_job(&dqn, &|| false)
+    let err = indoor_core::run::run_tabular_job(&dqn, &|| false)
         .unwrap_err()
         .to_string();
     assert!(err.contains("indoor-dqn"), "{err}");
     let mut bad = small_params();
     bad.batch_size = 0;
-    let err = run_job(&runs(0..1, bad, SMALL), &|| false)
+    let err = run_dqn_job(&runs(0..1, bad, SMALL), &|| false)
         .unwrap_err()
         .to_string();
     assert!(err.contains("batch_size"), "{err}");
@@ -172,13 +172,13 @@ fn tabular_agents_are_refused() {
 #[test]
 fn stops_when_told() {
     let specs = runs(0..1, small_params(), SMALL);
-    assert_eq!(run_job(&specs, &|| true).unwrap(), None);
+    assert_eq!(run_dqn_job(&specs, &|| true).unwrap(), None);
 }
 
 #[test]
 fn authors_rewards_remap_what_the_network_learns_from() {
     use indoor_core::games::StateKind;
-    use indoor_dqn::dqn::learned_reward;
+    use indoor_dqn::trainer::learned_reward;
     let l = Layout::parse("v3", builtin("v3").unwrap()).unwrap();
     let mdp = Mdp::build(&l, Dynamics::Random).unwrap();
     let authors = DqnParams {

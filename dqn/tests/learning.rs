@@ -74,7 +74,7 @@ fn dqn_learns_v3_far_above_random() {
         fidelity: indoor_core::fidelity::Fidelity::EXACT,
     };
     let clock = std::time::Instant::now();
-    let r = indoor_dqn::run_job(&[spec], &|| false)
+    let r = indoor_dqn::run_dqn_job(&[spec], &|| false)
         .unwrap()
         .unwrap()
         .remove(0);

@@ -5,9 +5,9 @@ use indoor_core::games::Dynamics;
 use indoor_core::layout::{Layout, builtin};
 use indoor_core::mdp::Mdp;
 use indoor_core::seed;
-use indoor_dqn::dqn::Legal;
 use indoor_dqn::net::{Minibatch, Native, QNetwork, shapes};
 use indoor_dqn::obs::Observations;
+use indoor_dqn::trainer::Legal;
 use rand::RngExt;
 
 /// A minibatch of `rows` random transitions of v3 per seed: real observations, random

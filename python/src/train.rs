@@ -1,5 +1,5 @@
 //! In-process training, as `indoor train` does it (coordinator/src/commands/train.rs): one
-//! run spec per seed, each run by the core's `run_job` on rayon's pool without the GIL, the
+//! run spec per seed, each run by the core's `run_tabular_job` on rayon's pool without the GIL, the
 //! same numbers for the same arguments. The calling thread keeps the GIL only to report
 //! progress and to notice Ctrl-C, which stops the runs between seeds.
 
@@ -15,7 +15,7 @@ use rayon::prelude::*;
 use indoor_core::agents::{AgentSpec, Algorithm};
 use indoor_core::explore::Exploration;
 use indoor_core::fidelity::Fidelity;
-use indoor_core::run::{Protocol, RunResult, RunSpec, run_job};
+use indoor_core::run::{Protocol, RunResult, RunSpec, run_tabular_job};
 use indoor_core::stats;
 use indoor_core::world::WorldSpec;
 
@@ -146,9 +146,10 @@ pub fn train<'py>(
                 guard(|| {
                     runs.par_iter()
                         .map(|r| {
-                            let out =
-                                run_job(std::slice::from_ref(r), &|| stop.load(Ordering::Relaxed))
-                                    .map_err(|e| value_error(e.to_string()))?;
+                            let out = run_tabular_job(std::slice::from_ref(r), &|| {
+                                stop.load(Ordering::Relaxed)
+                            })
+                            .map_err(|e| value_error(e.to_string()))?;
                             done.fetch_add(1, Ordering::Relaxed);
                             Ok(out)
                         })

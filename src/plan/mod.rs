@@ -40,15 +40,16 @@ pub use trainings::{Training, TrainingIndex, TrainingKey};
 use serde::{Deserialize, Serialize};
 
 use crate::agents::AgentSpec;
+use crate::echo::{bounded, quoted};
 use crate::fidelity::Fidelity;
 use crate::run::Protocol;
 
 /// What is wrong with a sweep file: the message names the key (and line, when known).
 #[derive(Debug, Clone, thiserror::Error, PartialEq)]
 pub enum PlanError {
-    #[error("{file}: {message}")]
+    #[error("{file}: {}", bounded(message))]
     Toml { file: String, message: String },
-    #[error("{file}: key `{key}`{}: {message}", where_written(*line, *from_set))]
+    #[error("{file}: key `{key}`{}: {}", where_written(*line, *from_set), bounded(message))]
     Value {
         file: String,
         key: String,
@@ -58,7 +59,7 @@ pub enum PlanError {
         from_set: bool,
         message: String,
     },
-    #[error("{file}: --set {assignment:?}: {message}")]
+    #[error("{file}: --set {}: {}", quoted(assignment), bounded(message))]
     Override {
         file: String,
         assignment: String,

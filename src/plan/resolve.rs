@@ -75,18 +75,20 @@ pub(super) fn resolve(
     if f.agents.is_empty() {
         return Err(bad("agents", "name at least one agent type".into()));
     }
+    // Checked whether or not a DQN agent is listed: a `[dqn]` value no DQN could use is a
+    // mistake in the file either way, and adding the agent later must not reveal it.
+    if let Err(e) = f.dqn.check() {
+        return Err(bad(
+            &format!("dqn.{}", e.name),
+            format!("must be {}, got {}", e.expected, e.value),
+        ));
+    }
     let mut agents = Vec::new();
     for name in &f.agents {
         let mut a: AgentSpec = name
             .parse()
             .map_err(|e: crate::agents::UnknownAgent| bad("agents", e.to_string()))?;
         if let crate::agents::Algorithm::Dqn(_) = a.algorithm {
-            if let Err(e) = f.dqn.check() {
-                return Err(bad(
-                    &format!("dqn.{}", e.name),
-                    format!("must be {}, got {}", e.expected, e.value),
-                ));
-            }
             // The DQN agent's own values count; alpha, gamma and ε only mirror them.
             a = AgentSpec::dqn(f.dqn);
             if agents.contains(&a) {

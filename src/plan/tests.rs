@@ -129,3 +129,23 @@ fn dqn_params_read_assignments_and_name_the_bad_one() {
         "\"gamma\": expected key=value"
     );
 }
+
+#[test]
+fn impossible_dqn_values_are_refused_without_a_dqn_agent() {
+    // The sweep lists only a tabular agent; its `[dqn]` is still the file's.
+    let e = parse(&["dqn.batch_size=0"]).unwrap_err().to_string();
+    assert!(e.contains("dqn.batch_size"), "{e}");
+    assert!(parse(&["dqn.batch_size=32"]).is_ok());
+}
+
+#[test]
+fn a_huge_set_value_is_not_echoed_whole() {
+    let huge = format!("agents=[\"{}\"]", "x".repeat(100_000));
+    let e = parse(&[&huge]).unwrap_err().to_string();
+    assert!(e.len() < 1_000, "{} bytes: {}", e.len(), &e[..200]);
+    assert!(e.contains("agents"), "{e}");
+    let e = parse(&[&format!("{}=1", "k".repeat(100_000))])
+        .unwrap_err()
+        .to_string();
+    assert!(e.len() < 1_000 && e.contains("bytes"), "{} bytes", e.len());
+}

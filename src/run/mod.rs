@@ -12,7 +12,7 @@
 mod protocol;
 mod worlds;
 
-pub use protocol::{run, run_job, test_learning_starts};
+pub use protocol::{run, run_tabular_job, test_learning_starts};
 pub use worlds::{Worlds, alias_starts, match_rows_by, noise_sign};
 
 use crate::agents::{AgentSpec, BitSet};

@@ -305,7 +305,7 @@ fn test_episode(
 /// Runs a job's runs, seed by seed so that each seed's δ-environments are built once and
 /// shared by its runs (L and G of a seed face the same draw). Results come back in the
 /// job's order. `should_stop` is polled between runs; `Ok(None)` means it said stop.
-pub fn run_job(
+pub fn run_tabular_job(
     runs: &[RunSpec],
     should_stop: &dyn Fn() -> bool,
 ) -> Result<Option<Vec<RunResult>>, RunError> {
@@ -352,10 +352,10 @@ mod tests {
             spec(clean.clone(), vec![noisy.clone(), clean.clone()], 0),
             spec(clean.clone(), vec![noisy.clone(), clean.clone()], 1),
         ];
-        let together = run_job(&runs, &|| false).unwrap().unwrap();
+        let together = run_tabular_job(&runs, &|| false).unwrap().unwrap();
         assert_eq!(together.len(), 3);
         for (r, result) in runs.iter().zip(&together) {
-            let alone = run_job(std::slice::from_ref(r), &|| false)
+            let alone = run_tabular_job(std::slice::from_ref(r), &|| false)
                 .unwrap()
                 .unwrap();
             assert_eq!(&alone[0], result);
@@ -371,6 +371,6 @@ mod tests {
     fn a_job_told_to_stop_returns_none() {
         let clean = world("v2", "random", 0.0);
         let runs = vec![spec(clean.clone(), vec![clean], 0)];
-        assert_eq!(run_job(&runs, &|| true).unwrap(), None);
+        assert_eq!(run_tabular_job(&runs, &|| true).unwrap(), None);
     }
 }

@@ -100,15 +100,18 @@ pub enum StoreError {
     #[error("{}: the store is corrupted: {reason}", path.display())]
     Corrupt { path: PathBuf, reason: String },
     #[error(
-        "{}: {} job(s) whose stored results do not match their checksum (damaged after they were written): {}; `indoor run CONFIG --rerun-damaged` (with the store's --set store=...) deletes their results and does them again",
+        "{}: {} job(s) whose stored results do not match their checksum (damaged after they were written): {}; `{}` deletes their results and does them again",
         path.display(),
         jobs.len(),
-        list_keys(jobs)
+        list_keys(jobs),
+        rerun_damaged_command(*shard)
     )]
     Damaged {
         path: PathBuf,
         /// The damaged jobs' ids, in plan order.
         jobs: Vec<String>,
+        /// The shard the store holds, if it is a shard's: the repair must name it.
+        shard: Option<Shard>,
     },
     #[error(
         "{}: another coordinator is writing this store (it holds the lock on the file itself, whichever name it opened it by: the same path, a hard link or a symlink)",
@@ -136,10 +139,16 @@ pub enum StoreError {
         wanted: String,
     },
     #[error(
-        "{}: the kept optimal returns R* (meta.optimal_returns) are damaged: {reason}; they are not used (the report refuses them): `indoor run CONFIG --rerun-damaged` (with the store's --set store=...) solves and keeps them again",
-        path.display()
+        "{}: the kept optimal returns R* (meta.optimal_returns) are damaged: {reason}; they are not used (the report refuses them): `{}` solves and keeps them again",
+        path.display(),
+        rerun_damaged_command(*shard)
     )]
-    DamagedOptimal { path: PathBuf, reason: String },
+    DamagedOptimal {
+        path: PathBuf,
+        reason: String,
+        /// The shard the store holds, if it is a shard's.
+        shard: Option<Shard>,
+    },
     #[error("{}: cannot merge: {reason}", path.display())]
     Merge { path: PathBuf, reason: String },
     #[error(
@@ -171,6 +180,12 @@ pub enum StoreError {
         #[source]
         source: rusqlite::Error,
     },
+}
+
+/// The command that repairs a damaged store: a shard's store is resumed as that shard.
+fn rerun_damaged_command(shard: Option<Shard>) -> String {
+    let shard = shard.map(|s| format!(" --shard {s}")).unwrap_or_default();
+    format!("indoor run CONFIG{shard} --rerun-damaged --set store=THIS_STORE")
 }
 
 fn list_keys(keys: &[String]) -> String {

@@ -45,16 +45,19 @@ impl Store {
             }
             if !created {
                 quick_check(&conn, &path, None)?;
+            }
+            let found = read_shard(&conn, &path)?;
+            if !created {
                 // Damage SQLite cannot see, before anything is written (no session row).
                 let damaged = results::verify(&conn, &path, version)?.damaged;
                 if !damaged.is_empty() && !resume.rerun_damaged {
                     return Err(StoreError::Damaged {
                         path,
                         jobs: damaged.into_iter().map(|d| d.job_id).collect(),
+                        shard: found.map(|f| f.shard),
                     });
                 }
             }
-            let found = read_shard(&conn, &path)?;
             if found != init.shard {
                 // Compare what identifies the shard, not the job counts: those follow from
                 // the fingerprint, checked next.

@@ -67,9 +67,11 @@ impl Store {
         let Some(text) = self.meta(KEY)? else {
             return Ok(None);
         };
+        let shard = self.shard_info()?.map(|i| i.shard);
         let damaged = |reason: String| StoreError::DamagedOptimal {
             path: self.path.clone(),
             reason,
+            shard,
         };
         match self.meta(CHECKSUM_KEY)? {
             None => return Ok(None),

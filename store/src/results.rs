@@ -159,6 +159,7 @@ impl Store {
             return Err(StoreError::Damaged {
                 path: self.path.clone(),
                 jobs: check.damaged.iter().map(|d| d.job_id.clone()).collect(),
+                shard: self.shard_info()?.map(|i| i.shard),
             });
         }
         Ok(check)

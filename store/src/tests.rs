@@ -1206,6 +1206,39 @@ fn overwrite_blob(path: &Path, job_id: &str) {
     .unwrap();
 }
 
+/// The repair a damaged shard's store names is the shard's own run: followed literally it
+/// must resume that shard (`--shard I/N`), not start a whole sweep in the shard's file.
+#[test]
+fn a_damaged_shard_names_its_shard_in_the_repair() {
+    let dir = TempDir::new("damaged-shard");
+    let path = dir.join("shard-1.sqlite");
+    let s = sweep(&[]);
+    shard_store(&path, &s, 1, 2, None);
+    let shard = Shard { index: 1, count: 2 };
+    let job = s.shard_jobs(&s.plan(), shard)[0].1.id.clone();
+    overwrite_blob(&path, &job);
+    let store = Store::open_read_only(&path).unwrap();
+    let e = store.digest().unwrap_err();
+    assert!(
+        matches!(e, StoreError::Damaged { shard: Some(s), .. } if s == shard),
+        "{e}"
+    );
+    assert!(e.to_string().contains("--shard 1/2 --rerun-damaged"), "{e}");
+    drop(store);
+    let e = Store::create_or_open(&path, &shard_init(&s, shard))
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("--shard 1/2 --rerun-damaged"), "{e}");
+    // A whole sweep's store names no shard.
+    let whole = filled_store(&dir, "whole.sqlite");
+    overwrite_blob(&whole, &jobs()[0].id);
+    let e = Store::open_read_only(&whole).unwrap().digest().unwrap_err();
+    assert!(
+        e.to_string().contains("indoor run CONFIG --rerun-damaged"),
+        "{e}"
+    );
+}
+
 #[test]
 fn damaged_results_are_named_refused_and_redone() {
     let dir = TempDir::new("checksums");

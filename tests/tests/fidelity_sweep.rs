@@ -9,7 +9,7 @@ use indoor_core::fidelity::{Fidelity, Variant};
 use indoor_core::layout::builtin_layout;
 use indoor_core::plan::Statement;
 use indoor_core::plan::{PlanError, Sweep, parse_sweep};
-use indoor_core::run::run_job;
+use indoor_core::run::run_tabular_job;
 use indoor_core::stats::Verdict;
 use indoor_tests::{indoor, run, scratch, text};
 
@@ -45,7 +45,7 @@ fn records(s: &Sweep) -> Vec<RunRecord> {
     let plan = s.plan();
     let mut out = Vec::new();
     for job in &plan.jobs {
-        let results = run_job(&job.runs, &|| false).unwrap().unwrap();
+        let results = run_tabular_job(&job.runs, &|| false).unwrap().unwrap();
         for (spec, result) in job.runs.iter().zip(&results) {
             out.push(RunRecord::from_run(spec, result));
         }

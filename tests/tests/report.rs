@@ -45,7 +45,7 @@ fn run(sweep: &Sweep, keep: &dyn Fn(usize) -> bool) -> (Vec<RunRecord>, u64, u64
     let records = jobs
         .par_iter()
         .flat_map_iter(|job| {
-            let results = indoor_core::run::run_job(&job.runs, &|| false)
+            let results = indoor_core::run::run_tabular_job(&job.runs, &|| false)
                 .expect("the job runs")
                 .expect("not stopped");
             job.runs

@@ -285,9 +285,32 @@ fn merge_refuses_a_missing_shard_and_a_shard_of_another_sweep() {
         &[&stores[0], &stores[0], &stores[1]],
         "shard 0/3 given twice",
     );
+    // A list file that names no store, or is not a file, is refused naming it.
+    std::fs::write(dir.join("empty.list"), "\n\n").unwrap();
+    refused(
+        &["--shard-list", "empty.list"],
+        "--shard-list empty.list: names no shard store",
+    );
+    refused(&["--shard-list", "."], "--shard-list .: not a regular file");
     let o = indoor_in(&dir, &args(&["merge", "merged.sqlite"], stores.clone()));
     assert!(o.status.success(), "{}", text(&o));
     let local = local_digest(&dir, &[]);
+    assert_eq!(digest(&dir, "merged.sqlite"), local);
+    // The same merge from a list file (and one store on the command line) gives the same.
+    std::fs::write(
+        dir.join("shards.list"),
+        format!("{}\n\n{}\n", stores[2], stores[0]),
+    )
+    .unwrap();
+    std::fs::remove_file(dir.join("merged.sqlite")).unwrap();
+    let o = indoor_in(
+        &dir,
+        &args(
+            &["merge", "merged.sqlite", "--shard-list", "shards.list"],
+            vec![stores[1].clone()],
+        ),
+    );
+    assert!(o.status.success(), "{}", text(&o));
     assert_eq!(digest(&dir, "merged.sqlite"), local);
 }
 
@@ -571,7 +594,12 @@ fn more_shards_than_jobs_are_capped_at_the_jobs() {
         Some("0-29"),
         "{array}"
     );
+    // The merge reads the shard stores from a list file, not its command line.
     let merge = std::fs::read_to_string(dir.join("q.slurm/merge.sbatch")).unwrap();
-    assert_eq!(merge.matches(".shard-").count(), 30, "{merge}");
-    assert!(merge.contains("q.shard-29-of-30.sqlite"), "{merge}");
+    assert!(merge.contains("--shard-list"), "{merge}");
+    assert_eq!(merge.matches(".shard-").count(), 0, "{merge}");
+    let list = std::fs::read_to_string(dir.join("q.slurm/shards.list")).unwrap();
+    assert_eq!(list.lines().count(), 30, "{list}");
+    assert!(list.lines().all(|l| l.contains(".shard-")), "{list}");
+    assert!(list.contains("q.shard-29-of-30.sqlite"), "{list}");
 }

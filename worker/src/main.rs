@@ -153,7 +153,7 @@ fn execute(bytes: &[u8], bus: &WorkerBus, args: &Args) -> Option<Vec<u8>> {
                 }
                 return None;
             } else {
-                match indoor_dqn::run_any_job(&job.runs, &stop) {
+                match indoor_runner::run_job(&job.runs, &stop) {
                     Ok(Some(results)) => Ok(results),
                     Ok(None) => return None,
                     Err(e) => Err(e.to_string()),

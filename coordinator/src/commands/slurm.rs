@@ -135,6 +135,7 @@ fn submit(args: &SubmitArgs) -> Result<Exit> {
     }
     std::fs::create_dir_all(run_dir.join("logs"))
         .with_context(|| format!("cannot create the run folder {}", run_dir.display()))?;
+    slurm::write_file(&run_dir.join(slurm::SHARD_LIST), &sub.shard_list())?;
     let array = run_dir.join("array.sbatch");
     slurm::write_file(&array, &sub.array_script(&run_dir))?;
     let record = run_dir.join(SUBMISSION);

@@ -64,6 +64,7 @@ pub fn execute(args: &StatusArgs) -> Result<()> {
             return Err(StoreError::Damaged {
                 path,
                 jobs: check.damaged.into_iter().map(|d| d.job_id).collect(),
+                shard: store.shard_info()?.map(|i| i.shard),
             }
             .into());
         }

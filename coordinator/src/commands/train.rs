@@ -13,7 +13,7 @@ use indoor_core::run::{Protocol, RunSpec};
 use indoor_core::sigma::{Sigma, dynamics_and_sigma};
 use indoor_core::stats;
 use indoor_core::world::WorldSpec;
-use indoor_dqn::run_any_job as run_job;
+use indoor_runner::run_job;
 
 use crate::model::{load_layout, parse_fidelity};
 

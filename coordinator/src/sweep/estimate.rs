@@ -8,7 +8,7 @@ use anyhow::Result;
 use indoor_core::agents::{AgentSpec, Algorithm, DqnParams};
 use indoor_core::plan::{Job, Plan, Sweep};
 use indoor_core::run::{Protocol, RunSpec};
-use indoor_dqn::run_any_job as run_job;
+use indoor_runner::run_job;
 
 /// Times, per layout, the first job's first seeds at two short protocols, fits
 /// time = setup + blocks × per-block cost, and scales that to every job of the layout.

@@ -10,7 +10,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use rayon::prelude::*;
 
-use indoor_dqn::run_any_job as run_job;
+use indoor_runner::run_job;
 
 use crate::sweep::config::{load_sweep, sweep_path};
 
