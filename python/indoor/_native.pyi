@@ -107,4 +107,5 @@ def train(
     sweep_seed: int = 1,
     hyper: list[tuple[str, float]] = ...,
     progress: Callable[[int, int], None] | None = None,
+    dqn: list[str] = ...,
 ) -> dict[str, Any]: ...

@@ -81,6 +81,17 @@ def _targets(test_on: Iterable[str | tuple[str, float]] | None, layout: str) -> 
     return out
 
 
+def _toml_value(v: bool | int | float) -> str:
+    """A DQN hyper-parameter as the sweep file's ``[dqn]`` table writes it."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        return repr(float(v))
+    raise ValueError(f"hyper value {v!r}: expected a number or a bool")
+
+
 def train(
     layout: str,
     agent: str = "qlearning-boltzmann",
@@ -90,7 +101,7 @@ def train(
     test_on: Iterable[str | tuple[str, float]] | None = None,
     fidelity: str = "exact",
     protocol: Mapping[str, int] | None = None,
-    hyper: Mapping[str, float] | None = None,
+    hyper: Mapping[str, float | int | bool] | None = None,
     sweep_seed: int = 1,
     progress: bool | Callable[[int, int], None] | None = None,
 ) -> TrainResult:
@@ -99,10 +110,13 @@ def train(
     default: the training world) after every block of the protocol.
 
     ``protocol`` keys: blocks, block_size, test_episodes, max_steps. ``hyper``: alpha, gamma,
-    temperature (Boltzmann) or epsilon_first, epsilon_later (ε-greedy). ``progress``: a bar
+    temperature (Boltzmann) or epsilon_first, epsilon_later (ε-greedy); for ``dqn-egreedy``
+    the keys of a sweep file's ``[dqn]`` table (learning_rate, batch_size, learning_starts,
+    authors_rewards, ...: docs/sweeps.md), its seeds trained together, batched. ``progress``: a bar
     (tqdm, where installed) on long calls by default, True or False to force, or a callable
     ``(runs_done, runs)``.
     """
+    is_dqn = agent == "dqn-egreedy"
     p = dict(PROTOCOL_DEFAULTS)
     for k, v in (protocol or {}).items():
         if k not in p:
@@ -140,8 +154,9 @@ def train(
             p["test_episodes"],
             p["max_steps"],
             int(sweep_seed),
-            [(str(k), float(v)) for k, v in (hyper or {}).items()],
+            [] if is_dqn else [(str(k), float(v)) for k, v in (hyper or {}).items()],
             callback,
+            [f"{k}={_toml_value(v)}" for k, v in (hyper or {}).items()] if is_dqn else [],
         )
     finally:
         if bar is not None:

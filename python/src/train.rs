@@ -1,6 +1,7 @@
 //! In-process training, as `indoor train` does it (coordinator/src/commands/train.rs): one
-//! run spec per seed, each run by the core's `run_tabular_job` on rayon's pool without the GIL, the
-//! same numbers for the same arguments. The calling thread keeps the GIL only to report
+//! run spec per seed, run by the runner's `run_job` without the GIL (tabular seeds one a task
+//! on rayon's pool, the DQN's seeds together, batched), the same numbers for the same
+//! arguments. The calling thread keeps the GIL only to report
 //! progress and to notice Ctrl-C, which stops the runs between seeds.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -15,9 +16,10 @@ use rayon::prelude::*;
 use indoor_core::agents::{AgentSpec, Algorithm};
 use indoor_core::explore::Exploration;
 use indoor_core::fidelity::Fidelity;
-use indoor_core::run::{Protocol, RunResult, RunSpec, run_tabular_job};
+use indoor_core::run::{Protocol, RunResult, RunSpec};
 use indoor_core::stats;
 use indoor_core::world::WorldSpec;
+use indoor_runner::run_job;
 
 use crate::world::{check_sigma, load_layout, parse_dynamics};
 use crate::{guard, value_error};
@@ -26,13 +28,24 @@ use crate::{guard, value_error};
 const MAX_SEEDS: u64 = 100_000;
 
 /// The agent type with the hyper-parameters of `hyper` set (alpha, gamma, temperature for
-/// Boltzmann exploration, epsilon_first and epsilon_later for ε-greedy).
-fn agent_spec(name: &str, hyper: &[(String, f64)]) -> Result<AgentSpec, String> {
+/// Boltzmann exploration, epsilon_first and epsilon_later for ε-greedy), or for the DQN those
+/// of `dqn` (`key=value` assignments with the keys of a sweep file's `[dqn]` table, as
+/// `indoor train --dqn`).
+fn agent_spec(name: &str, hyper: &[(String, f64)], dqn: &[String]) -> Result<AgentSpec, String> {
     let mut agent: AgentSpec = name.parse().map_err(|e| format!("agent: {e}"))?;
     if let Algorithm::Dqn(_) = agent.algorithm {
-        return Err(
-            "agent dqn-egreedy: the Python package trains the tabular agents (qlearning-boltzmann, qlearning-egreedy, sarsa-boltzmann, sarsa-egreedy); train the DQN with `indoor train --agent dqn-egreedy`".into(),
-        );
+        if let Some((key, _)) = hyper.first() {
+            return Err(format!(
+                "hyper {key:?}: not a hyper-parameter of dqn-egreedy: the keys of a sweep file's [dqn] table (learning_rate, gamma, batch_size, ...)"
+            ));
+        }
+        let params = indoor_core::plan::dqn_params(dqn).map_err(|e| format!("hyper {e}"))?;
+        return Ok(AgentSpec::dqn(params));
+    }
+    if let Some(first) = dqn.first() {
+        return Err(format!(
+            "hyper {first:?}: DQN hyper-parameters are for dqn-egreedy, not {name}"
+        ));
     }
     let keys = match agent.exploration {
         Exploration::Boltzmann(_) => "alpha, gamma, temperature",
@@ -69,7 +82,7 @@ fn agent_spec(name: &str, hyper: &[(String, f64)]) -> Result<AgentSpec, String> 
 /// `truncated` per seed, and the core's `curve_mean`, `curve_sem` (as `indoor train --json`);
 /// `train_returns` (seeds × episodes), `steps`, `seconds`.
 #[pyfunction]
-#[pyo3(signature = (layout, agent, dynamics=None, sigma=0.0, seeds=20, test_on=Vec::new(), fidelity="exact", blocks=100, block_size=10, test_episodes=10, max_steps=1000, sweep_seed=1, hyper=Vec::new(), progress=None))]
+#[pyo3(signature = (layout, agent, dynamics=None, sigma=0.0, seeds=20, test_on=Vec::new(), fidelity="exact", blocks=100, block_size=10, test_episodes=10, max_steps=1000, sweep_seed=1, hyper=Vec::new(), progress=None, dqn=Vec::new()))]
 #[allow(clippy::too_many_arguments)]
 pub fn train<'py>(
     py: Python<'py>,
@@ -87,9 +100,10 @@ pub fn train<'py>(
     sweep_seed: u64,
     hyper: Vec<(String, f64)>,
     progress: Option<Bound<'py, PyAny>>,
+    dqn: Vec<String>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let layout = load_layout(layout).map_err(value_error)?;
-    let agent = agent_spec(agent, &hyper).map_err(value_error)?;
+    let agent = agent_spec(agent, &hyper, &dqn).map_err(value_error)?;
     if seeds == 0 || seeds > MAX_SEEDS {
         return Err(value_error(format!(
             "seeds must be in 1 .. {MAX_SEEDS}, got {seeds}"
@@ -144,12 +158,23 @@ pub fn train<'py>(
         std::thread::scope(|scope| {
             let work = scope.spawn(|| {
                 guard(|| {
+                    let should_stop = || stop.load(Ordering::Relaxed);
+                    if let Algorithm::Dqn(_) = agent.algorithm {
+                        // All seeds in one job, as `indoor train`: they train in lockstep,
+                        // batched, each with the numbers it has alone.
+                        let out =
+                            run_job(&runs, &should_stop).map_err(|e| value_error(e.to_string()))?;
+                        done.store(runs.len(), Ordering::Relaxed);
+                        return Ok(match out {
+                            Some(results) => results.into_iter().map(|r| Some(vec![r])).collect(),
+                            None => vec![None],
+                        });
+                    }
+                    // One seed a task: each builds its own δ-environments.
                     runs.par_iter()
                         .map(|r| {
-                            let out = run_tabular_job(std::slice::from_ref(r), &|| {
-                                stop.load(Ordering::Relaxed)
-                            })
-                            .map_err(|e| value_error(e.to_string()))?;
+                            let out = run_job(std::slice::from_ref(r), &should_stop)
+                                .map_err(|e| value_error(e.to_string()))?;
                             done.fetch_add(1, Ordering::Relaxed);
                             Ok(out)
                         })

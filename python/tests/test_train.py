@@ -49,6 +49,43 @@ def test_train_equals_indoor_train_json(cli: Any, agent: str, extra: dict[str, A
         assert mine.scores.shape == (6, 6)
 
 
+def test_dqn_equals_indoor_train_json(cli: Any) -> None:
+    dqn = {"learning_starts": 20, "batch_size": 8, "train_period": 4, "epsilon_decay_steps": 100}
+    args = ["train", "v2", "--agent", "dqn-egreedy", "--seeds", "2", "--episodes", "4", "--block-size", "2"]
+    args += ["--test-episodes", "2", "--max-steps", "60", "--json"]
+    for k, v in dqn.items():
+        args += ["--dqn", f"{k}={v}"]
+    ref = cli(*args)
+    got = indoor.train(
+        "v2",
+        agent="dqn-egreedy",
+        seeds=2,
+        protocol={"blocks": 2, "block_size": 2, "test_episodes": 2, "max_steps": 60},
+        hyper=dqn,
+        progress=False,
+    )
+    assert got.agent == "dqn-egreedy" and got.steps == ref["steps"]
+    (t,) = ref["targets"]
+    assert list(got[t["target"]].final) == t["per_seed_final"]
+    assert list(got[t["target"]].curve_mean) == t["curve_mean"]
+    # Another DQN value changes the runs; a tabular key, or a DQN key for a tabular agent, is refused.
+    other = indoor.train(
+        "v2",
+        agent="dqn-egreedy",
+        seeds=2,
+        protocol={"blocks": 2, "block_size": 2, "test_episodes": 2, "max_steps": 60},
+        hyper={**dqn, "authors_rewards": True, "learning_rate": 0.01},
+        progress=False,
+    )
+    assert not np.array_equal(other.train_returns, got.train_returns)
+    with pytest.raises(ValueError, match='hyper "temperature=1.0": unknown field .temperature.'):
+        indoor.train("v2", agent="dqn-egreedy", hyper={"temperature": 1.0}, progress=False)
+    with pytest.raises(ValueError, match="batch_size"):
+        indoor.train("v2", agent="dqn-egreedy", hyper={"batch_size": 0}, progress=False)
+    with pytest.raises(ValueError, match='hyper "learning_starts": not a hyper-parameter of qlearning-boltzmann'):
+        indoor.train("v2", agent="qlearning-boltzmann", hyper={"learning_starts": 5}, progress=False)
+
+
 def test_progress_callback_and_bad_input() -> None:
     seen: list[tuple[int, int]] = []
     indoor.train("b3", seeds=3, protocol={"blocks": 2}, progress=lambda d, n: seen.append((d, n)))
