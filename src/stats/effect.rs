@@ -1,8 +1,9 @@
 //! Effect size (Hedges' g) and a bootstrap confidence interval of the
 //! difference of means.
 
+use super::resample::{check_config, percentile_interval};
 use super::summary::sum_sq_dev;
-use super::{Result, StatsError, is_constant, require_nonempty};
+use super::{Result, is_constant, require_nonempty};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use serde::{Deserialize, Serialize};
@@ -57,10 +58,12 @@ impl BootstrapConfig {
     }
 }
 
-/// A bootstrap percentile confidence interval of `mean(g) - mean(l)`.
+/// A bootstrap percentile confidence interval of a statistic: of `mean(g) - mean(l)`
+/// ([`bootstrap_mean_diff_ci`]), of `P(G > L)` ([`super::probability_of_improvement_ci`]),
+/// of an interquartile mean ([`super::interquartile_mean_ci`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct BootstrapCi {
-    /// The observed difference `mean(g) - mean(l)`.
+    /// The statistic of the observed data (e.g. the difference `mean(g) - mean(l)`).
     pub estimate: f64,
     pub lower: f64,
     pub upper: f64,
@@ -89,16 +92,7 @@ pub fn bootstrap_mean_diff_ci(
 ) -> Result<BootstrapCi> {
     require_nonempty(g, "sample g")?;
     require_nonempty(l, "sample l")?;
-    if config.resamples == 0 {
-        return Err(StatsError::InvalidParameter(
-            "bootstrap resamples must be positive",
-        ));
-    }
-    if !(config.level > 0.0 && config.level < 1.0) {
-        return Err(StatsError::InvalidParameter(
-            "bootstrap level must be in (0, 1)",
-        ));
-    }
+    check_config(&config)?;
     let mut ci = BootstrapCi {
         estimate: sample_mean(g) - sample_mean(l),
         lower: f64::NAN,
@@ -121,19 +115,6 @@ pub fn bootstrap_mean_diff_ci(
     let mut diffs: Vec<f64> = (0..config.resamples)
         .map(|_| resample_mean(g) - resample_mean(l))
         .collect();
-    diffs.sort_by(f64::total_cmp);
-
-    let tail = (1.0 - config.level) / 2.0;
-    ci.lower = quantile_sorted(&diffs, tail);
-    ci.upper = quantile_sorted(&diffs, 1.0 - tail);
+    (ci.lower, ci.upper) = percentile_interval(&mut diffs, config.level);
     Ok(ci)
-}
-
-/// The `q`-quantile of sorted, non-empty data with linear interpolation
-/// between order statistics (numpy's default, Hyndman & Fan type 7).
-fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
-    let h = (sorted.len() - 1) as f64 * q;
-    let lo = h.floor() as usize;
-    let hi = (lo + 1).min(sorted.len() - 1);
-    sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo])
 }

@@ -81,3 +81,29 @@ pub fn verdict(g: &[f64], l: &[f64], p_adjusted: f64, alpha: f64) -> Result<Verd
         Verdict::LBetter
     })
 }
+
+/// The verdict of a rank test: significant when `p_adjusted < alpha`, G better when
+/// `P(G > L) > ½` ([`super::probability_of_improvement`]), L better when it is below ½.
+/// The non-parametric counterpart of [`verdict`], whose direction is the sign of the
+/// difference of means (the two can disagree on skewed or bimodal data).
+///
+/// `p = NaN` or `P(G > L) = NaN` gives [`Verdict::Undetermined`]. Errors when the p-value
+/// is outside `[0, 1]` or `alpha` is not in (0, 1).
+pub fn rank_verdict(p_improvement: f64, p_adjusted: f64, alpha: f64) -> Result<Verdict> {
+    if !(alpha > 0.0 && alpha < 1.0) {
+        return Err(StatsError::InvalidParameter("alpha must be in (0, 1)"));
+    }
+    if p_adjusted.is_nan() || p_improvement.is_nan() {
+        return Ok(Verdict::Undetermined);
+    }
+    if !(0.0..=1.0).contains(&p_adjusted) {
+        return Err(StatsError::InvalidPValue(p_adjusted));
+    }
+    Ok(if p_adjusted >= alpha || p_improvement == 0.5 {
+        Verdict::NoDifference
+    } else if p_improvement > 0.5 {
+        Verdict::GBetter
+    } else {
+        Verdict::LBetter
+    })
+}
