@@ -408,3 +408,298 @@ fn bootstrap_of_constant_groups_is_a_point() {
     let ci = stats::bootstrap_mean_diff_ci(&[2.0; 5], &[1.0; 5], BootstrapConfig::new(3)).unwrap();
     assert_eq!((ci.estimate, ci.lower, ci.upper), (1.0, 1.0, 1.0));
 }
+
+// ------------------------------------------------------ rank-based statistics
+
+#[derive(Deserialize)]
+struct MannWhitneyRef {
+    name: String,
+    a: Vec<f64>,
+    b: Vec<f64>,
+    method: String,
+    u: Option<f64>,
+    p: Option<f64>,
+    p_improvement: Option<f64>,
+}
+
+#[test]
+fn mann_whitney_matches_scipy() {
+    let cases: Vec<MannWhitneyRef> = load("mann_whitney.json");
+    assert!(cases.len() >= 18);
+    // The fixtures cover both methods, ties, and samples from 1 to 60 values.
+    assert!(cases.iter().any(|c| c.method == "exact" && c.b.len() == 60));
+    assert!(
+        cases
+            .iter()
+            .any(|c| c.method == "asymptotic" && c.a.len() <= 8)
+    );
+    for c in &cases {
+        let n = &c.name;
+        let r = stats::mann_whitney_u(&c.a, &c.b).unwrap();
+        let method = match r.method {
+            stats::MannWhitneyMethod::Exact => "exact",
+            stats::MannWhitneyMethod::Asymptotic => "asymptotic",
+        };
+        assert_eq!(method, c.method, "{n} method");
+        assert_close(&format!("{n} U"), r.u, c.u);
+        assert_p(&format!("{n} p"), r.p_value, c.p);
+        let pi = stats::probability_of_improvement(&c.a, &c.b).unwrap();
+        assert_close(&format!("{n} P(a > b)"), pi, c.p_improvement);
+        assert_close(
+            &format!("{n} U / (n m)"),
+            r.u / (c.a.len() * c.b.len()) as f64,
+            c.p_improvement,
+        );
+    }
+}
+
+#[test]
+fn exact_mann_whitney_p_is_accurate_relatively_too() {
+    // Five values all above five others: p = 2 / C(10, 5) = 2/252.
+    let r =
+        stats::mann_whitney_u(&[10.0, 11.0, 12.0, 13.0, 14.0], &[0.0, 1.0, 2.0, 3.0, 4.0]).unwrap();
+    assert_eq!(r.method, stats::MannWhitneyMethod::Exact);
+    assert_eq!(r.u, 25.0);
+    assert!((r.p_value - 2.0 / 252.0).abs() < 1e-15, "{r:?}");
+    // Swapping the samples mirrors U and keeps p.
+    let s =
+        stats::mann_whitney_u(&[0.0, 1.0, 2.0, 3.0, 4.0], &[10.0, 11.0, 12.0, 13.0, 14.0]).unwrap();
+    assert_eq!((s.u, s.p_value), (0.0, r.p_value));
+}
+
+#[test]
+fn mann_whitney_degenerate_cases() {
+    // Every value the same: no information. scipy says p = 1; we say NaN.
+    let r = stats::mann_whitney_u(&[500.0; 4], &[500.0; 6]).unwrap();
+    assert_eq!(r.u, 12.0);
+    assert!(r.p_value.is_nan(), "{r:?}");
+    let r = stats::mann_whitney_u(&[1.0, f64::NAN], &[2.0, 3.0]).unwrap();
+    assert!(r.u.is_nan() && r.p_value.is_nan(), "{r:?}");
+    assert!(
+        stats::probability_of_improvement(&[1.0, f64::NAN], &[2.0])
+            .unwrap()
+            .is_nan()
+    );
+    assert_eq!(
+        stats::probability_of_improvement(&[3.0; 3], &[3.0; 2]).unwrap(),
+        0.5
+    );
+    let empty: [f64; 0] = [];
+    assert!(matches!(
+        stats::mann_whitney_u(&empty, &[1.0]),
+        Err(StatsError::Empty { .. })
+    ));
+    assert!(matches!(
+        stats::probability_of_improvement(&[1.0], &empty),
+        Err(StatsError::Empty { .. })
+    ));
+    assert!(matches!(
+        stats::interquartile_mean(&empty),
+        Err(StatsError::Empty { .. })
+    ));
+    assert!(matches!(
+        stats::share_above(&empty, 0.0),
+        Err(StatsError::Empty { .. })
+    ));
+}
+
+#[test]
+fn rank_verdicts() {
+    let a = stats::ALPHA;
+    assert_eq!(stats::rank_verdict(0.9, 0.01, a).unwrap(), Verdict::GBetter);
+    assert_eq!(stats::rank_verdict(0.1, 0.01, a).unwrap(), Verdict::LBetter);
+    assert_eq!(
+        stats::rank_verdict(0.9, 0.05, a).unwrap(),
+        Verdict::NoDifference
+    );
+    assert_eq!(
+        stats::rank_verdict(0.5, 0.0, a).unwrap(),
+        Verdict::NoDifference
+    );
+    assert_eq!(
+        stats::rank_verdict(f64::NAN, 0.01, a).unwrap(),
+        Verdict::Undetermined
+    );
+    assert_eq!(
+        stats::rank_verdict(0.9, f64::NAN, a).unwrap(),
+        Verdict::Undetermined
+    );
+    assert!(matches!(
+        stats::rank_verdict(0.9, 1.5, a),
+        Err(StatsError::InvalidPValue(_))
+    ));
+    // Bimodal data where the means and the ranks disagree: G wins more often (7 of 10
+    // against 3 of 10), but its losses are far worse, so its mean is lower.
+    let g = [
+        500.0, 500.0, 500.0, 500.0, 500.0, 500.0, 500.0, -5000.0, -5000.0, -5000.0,
+    ];
+    let l = [
+        400.0, 400.0, 400.0, -500.0, -500.0, -500.0, -500.0, -500.0, -500.0, -500.0,
+    ];
+    assert!(stats::mean(&g).unwrap() < stats::mean(&l).unwrap());
+    assert!(stats::probability_of_improvement(&g, &l).unwrap() > 0.5);
+}
+
+#[derive(Deserialize)]
+struct TrimMeanRef {
+    name: String,
+    x: Vec<f64>,
+    iqm: Option<f64>,
+}
+
+#[test]
+fn interquartile_mean_matches_scipy_trim_mean() {
+    let cases: Vec<TrimMeanRef> = load("trim_mean.json");
+    assert!(cases.len() >= 11);
+    for c in &cases {
+        let got = stats::interquartile_mean(&c.x).unwrap();
+        assert_close(&format!("{} iqm", c.name), got, c.iqm);
+    }
+    assert!(
+        stats::interquartile_mean(&[1.0, f64::NAN, 2.0, 3.0])
+            .unwrap()
+            .is_nan()
+    );
+}
+
+#[test]
+fn share_above_counts_strictly_above() {
+    let xs = [-500.0, 0.0, 12.5, 480.0];
+    assert_eq!(stats::share_above(&xs, 0.0).unwrap(), 0.5);
+    assert_eq!(stats::share_above(&xs, -1000.0).unwrap(), 1.0);
+    assert!(stats::share_above(&[1.0, f64::NAN], 0.0).unwrap().is_nan());
+    assert!(stats::share_above(&xs, f64::NAN).unwrap().is_nan());
+}
+
+// ------------------------------------------- bootstraps of the rank statistics
+
+/// `n` normal(mean, 1) draws (Box–Muller), from a generator seeded by `seed`.
+fn normals(seed: u64, n: usize, mean: f64) -> Vec<f64> {
+    use rand::RngExt;
+    let mut rng = indoor_core::seed::rng(&[seed]);
+    (0..n)
+        .map(|_| {
+            let (u1, u2): (f64, f64) = (1.0 - rng.random::<f64>(), rng.random::<f64>());
+            mean + (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        })
+        .collect()
+}
+
+/// Standard normal CDF by a series that is exact enough for a coverage target.
+fn phi(x: f64) -> f64 {
+    // Φ(x) = ½ + φ(x) Σ x^(2k+1) / (2k+1)!!
+    let (mut term, mut sum) = (x, x);
+    for k in 1..200 {
+        term *= x * x / (2 * k + 1) as f64;
+        sum += term;
+    }
+    0.5 + sum * (-x * x / 2.0).exp() / (std::f64::consts::TAU).sqrt()
+}
+
+#[test]
+fn improvement_ci_is_deterministic_and_covers_the_true_probability() {
+    // G ~ N(0.5, 1), L ~ N(0, 1): P(G > L) = Φ(0.5 / √2).
+    let truth = phi(0.5 / 2f64.sqrt());
+    assert!((truth - 0.638).abs() < 1e-3, "{truth}");
+    let cfg = |seed| BootstrapConfig {
+        resamples: 500,
+        level: 0.95,
+        seed,
+    };
+    let (datasets, mut covered) = (200, 0);
+    for k in 0..datasets {
+        let g = normals(2 * k, 30, 0.5);
+        let l = normals(2 * k + 1, 30, 0.0);
+        let ci = stats::probability_of_improvement_ci(&g, &l, cfg(k)).unwrap();
+        assert!(ci.lower <= ci.estimate && ci.estimate <= ci.upper, "{ci:?}");
+        assert!(0.0 <= ci.lower && ci.upper <= 1.0, "{ci:?}");
+        covered += (ci.lower < truth && truth < ci.upper) as u32;
+    }
+    let coverage = covered as f64 / datasets as f64;
+    // 95 % nominal; the binomial SD over 200 datasets is 1.5 points.
+    assert!((0.89..=0.99).contains(&coverage), "coverage {coverage}");
+
+    let (g, l) = (normals(1, 12, 1.0), normals(2, 12, 0.0));
+    let ci = stats::probability_of_improvement_ci(&g, &l, BootstrapConfig::new(9)).unwrap();
+    assert_eq!(
+        ci,
+        stats::probability_of_improvement_ci(&g, &l, BootstrapConfig::new(9)).unwrap()
+    );
+    assert_ne!(
+        ci,
+        stats::probability_of_improvement_ci(&g, &l, BootstrapConfig::new(10)).unwrap()
+    );
+    assert_eq!((ci.resamples, ci.level), (2000, 0.95));
+}
+
+#[test]
+fn improvement_ci_of_bimodal_returns() {
+    // 8 of 10 G seeds win (+500), 2 of 10 L seeds do: P(G > L) = 0.8·0.8 + ½(0.8·0.2 + 0.2·0.8).
+    let side = |wins: usize| -> Vec<f64> {
+        (0..10)
+            .map(|i| if i < wins { 500.0 } else { -500.0 })
+            .collect()
+    };
+    let (g, l) = (side(8), side(2));
+    let ci = stats::probability_of_improvement_ci(&g, &l, BootstrapConfig::new(3)).unwrap();
+    assert!((ci.estimate - 0.8).abs() < 1e-12, "{ci:?}");
+    assert!(ci.lower > 0.5 && ci.upper <= 1.0, "{ci:?}");
+    // All G win, all L lose: a point at 1 (every resample says the same).
+    let ci =
+        stats::probability_of_improvement_ci(&side(10), &side(0), BootstrapConfig::new(3)).unwrap();
+    assert_eq!((ci.estimate, ci.lower, ci.upper), (1.0, 1.0, 1.0));
+    // One value on a side: no interval.
+    let ci = stats::probability_of_improvement_ci(&[500.0], &l, BootstrapConfig::new(3)).unwrap();
+    assert!(
+        ci.lower.is_nan() && ci.upper.is_nan() && ci.estimate == 0.9,
+        "{ci:?}"
+    );
+}
+
+#[test]
+fn iqm_ci_is_deterministic_and_covers_the_centre() {
+    // N(2, 1) is symmetric, so its interquartile mean is its mean, 2.
+    let cfg = |seed| BootstrapConfig {
+        resamples: 500,
+        level: 0.95,
+        seed,
+    };
+    let (datasets, mut covered) = (200, 0);
+    for k in 0..datasets {
+        let xs = normals(1000 + k, 40, 2.0);
+        let ci = stats::interquartile_mean_ci(&xs, cfg(k)).unwrap();
+        assert_eq!(ci.estimate, stats::interquartile_mean(&xs).unwrap());
+        assert!(ci.lower <= ci.estimate && ci.estimate <= ci.upper, "{ci:?}");
+        covered += (ci.lower < 2.0 && 2.0 < ci.upper) as u32;
+    }
+    let coverage = covered as f64 / datasets as f64;
+    assert!((0.89..=0.99).contains(&coverage), "coverage {coverage}");
+
+    let xs = normals(5, 20, 0.0);
+    let a = stats::interquartile_mean_ci(&xs, BootstrapConfig::new(1)).unwrap();
+    assert_eq!(
+        a,
+        stats::interquartile_mean_ci(&xs, BootstrapConfig::new(1)).unwrap()
+    );
+    assert_ne!(
+        a,
+        stats::interquartile_mean_ci(&xs, BootstrapConfig::new(2)).unwrap()
+    );
+    // Degenerate: a single value has no interval; NaN propagates; bad settings are errors.
+    let one = stats::interquartile_mean_ci(&[4.0], BootstrapConfig::new(1)).unwrap();
+    assert!(one.estimate == 4.0 && one.lower.is_nan() && one.upper.is_nan());
+    let nan = stats::interquartile_mean_ci(&[4.0, f64::NAN], BootstrapConfig::new(1)).unwrap();
+    assert!(nan.estimate.is_nan() && nan.lower.is_nan());
+    let bad = BootstrapConfig {
+        level: 1.0,
+        ..BootstrapConfig::new(1)
+    };
+    assert!(matches!(
+        stats::interquartile_mean_ci(&xs, bad),
+        Err(StatsError::InvalidParameter(_))
+    ));
+    assert!(matches!(
+        stats::probability_of_improvement_ci(&xs, &xs, bad),
+        Err(StatsError::InvalidParameter(_))
+    ));
+}
