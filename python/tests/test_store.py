@@ -53,6 +53,29 @@ def test_summary_and_claims_equal_the_reports(sweep: Path) -> None:
     assert len(store.summary()) == 4  # 2 comparisons x 2 agents
 
 
+def test_summary_has_the_rank_statistics(sweep: Path) -> None:
+    """Beside the t-test: Mann-Whitney, P(G > L), the IQMs and the win shares, per cell."""
+    summary = indoor.open_store(sweep / "tiny.sqlite").summary()
+    live = summary[~summary.trivial]
+    assert len(live) == 4
+    verdicts = {"GBetter", "LBetter", "NoDifference", "Undetermined"}
+    assert set(summary.rank_verdict) <= verdicts
+    assert (summary.verdicts_differ == (summary.rank_verdict != summary.verdict)).all()
+    assert set(summary.mann_whitney_method.dropna()) <= {"exact", "asymptotic"}
+    # 4 seeds a side: P(G > L) = U / 16, inside its interval, all within [0, 1].
+    pi = live.p_improvement
+    assert np.allclose(pi, live.mann_whitney_u / 16)
+    assert ((pi >= 0) & (pi <= 1)).all()
+    assert ((live.p_improvement_lower >= 0) & (live.p_improvement_upper <= 1)).all()
+    assert (live.p_improvement_lower <= live.p_improvement_upper).all()
+    tested = live[live.mann_whitney_p.notna()]
+    assert (tested.mann_whitney_p_holm >= tested.mann_whitney_p).all()
+    for side in "lg":
+        assert (live[f"{side}_iqm_lower"] <= live[f"{side}_iqm_upper"]).all()
+        assert set(live[f"{side}_win_share"]) <= {0.0, 0.25, 0.5, 0.75, 1.0}
+    assert (summary.win_threshold == 0.0).all()
+
+
 def test_runs_and_curves(sweep: Path) -> None:
     store = indoor.open_store(sweep / "tiny.sqlite")
     runs = store.runs()

@@ -5,6 +5,7 @@
 use indoor_core::analysis::{Analysis, Cell, Coverage};
 use indoor_core::claims::ClaimRow;
 use indoor_core::plan::Sweep;
+use indoor_core::stats::MannWhitneyMethod;
 
 use super::fmt::{mean, sem, verdict_code};
 
@@ -110,6 +111,24 @@ pub const SUMMARY_HEADER: &[&str] = &[
     "bootstrap_lower",
     "bootstrap_upper",
     "bootstrap_level",
+    "rank_verdict",
+    "verdicts_differ",
+    "mann_whitney_u",
+    "mann_whitney_p",
+    "mann_whitney_method",
+    "mann_whitney_p_holm",
+    "p_improvement",
+    "p_improvement_lower",
+    "p_improvement_upper",
+    "l_iqm",
+    "l_iqm_lower",
+    "l_iqm_upper",
+    "g_iqm",
+    "g_iqm_lower",
+    "g_iqm_upper",
+    "win_threshold",
+    "l_win_share",
+    "g_win_share",
     "d_lg_state",
     "d_lg_state_sem",
     "d_lg_action",
@@ -150,6 +169,11 @@ pub fn summary(analyses: &[Analysis]) -> String {
         let [welch_t, welch_df, welch_p] = test(&c.welch);
         let [paired_t, paired_df, paired_p] = test(&c.paired);
         let regret = c.regret.as_ref();
+        let mann_whitney_method = match c.mann_whitney.map(|t| t.method) {
+            Some(MannWhitneyMethod::Exact) => "exact",
+            Some(MannWhitneyMethod::Asymptotic) => "asymptotic",
+            None => "",
+        };
         t.row(&[
             Field::Text(&c.comparison),
             Field::Text(&kind),
@@ -183,6 +207,24 @@ pub fn summary(analyses: &[Analysis]) -> String {
             opt_n(c.bootstrap.map(|b| b.lower)),
             opt_n(c.bootstrap.map(|b| b.upper)),
             opt_n(c.bootstrap.map(|b| b.level)),
+            Field::Text(verdict_code(c.rank_verdict)),
+            Field::Flag(c.verdicts_differ),
+            opt_n(c.mann_whitney.map(|t| t.u)),
+            opt_n(c.mann_whitney.map(|t| t.p_value)),
+            Field::Text(mann_whitney_method),
+            Field::Number(c.p_holm_mann_whitney),
+            opt_n(c.improvement.map(|b| b.estimate)),
+            opt_n(c.improvement.map(|b| b.lower)),
+            opt_n(c.improvement.map(|b| b.upper)),
+            opt_n(c.l_iqm.map(|b| b.estimate)),
+            opt_n(c.l_iqm.map(|b| b.lower)),
+            opt_n(c.l_iqm.map(|b| b.upper)),
+            opt_n(c.g_iqm.map(|b| b.estimate)),
+            opt_n(c.g_iqm.map(|b| b.lower)),
+            opt_n(c.g_iqm.map(|b| b.upper)),
+            Field::Number(c.win_threshold),
+            Field::Number(c.l_win_share),
+            Field::Number(c.g_win_share),
             opt_n(exploration.map(|e| e.by_state.d_lg)),
             opt_n(exploration.map(|e| e.by_state.d_lg_sem)),
             opt_n(exploration.map(|e| e.by_action.d_lg)),

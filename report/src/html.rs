@@ -6,7 +6,7 @@ use std::fmt::Write;
 use indoor_core::analysis::{Analysis, Cell};
 use indoor_core::claims::{ClaimRow, Status};
 use indoor_core::plan::{Comparison, ComparisonKind, Sweep};
-use indoor_core::stats::{TTest, Verdict};
+use indoor_core::stats::{BootstrapCi, MannWhitneyMethod, TTest, Verdict};
 
 use super::figures::{self, BarGroup, PhaseLine, PhasePoint, Point, RatioBar, Role, Series};
 use super::fmt::{NA, df, escape, mean, num, opt, opt_p, p, pm, sem, verdict};
@@ -42,6 +42,7 @@ tr:target td { outline: 2px solid #4a7bd0; outline-offset: -2px; }
 .v-undet { background: repeating-linear-gradient(45deg, #f4f4f4, #f4f4f4 4px, #e2e2e2 4px, #e2e2e2 8px);
   color: #666; border: 1px dashed #aaa; }
 .v-trivial { background: #fff; color: #888; border: 1px dotted #bbb; font-weight: 400; }
+a.flag { color: #9a4d00; font-weight: 700; font-size: 0.8rem; margin-left: 0.3rem; white-space: nowrap; }
 td.glance { text-align: center; min-width: 9rem; }
 td.glance .sub { display: block; color: #555; font-size: 0.75rem; font-variant-numeric: tabular-nums; }
 td.glance.g { background: #fbe3e3; } td.glance.l { background: #e1f2e5; }
@@ -374,6 +375,19 @@ fn badge(c: &Cell) -> String {
     format!(r#"<span class="v {class}">{}</span>"#, escape(text))
 }
 
+/// The mark of a cell whose non-parametric verdict (Mann–Whitney, Holm) is not the paper's
+/// (Student, Holm): a link to its row of the rank-statistics table. Empty otherwise.
+fn rank_flag(i: usize, c: &Cell) -> String {
+    if c.trivial || !c.verdicts_differ {
+        return String::new();
+    }
+    let (text, _) = verdict(c.rank_verdict, c.trivial);
+    format!(
+        r##"<a class="flag" href="#rank-{i}" title="the Mann–Whitney verdict differs: {}">≠ rank</a>"##,
+        escape(text)
+    )
+}
+
 fn has_data(c: &Cell) -> bool {
     c.n_l > 0 || c.n_g > 0
 }
@@ -394,7 +408,7 @@ pub fn page(sweep: &Sweep, analysis: &Analysis, info: &ReportInfo, ctx: &PageCon
     let phase = phase_lines(sweep, analysis);
     let _ = writeln!(
         h,
-        r##"<nav class="toc">{}<a href="#glance">At a glance</a><a href="#overview">Overview table</a>{}<a href="#curves">Learning curves</a><a href="#exploration">Exploration</a><a href="#dlg">D_LG and outcome</a><a href="#regret">Regret</a><a href="#methods">Methods</a><a href="#files">Files</a></nav>"##,
+        r##"<nav class="toc">{}<a href="#glance">At a glance</a><a href="#overview">Overview table</a><a href="#ranks">Rank statistics</a>{}<a href="#curves">Learning curves</a><a href="#exploration">Exploration</a><a href="#dlg">D_LG and outcome</a><a href="#regret">Regret</a><a href="#methods">Methods</a><a href="#files">Files</a></nav>"##,
         if ctx.claims.is_empty() {
             ""
         } else {
@@ -409,6 +423,7 @@ pub fn page(sweep: &Sweep, analysis: &Analysis, info: &ReportInfo, ctx: &PageCon
     claims(&mut h, ctx);
     glance(&mut h, analysis);
     overview(&mut h, sweep, analysis);
+    rank_statistics(&mut h, analysis);
     phase_diagram(&mut h, &phase);
     curves(&mut h, sweep, analysis);
     exploration(&mut h, analysis);
@@ -546,8 +561,9 @@ fn glance(h: &mut String, analysis: &Analysis) {
                     let diff = mean(&c.g_final) - mean(&c.l_final);
                     let _ = write!(
                         h,
-                        r##"<td class="glance{tint}"><a href="#cell-{i}">{}</a><span class="sub">G − L = {} · p<sub>Holm</sub> = {} · n = {}/{}</span></td>"##,
+                        r##"<td class="glance{tint}"><a href="#cell-{i}">{}</a>{}<span class="sub">G − L = {} · p<sub>Holm</sub> = {} · n = {}/{}</span></td>"##,
                         badge(c),
+                        rank_flag(i, c),
                         num(diff, 3),
                         p(c.p_holm),
                         c.n_l,
@@ -566,7 +582,7 @@ fn overview(h: &mut String, sweep: &Sweep, analysis: &Analysis) {
     let per_side = sweep.protocol.blocks * sweep.protocol.test_episodes;
     h.push_str(
         r#"<h2 id="overview">Overview table</h2>
-<p class="note">One row per comparison × agent type. Scores are the mean test score at the final block across seeds (± SEM). The tests compare G with L at the final block; <i>p<sub>Holm</sub></i> is the Student p-value adjusted across all non-trivial cells and decides the verdict. “n/a”: undefined (e.g. one seed, or zero variance), never 0. Hover a header for its meaning, a p-value for its t and df; docs/report.md explains every column, and summary.csv has them all at full precision.</p>
+<p class="note">One row per comparison × agent type. Scores are the mean test score at the final block across seeds (± SEM). The tests compare G with L at the final block; <i>p<sub>Holm</sub></i> is the Student p-value adjusted across all non-trivial cells and decides the verdict. “n/a”: undefined (e.g. one seed, or zero variance), never 0. A <span class="kind">≠ rank</span> mark beside a verdict: the Mann–Whitney verdict differs (see the rank statistics). Hover a header for its meaning, a p-value for its t and df; docs/report.md explains every column, and summary.csv has them all at full precision.</p>
 <div class="scroll"><table class="overview">
 <tr><th>comparison <span class="kind">kind</span></th><th>agent</th><th>verdict</th>
 <th class="n" title="mean final test score of L ± SEM">L final</th>
@@ -608,7 +624,7 @@ fn overview(h: &mut String, sweep: &Sweep, analysis: &Analysis) {
             .map_or(NA.to_string(), |e| pm(e.by_state.d_lg, e.by_state.d_lg_sem));
         let _ = writeln!(
             h,
-            "<tr id=\"cell-{i}\"><td>{} <span class=\"kind\">{}</span></td><td>{}</td><td>{}</td>\
+            "<tr id=\"cell-{i}\"><td>{} <span class=\"kind\">{}</span></td><td>{}</td><td>{}{}</td>\
              <td class=\"n\">{}</td><td class=\"n\">{}</td><td class=\"n\">{}</td>\
              {}<td class=\"n\">{}</td>{}{}\
              <td class=\"n\">{}</td><td class=\"n\">{}</td><td class=\"n\">{}</td>\
@@ -617,6 +633,7 @@ fn overview(h: &mut String, sweep: &Sweep, analysis: &Analysis) {
             escape(&super::csv::kind_name(c)),
             escape(&c.agent),
             badge(c),
+            rank_flag(i, c),
             pm(mean(&c.l_final), sem(&c.l_final)),
             pm(mean(&c.g_final), sem(&c.g_final)),
             ci,
@@ -634,6 +651,77 @@ fn overview(h: &mut String, sweep: &Sweep, analysis: &Analysis) {
             c.n_g * per_side,
             c.l_truncated,
             c.g_truncated,
+        );
+    }
+    h.push_str("</table></div>\n");
+}
+
+fn rank_statistics(h: &mut String, analysis: &Analysis) {
+    h.push_str(
+        r#"<h2 id="ranks">Rank statistics for bimodal returns</h2>
+<p class="note">A PacMan, Pong or Breakout episode ends near +500 (won) or near −500 (lost), so the seeds' final scores are often two clumps, not a bell. Beside the paper's t-test: the Mann–Whitney U test (its p-value Holm-adjusted across the same cells), the probability of improvement P(G &gt; L) (a random G seed's final score beats a random L seed's; ties count ½), the interquartile mean (IQM, the mean of the middle 50 %) of each side, all with percentile bootstrap 95 % intervals, and the share of seeds that won the final block (final score above the win threshold, 0: the midpoint of ±500). The verdict stays the paper's; <i>rank verdict</i> is the Mann–Whitney one, and <span class="kind">≠</span> marks the cells where the two differ. Definitions in docs/report.md.</p>
+<div class="scroll"><table>
+<tr><th>comparison <span class="kind">kind</span></th><th>agent</th><th>verdict</th><th title="Mann–Whitney p_Holm at 0.05, direction from P(G > L) against ½">rank verdict</th>
+<th class="n" title="Mann–Whitney U of G (pairs G > L, ties ½); exact or normal approximation">MW U</th>
+<th class="n" title="Mann–Whitney two-sided p, unadjusted">MW p</th>
+<th class="n" title="Mann–Whitney p, Holm-adjusted across the non-trivial cells; decides the rank verdict at 0.05">MW p<sub>Holm</sub></th>
+<th class="n" title="P(G > L) + ½ P(G = L) over seed pairs, percentile bootstrap 95 % CI">P(G &gt; L) [95% CI]</th>
+<th class="n" title="interquartile mean of L's final scores, percentile bootstrap 95 % CI">L IQM [95% CI]</th>
+<th class="n" title="interquartile mean of G's final scores, percentile bootstrap 95 % CI">G IQM [95% CI]</th>
+<th class="n" title="share of seeds whose final block was won (score above the win threshold), L / G">won final block L / G</th></tr>
+"#,
+    );
+    let ci = |b: Option<BootstrapCi>, digits| match b {
+        Some(b) => format!(
+            "{} [{}, {}]",
+            num(b.estimate, digits),
+            num(b.lower, digits),
+            num(b.upper, digits)
+        ),
+        None => NA.into(),
+    };
+    let share = |x: f64| {
+        if x.is_nan() {
+            NA.to_string()
+        } else {
+            format!("{:.0} %", x * 100.0)
+        }
+    };
+    for (i, c) in analysis.cells.iter().enumerate() {
+        let differs = if !c.trivial && c.verdicts_differ {
+            r#" <span class="kind" title="differs from the paper's verdict">≠</span>"#
+        } else {
+            ""
+        };
+        let (rank_text, rank_class) = verdict(c.rank_verdict, c.trivial);
+        let (u, method) = match c.mann_whitney {
+            Some(t) => (
+                num(t.u, 4),
+                match t.method {
+                    MannWhitneyMethod::Exact => "exact",
+                    MannWhitneyMethod::Asymptotic => "normal approximation",
+                },
+            ),
+            None => (NA.to_string(), ""),
+        };
+        let _ = writeln!(
+            h,
+            "<tr id=\"rank-{i}\"><td><a href=\"#cell-{i}\">{}</a> <span class=\"kind\">{}</span></td><td>{}</td><td>{}</td>\
+             <td><span class=\"v {rank_class}\">{}</span>{differs}</td>\
+             <td class=\"n\" title=\"{method}\">{u}</td><td class=\"n\">{}</td><td class=\"n\">{}</td>\
+             <td class=\"n\">{}</td><td class=\"n\">{}</td><td class=\"n\">{}</td><td class=\"n\">{} / {}</td></tr>",
+            escape(&c.comparison),
+            escape(&super::csv::kind_name(c)),
+            escape(&c.agent),
+            badge(c),
+            escape(rank_text),
+            opt_p(c.mann_whitney.map(|t| t.p_value)),
+            p(c.p_holm_mann_whitney),
+            ci(c.improvement, 3),
+            ci(c.l_iqm, 1),
+            ci(c.g_iqm, 1),
+            share(c.l_win_share),
+            share(c.g_win_share),
         );
     }
     h.push_str("</table></div>\n");
@@ -979,6 +1067,7 @@ fn methods(h: &mut String, sweep: &Sweep, analysis: &Analysis) {
 <dt>Effect size</dt><dd>Hedges' g of G against L: (mean G − mean L) / pooled SD × (1 − 3 / (4 (n<sub>G</sub> + n<sub>L</sub>) − 9)).</dd>
 <dt>Bootstrap</dt><dd>Percentile {level} % interval of mean(G) − mean(L) from {resamples} resamples of each group independently, with replacement (numpy's linear quantiles). Generator PCG64-MCG seeded with {bseed} XOR the sweep seed {sseed} = {seed}, so the interval is reproducible.</dd>
 <dt>Holm adjustment and verdict</dt><dd>The Student p-values of all non-trivial cells of the sweep (comparison × agent type; a cell is trivial when L and G are the same training, a σ = 0 target) are Holm–Bonferroni adjusted together; undefined p-values are left out and stay undefined. Verdict: G &gt; L or L &gt; G when p<sub>Holm</sub> &lt; {alpha} (direction from the sign of the mean difference), otherwise no difference; undetermined when the test is undefined. A partial sweep's adjustment covers the cells present, so verdicts may change as it fills.</dd>
+<dt>Rank statistics</dt><dd>For final scores that are two clumps (won near +500, lost near −500). Mann–Whitney U, two-sided, as scipy.stats.mannwhitneyu: exact null distribution when there are no ties and the smaller side has at most {mw_exact} seeds, otherwise the normal approximation with tie and continuity corrections; its p-values are Holm-adjusted across the same cells as Student's, and the rank verdict is G &gt; L or L &gt; G when that p<sub>Holm</sub> &lt; {alpha}, the direction from P(G &gt; L) against ½. P(G &gt; L) = P(X &gt; Y) + ½ P(X = Y) over the seeds' final scores, = U / (n<sub>G</sub> n<sub>L</sub>) (rliable's probability of improvement); IQM = scipy.stats.trim_mean(x, 0.25), ⌊n/4⌋ values cut from each end. Their intervals are percentile bootstraps like the one above ({level} %, {resamples} resamples, each side resampled independently), on generator streams derived from the same seed. A seed won its final block when its final score is above 0, the midpoint of the terminal rewards ±500 (docs/report.md says why).</dd>
 <dt>Exploration</dt><dd>The states visited and (state, action) rows taken during training, mapped into the target MDP by state identity. Per seed present on both sides, P<sub>LG</sub>, P<sub>L</sub>, P<sub>G</sub> are percentages of the pairs met by either agent, D<sub>LG</sub> = P<sub>L</sub> + P<sub>G</sub>; the table gives their means over seeds and D<sub>LG</sub>'s SEM. D<sub>LG</sub> by verdict: a two-sided Student t-test between the cells with G &gt; L and the other non-trivial cells. Spearman's ρ (average ranks, t approximation for p, as scipy) per game between D<sub>LG</sub> and R<sub>G</sub> − R<sub>L</sub> (final mean scores); with two cells ρ is ±1 and its p “n/a”, with fewer cells or constant values both are “n/a”.</dd>
 <dt>Regret</dt><dd>R* = the optimal expected undiscounted return of the target from its start state within {cap} steps, by dynamic programming on the explicit model; for a noisy target the mean of R* over the δ draws of the first {ndraws} seed(s) (option: {odraws}). Regret of a curve = Σ over blocks of (R* − mean score); the ratio is L regret / G regret. The paper defines no regret; this definition is ours (SPEC 6). The test scores may exceed an R* averaged over other draws, so a regret can be negative: read the ratio with the table.</dd>
 </dl>"#,
@@ -990,6 +1079,7 @@ fn methods(h: &mut String, sweep: &Sweep, analysis: &Analysis) {
         sseed = sweep.sweep_seed,
         seed = analysis.bootstrap_seed ^ sweep.sweep_seed,
         alpha = indoor_core::stats::ALPHA,
+        mw_exact = indoor_core::stats::MANN_WHITNEY_EXACT_MAX,
         ndraws = draws.map_or(NA.to_string(), |d| d.to_string()),
         odraws = analysis.regret_noise_draws,
     );

@@ -4,9 +4,11 @@ use super::Options;
 use super::exploration::exploration;
 use super::models::Models;
 use super::records::{Cell, RunRecord};
+use super::wins::win_threshold;
 
 use crate::fidelity::Fidelity;
 use crate::plan::{Comparison, Sweep};
+use crate::seed;
 use crate::stats::{self, BootstrapConfig, Verdict};
 
 /// The runs of `runs` tested on `target`.
@@ -78,10 +80,30 @@ pub(super) fn cell(
         Some(exploration(c, eff, &pairs, models))
     };
     let (l_truncated, g_truncated) = (truncated(l), truncated(g));
+    // The mean-difference CI keeps the seed it always had; the new intervals draw streams of
+    // their own from it, so that no two intervals of a cell share their resamples.
+    let bootstrap_seed = options.bootstrap_seed ^ sweep.sweep_seed;
+    let config = |stream: u64| BootstrapConfig {
+        resamples: options.bootstrap_resamples,
+        level: 0.95,
+        seed: if stream == 0 {
+            bootstrap_seed
+        } else {
+            seed::derive(&[bootstrap_seed, stream])
+        },
+    };
+    let iqm = |finals: &[f64], stream| {
+        (!finals.is_empty())
+            .then(|| stats::interquartile_mean_ci(finals, config(stream)).ok())
+            .flatten()
+    };
+    let game = models.get(&c.target, eff).game_kind();
+    let threshold = win_threshold(game);
+    let win_share = |finals: &[f64]| stats::share_above(finals, threshold).unwrap_or(f64::NAN);
     Cell {
         comparison: c.name.clone(),
         kind: c.kind,
-        game: models.get(&c.target, eff).game_kind(),
+        game,
         layout: c.target.layout_name().to_string(),
         target,
         l_train: c.l_train.name(),
@@ -108,11 +130,7 @@ pub(super) fn cell(
             f64::NAN
         },
         bootstrap: both
-            .then(|| {
-                let mut cfg = BootstrapConfig::new(options.bootstrap_seed ^ sweep.sweep_seed);
-                cfg.resamples = options.bootstrap_resamples;
-                stats::bootstrap_mean_diff_ci(&g_final, &l_final, cfg).ok()
-            })
+            .then(|| stats::bootstrap_mean_diff_ci(&g_final, &l_final, config(0)).ok())
             .flatten(),
         p_holm: f64::NAN,
         verdict: if trivial {
@@ -120,6 +138,24 @@ pub(super) fn cell(
         } else {
             Verdict::Undetermined
         },
+        mann_whitney: both
+            .then(|| stats::mann_whitney_u(&g_final, &l_final).ok())
+            .flatten(),
+        p_holm_mann_whitney: f64::NAN,
+        rank_verdict: if trivial {
+            Verdict::NoDifference
+        } else {
+            Verdict::Undetermined
+        },
+        verdicts_differ: false,
+        improvement: both
+            .then(|| stats::probability_of_improvement_ci(&g_final, &l_final, config(1)).ok())
+            .flatten(),
+        l_iqm: iqm(&l_final, 2),
+        g_iqm: iqm(&g_final, 3),
+        win_threshold: threshold,
+        l_win_share: win_share(&l_final),
+        g_win_share: win_share(&g_final),
         l_truncated,
         g_truncated,
         l_final,

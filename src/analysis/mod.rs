@@ -7,17 +7,20 @@
 //!
 //! Here: the analysis and its entry points; `records` (what a run and a cell hold),
 //! `exploration` (coverage grids and D_LG), `models` (the MDPs and matchings, built once),
-//! `cell` (one comparison and agent type), `optimal` (R*).
+//! `cell` (one comparison and agent type), `wins` (when a seed won its final block),
+//! `optimal` (R*).
 
 mod cell;
 mod exploration;
 mod models;
 mod optimal;
 mod records;
+mod wins;
 
 pub use exploration::{Coverage, Exploration, Grid};
 pub use optimal::{OptimalReturn, OptimalReturns};
 pub use records::{Cell, GameCorrelation, GameVerdictGroups, Regret, RunRecord, VerdictGroups};
+pub use wins::win_threshold;
 
 use std::collections::HashMap;
 
@@ -255,7 +258,14 @@ pub fn analyse_in_groups<'r, 'k, E: From<GameError>>(
         .map(|&i| cells[i].student.as_ref().map_or(f64::NAN, |t| t.p_value))
         .collect();
     let adjusted = stats::holm_adjust(&ps).unwrap_or_else(|_| vec![f64::NAN; ps.len()]);
-    for (&i, &p) in idx.iter().zip(&adjusted) {
+    // The Mann–Whitney p-values, adjusted across the same family.
+    let rank_ps: Vec<f64> = idx
+        .iter()
+        .map(|&i| cells[i].mann_whitney.map_or(f64::NAN, |t| t.p_value))
+        .collect();
+    let rank_adjusted =
+        stats::holm_adjust(&rank_ps).unwrap_or_else(|_| vec![f64::NAN; rank_ps.len()]);
+    for ((&i, &p), &rank_p) in idx.iter().zip(&adjusted).zip(&rank_adjusted) {
         let c = &mut cells[i];
         c.p_holm = p;
         c.verdict = if c.g_final.is_empty() || c.l_final.is_empty() {
@@ -263,6 +273,11 @@ pub fn analyse_in_groups<'r, 'k, E: From<GameError>>(
         } else {
             stats::verdict(&c.g_final, &c.l_final, p, stats::ALPHA).unwrap_or(Verdict::Undetermined)
         };
+        c.p_holm_mann_whitney = rank_p;
+        let improvement = c.improvement.map_or(f64::NAN, |ci| ci.estimate);
+        c.rank_verdict =
+            stats::rank_verdict(improvement, rank_p, stats::ALPHA).unwrap_or(Verdict::Undetermined);
+        c.verdicts_differ = c.rank_verdict != c.verdict;
     }
     let d_lg = |c: &Cell| c.exploration.as_ref().map(|e| e.by_state.d_lg);
     let live: Vec<&Cell> = cells

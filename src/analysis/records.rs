@@ -8,7 +8,7 @@ use crate::fidelity::Fidelity;
 use crate::layout::GameKind;
 use crate::plan::ComparisonKind;
 use crate::run::{RunResult, RunSpec};
-use crate::stats::{BootstrapCi, MeanSem, Spearman, TTest, Verdict};
+use crate::stats::{BootstrapCi, MannWhitney, MeanSem, Spearman, TTest, Verdict};
 
 /// What one stored run contributes.
 #[derive(Debug, Clone)]
@@ -95,7 +95,27 @@ pub struct Cell {
     pub bootstrap: Option<BootstrapCi>,
     /// Student p-value, Holm-adjusted across the non-trivial cells of the sweep.
     pub p_holm: f64,
+    /// The paper's verdict: Student's test, Holm-adjusted, at α = 0.05.
     pub verdict: Verdict,
+    /// Mann–Whitney U test of the final scores, G as the first sample (U is G's).
+    pub mann_whitney: Option<MannWhitney>,
+    /// The Mann–Whitney p-value, Holm-adjusted across the same cells as `p_holm`.
+    pub p_holm_mann_whitney: f64,
+    /// The non-parametric verdict: the Holm-adjusted Mann–Whitney p at α = 0.05, its
+    /// direction the side of ½ that `P(G > L)` is on.
+    pub rank_verdict: Verdict,
+    /// The non-parametric verdict is not the paper's.
+    pub verdicts_differ: bool,
+    /// P(G > L) of the final scores (a tie counts ½) with its percentile bootstrap CI.
+    pub improvement: Option<BootstrapCi>,
+    /// Interquartile mean of each side's final scores with its percentile bootstrap CI.
+    pub l_iqm: Option<BootstrapCi>,
+    pub g_iqm: Option<BootstrapCi>,
+    /// The final-block score above which a seed won its final block (`win_threshold`).
+    pub win_threshold: f64,
+    /// Share of each side's seeds that won the final block (NaN for a side with no runs).
+    pub l_win_share: f64,
+    pub g_win_share: f64,
     pub l_truncated: u64,
     pub g_truncated: u64,
     pub exploration: Option<Exploration>,

@@ -1,7 +1,6 @@
 //! The probability of improvement P(G > L) (Agarwal et al. 2021, rliable) and its
 //! percentile bootstrap interval.
 
-use super::correlation::average_ranks;
 use super::resample::{check_config, percentile_interval, resample_into};
 use super::{BootstrapCi, BootstrapConfig, Result, require_nonempty};
 use rand::SeedableRng;
@@ -10,28 +9,50 @@ use rand_pcg::Pcg64Mcg;
 /// `P(G > L) = P(X > Y) + ½ P(X = Y)` for `X` drawn from `g` and `Y` from `l`, each
 /// uniformly: the share of the `|g| · |l|` pairs in which the G value is higher, a tie
 /// counting one half (rliable's `probability_of_improvement` for one task). It equals the
-/// Mann–Whitney `U` of `g` divided by `|g| · |l|`, and is computed that way, from the
-/// average ranks of the pooled sample, in `O(n log n)`.
+/// Mann–Whitney `U` of `g` divided by `|g| · |l|`; it is counted on the two sorted samples
+/// in `O(n log n)`.
 ///
 /// 1 when every G value beats every L value, ½ for identical samples, 0 for the reverse.
 /// Errors when a sample is empty; `NaN` when the data contain `NaN`.
 pub fn probability_of_improvement(g: &[f64], l: &[f64]) -> Result<f64> {
     require_nonempty(g, "sample g")?;
     require_nonempty(l, "sample l")?;
-    Ok(improvement(g, l, &mut Vec::new()))
+    Ok(improvement(g, l, &mut Sorted::default()))
 }
 
-/// [`probability_of_improvement`] with a reusable buffer for the pooled sample.
-fn improvement(g: &[f64], l: &[f64], pooled: &mut Vec<f64>) -> f64 {
-    pooled.clear();
-    pooled.extend_from_slice(g);
-    pooled.extend_from_slice(l);
-    if pooled.iter().any(|x| x.is_nan()) {
+/// Sorted copies of the two samples, kept between the resamples of a bootstrap.
+#[derive(Default)]
+struct Sorted {
+    g: Vec<f64>,
+    l: Vec<f64>,
+}
+
+/// [`probability_of_improvement`]: both samples sorted, then one merge walk counts, for each
+/// G value, the L values below it and those equal to it.
+fn improvement(g: &[f64], l: &[f64], sorted: &mut Sorted) -> f64 {
+    if g.iter().chain(l).any(|x| x.is_nan()) {
         return f64::NAN;
     }
-    let (ng, nl) = (g.len() as f64, l.len() as f64);
-    let u_g = average_ranks(pooled)[..g.len()].iter().sum::<f64>() - ng * (ng + 1.0) / 2.0;
-    u_g / (ng * nl)
+    for (from, to) in [(g, &mut sorted.g), (l, &mut sorted.l)] {
+        to.clear();
+        to.extend_from_slice(from);
+        to.sort_unstable_by(f64::total_cmp);
+    }
+    let ls = &sorted.l;
+    // below: L values < x; not_above: L values <= x (both only grow as x grows).
+    let (mut below, mut not_above) = (0usize, 0usize);
+    let mut twice_u: u64 = 0;
+    for &x in &sorted.g {
+        while below < ls.len() && ls[below] < x {
+            below += 1;
+        }
+        not_above = not_above.max(below);
+        while not_above < ls.len() && ls[not_above] <= x {
+            not_above += 1;
+        }
+        twice_u += (2 * below + (not_above - below)) as u64;
+    }
+    twice_u as f64 / (2.0 * g.len() as f64 * l.len() as f64)
 }
 
 /// Percentile bootstrap confidence interval of [`probability_of_improvement`].
@@ -54,9 +75,9 @@ pub fn probability_of_improvement_ci(
     require_nonempty(g, "sample g")?;
     require_nonempty(l, "sample l")?;
     check_config(&config)?;
-    let mut pooled = Vec::with_capacity(g.len() + l.len());
+    let mut sorted = Sorted::default();
     let mut ci = BootstrapCi {
-        estimate: improvement(g, l, &mut pooled),
+        estimate: improvement(g, l, &mut sorted),
         lower: f64::NAN,
         upper: f64::NAN,
         level: config.level,
@@ -71,7 +92,7 @@ pub fn probability_of_improvement_ci(
         .map(|_| {
             resample_into(&mut rng, g, &mut rg);
             resample_into(&mut rng, l, &mut rl);
-            improvement(&rg, &rl, &mut pooled)
+            improvement(&rg, &rl, &mut sorted)
         })
         .collect();
     (ci.lower, ci.upper) = percentile_interval(&mut replicates, config.level);

@@ -110,6 +110,21 @@ fn cells_pair_seeds_test_and_measure_overlap() {
     assert_eq!(c.p_holm, t.p_value);
     assert_eq!(c.verdict, Verdict::GBetter);
     assert!(!c.trivial);
+    // Every G seed beats every L seed, but with 3 against 4 seeds the exact Mann–Whitney p
+    // can go no lower than 2 / C(7, 3) = 2/35 > 0.05: the rank verdict differs, and says so.
+    let mw = c.mann_whitney.unwrap();
+    assert_eq!(mw.method, stats::MannWhitneyMethod::Exact);
+    assert_eq!(mw.u, 12.0);
+    assert!((mw.p_value - 2.0 / 35.0).abs() < 1e-15);
+    assert_eq!(c.p_holm_mann_whitney, mw.p_value);
+    assert_eq!(c.improvement.unwrap().estimate, 1.0);
+    assert_eq!(c.rank_verdict, Verdict::NoDifference);
+    assert!(c.verdicts_differ);
+    // v3 is PacMan: a final score above 0 is a won block; these are all small positives.
+    assert_eq!(
+        (c.win_threshold, c.l_win_share, c.g_win_share),
+        (0.0, 1.0, 1.0)
+    );
     // Exploration by state coverage: L met states {0, 1, 2}, G {0, 1, 3}; a pair (s, a)
     // counts when s was visited, so P_LG = rows of {0, 1} over rows of {0, 1, 2, 3}.
     let rows = |s: usize| mdp.rows(s).len() as f64;
@@ -131,6 +146,8 @@ fn cells_pair_seeds_test_and_measure_overlap() {
     assert!(trivial.trivial);
     assert_eq!(trivial.verdict, Verdict::NoDifference);
     assert!(trivial.p_holm.is_nan());
+    assert_eq!(trivial.rank_verdict, Verdict::NoDifference);
+    assert!(trivial.p_holm_mann_whitney.is_nan() && !trivial.verdicts_differ);
 
     // Regret against R* of the noise-free target: Σ over blocks of R* - mean score.
     let r_star = dp::undiscounted(&mdp, None, sweep.protocol.max_steps).v[0];
@@ -159,4 +176,52 @@ fn one_seed_and_no_variance_are_undetermined_not_significant() {
     assert!(c.student.is_none_or(|t| t.p_value.is_nan()));
     assert_eq!(c.verdict, Verdict::Undetermined);
     assert!(c.l_curve[2].sem.is_nan());
+}
+
+/// PacMan-like final scores, a win near +500 and a loss near −500: every G seed won, three of
+/// four L seeds did. The one lost L seed makes L's variance huge, so Student's test sees no
+/// difference; the ranks see every G seed above every L seed (exact p = 2/70).
+#[test]
+fn bimodal_scores_flag_a_rank_verdict_that_differs_from_students() {
+    let sweep = sweep();
+    let mdp = v3();
+    let target = "v3/random/0.5";
+    let g_train = "v3/random/0";
+    let l_final = [480.0f32, 481.0, 482.0, -510.0];
+    let g_final = [490.0f32, 491.0, 492.0, 493.0];
+    let mut runs = Vec::new();
+    for k in 0..4u64 {
+        let (l, g) = (l_final[k as usize], g_final[k as usize]);
+        runs.push(record(target, k, target, [0.0, 0.0, l], &[0, 1], &mdp));
+        runs.push(record(g_train, k, target, [0.0, 0.0, g], &[0, 1], &mdp));
+    }
+    let a = analyse(&sweep, Fidelity::EXACT, &runs, Options::default()).unwrap();
+    let c = a.cells.iter().find(|c| c.target == target).unwrap();
+    assert_eq!(c.verdict, Verdict::NoDifference, "p_holm {}", c.p_holm);
+    let mw = c.mann_whitney.unwrap();
+    assert_eq!((mw.u, mw.method), (16.0, stats::MannWhitneyMethod::Exact));
+    assert!((mw.p_value - 2.0 / 70.0).abs() < 1e-15, "{mw:?}");
+    assert_eq!(c.rank_verdict, Verdict::GBetter);
+    assert!(c.verdicts_differ);
+    let improvement = c.improvement.unwrap();
+    assert_eq!(
+        (improvement.estimate, improvement.lower, improvement.upper),
+        (1.0, 1.0, 1.0)
+    );
+    // IQM: ⌊4/4⌋ = 1 value cut from each end.
+    let (l_iqm, g_iqm) = (c.l_iqm.unwrap(), c.g_iqm.unwrap());
+    assert_eq!((l_iqm.estimate, g_iqm.estimate), (480.5, 491.5));
+    assert!(
+        l_iqm.lower < l_iqm.estimate && l_iqm.estimate <= l_iqm.upper,
+        "{l_iqm:?}"
+    );
+    assert_ne!(l_iqm, g_iqm);
+    assert_eq!((c.l_win_share, c.g_win_share), (0.75, 1.0));
+    // Deterministic: the same runs give the same cell.
+    let again = analyse(&sweep, Fidelity::EXACT, &runs, Options::default()).unwrap();
+    let d = again.cells.iter().find(|c| c.target == target).unwrap();
+    assert_eq!(
+        (d.improvement, d.l_iqm, d.g_iqm),
+        (c.improvement, c.l_iqm, c.g_iqm)
+    );
 }

@@ -158,7 +158,7 @@ fn check_files(dir: &Path, analysis: &Analysis) -> String {
     assert!(!external.contains(" src="), "no external images or scripts");
 
     let summary = parse_csv(&read(dir, "summary.csv"));
-    assert_eq!(summary[0].len(), 44);
+    assert_eq!(summary[0].len(), 62);
     assert_eq!(summary[0].last().map(String::as_str), Some("fidelity"));
     assert!(
         summary[1..]
@@ -218,6 +218,16 @@ fn check_files(dir: &Path, analysis: &Analysis) -> String {
     for (json, cell) in cells.iter().zip(&analysis.cells) {
         assert_eq!(json["comparison"], cell.comparison.as_str());
         assert_eq!(json["agent"], cell.agent.as_str());
+        // The rank statistics are in the JSON too.
+        assert_eq!(
+            json["rank_verdict"],
+            format!("{:?}", cell.rank_verdict).as_str()
+        );
+        assert_eq!(json["verdicts_differ"], cell.verdicts_differ);
+        assert_eq!(
+            json["improvement"]["estimate"].as_f64(),
+            cell.improvement.map(|b| b.estimate).filter(|x| !x.is_nan())
+        );
         // Final scores are f32 values, written as the shortest f32 decimal: they read back
         // exactly as f32.
         for (key, finals) in [("l_final", &cell.l_final), ("g_final", &cell.g_final)] {
@@ -296,6 +306,31 @@ fn report_of_a_partial_quick_sweep_reads_in_a_browser() {
         .expect("verdict");
     for (row, cell) in summary[1..].iter().zip(&analysis.cells) {
         assert_eq!(row[col], format!("{:?}", cell.verdict));
+    }
+    // So are the rank statistics, and each cell has a row in their table; a cell whose rank
+    // verdict differs carries the mark, in the overview and there.
+    let column = |name: &str| summary[0].iter().position(|h| h == name).expect(name);
+    let (rank, differs, improvement, g_wins) = (
+        column("rank_verdict"),
+        column("verdicts_differ"),
+        column("p_improvement"),
+        column("g_win_share"),
+    );
+    for (i, (row, cell)) in summary[1..].iter().zip(&analysis.cells).enumerate() {
+        assert_eq!(row[rank], format!("{:?}", cell.rank_verdict));
+        assert_eq!(row[differs], cell.verdicts_differ.to_string());
+        let p_improvement = cell.improvement.map(|b| b.estimate);
+        assert_eq!(
+            row[improvement].parse::<f64>().ok(),
+            p_improvement.filter(|x| !x.is_nan())
+        );
+        assert_eq!(
+            row[g_wins].parse::<f64>().ok(),
+            Some(cell.g_win_share).filter(|x| !x.is_nan())
+        );
+        assert!(html.contains(&format!("id=\"rank-{i}\"")));
+        let flagged = html.contains(&format!("href=\"#rank-{i}\""));
+        assert_eq!(flagged, !cell.trivial && cell.verdicts_differ, "cell {i}");
     }
     browser_check(&index, svgs);
 }
