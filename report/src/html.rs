@@ -533,14 +533,15 @@ fn glance(h: &mut String, analysis: &Analysis) {
     let count = |v: Verdict| live.iter().filter(|c| c.verdict == v).count();
     let _ = writeln!(
         h,
-        r#"<h2 id="glance">At a glance: where does G beat L?</h2>
-<p>Of {} non-trivial cells (comparison × agent type): <span class="v v-g">G &gt; L</span> {} · <span class="v v-l">L &gt; G</span> {} · <span class="v v-none">no difference</span> {} · <span class="v v-undet">undetermined</span> {} (Student t-test at the final block, Holm-adjusted across the sweep, α = {}).</p>"#,
+        r##"<h2 id="glance">At a glance: where does G beat L?</h2>
+<p>Of {} non-trivial cells (comparison × agent type): <span class="v v-g">G &gt; L</span> {} · <span class="v v-l">L &gt; G</span> {} · <span class="v v-none">no difference</span> {} · <span class="v v-undet">undetermined</span> {} (Student t-test at the final block, Holm-adjusted across the sweep, α = {}). The Mann–Whitney verdict differs in {} (<a class="flag" href="#ranks">≠ rank</a>).</p>"##,
         live.len(),
         count(Verdict::GBetter),
         count(Verdict::LBetter),
         count(Verdict::NoDifference),
         count(Verdict::Undetermined),
-        indoor_core::stats::ALPHA
+        indoor_core::stats::ALPHA,
+        live.iter().filter(|c| c.verdicts_differ).count()
     );
     h.push_str(r#"<div class="scroll"><table><tr><th>comparison (target vs G training)</th>"#);
     for a in &agents {
