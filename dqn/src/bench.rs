@@ -16,7 +16,7 @@ use serde::Serialize;
 
 use crate::job::{INIT, REPLAY, observe};
 use crate::net::flops_per_agent_step;
-use crate::trainer::{Seed, Trainer};
+use crate::trainer::{Memory, Seed, Trainer};
 use crate::{DqnError, Timers};
 
 /// Throughput at one layout and number of batched seeds.
@@ -37,6 +37,8 @@ pub struct BenchRow {
     pub network_share: f64,
     pub replay_share: f64,
     pub env_share: f64,
+    /// Bytes per seed and shared, at the SPEC 7 replay capacity.
+    pub memory: Memory,
 }
 
 /// The f32 GEMM rate of this machine: square products of `size`, one on every thread of
@@ -181,6 +183,7 @@ pub fn bench(
                 network_share: t.network.as_secs_f64() / total,
                 replay_share: t.replay.as_secs_f64() / total,
                 env_share: t.env.as_secs_f64() / total,
+                memory: trainer.memory(),
             });
         }
     }

@@ -48,7 +48,7 @@ pub mod trainer;
 
 pub use bench::{BenchReport, BenchRow, bench};
 pub use job::run_dqn_job;
-pub use trainer::{Timers, Trainer};
+pub use trainer::{Memory, Timers, Trainer};
 
 /// Every random stream's generator (the core's).
 pub type Rng = indoor_core::seed::Rng;

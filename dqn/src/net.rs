@@ -22,6 +22,7 @@
 use indoor_core::agents::DqnParams;
 use rand::RngExt;
 use rayon::prelude::*;
+use serde::Serialize;
 
 use crate::obs::{CHANNELS, Grid};
 
@@ -113,6 +114,11 @@ pub trait QNetwork: Send {
     fn learn(&mut self, batch: &Minibatch) -> Result<(), crate::DqnError>;
     /// θ⁻ ← θ for every seed.
     fn sync_target(&mut self) -> Result<(), crate::DqnError>;
+    /// Bytes of one seed's network in this process's memory (every seed's are the same);
+    /// None where the network lives on a device (candle's CUDA network).
+    fn seed_bytes(&self) -> Option<NetBytes> {
+        None
+    }
 }
 
 /// The network to train with: candle's on the first CUDA GPU with the `cuda` feature when
@@ -170,7 +176,8 @@ impl Offsets {
     }
 }
 
-/// One forward pass's activations for up to `rows` observations.
+/// One forward pass's activations for up to `rows` observations; or, with the same shapes,
+/// the backward pass's gradients with respect to them (see `SeedNet::scratch`).
 #[derive(Debug, Clone)]
 struct Activations {
     /// im2col patches of the observations (rows · cells × 9 · CHANNELS).
@@ -199,31 +206,40 @@ impl Activations {
             q: vec![0.0; rows * ACTIONS],
         }
     }
+
+    fn bytes(&self) -> usize {
+        [&self.p1, &self.a1, &self.p2, &self.a2, &self.a3, &self.q]
+            .into_iter()
+            .map(allocated)
+            .sum()
+    }
 }
 
-/// The backward pass's buffers: the loss's gradient with respect to each activation.
-#[derive(Debug, Clone)]
-struct Deltas {
-    q: Vec<f32>,
-    a3: Vec<f32>,
-    a2: Vec<f32>,
-    p2: Vec<f32>,
-    a1: Vec<f32>,
-    /// Targets y of the minibatch.
-    y: Vec<f32>,
+/// Bytes of a vector's allocation (its capacity, not its length).
+pub(crate) fn allocated<T>(v: &Vec<T>) -> usize {
+    v.capacity() * std::mem::size_of::<T>()
 }
 
-impl Deltas {
-    fn new(cells: usize, rows: usize) -> Deltas {
-        let n = rows * cells;
-        Deltas {
-            q: vec![0.0; rows * ACTIONS],
-            a3: vec![0.0; rows * HIDDEN],
-            a2: vec![0.0; n * CONV2],
-            p2: vec![0.0; n * TAPS * CONV1],
-            a1: vec![0.0; n * CONV1],
-            y: vec![0.0; rows],
-        }
+/// Bytes of one seed's network, each figure from the allocations that hold it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+pub struct NetBytes {
+    /// θ.
+    pub weights: usize,
+    /// θ⁻.
+    pub target: usize,
+    /// Adam's first and second moments.
+    pub adam_moments: usize,
+    /// ∇_θ of the loss.
+    pub gradient: usize,
+    /// The forward passes' activations and im2col patches (online and target, at the
+    /// minibatch size), the backward pass's gradients (held in the target's buffers) and
+    /// the targets y.
+    pub activations: usize,
+}
+
+impl NetBytes {
+    pub fn total(&self) -> usize {
+        self.weights + self.target + self.adam_moments + self.gradient + self.activations
     }
 }
 
@@ -245,12 +261,14 @@ pub struct SeedNet {
     /// Adam steps taken.
     steps: i32,
     learning_rate: f32,
-    /// Sized for a minibatch: the online network's, and the target network's.
+    /// The online network's pass, sized for a minibatch (acting uses its first row).
     acts: Activations,
-    target_acts: Activations,
-    deltas: Deltas,
-    /// Sized for one observation (acting, tests).
-    one: Activations,
+    /// The target network's pass (the two run in parallel), then, once the targets y are
+    /// drawn from its Q values, the backward pass's gradients with respect to each
+    /// activation: a buffer of the same shape that is free by then.
+    scratch: Activations,
+    /// Targets y of the minibatch.
+    y: Vec<f32>,
 }
 
 /// c (m × n) = a (m × k) · b (k × n) + beta · c, all row-major; `a_t` (`b_t`): the slice
@@ -428,9 +446,19 @@ impl SeedNet {
             steps: 0,
             learning_rate: learning_rate as f32,
             acts: Activations::new(cells, batch),
-            target_acts: Activations::new(cells, batch),
-            deltas: Deltas::new(cells, batch),
-            one: Activations::new(cells, 1),
+            scratch: Activations::new(cells, batch),
+            y: vec![0.0; batch],
+        }
+    }
+
+    /// Bytes of this seed's network.
+    pub fn bytes(&self) -> NetBytes {
+        NetBytes {
+            weights: allocated(&self.theta),
+            target: allocated(&self.target),
+            adam_moments: allocated(&self.m) + allocated(&self.v),
+            gradient: allocated(&self.grad),
+            activations: self.acts.bytes() + self.scratch.bytes() + allocated(&self.y),
         }
     }
 
@@ -444,33 +472,28 @@ impl SeedNet {
 
     /// Q values (rows × 4) of `rows` observations under θ.
     pub fn q_values(&mut self, x: &[f32], rows: usize) -> &[f32] {
-        let acts = if rows == 1 {
-            &mut self.one
-        } else {
-            &mut self.acts
-        };
-        forward(self.grid, self.at, &self.theta, x, rows, acts);
-        &acts.q[..rows * ACTIONS]
+        forward(self.grid, self.at, &self.theta, x, rows, &mut self.acts);
+        &self.acts.q[..rows * ACTIONS]
     }
 
-    /// The minibatch's targets y under θ⁻ (into `deltas.y`) and the online forward pass
+    /// The minibatch's targets y under θ⁻ (into `y`) and the online forward pass
     /// (into `acts`), the two passes in parallel; returns the loss mean_B (y − Q(o(s), a; θ))².
     fn loss(&mut self, b: &SeedBatch) -> f32 {
         let rows = b.rewards.len();
         let (grid, at) = (self.grid, self.at);
-        let (target, target_acts) = (&self.target, &mut self.target_acts);
+        let (target, target_acts) = (&self.target, &mut self.scratch);
         let (theta, acts) = (&self.theta, &mut self.acts);
         rayon::join(
             || forward(grid, at, target, b.x_next, rows, target_acts),
             || forward(grid, at, theta, b.x, rows, acts),
         );
-        for (i, y) in self.deltas.y[..rows].iter_mut().enumerate() {
-            let q = &self.target_acts.q[i * ACTIONS..(i + 1) * ACTIONS];
+        for (i, y) in self.y[..rows].iter_mut().enumerate() {
+            let q = &self.scratch.q[i * ACTIONS..(i + 1) * ACTIONS];
             *y = b.rewards[i] + b.discount[i] * masked_max(q, &b.legal_next[i]);
         }
         let mut loss = 0.0;
         for i in 0..rows {
-            let e = self.acts.q[i * ACTIONS + b.actions[i] as usize] - self.deltas.y[i];
+            let e = self.acts.q[i * ACTIONS + b.actions[i] as usize] - self.y[i];
             loss += e * e;
         }
         loss / rows as f32
@@ -483,13 +506,14 @@ impl SeedNet {
         (loss, &self.grad)
     }
 
-    /// ∇_θ of the loss into `grad`, from the activations `loss` left in `acts`.
+    /// ∇_θ of the loss into `grad`, from the activations `loss` left in `acts` and its
+    /// targets in `y`; the gradients with respect to the activations go into `scratch`.
     fn backward(&mut self, b: &SeedBatch) {
         let (grid, at) = (self.grid, self.at);
         let rows = b.rewards.len();
         let n = rows * grid.height * grid.width;
         let [s1, s2, s3, s4] = shapes(grid);
-        let (acts, d, theta) = (&self.acts, &mut self.deltas, &self.theta);
+        let (acts, d, y, theta) = (&self.acts, &mut self.scratch, &self.y, &self.theta);
         let w = |l: usize, (i, o): (usize, usize)| &theta[at.w[l]..at.w[l] + i * o];
         let grad = &mut self.grad;
 
@@ -498,7 +522,7 @@ impl SeedNet {
         dq.fill(0.0);
         for i in 0..rows {
             let a = b.actions[i] as usize;
-            dq[i * ACTIONS + a] = 2.0 * (acts.q[i * ACTIONS + a] - d.y[i]) / rows as f32;
+            dq[i * ACTIONS + a] = 2.0 * (acts.q[i * ACTIONS + a] - y[i]) / rows as f32;
         }
         let (a1, a2, a3) = (
             &acts.a1[..n * s1.1],
@@ -656,5 +680,9 @@ impl QNetwork for Native {
             net.target.copy_from_slice(&net.theta);
         }
         Ok(())
+    }
+
+    fn seed_bytes(&self) -> Option<NetBytes> {
+        self.seeds.first().map(SeedNet::bytes)
     }
 }

@@ -76,6 +76,11 @@ impl Observations {
         Ok(Observations { grid, values })
     }
 
+    /// Bytes of the observations.
+    pub fn bytes(&self) -> usize {
+        crate::net::allocated(&self.values)
+    }
+
     /// The observation of state `s`.
     pub fn get(&self, s: usize) -> &[f32] {
         let n = self.grid.len();

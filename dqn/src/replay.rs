@@ -43,8 +43,25 @@ impl Replay {
         self.items.is_empty()
     }
 
+    /// Bytes the memory holds once full: its allocation grows to exactly this (see `push`).
+    pub fn bytes_at_capacity(&self) -> usize {
+        self.capacity * std::mem::size_of::<Transition>()
+    }
+
+    /// Bytes allocated now.
+    pub fn allocated_bytes(&self) -> usize {
+        crate::net::allocated(&self.items)
+    }
+
     pub fn push(&mut self, t: Transition) {
         if self.items.len() < self.capacity {
+            // Grow by doubling, but never past the capacity: a Vec's own doubling would
+            // take 100,000 transitions to an allocation of 131,072.
+            let len = self.items.len();
+            if len == self.items.capacity() {
+                self.items
+                    .reserve_exact(len.max(1).min(self.capacity - len));
+            }
             self.items.push(t);
         } else {
             self.items[self.head] = t;

@@ -29,7 +29,9 @@ use indoor_core::noise::World;
 use indoor_core::run::{Protocol, TargetCurve};
 use rand::RngExt;
 
-use crate::net::{ACTIONS, Minibatch, QNetwork};
+use serde::Serialize;
+
+use crate::net::{ACTIONS, Minibatch, NetBytes, QNetwork, allocated};
 use crate::obs::Observations;
 use crate::replay::{Replay, Transition};
 use crate::{DqnError, Rng};
@@ -82,6 +84,35 @@ impl Legal {
 
     pub fn mask(&self, s: usize) -> &[f32; ACTIONS] {
         &self.mask[s]
+    }
+
+    pub fn bytes(&self) -> usize {
+        allocated(&self.mask)
+    }
+}
+
+/// Bytes of a lockstep training, each figure from the allocations that hold it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Memory {
+    /// One seed's replay memory once full (the configured capacity).
+    pub replay_at_capacity: usize,
+    /// One seed's network; None where it lives on a device.
+    pub network: Option<NetBytes>,
+    /// One seed's share of the trainer's minibatch and acting buffers.
+    pub minibatch: usize,
+    /// One seed's trace: the states it visited and the rows it took, one bit each.
+    pub trace: usize,
+    /// The sum of the four above.
+    pub per_seed: usize,
+    /// Shared by all seeds, once per MDP: the observations and legal-action masks of the
+    /// training MDP and of each target's.
+    pub shared: usize,
+}
+
+impl Memory {
+    /// Bytes of `seeds` seeds batched: `seeds` × per seed + shared.
+    pub fn for_seeds(&self, seeds: usize) -> usize {
+        seeds * self.per_seed + self.shared
     }
 }
 
@@ -236,6 +267,44 @@ impl<'a> Trainer<'a> {
     /// What computes the network.
     pub fn network(&self) -> &'static str {
         self.net.name()
+    }
+
+    /// Bytes per seed and shared (the seeds all have the same replay capacity and network).
+    pub fn memory(&self) -> Memory {
+        let n = self.seeds.len().max(1);
+        let b = &self.batch;
+        let buffers = allocated(&b.x)
+            + allocated(&b.x_next)
+            + allocated(&b.actions)
+            + allocated(&b.rewards)
+            + allocated(&b.discount)
+            + allocated(&b.legal_next)
+            + allocated(&self.act_x)
+            + allocated(&self.act_q);
+        let (replay, trace) = self.seeds.first().map_or((0, 0), |s| {
+            let t = &s.trace;
+            (
+                s.replay.bytes_at_capacity(),
+                allocated(&t.visited_states.words) + allocated(&t.taken_rows.words),
+            )
+        });
+        let network = self.net.seed_bytes();
+        let minibatch = buffers / n;
+        let shared = self.train_obs.bytes()
+            + self.train_legal.bytes()
+            + self
+                .target_obs
+                .iter()
+                .map(|(o, l)| o.bytes() + l.bytes())
+                .sum::<usize>();
+        Memory {
+            replay_at_capacity: replay,
+            network,
+            minibatch,
+            trace,
+            per_seed: replay + network.map_or(0, |b| b.total()) + minibatch + trace,
+            shared,
+        }
     }
 
     /// One step of every seed still training, then learning, then the ends of episodes.

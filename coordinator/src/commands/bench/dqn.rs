@@ -1,6 +1,6 @@
 //! `indoor bench dqn`: DQN agent steps per second for 1, 10 and 50 seeds batched in lockstep,
 //! the GFLOP/s they make (counted from the network's shapes), against this machine's f32
-//! GEMM peak measured in the same run, and where the time goes.
+//! GEMM peak measured in the same run, where the time goes, and the bytes per seed.
 
 use anyhow::Result;
 use clap::Args;
@@ -70,6 +70,46 @@ pub fn execute(args: &BenchDqnArgs) -> Result<()> {
             100.0 * r.replay_share,
             100.0 * r.env_share
         );
+    }
+    say!("Bytes per seed (replay memory at its capacity), and shared by the seeds once per MDP:");
+    say!(
+        "{:>6} {:>6} {:>10} {:>10} {:>10} {:>10} {:>10} {:>11} {:>10} {:>8} {:>11} {:>10} {:>12}",
+        "layout",
+        "seeds",
+        "replay",
+        "weights",
+        "target",
+        "Adam m+v",
+        "gradient",
+        "activations",
+        "minibatch",
+        "trace",
+        "per seed",
+        "shared",
+        "all seeds"
+    );
+    for r in &report.rows {
+        let m = &r.memory;
+        let net = m.network.unwrap_or_default();
+        say!(
+            "{:>6} {:>6} {:>10} {:>10} {:>10} {:>10} {:>10} {:>11} {:>10} {:>8} {:>11} {:>10} {:>12}",
+            r.layout,
+            r.seeds,
+            m.replay_at_capacity,
+            net.weights,
+            net.target,
+            net.adam_moments,
+            net.gradient,
+            net.activations,
+            m.minibatch,
+            m.trace,
+            m.per_seed,
+            m.shared,
+            m.for_seeds(r.seeds)
+        );
+    }
+    if report.rows.iter().any(|r| r.memory.network.is_none()) {
+        say!("(the network is on a device: its bytes are not in this process's memory)");
     }
     Ok(())
 }
