@@ -1,6 +1,6 @@
 //! The throughput bench: DQN training on a built-in PacMan layout against this machine's
-//! f32 GEMM peak, measured in the same run with the engine's GEMM library on the engine's
-//! threads.
+//! f32 GEMM peak, measured in the same run with the GEMM library of the engine's large
+//! products (matrixmultiply) on the engine's threads.
 
 use std::sync::Arc;
 use std::time::Instant;

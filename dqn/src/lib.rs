@@ -7,15 +7,18 @@
 //! networks computed together (see `net`); each keeps its own weights, Adam moments, replay
 //! memory, random streams and δ draw.
 //!
-//! The network (`net`): written for its four layers, im2col and `matrixmultiply`'s f32
-//! GEMM, the backward pass by hand, Adam in place, no allocation per step, the seeds of a
-//! batch in parallel on rayon's pool. Chosen by measurement: candle 0.11's graph reached a
-//! few per cent of this machine's GEMM rate (framework cost per operation, for products of
-//! a few million multiply-adds); `indoor bench dqn` gives the figures against the peak it
-//! measures in the same run. `matrixmultiply` rather than `gemm`: on these shapes neither
-//! was faster in all (gemm faster for the small convolution and the one-row products,
-//! matrixmultiply for the weight gradients), and matrixmultiply is one small crate where
-//! gemm is seven with generated kernels (over two minutes of build here).
+//! The network (`net`): written for its four layers, im2col and f32 GEMM, the backward
+//! pass by hand, Adam in place, no allocation per step but the GEMM libraries' packing
+//! buffers, the seeds of a batch in parallel on rayon's pool. Chosen by measurement:
+//! candle 0.11's graph reached a few per cent of this machine's GEMM rate (framework cost
+//! per operation, for products of a few million multiply-adds); `indoor bench dqn` gives
+//! the figures against the peak it measures in the same run. The products go to
+//! `matrixmultiply` or to the `gemm` crate by their shape (`net::gemm_crate_takes`):
+//! `gemm` was 2.4 to 5 times faster on the convolutions' forward products and the products
+//! with few rows (matrixmultiply repacks both operands on every call, which was 44 % of a
+//! tick), matrixmultiply faster on the dense layer's 1568-long sums and the large weight
+//! gradients; on the shapes given to `gemm` both sum in the same order, so the choice
+//! changed no bit (docs/performance.md).
 //!
 //! What is tested, and what is not:
 //! - the native network's gradients against central finite differences (`tests/net.rs`);
@@ -28,8 +31,8 @@
 //!
 //! Determinism: a run's numbers are a pure function of its spec on one CPU: each seed is
 //! computed by one thread start to end, with single-threaded products, so neither the
-//! number of seeds batched nor the thread count changes a bit. Another CPU (matrixmultiply
-//! picks its kernel by the CPU's features, so another summation order inside the products)
+//! number of seeds batched nor the thread count changes a bit. Another CPU (both GEMM crates
+//! pick their kernel by the CPU's features, so another summation order inside the products)
 //! may give other low bits, and from there other greedy choices: curves agree in
 //! distribution, not bit for bit. On candle (`cuda`), the GPU's products give their own.
 //!

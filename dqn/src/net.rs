@@ -271,10 +271,22 @@ pub struct SeedNet {
     y: Vec<f32>,
 }
 
+/// Whether a product of these dimensions goes to the `gemm` crate rather than to
+/// matrixmultiply: where it measured faster on this network's product shapes (2.4 to 5 times
+/// for the convolutions' forward products and the products with 4 or 32 rows; `gemm` packs
+/// less; docs/performance.md) and sums in the same order, so the two give the same bits. That is inner
+/// dimensions up to 256 (one block of the sum in both) with a short side (m ≤ 64 or
+/// n ≤ 32); not one-row products (`gemm` takes another path for them, with another order),
+/// nor the dense layer's 1568-long sums or the backward products of 1568 × 144 and
+/// 1568 × 256 outputs, where matrixmultiply was faster.
+fn gemm_crate_takes(m: usize, k: usize, n: usize) -> bool {
+    m > 1 && k <= 256 && (m <= 64 || n <= 32)
+}
+
 /// c (m × n) = a (m × k) · b (k × n) + beta · c, all row-major; `a_t` (`b_t`): the slice
-/// holds aᵀ (bᵀ), that is a is read transposed.
+/// holds aᵀ (bᵀ), that is a is read transposed. Single-threaded (each seed is one thread's).
 ///
-/// The crate's one `unsafe`: matrixmultiply's API takes raw pointers and strides. The
+/// The crate's one `unsafe`: both GEMM crates' APIs take raw pointers and strides. The
 /// function is safe: it checks the slices' lengths against the dimensions first.
 #[allow(clippy::too_many_arguments, unsafe_code)]
 pub(crate) fn gemm(
@@ -299,6 +311,34 @@ pub(crate) fn gemm(
     } else {
         (n as isize, 1)
     };
+    if gemm_crate_takes(m, k, n) {
+        // SAFETY: as below. `gemm`'s dst := alpha · dst + beta · lhs · rhs, its strides
+        // given column first; with read_dst false it never reads c.
+        unsafe {
+            gemm::gemm(
+                m,
+                n,
+                k,
+                c.as_mut_ptr(),
+                1,
+                n as isize,
+                beta != 0.0,
+                a.as_ptr(),
+                csa,
+                rsa,
+                b.as_ptr(),
+                csb,
+                rsb,
+                beta,
+                1.0,
+                false,
+                false,
+                false,
+                gemm::Parallelism::None,
+            );
+        }
+        return;
+    }
     // SAFETY: the assert above keeps every index matrixmultiply reads or writes, for these
     // dimensions and strides, inside the slices; c does not alias a or b (&mut).
     unsafe {
@@ -648,7 +688,7 @@ impl Native {
 
 impl QNetwork for Native {
     fn name(&self) -> &'static str {
-        "native (im2col + matrixmultiply, CPU)"
+        "native (im2col + matrixmultiply and gemm, CPU)"
     }
 
     fn q_values(&mut self, x: &[f32], rows: usize, out: &mut [f32]) -> Result<(), crate::DqnError> {

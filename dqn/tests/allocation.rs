@@ -1,5 +1,5 @@
-//! A gradient step allocates nothing but matrixmultiply's packing buffers (one per
-//! product). Alone in its test binary: the count is the whole process's.
+//! A gradient step allocates nothing but the GEMM libraries' packing buffers. Alone in its
+//! test binary: the count is the whole process's.
 
 use std::alloc::{GlobalAlloc, Layout as AllocLayout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -32,10 +32,13 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-/// Products per seed: a gradient step runs two forward passes of 4 and a backward pass
-/// of 7 (dW4, da3, dW3, da2, dW2, dp2, dW1), acting one forward pass.
-const PRODUCTS_PER_LEARN: usize = 2 * 4 + 7;
-const PRODUCTS_PER_ACT: usize = 4;
+/// Products per seed of a gradient step and an acting forward pass, by the library that
+/// computes them (`net::gemm_crate_takes`). matrixmultiply: the dense layer's forward (two
+/// passes), dW3, dW2, dp2, dW1; acting, the dense layer and the Q layer (one row). The
+/// `gemm` crate: the two convolutions' and the Q layer's forward (two passes), dW4, da3,
+/// da2; acting, the two convolutions.
+const MATRIXMULTIPLY_PRODUCTS: usize = 2 + 4 + 2;
+const GEMM_CRATE_PRODUCTS: usize = 2 * 3 + 3 + 2;
 
 #[test]
 fn a_gradient_step_allocates_only_the_products_packing_buffers() {
@@ -67,16 +70,23 @@ fn a_gradient_step_allocates_only_the_products_packing_buffers() {
         net.learn(&b).unwrap();
         net.q_values(acting, 1, &mut q).unwrap();
     }
-    let steps = 5;
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
-    for _ in 0..steps {
+    let mut per_step = Vec::new();
+    for _ in 0..5 {
+        let before = ALLOCATIONS.load(Ordering::Relaxed);
         net.learn(&b).unwrap();
         net.q_values(acting, 1, &mut q).unwrap();
         net.sync_target().unwrap();
+        per_step.push(ALLOCATIONS.load(Ordering::Relaxed) - before);
     }
-    let allocations = ALLOCATIONS.load(Ordering::Relaxed) - before;
-    assert_eq!(
-        allocations,
-        steps * seeds * (PRODUCTS_PER_LEARN + PRODUCTS_PER_ACT)
+    // The same every step: nothing grows or is allocated once in a while.
+    assert!(per_step.iter().all(|&n| n == per_step[0]), "{per_step:?}");
+    // matrixmultiply allocates one packing buffer per product; the gemm crate at most two
+    // (its left and right operands', by its choice of blocking for this CPU's caches).
+    let at_least = seeds * MATRIXMULTIPLY_PRODUCTS;
+    let at_most = at_least + 2 * seeds * GEMM_CRATE_PRODUCTS;
+    assert!(
+        (at_least..=at_most).contains(&per_step[0]),
+        "{} allocations a step, expected {at_least} to {at_most}",
+        per_step[0]
     );
 }
