@@ -85,12 +85,11 @@ pub(super) fn cell(
     let bootstrap_seed = options.bootstrap_seed ^ sweep.sweep_seed;
     let config = |stream: u64| BootstrapConfig {
         resamples: options.bootstrap_resamples,
-        level: 0.95,
-        seed: if stream == 0 {
+        ..BootstrapConfig::new(if stream == 0 {
             bootstrap_seed
         } else {
             seed::derive(&[bootstrap_seed, stream])
-        },
+        })
     };
     let iqm = |finals: &[f64], stream| {
         (!finals.is_empty())

@@ -9,16 +9,18 @@
 //! (Breakout), and Pong has no items, so:
 //! * a won episode returns `500 + 10 k − T` (k items, T steps): positive unless it took more
 //!   than `500 + 10 k` steps;
-//! * a lost episode returns `−500 + 10 k − T`: negative (at most −441);
+//! * a lost episode returns `−500 + 10 k − T`: negative, since a loss leaves an item
+//!   (at most −451, a Breakout loss with 5 of 6 bricks broken);
 //! * a truncated episode (the step cap hit, no terminal reward) returns `10 k − cap`:
 //!   negative for any cap above 60 (the default cap is 1000).
 //!
 //! The threshold is therefore the midpoint of the two terminal rewards, `(+500 + −500)/2 =
 //! 0`, the same for every game: a block is won when its test episodes won more reward than
-//! they lost, which with quick wins and losses means more than half of them won. A greedy
-//! test of a deterministic world (noise-free Breakout) repeats one episode 10 times, so its
-//! block is all won or all lost. The DQN's optional reward remap changes what it learns
-//! from, not the recorded returns, so the same threshold holds for it.
+//! they lost, which with quick wins and losses means more than half of them won. In a
+//! deterministic world (noise-free Breakout) the greedy test episodes differ only where Q
+//! values tie, so a block there is usually all won or all lost. The DQN's optional reward remap changes what it learns
+//! from, not the recorded returns, so the same threshold holds for it. A layout of one's own
+//! with more than 50 items would let a loss score above 0 and need a threshold of its own.
 
 use crate::layout::GameKind;
 use crate::mdp::TERMINAL_REWARD;
