@@ -39,6 +39,54 @@ use crate::layout::GameKind;
 use crate::plan::{Comparison, Sweep};
 use crate::stats::{self, MeanSem, Verdict};
 
+/// Why a sweep's runs cannot be analysed.
+#[derive(Debug, thiserror::Error)]
+pub enum AnalysisError {
+    #[error(transparent)]
+    Game(#[from] GameError),
+    #[error(transparent)]
+    Record(#[from] RecordMismatch),
+}
+
+/// A run whose sets of visited states and taken rows do not fit its training MDP: read from a
+/// store written by another program, or edited with its checksums made again (the store
+/// checks a set's length against the largest MDP only; the analysis knows the exact one).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error(
+    "the run of seed {seed} of {agent} trained on {train}: its {what} set has {found} entries, but its training MDP has {expected}; the results are corrupted"
+)]
+pub struct RecordMismatch {
+    pub train: String,
+    pub agent: String,
+    pub seed: u64,
+    /// "visited-state" or "taken-row".
+    pub what: &'static str,
+    pub found: usize,
+    pub expected: usize,
+}
+
+/// Checks that every run's visit sets are as long as its training MDP's states and rows.
+fn check_sets(runs: &[&RunRecord], train: &crate::mdp::Mdp) -> Result<(), RecordMismatch> {
+    for r in runs {
+        for (what, found, expected) in [
+            ("visited-state", r.visited_states.len, train.n_states()),
+            ("taken-row", r.taken_rows.len, train.n_rows()),
+        ] {
+            if found != expected {
+                return Err(RecordMismatch {
+                    train: r.train.clone(),
+                    agent: r.agent.clone(),
+                    seed: r.seed,
+                    what,
+                    found,
+                    expected,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
 /// The analysis of one variant set of a sweep.
 #[derive(Debug, Clone, Serialize)]
 pub struct Analysis {
@@ -81,7 +129,7 @@ pub fn analyse_all(
     sweep: &Sweep,
     runs: &[RunRecord],
     options: Options,
-) -> Result<Vec<Analysis>, GameError> {
+) -> Result<Vec<Analysis>, AnalysisError> {
     analyse_all_with(sweep, runs, options, &OptimalReturns::default())
 }
 
@@ -91,7 +139,7 @@ pub fn analyse_all_with(
     runs: &[RunRecord],
     options: Options,
     known: &OptimalReturns,
-) -> Result<Vec<Analysis>, GameError> {
+) -> Result<Vec<Analysis>, AnalysisError> {
     sweep
         .fidelities
         .iter()
@@ -107,7 +155,7 @@ pub fn analyse(
     fidelity: Fidelity,
     runs: &[RunRecord],
     options: Options,
-) -> Result<Analysis, GameError> {
+) -> Result<Analysis, AnalysisError> {
     analyse_with(sweep, fidelity, runs, options, &OptimalReturns::default())
 }
 
@@ -118,7 +166,7 @@ pub fn analyse_with(
     runs: &[RunRecord],
     options: Options,
     known: &OptimalReturns,
-) -> Result<Analysis, GameError> {
+) -> Result<Analysis, AnalysisError> {
     let all = vec![(0..sweep.comparisons.len()).collect()];
     analyse_in_groups(
         sweep,
@@ -126,7 +174,7 @@ pub fn analyse_with(
         options,
         || Ok(known),
         &all,
-        |_| Ok::<_, GameError>(std::borrow::Cow::Borrowed(runs)),
+        |_| Ok::<_, AnalysisError>(std::borrow::Cow::Borrowed(runs)),
     )
 }
 
@@ -157,7 +205,7 @@ pub fn layout_groups(sweep: &Sweep) -> Vec<(Vec<String>, Vec<usize>)> {
 /// of all runs at once. `known` gives the R* known beforehand; it is asked for once, after
 /// every cell was computed, so that R* may be computed meanwhile elsewhere (the report does
 /// it on another thread while it reads the store).
-pub fn analyse_in_groups<'r, 'k, E: From<GameError>>(
+pub fn analyse_in_groups<'r, 'k, E: From<GameError> + From<RecordMismatch>>(
     sweep: &Sweep,
     fidelity: Fidelity,
     options: Options,
@@ -195,7 +243,7 @@ pub fn analyse_in_groups<'r, 'k, E: From<GameError>>(
         let empty = Vec::new();
         let done: Vec<Cell> = mine
             .par_iter()
-            .map(|&i| {
+            .map(|&i| -> Result<Cell, RecordMismatch> {
                 let (c, agent) = pairs[i];
                 let name = agent.name();
                 let eff = effective(fidelity, c, agent);
@@ -206,9 +254,11 @@ pub fn analyse_in_groups<'r, 'k, E: From<GameError>>(
                 let g = by_training
                     .get(&(g_name.as_str(), name, eff))
                     .unwrap_or(&empty);
-                cell(sweep, c, name, eff, l, g, &models, options)
+                check_sets(l, models.get(&c.l_train, eff))?;
+                check_sets(g, models.get(&c.g_train, eff))?;
+                Ok(cell(sweep, c, name, eff, l, g, &models, options))
             })
-            .collect();
+            .collect::<Result<_, _>>()?;
         for (i, cell) in mine.into_iter().zip(done) {
             slots[i] = Some(cell);
         }

@@ -225,3 +225,35 @@ fn bimodal_scores_flag_a_rank_verdict_that_differs_from_students() {
         (c.improvement, c.l_iqm, c.g_iqm)
     );
 }
+
+/// A run whose visit sets are shorter than its training MDP (a store edited with its
+/// checksums made again: the store knows only the largest MDP's size) is refused by name;
+/// the exploration overlap indexed past its words and panicked before.
+#[test]
+fn a_run_whose_sets_do_not_fit_its_training_mdp_is_refused() {
+    let sweep = sweep();
+    let mdp = v3();
+    let target = "v3/random/0.5";
+    let g_train = "v3/random/0";
+    let mut runs: Vec<RunRecord> = (0..2u64)
+        .flat_map(|k| {
+            [target, g_train].map(|t| record(t, k, target, [0.0, 1.0, 2.0], &[0, 1, 2], &mdp))
+        })
+        .collect();
+    assert!(analyse(&sweep, Fidelity::EXACT, &runs, Options::default()).is_ok());
+    runs[3].visited_states = BitSet::new(5);
+    let e = analyse(&sweep, Fidelity::EXACT, &runs, Options::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("seed 1 of qlearning-egreedy trained on v3/random/0")
+            && e.contains("visited-state set has 5 entries"),
+        "{e}"
+    );
+    runs[3].visited_states = BitSet::new(mdp.n_states());
+    runs[0].taken_rows = BitSet::new(mdp.n_rows() + 64);
+    let e = analyse(&sweep, Fidelity::EXACT, &runs, Options::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("taken-row set"), "{e}");
+}
