@@ -309,8 +309,14 @@ impl DeltaEnv {
     /// (which state) was drawn.
     #[inline(always)]
     fn land(&self, mdp: &Mdp, r: usize, rng: &mut seed::Rng) -> Landing {
+        self.land_at(mdp, r, rng.random::<f64>())
+    }
+
+    /// [`DeltaEnv::land`] for the uniform `x` in [0, 1) the step draws (its only draw).
+    #[inline(always)]
+    fn land_at(&self, mdp: &Mdp, r: usize, x: f64) -> Landing {
         let n = self.unit.blocks.n_states as f64;
-        let u = rng.random::<f64>() * (n + self.row_noise(r));
+        let u = x * (n + self.row_noise(r));
         if u < n {
             return Landing::Entry(standard_entry(mdp, r, u / n));
         }
@@ -470,6 +476,12 @@ impl EpisodeNoise {
 
     /// [`EpisodeNoise::sample`], saying where the sample landed.
     fn land(&self, mdp: &Mdp, r: usize, rng: &mut seed::Rng) -> Landing {
+        self.land_at(mdp, r, rng.random::<f64>())
+    }
+
+    /// [`EpisodeNoise::land`] for the uniform `x` in [0, 1) the step draws (its only draw:
+    /// a row's sums are regenerated from their own counter-based seeds).
+    fn land_at(&self, mdp: &Mdp, r: usize, x: f64) -> Landing {
         debug_assert!(r < self.n_rows);
         let mut guard = self.rows.borrow_mut();
         let rows = &mut *guard;
@@ -485,7 +497,7 @@ impl EpisodeNoise {
             rows.stamp[r] = rows.epoch;
         }
         let n = rows.blocks.n_states as f64;
-        let u = rng.random::<f64>() * (n + self.sigma.get() * rows.row_sum[r]);
+        let u = x * (n + self.sigma.get() * rows.row_sum[r]);
         if u < n {
             return Landing::Entry(standard_entry(mdp, r, u / n));
         }
@@ -568,13 +580,20 @@ impl World<'_> {
     /// their machinery costs the default nothing.
     #[inline(always)]
     pub fn play(&self, s: usize, r: usize, rng: &mut seed::Rng) -> (usize, f64, bool) {
+        self.play_at(s, r, rng.random::<f64>())
+    }
+
+    /// [`World::play`] for the uniform `x` in [0, 1) a step draws (every kind of world draws
+    /// exactly one): for learners with generators of their own (the lockstep engine).
+    #[inline(always)]
+    pub fn play_at(&self, s: usize, r: usize, x: f64) -> (usize, f64, bool) {
         let landing = match self.noise {
-            None => Landing::Entry(standard_entry(self.mdp, r, rng.random::<f64>())),
+            None => Landing::Entry(standard_entry(self.mdp, r, x)),
             Some(Noise {
                 draw: Draw::Fixed(env),
                 jump: None,
-            }) => env.land(self.mdp, r, rng),
-            Some(noise) => return self.play_variant(noise, s, r, rng),
+            }) => env.land_at(self.mdp, r, x),
+            Some(noise) => return self.play_variant(noise, s, r, x),
         };
         self.arrive(s, landing)
     }
@@ -594,16 +613,10 @@ impl World<'_> {
 
     /// [`World::play`] under the noise variants: a fresh draw per episode, or the jump rules.
     #[inline(never)]
-    fn play_variant(
-        &self,
-        noise: Noise,
-        s: usize,
-        r: usize,
-        rng: &mut seed::Rng,
-    ) -> (usize, f64, bool) {
+    fn play_variant(&self, noise: Noise, s: usize, r: usize, x: f64) -> (usize, f64, bool) {
         let landing = match noise.draw {
-            Draw::Fixed(env) => env.land(self.mdp, r, rng),
-            Draw::PerEpisode(env) => env.land(self.mdp, r, rng),
+            Draw::Fixed(env) => env.land_at(self.mdp, r, x),
+            Draw::PerEpisode(env) => env.land_at(self.mdp, r, x),
         };
         match noise.jump {
             Some(jump) => jump.play(self.mdp, s, landing.state(self.mdp)),

@@ -9,6 +9,7 @@
 //! Here: what a run is (its spec, result and errors); `worlds` builds the models runs need,
 //! once; `protocol` runs them.
 
+pub mod lockstep;
 mod protocol;
 mod worlds;
 
@@ -169,6 +170,8 @@ pub enum RunError {
     TestLearningTargets(usize),
     #[error("agent {0} is not tabular: DQN runs are run by indoor-dqn")]
     NotTabular(&'static str),
+    #[error(transparent)]
+    TooManyActions(#[from] lockstep::TooManyActions),
 }
 
 fn validate(spec: &RunSpec, fidelity: Fidelity) -> Result<(), RunError> {

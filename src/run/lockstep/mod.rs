@@ -1,0 +1,79 @@
+//! The lockstep engine for tabular runs: a job's runs in SIMD-friendly lanes, one step of
+//! every lane per iteration (issue 24).
+//!
+//! Today's engine ([`super::run`]) runs one seed at a time: a chain of dependent loads and
+//! unpredictable branches. Our work is hundreds of independent runs on the same MDPs, so
+//! this engine steps `LANES` runs together, each with its own Q table, streams and state.
+//! It is a different algorithm in its random numbers and floats (f32 Q values, xoshiro128++
+//! streams, an inline exp, a fixed number of draws per decision and step), so its results
+//! are not today's; they are, bit for bit, those of its scalar reference
+//! ([`protocol::run_scalar`]), whichever lane, job or worker runs a seed.
+//!
+//! Why f32: 8 lanes per AVX2 register instead of 4; Q values stay below 5,000 in magnitude
+//! (|r| ≤ 510, γ = 0.9), where f32's 24 bits resolve an update of α·(target − Q) to 3e-4,
+//! and rewards and returns (integers) are exact.
+//!
+//! Files: `generator` (xoshiro128++), `exp` (the softmax's exp), `sampler` (padded successor
+//! rows; noisy steps through today's exact sampler), `policy` (the choice rules),
+//! `protocol` (a run's setup and the scalar reference), `lanes` (the lockstep loop).
+//!
+//! Coverage ([`uncovered`]): every tabular agent (Q-learning, SARSA; Boltzmann, ε-greedy),
+//! noise-free and noisy targets (one draw, `noise-per-episode`, `signed-noise`), and the
+//! variants `jump`, `sarsa-update`, `aliased-ball`, `no-step-cap` (and those that act on
+//! the models: `physics`, `teleport-noop`). Not `sarsa-test-learning` (tests that learn on
+//! an extended table): a run with it goes to today's engine.
+
+mod exp;
+mod generator;
+mod lanes;
+mod policy;
+mod protocol;
+mod sampler;
+
+pub use sampler::TooManyActions;
+
+use crate::agents::Algorithm;
+use crate::fidelity::Variant;
+
+use super::{RunError, RunResult, RunSpec};
+
+/// Runs stepped together.
+pub const LANES: usize = 8;
+
+/// The version of the engine's algorithm: results of different versions differ.
+pub const ENGINE_VERSION: &str = "lockstep-1";
+
+/// Why the lockstep engine does not run `spec` (it then runs on today's engine), or `None`.
+pub fn uncovered(spec: &RunSpec) -> Option<&'static str> {
+    if matches!(spec.agent.algorithm, Algorithm::Dqn(_)) {
+        return Some("a DQN agent");
+    }
+    if spec
+        .effective_fidelity()
+        .contains(Variant::SarsaTestLearning)
+    {
+        return Some("the sarsa-test-learning variant");
+    }
+    None
+}
+
+/// Runs a job's runs (all covered, see [`uncovered`]) in lanes; results in the job's order.
+/// `Ok(None)` if `should_stop` said stop (polled whenever a lane takes a run).
+pub fn run_job(
+    runs: &[RunSpec],
+    should_stop: &dyn Fn() -> bool,
+) -> Result<Option<Vec<RunResult>>, RunError> {
+    let prepared = protocol::Prepared::new(runs)?;
+    let setups = prepared.setups(runs)?;
+    Ok(lanes::run_lanes::<LANES>(&setups, should_stop))
+}
+
+/// The scalar reference of [`run_job`]: the same results, one run after another.
+pub fn run_job_scalar(runs: &[RunSpec]) -> Result<Vec<RunResult>, RunError> {
+    let prepared = protocol::Prepared::new(runs)?;
+    let setups = prepared.setups(runs)?;
+    Ok(setups.iter().map(protocol::run_scalar).collect())
+}
+
+#[cfg(test)]
+mod tests;

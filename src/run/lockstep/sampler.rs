@@ -1,0 +1,180 @@
+//! The successor sampler of the lockstep engine: an MDP's rows padded to a fixed number of
+//! successor slots with cumulative bounds, and the step of a noise-free or noisy world.
+//!
+//! Row r holds `width` slots (4 for every game but PacMan's teleporting ghost, whose rows are
+//! wider): the running sums of the probabilities in f32, the last real one replaced by +∞
+//! and the padding +∞ too, with each slot's successor and reward. A uniform u picks the
+//! number of bounds ≤ u: no branch, and a zero-probability successor (a bound equal to the
+//! one before it) can never be picked. A noisy world's step is today's exact f64 sampler
+//! ([`World::play_at`]) fed with the lane's 53-bit uniform: the noise of a row is the same
+//! function of (draw seed, row) in both engines and in every lane.
+
+use crate::mdp::Mdp;
+use crate::noise::World;
+
+use super::generator::{unit_f32, unit_f64};
+
+/// The Q slots of a state: the legal actions in the MDP's row order, then −∞.
+pub const ACTIONS: usize = 4;
+
+/// An MDP laid out for the lockstep engine.
+#[derive(Debug)]
+pub struct Table {
+    /// Successor slots per row.
+    pub width: usize,
+    pub bound: Vec<f32>,
+    pub next: Vec<u32>,
+    pub reward: Vec<f32>,
+    /// Legal actions per state (0 for a terminal state).
+    pub n_legal: Vec<u8>,
+    pub row_start: Vec<u32>,
+    pub terminal: Vec<bool>,
+}
+
+/// Why an MDP cannot be laid out so (its runs go to today's engine).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("state {state} of {mdp} has {actions} actions; the lockstep engine keeps at most 4")]
+pub struct TooManyActions {
+    pub mdp: String,
+    pub state: usize,
+    pub actions: usize,
+}
+
+impl Table {
+    pub fn new(mdp: &Mdp) -> Result<Table, TooManyActions> {
+        let mut n_legal = Vec::with_capacity(mdp.n_states());
+        for s in 0..mdp.n_states() {
+            let n = mdp.rows(s).len();
+            if n > ACTIONS {
+                return Err(TooManyActions {
+                    mdp: mdp.name.clone(),
+                    state: s,
+                    actions: n,
+                });
+            }
+            n_legal.push(n as u8);
+        }
+        let widest = (0..mdp.n_rows())
+            .map(|r| mdp.entries(r).len())
+            .max()
+            .unwrap_or(1);
+        let width = widest.next_multiple_of(4);
+        let rows = mdp.n_rows();
+        let (mut bound, mut next, mut reward) = (
+            vec![f32::INFINITY; rows * width],
+            vec![0; rows * width],
+            vec![0.0; rows * width],
+        );
+        for r in 0..rows {
+            let entries = mdp.entries(r);
+            let last = entries.len() - 1;
+            let mut sum = 0.0f64;
+            for (k, e) in entries.enumerate() {
+                sum += mdp.prob[e];
+                let slot = r * width + k;
+                if k < last {
+                    bound[slot] = sum as f32;
+                }
+                next[slot] = mdp.next[e];
+                reward[slot] = mdp.reward[e] as f32;
+            }
+            // Padding repeats the last successor (never picked: its bound is +∞ too).
+            for k in last + 1..width {
+                next[r * width + k] = next[r * width + last];
+                reward[r * width + k] = reward[r * width + last];
+            }
+        }
+        Ok(Table {
+            width,
+            bound,
+            next,
+            reward,
+            n_legal,
+            row_start: mdp.row_start.clone(),
+            terminal: mdp.kind.iter().map(|k| k.is_terminal()).collect(),
+        })
+    }
+
+    /// The successor and reward of a noise-free step from row `r` for the word `u`.
+    #[inline(always)]
+    pub fn standard(&self, r: usize, u: u32) -> (u32, f32) {
+        let x = unit_f32(u);
+        let slots = r * self.width..(r + 1) * self.width;
+        let k = self.bound[slots.clone()]
+            .iter()
+            .map(|&b| (b <= x) as usize)
+            .sum::<usize>();
+        (self.next[slots.start + k], self.reward[slots.start + k])
+    }
+}
+
+/// Where a lane plays: the table of the world's MDP, and the world itself when it is not
+/// plain (noisy, or under `jump`): then a step is today's exact sampler.
+#[derive(Clone, Copy)]
+pub struct Ground<'a> {
+    pub table: &'a Table,
+    pub world: World<'a>,
+}
+
+impl Ground<'_> {
+    /// One step from row `r` of state `s` with the step's two words: (next state, reward,
+    /// whether the episode ends).
+    #[inline(always)]
+    pub fn step(&self, s: usize, r: usize, (u1, u2): (u32, u32)) -> (u32, f32, bool) {
+        if self.world.noise.is_none() {
+            let (next, reward) = self.table.standard(r, u1);
+            return (next, reward, self.table.terminal[next as usize]);
+        }
+        let (next, reward, done) = self.world.play_at(s, r, unit_f64(u1, u2));
+        (next as u32, reward as f32, done)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use super::*;
+    use crate::fidelity::Fidelity;
+    use crate::layout::{Layout, builtin};
+    use crate::sigma::Sigma;
+    use crate::world::WorldSpec;
+
+    /// The padded rows pick each successor with its probability (to the f32 bound), never a
+    /// zero-weight slot, and the last real successor for u at the top of [0, 1).
+    #[test]
+    fn padded_rows_pick_by_their_probabilities() {
+        for layout in ["v2", "p1", "b1"] {
+            let l = Layout::parse(layout, builtin(layout).unwrap()).unwrap();
+            let w = WorldSpec::build(&Arc::new(l), None, Sigma::new(0.0).unwrap()).unwrap();
+            let mdp = w.build_mdp(Fidelity::EXACT).unwrap();
+            let t = Table::new(&mdp).unwrap();
+            assert_eq!(t.width, 4, "{layout}");
+            for r in (0..mdp.n_rows()).step_by(7) {
+                let mut freq = vec![0.0; t.width];
+                let n = 4096u32;
+                for i in 0..n {
+                    let u = (i << 20) | 0x80;
+                    let (next, reward) = t.standard(r, u);
+                    let k = (0..t.width)
+                        .find(|&k| {
+                            t.next[r * t.width + k] == next && t.reward[r * t.width + k] == reward
+                        })
+                        .unwrap();
+                    freq[k] += 1.0 / n as f64;
+                }
+                for (k, e) in mdp.entries(r).enumerate() {
+                    assert!(
+                        (freq[k] - mdp.prob[e]).abs() < 2.0 / n as f64 + 1e-6,
+                        "{layout} row {r} slot {k}: {} vs {}",
+                        freq[k],
+                        mdp.prob[e]
+                    );
+                }
+                let last = mdp.entries(r).len() - 1;
+                assert_eq!(t.standard(r, u32::MAX).0, mdp.next[mdp.entries(r).end - 1]);
+                assert!(freq[last + 1..].iter().all(|&f| f == 0.0));
+            }
+        }
+    }
+}

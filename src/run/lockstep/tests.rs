@@ -1,0 +1,162 @@
+//! The lockstep engine gives its scalar reference's results bit for bit, whatever the lane
+//! count, the lane a run lands in, or the other runs of its job.
+
+use std::sync::Arc;
+
+use super::*;
+use crate::agents::AGENT_NAMES;
+use crate::fidelity::Fidelity;
+use crate::layout::{Layout, builtin};
+use crate::run::Protocol;
+use crate::sigma::Sigma;
+use crate::world::WorldSpec;
+
+fn world(layout: &str, dynamics: Option<&str>, sigma: f64) -> WorldSpec {
+    let l = Layout::parse(layout, builtin(layout).unwrap()).unwrap();
+    WorldSpec::build(&Arc::new(l), dynamics, Sigma::new(sigma).unwrap()).unwrap()
+}
+
+fn runs(
+    train: &WorldSpec,
+    targets: &[WorldSpec],
+    agent: &str,
+    fidelity: Fidelity,
+    seeds: u64,
+) -> Vec<RunSpec> {
+    (0..seeds)
+        .map(|seed| RunSpec {
+            train: train.clone(),
+            targets: targets.to_vec(),
+            agent: agent.parse().unwrap(),
+            protocol: Protocol {
+                blocks: 3,
+                train_episodes_per_block: 4,
+                test_episodes: 3,
+                max_steps: 70,
+            },
+            sweep_seed: 11,
+            seed,
+            fidelity,
+        })
+        .collect()
+}
+
+/// Lanes of 8, 3 and 16, and each run alone, against the scalar reference.
+fn check(job: &[RunSpec]) {
+    let reference = run_job_scalar(job).unwrap();
+    let prepared = protocol::Prepared::new(job).unwrap();
+    let setups = prepared.setups(job).unwrap();
+    let in8 = lanes::run_lanes::<8>(&setups, &|| false).unwrap();
+    let in3 = lanes::run_lanes::<3>(&setups, &|| false).unwrap();
+    let in16 = lanes::run_lanes::<16>(&setups, &|| false).unwrap();
+    for (i, want) in reference.iter().enumerate() {
+        let what = format!("run {i} of {} ({})", job[i].train.name(), job[i].agent);
+        assert_eq!(&in8[i], want, "8 lanes, {what}");
+        assert_eq!(&in3[i], want, "3 lanes, {what}");
+        assert_eq!(&in16[i], want, "16 lanes, {what}");
+        let alone = run_job(std::slice::from_ref(&job[i]), &|| false)
+            .unwrap()
+            .unwrap();
+        assert_eq!(&alone[0], want, "alone, {what}");
+        assert!(want.steps > 0 && want.visited_states.count() > 1);
+    }
+    // Seeds differ, so do their runs.
+    assert_ne!(reference[0].train_returns, reference[1].train_returns);
+}
+
+#[test]
+fn every_agent_on_every_game_is_its_scalar_reference_noise_free_and_noisy() {
+    for (layout, dynamics) in [
+        ("v2", Some("random")),
+        ("p1", Some("following:0.3")),
+        ("b1", None),
+    ] {
+        let clean = world(layout, dynamics, 0.0);
+        let noisy = world(layout, dynamics, 0.5);
+        for agent in AGENT_NAMES {
+            let mut job = runs(
+                &clean,
+                &[clean.clone(), noisy.clone()],
+                agent,
+                Fidelity::EXACT,
+                3,
+            );
+            job.extend(runs(&noisy, &[noisy.clone()], agent, Fidelity::EXACT, 3));
+            check(&job);
+        }
+    }
+}
+
+#[test]
+fn a_target_with_other_states_is_tested_through_its_matched_slots() {
+    // G trained on the random ghost, tested on the teleporting one (SPEC 5.2), whose rows
+    // are wider than 4 successors.
+    let random = world("v2", Some("random"), 0.0);
+    let teleporting = world("v2", Some("teleporting:0.5"), 0.0);
+    for agent in ["qlearning-egreedy", "sarsa-boltzmann"] {
+        check(&runs(
+            &random,
+            &[teleporting.clone(), random.clone()],
+            agent,
+            Fidelity::EXACT,
+            3,
+        ));
+    }
+}
+
+#[test]
+fn every_covered_variant_is_its_scalar_reference() {
+    let pacman = world("v2", Some("random"), 0.5);
+    let pong = world("p1", Some("random"), 0.1);
+    let cases: [(&WorldSpec, &str, &[Variant]); 7] = [
+        (&pacman, "qlearning-boltzmann", &[Variant::Jump]),
+        (&pacman, "sarsa-egreedy", &[Variant::SarsaUpdate]),
+        (
+            &pong,
+            "sarsa-boltzmann",
+            &[Variant::SarsaUpdate, Variant::AliasedBall],
+        ),
+        (&pong, "qlearning-egreedy", &[Variant::AliasedBall]),
+        (&pacman, "qlearning-egreedy", &[Variant::NoStepCap]),
+        (&pacman, "sarsa-boltzmann", &[Variant::NoisePerEpisode]),
+        (
+            &pong,
+            "qlearning-boltzmann",
+            &[Variant::SignedNoise, Variant::NoisePerEpisode],
+        ),
+    ];
+    for (w, agent, variants) in cases {
+        let fidelity = Fidelity::of(variants);
+        assert!(
+            !fidelity
+                .effective(
+                    w.game(),
+                    agent.parse::<crate::agents::AgentSpec>().unwrap().algorithm
+                )
+                .is_exact()
+        );
+        let clean = w.at_sigma(Sigma::new(0.0).unwrap());
+        check(&runs(w, &[w.clone(), clean], agent, fidelity, 3));
+    }
+}
+
+#[test]
+fn what_the_engine_does_not_cover_is_named() {
+    let w = world("v2", Some("random"), 0.0);
+    let mut spec = runs(&w, &[w.clone()], "sarsa-egreedy", Fidelity::EXACT, 1).remove(0);
+    assert_eq!(uncovered(&spec), None);
+    spec.fidelity = Fidelity::of(&[Variant::SarsaTestLearning]);
+    assert_eq!(uncovered(&spec), Some("the sarsa-test-learning variant"));
+    // Not acting on Q-learning, the variant does not take the run from the engine.
+    spec.agent = "qlearning-egreedy".parse().unwrap();
+    assert_eq!(uncovered(&spec), None);
+    spec.agent = "dqn-egreedy".parse().unwrap();
+    assert_eq!(uncovered(&spec), Some("a DQN agent"));
+}
+
+#[test]
+fn a_job_told_to_stop_returns_none() {
+    let w = world("b1", None, 0.0);
+    let job = runs(&w, &[w.clone()], "qlearning-boltzmann", Fidelity::EXACT, 2);
+    assert_eq!(run_job(&job, &|| true).unwrap(), None);
+}
