@@ -63,16 +63,40 @@ pub fn run_job(
     runs: &[RunSpec],
     should_stop: &dyn Fn() -> bool,
 ) -> Result<Option<Vec<RunResult>>, RunError> {
-    let prepared = protocol::Prepared::new(runs)?;
-    let setups = prepared.setups(runs)?;
-    Ok(lanes::run_lanes::<LANES>(&setups, should_stop))
+    Job::prepare(runs)?.run(should_stop)
 }
 
 /// The scalar reference of [`run_job`]: the same results, one run after another.
 pub fn run_job_scalar(runs: &[RunSpec]) -> Result<Vec<RunResult>, RunError> {
-    let prepared = protocol::Prepared::new(runs)?;
-    let setups = prepared.setups(runs)?;
-    Ok(setups.iter().map(protocol::run_scalar).collect())
+    Job::prepare(runs)?.run_scalar()
+}
+
+/// A job's runs with their models built (MDPs, δ draws, tables): so that a bench can time
+/// the runs apart from the builds.
+pub struct Job<'r> {
+    runs: &'r [RunSpec],
+    prepared: protocol::Prepared,
+}
+
+impl<'r> Job<'r> {
+    pub fn prepare(runs: &'r [RunSpec]) -> Result<Job<'r>, RunError> {
+        Ok(Job {
+            runs,
+            prepared: protocol::Prepared::new(runs)?,
+        })
+    }
+
+    /// The runs in [`LANES`] lanes.
+    pub fn run(&self, should_stop: &dyn Fn() -> bool) -> Result<Option<Vec<RunResult>>, RunError> {
+        let setups = self.prepared.setups(self.runs)?;
+        Ok(lanes::run_lanes::<LANES>(&setups, should_stop))
+    }
+
+    /// The runs by the scalar reference.
+    pub fn run_scalar(&self) -> Result<Vec<RunResult>, RunError> {
+        let setups = self.prepared.setups(self.runs)?;
+        Ok(setups.iter().map(protocol::run_scalar).collect())
+    }
 }
 
 #[cfg(test)]

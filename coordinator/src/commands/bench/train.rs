@@ -9,6 +9,10 @@
 //! engine's bookkeeping: an f32 Q table, no visitation traces, no variants, no returns kept.
 //! Its random streams are its own, so it takes other steps than the engine; the figure
 //! compared is the time per step.
+//!
+//! The lockstep engine (`indoor_core::run::lockstep`, issue 24) is measured beside them in the
+//! same run, on the same worlds: its lanes (one thread, at least two lanes' worth of seeds so
+//! that lanes refill) and its scalar reference (the same algorithm one run at a time).
 
 use std::time::Instant;
 
@@ -24,7 +28,7 @@ use indoor_core::fidelity::Fidelity;
 use indoor_core::layout::builtin;
 use indoor_core::mdp::Mdp;
 use indoor_core::noise::{DeltaEnv, Draw};
-use indoor_core::run::{Protocol, RunSpec, Worlds, run};
+use indoor_core::run::{Protocol, RunSpec, Worlds, lockstep, run};
 use indoor_core::seed::{self, Rng};
 use indoor_core::sigma::Sigma;
 use indoor_core::world::WorldSpec;
@@ -41,7 +45,16 @@ pub struct BenchTrainArgs {
     /// Print one JSON array, one object per row, instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// Only these agent types (repeatable; default all four).
+    #[arg(long = "agent")]
+    pub agents: Vec<String>,
+    /// Only these layouts among v2, p2 and b2 (repeatable; default all three).
+    #[arg(long = "layout")]
+    pub layouts: Vec<String>,
 }
+
+/// The layouts measured.
+const LAYOUTS: [&str; 3] = ["v2", "p2", "b2"];
 
 /// One row of the table.
 #[derive(Serialize)]
@@ -55,6 +68,15 @@ struct Row {
     reference_ns_per_step: f64,
     /// `ns_per_step / reference_ns_per_step`.
     ratio: f64,
+    /// The lockstep engine's lanes on one thread (`lockstep_seeds` runs).
+    lockstep_ns_per_step: f64,
+    /// The lockstep engine's scalar reference on one thread, same runs.
+    lockstep_scalar_ns_per_step: f64,
+    /// `ns_per_step / lockstep_ns_per_step`: how much faster the lockstep engine is.
+    lockstep_speedup: f64,
+    lockstep_seeds: u64,
+    /// The machine's 1-minute load average when the row was measured.
+    load: f64,
     /// The engine on all cores, per step and core.
     all_cores_ns_per_step: f64,
     /// MDP and δ-environment builds per seed (not in the step figures).
@@ -116,6 +138,27 @@ fn engine_ns_per_step(runs: &[RunSpec], worlds: &Worlds, parallel: bool) -> Resu
     Ok(1e9 * seconds / steps as f64)
 }
 
+/// Nanoseconds per step (CPU time of this thread) of the lockstep engine's lanes, or of its
+/// scalar reference, on `job`.
+fn lockstep_ns_per_step(job: &lockstep::Job, scalar: bool) -> Result<f64> {
+    let start = thread_seconds();
+    let results = if scalar {
+        job.run_scalar()?
+    } else {
+        job.run(&|| false)?.expect("never told to stop")
+    };
+    let steps: u64 = results.iter().map(|r| r.steps).sum();
+    Ok(1e9 * (thread_seconds() - start) / steps as f64)
+}
+
+/// The 1-minute load average (`/proc/loadavg`), or NaN where there is none.
+fn load() -> f64 {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse().ok())
+        .unwrap_or(f64::NAN)
+}
+
 /// Nanoseconds per step (CPU time of this thread) of the reference loop on the training
 /// world of each of `runs`.
 fn reference_ns_per_step(runs: &[RunSpec], worlds: &Worlds) -> Result<f64> {
@@ -147,8 +190,20 @@ pub fn execute(args: &BenchTrainArgs) -> Result<()> {
     if args.seeds == 0 || args.rounds == 0 {
         bail!("--seeds and --rounds must be at least 1");
     }
+    for a in &args.agents {
+        if !AGENT_NAMES.contains(&a.as_str()) {
+            bail!("--agent {a}: expected one of {}", AGENT_NAMES.join(", "));
+        }
+    }
+    for l in &args.layouts {
+        if !LAYOUTS.contains(&l.as_str()) {
+            bail!("--layout {l}: expected one of {}", LAYOUTS.join(", "));
+        }
+    }
+    let chosen = |list: &[String], x: &str| list.is_empty() || list.iter().any(|y| y == x);
     let cores = rayon::current_num_threads();
     if !args.json {
+        say!("load average {:.2} (1 minute) at the start", load());
         say!(
             "ns per agent step (training and test episodes; MDP and δ-environment builds timed apart), {cores} cores"
         );
@@ -157,7 +212,11 @@ pub fn execute(args: &BenchTrainArgs) -> Result<()> {
             args.rounds
         );
         say!(
-            "{:<20} {:<6} {:>5} {:>10} {:>10} {:>10} {:>7} {:>10} {:>10} {:>14}",
+            "lockstep: the lockstep engine's {} lanes and its scalar reference on one thread, likewise; speedup = engine / lockstep",
+            lockstep::LANES
+        );
+        say!(
+            "{:<20} {:<6} {:>5} {:>10} {:>10} {:>10} {:>7} {:>10} {:>10} {:>8} {:>10} {:>10} {:>14} {:>5}",
             "agent",
             "layout",
             "sigma",
@@ -165,14 +224,18 @@ pub fn execute(args: &BenchTrainArgs) -> Result<()> {
             "ns/step",
             "reference",
             "ratio",
+            "lockstep",
+            "ls scalar",
+            "speedup",
             "all cores",
             "ns/step",
-            "build ms/seed"
+            "build ms/seed",
+            "load"
         );
     }
     let mut rows = Vec::new();
-    for &agent in AGENT_NAMES {
-        for layout in ["v2", "p2", "b2"] {
+    for &agent in AGENT_NAMES.iter().filter(|a| chosen(&args.agents, a)) {
+        for &layout in LAYOUTS.iter().filter(|l| chosen(&args.layouts, l)) {
             for sigma in [0.0, 0.5] {
                 let make = |n: u64| -> Vec<RunSpec> {
                     (0..n)
@@ -195,6 +258,15 @@ pub fn execute(args: &BenchTrainArgs) -> Result<()> {
                     reference = reference.min(reference_ns_per_step(&runs, &worlds)?);
                 }
                 drop(worlds);
+                let lockstep_seeds = args.seeds.max(2 * lockstep::LANES as u64);
+                let lanes_runs = make(lockstep_seeds);
+                let job = lockstep::Job::prepare(&lanes_runs)?;
+                let (mut lanes, mut lanes_scalar) = (f64::INFINITY, f64::INFINITY);
+                for _ in 0..args.rounds {
+                    lanes = lanes.min(lockstep_ns_per_step(&job, false)?);
+                    lanes_scalar = lanes_scalar.min(lockstep_ns_per_step(&job, true)?);
+                }
+                drop(job);
                 let all_runs = make(args.seeds * cores as u64);
                 let (all_worlds, _) = prepare(&all_runs)?;
                 let all = engine_ns_per_step(&all_runs, &all_worlds, true)?;
@@ -205,19 +277,28 @@ pub fn execute(args: &BenchTrainArgs) -> Result<()> {
                     ns_per_step: engine,
                     reference_ns_per_step: reference,
                     ratio: engine / reference,
+                    lockstep_ns_per_step: lanes,
+                    lockstep_scalar_ns_per_step: lanes_scalar,
+                    lockstep_speedup: engine / lanes,
+                    lockstep_seeds,
+                    load: load(),
                     all_cores_ns_per_step: all,
                     build_ms_per_seed: 1e3 * build / args.seeds as f64,
                 };
                 if !args.json {
                     say!(
-                        "{agent:<20} {layout:<6} {sigma:>5} {:>8.1} M {:>10.1} {:>10.1} {:>7.2} {:>8.1} M {:>10.1} {:>14.2}",
+                        "{agent:<20} {layout:<6} {sigma:>5} {:>8.1} M {:>10.1} {:>10.1} {:>7.2} {:>10.1} {:>10.1} {:>8.2} {:>8.1} M {:>10.1} {:>14.2} {:>5.2}",
                         1e3 / row.ns_per_step,
                         row.ns_per_step,
                         row.reference_ns_per_step,
                         row.ratio,
+                        row.lockstep_ns_per_step,
+                        row.lockstep_scalar_ns_per_step,
+                        row.lockstep_speedup,
                         1e3 * cores as f64 / row.all_cores_ns_per_step,
                         row.all_cores_ns_per_step,
-                        row.build_ms_per_seed
+                        row.build_ms_per_seed,
+                        row.load
                     );
                 }
                 rows.push(row);
