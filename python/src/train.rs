@@ -133,6 +133,7 @@ pub fn train<'py>(
             sweep_seed,
             seed,
             fidelity,
+            engine: Default::default(),
         })
         .collect();
 

@@ -88,6 +88,9 @@ pub struct ProtocolFile {
     pub train_episodes_per_block: usize,
     pub test_episodes: usize,
     pub max_steps: usize,
+    /// `engine = "lockstep"`: the tabular runs on the lockstep engine (opt-in; its numbers
+    /// are its own, statistically equivalent to the sequential engine's).
+    pub engine: crate::run::Engine,
 }
 
 impl Default for ProtocolFile {
@@ -98,6 +101,7 @@ impl Default for ProtocolFile {
             train_episodes_per_block: p.train_episodes_per_block,
             test_episodes: p.test_episodes,
             max_steps: p.max_steps,
+            engine: crate::run::Engine::Sequential,
         }
     }
 }

@@ -34,6 +34,12 @@ impl Sweep {
             }
         }
         .expect("plain data");
+        let mut bytes = bytes;
+        if !self.engine.is_sequential() {
+            // With the engine's version: a store begun by another version is another sweep.
+            bytes.extend_from_slice(b"engine=");
+            bytes.extend_from_slice(crate::run::lockstep::ENGINE_VERSION.as_bytes());
+        }
         blake3::hash(&bytes).to_hex()[..32].to_string()
     }
 
@@ -99,8 +105,30 @@ pub fn job_id(runs: &[RunSpec]) -> String {
             .collect();
         bincode::serde::encode_to_vec(legacy, config)
     } else {
-        bincode::serde::encode_to_vec(runs, config)
+        // The runs as encoded before they had an engine (the same bytes as the struct
+        // without that field).
+        let before_engines: Vec<_> = runs
+            .iter()
+            .map(|r| {
+                (
+                    &r.train,
+                    &r.targets,
+                    &r.agent,
+                    &r.protocol,
+                    r.sweep_seed,
+                    r.seed,
+                    r.fidelity,
+                )
+            })
+            .collect();
+        bincode::serde::encode_to_vec(before_engines, config)
     }
     .expect("plain data");
+    let mut bytes = bytes;
+    if runs.iter().any(|r| !r.engine.is_sequential()) {
+        let engines: Vec<_> = runs.iter().map(|r| r.engine).collect();
+        bytes.extend(bincode::serde::encode_to_vec(engines, config).expect("plain data"));
+        bytes.extend_from_slice(crate::run::lockstep::ENGINE_VERSION.as_bytes());
+    }
     blake3::hash(&bytes).to_hex()[..32].to_string()
 }

@@ -62,6 +62,7 @@ impl Sweep {
                             sweep_seed: self.sweep_seed,
                             seed,
                             fidelity: t.fidelity,
+                            engine: self.engine,
                         });
                     }
                 }

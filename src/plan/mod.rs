@@ -85,6 +85,10 @@ pub struct Sweep {
     /// before this key existed re-encodes to the same text.
     #[serde(default, skip_serializing_if = "TrainReturns::is_block_means")]
     pub train_returns: TrainReturns,
+    /// The engine of the tabular runs (`[protocol] engine`); absent from the JSON when the
+    /// sequential default, for the same reason.
+    #[serde(default, skip_serializing_if = "crate::run::Engine::is_sequential")]
+    pub engine: crate::run::Engine,
 }
 
 fn where_written(line: Option<usize>, from_set: bool) -> String {

@@ -307,6 +307,7 @@ pub(super) fn resolve(
         fidelities,
         claims,
         train_returns: f.train_returns,
+        engine: p.engine,
     };
     Ok(sweep)
 }

@@ -14,6 +14,7 @@ mod protocol;
 mod worlds;
 
 pub use protocol::{run, run_tabular_job, test_learning_starts};
+
 pub use worlds::{Worlds, alias_starts, match_rows_by, noise_sign};
 
 use crate::agents::{AgentSpec, BitSet};
@@ -54,6 +55,35 @@ impl Default for Protocol {
     }
 }
 
+/// Which engine runs a tabular run. The engines are different algorithms in their random
+/// numbers and floats (the lockstep engine: f32, xoshiro128++, an inline exp), so the same
+/// spec gives other (statistically equivalent) numbers on each: the engine is part of a
+/// run's identity, except today's, which keeps the identities runs had before the choice.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Engine {
+    /// One run at a time, f64 Q tables, PCG64-MCG streams ([`run`]).
+    #[default]
+    Sequential,
+    /// Runs in lanes ([`lockstep`]); a run it does not cover ([`lockstep::uncovered`]) runs
+    /// on the sequential engine.
+    Lockstep,
+}
+
+impl Engine {
+    pub fn is_sequential(&self) -> bool {
+        *self == Engine::Sequential
+    }
+
+    /// The engine that actually runs `spec`: the lockstep engine runs what it covers.
+    pub fn of(spec: &RunSpec) -> Engine {
+        match spec.engine {
+            Engine::Lockstep if lockstep::uncovered(spec).is_none() => Engine::Lockstep,
+            _ => Engine::Sequential,
+        }
+    }
+}
+
 /// Everything one run depends on.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RunSpec {
@@ -68,6 +98,9 @@ pub struct RunSpec {
     /// variants that act on the run's game and algorithm count ([`RunSpec::effective_fidelity`]).
     #[serde(default)]
     pub fidelity: Fidelity,
+    /// The engine asked for (see [`Engine::of`] for the one that runs it).
+    #[serde(default)]
+    pub engine: Engine,
 }
 
 impl RunSpec {
@@ -93,7 +126,7 @@ impl RunSpec {
             self.sweep_seed,
             self.seed,
         );
-        let bytes = if fidelity.is_exact() {
+        let mut bytes = if fidelity.is_exact() {
             bincode::serde::encode_to_vec(core, config)
         } else if fidelity.contains(Variant::SarsaTestLearning) {
             bincode::serde::encode_to_vec((core, fidelity.to_string(), &self.targets), config)
@@ -101,6 +134,10 @@ impl RunSpec {
             bincode::serde::encode_to_vec((core, fidelity.to_string()), config)
         }
         .expect("encoding plain data cannot fail");
+        // The engine that runs it, with its version: a lockstep run is another run.
+        if Engine::of(self) == Engine::Lockstep {
+            bytes.extend_from_slice(lockstep::ENGINE_VERSION.as_bytes());
+        }
         seed::stable_hash(&bytes)
     }
 
@@ -236,6 +273,7 @@ pub(crate) mod tests {
             sweep_seed: 7,
             seed,
             fidelity: Fidelity::EXACT,
+            engine: Engine::Sequential,
         }
     }
 

@@ -10,7 +10,7 @@ use crate::mdp::Mdp;
 use crate::noise::{EpisodeNoise, Phase, World};
 use crate::seed::{self, stream};
 
-use super::{RunError, RunResult, RunSpec, TargetCurve, Worlds, validate};
+use super::{Engine, RunError, RunResult, RunSpec, TargetCurve, Worlds, lockstep, validate};
 
 /// The training episode function of a run, chosen once per run.
 #[derive(Clone, Copy)]
@@ -302,10 +302,42 @@ fn test_episode(
     (ret, max_steps, true)
 }
 
-/// Runs a job's runs, seed by seed so that each seed's δ-environments are built once and
-/// shared by its runs (L and G of a seed face the same draw). Results come back in the
-/// job's order. `should_stop` is polled between runs; `Ok(None)` means it said stop.
+/// Runs a job's runs, each on its engine ([`Engine::of`]): the lockstep engine's in lanes,
+/// the others seed by seed so that each seed's δ-environments are built once and shared by
+/// its runs (L and G of a seed face the same draw). Results come back in the job's order. `should_stop` is polled between runs; `Ok(None)` means it said stop.
 pub fn run_tabular_job(
+    runs: &[RunSpec],
+    should_stop: &dyn Fn() -> bool,
+) -> Result<Option<Vec<RunResult>>, RunError> {
+    let (lanes, sequential): (Vec<usize>, Vec<usize>) =
+        (0..runs.len()).partition(|&i| Engine::of(&runs[i]) == Engine::Lockstep);
+    if lanes.is_empty() {
+        return run_sequential_job(runs, should_stop);
+    }
+    let pick = |idx: &[usize]| -> Vec<RunSpec> { idx.iter().map(|&i| runs[i].clone()).collect() };
+    let Some(from_lanes) = lockstep::run_job(&pick(&lanes), should_stop)? else {
+        return Ok(None);
+    };
+    let Some(from_sequential) = run_sequential_job(&pick(&sequential), should_stop)? else {
+        return Ok(None);
+    };
+    let mut out: Vec<Option<RunResult>> = vec![None; runs.len()];
+    for (i, r) in lanes
+        .into_iter()
+        .chain(sequential)
+        .zip(from_lanes.into_iter().chain(from_sequential))
+    {
+        out[i] = Some(r);
+    }
+    Ok(Some(
+        out.into_iter()
+            .map(|r| r.expect("every run was run"))
+            .collect(),
+    ))
+}
+
+/// [`run_tabular_job`] on the sequential engine, whatever the runs ask for.
+fn run_sequential_job(
     runs: &[RunSpec],
     should_stop: &dyn Fn() -> bool,
 ) -> Result<Option<Vec<RunResult>>, RunError> {

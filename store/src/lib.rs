@@ -577,6 +577,7 @@ pub fn decode_job(blob: &[u8]) -> Result<Job, String> {
                     sweep_seed,
                     seed,
                     fidelity: indoor_core::fidelity::Fidelity::EXACT,
+                    engine: Default::default(),
                 },
             )
             .collect(),

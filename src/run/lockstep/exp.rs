@@ -28,8 +28,9 @@ pub fn exp_nonpositive(x: f32) -> f32 {
             + r * (0.5
                 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
     // t's significand holds SHIFT + n; n ≥ −126, so 2ⁿ is a normal float.
-    let e = t.to_bits() as i32 - SHIFT.to_bits() as i32;
-    f32::from_bits(((e + 127) as u32) << 23) * p
+    // (Wrapping: a lane with nothing to decide may feed NaN through here, harmlessly.)
+    let e = (t.to_bits() as i32).wrapping_sub(SHIFT.to_bits() as i32);
+    f32::from_bits((e.wrapping_add(127) as u32) << 23) * p
 }
 
 #[cfg(test)]

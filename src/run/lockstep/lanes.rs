@@ -202,6 +202,14 @@ pub fn run_lanes<'a, const L: usize>(
 
     let mut ended = [false; L];
     let mut truncated = [false; L];
+    // The decision inputs of every lane, side by side.
+    let mut slot = [[0.0f32; L]; ACTIONS];
+    let mut legal = [0u32; L];
+    let mut boltzmann = [false; L];
+    let mut inv_temperature = [0.0f32; L];
+    let mut epsilon = [0.0f32; L];
+    // The authors' SARSA decides twice a step.
+    let authors = setups.iter().any(|s| s.learner == Learner::SarsaAuthors);
     while run.iter().any(|&r| r != usize::MAX) {
         let e1 = env.next();
         let e2 = env.next();
@@ -212,9 +220,12 @@ pub fn run_lanes<'a, const L: usize>(
         let u3 = agent.next();
         let u4 = agent.next();
         let after4 = agent.s;
+        // Pass 1, lane by lane: the step, the Q-learning update, the next state's slots.
         let mut used = [0u8; L];
+        let mut decides = [false; L];
+        let mut reward = [0.0f32; L];
         for l in 0..L {
-            let Some(c) = ctx[l] else { continue };
+            let Some(c) = &ctx[l] else { continue };
             let setup = &setups[run[l]];
             let st = states[run[l]].as_mut().expect("a running lane has its run");
             let table = c.ground.table;
@@ -224,62 +235,92 @@ pub fn run_lanes<'a, const L: usize>(
             let next = next as usize;
             ret[l] += r as f64;
             step[l] += 1;
+            reward[l] = r;
             let capped = step[l] as usize == setup.max_steps;
-            let n = table.n_legal[next] as u32;
-            match c.test {
+            let values = match c.test {
                 Some(slots) => {
-                    if !done && !capped {
-                        let values = slots_of(&st.q, &slots[next]);
-                        a[l] = decide(values, n, c.rule, (u1[l], u2[l]));
-                        used[l] = 2;
-                    }
+                    decides[l] = !done && !capped;
+                    slots_of(&st.q, &slots[next])
                 }
                 None => {
                     st.trace.taken_rows.insert(row);
                     st.trace.visited_states.insert(next);
                     let q = &mut st.q;
                     let b2 = setup.qbase[next] as usize;
-                    match setup.learner {
-                        Learner::QLearning => {
-                            let b = setup.qbase[here] as usize;
-                            let bootstrap = if done { 0.0 } else { top(slots_at(q, b2)) };
-                            update(
-                                &mut q[b + a[l] as usize],
-                                setup.alpha,
-                                r + setup.gamma * bootstrap,
-                            );
-                            if !done && !capped {
-                                a[l] = decide(slots_at(q, b2), n, c.rule, (u1[l], u2[l]));
-                                used[l] = 2;
-                            }
-                        }
-                        Learner::Sarsa | Learner::SarsaAuthors if done => {
+                    if setup.learner == Learner::QLearning {
+                        let b = setup.qbase[here] as usize;
+                        let bootstrap = if done { 0.0 } else { top(slots_at(q, b2)) };
+                        update(
+                            &mut q[b + a[l] as usize],
+                            setup.alpha,
+                            r + setup.gamma * bootstrap,
+                        );
+                        decides[l] = !done && !capped;
+                    } else {
+                        // SARSA bootstraps on the next decision, even at the step cap.
+                        decides[l] = !done;
+                        if done {
                             update(&mut q[qa[l] as usize], setup.alpha, r);
                         }
-                        learner => {
-                            let values = slots_at(q, b2);
-                            let executed = decide(values, n, c.rule, (u1[l], u2[l]));
-                            let remembered = if learner == Learner::SarsaAuthors {
-                                used[l] = 4;
-                                decide(values, n, c.rule, (u3[l], u4[l]))
-                            } else {
-                                used[l] = 2;
-                                executed
-                            };
-                            update(
-                                &mut q[qa[l] as usize],
-                                setup.alpha,
-                                r + setup.gamma * values[remembered as usize],
-                            );
-                            a[l] = executed;
-                            qa[l] = (b2 + remembered as usize) as u32;
-                        }
                     }
+                    // Read after a Q-learning update: the next decision sees it.
+                    slots_at(q, b2)
                 }
+            };
+            for k in 0..ACTIONS {
+                slot[k][l] = values[k];
             }
+            legal[l] = table.n_legal[next] as u32;
+            boltzmann[l] = c.rule.boltzmann;
+            inv_temperature[l] = c.rule.inv_temperature;
+            epsilon[l] = c.rule.epsilon;
             s[l] = next as u32;
             ended[l] = done || capped;
             truncated[l] = capped && !done;
+        }
+        // Pass 2, all lanes at once (straight-line code the compiler can vectorise): the
+        // decisions, from each lane's words; a lane that does not decide ignores its own.
+        let mut first = [0u32; L];
+        let mut second = [0u32; L];
+        let rule = |l: usize| Rule {
+            boltzmann: boltzmann[l],
+            inv_temperature: inv_temperature[l],
+            epsilon: epsilon[l],
+        };
+        let values = |l: usize| std::array::from_fn(|k| slot[k][l]);
+        for l in 0..L {
+            first[l] = decide(values(l), legal[l], rule(l), (u1[l], u2[l]));
+        }
+        if authors {
+            for l in 0..L {
+                second[l] = decide(values(l), legal[l], rule(l), (u3[l], u4[l]));
+            }
+        }
+        // Pass 3, lane by lane: take the decision; SARSA's update.
+        for l in 0..L {
+            if !decides[l] {
+                continue;
+            }
+            let c = ctx[l].as_ref().expect("a deciding lane is running");
+            let setup = &setups[run[l]];
+            a[l] = first[l];
+            used[l] = 2;
+            if c.test.is_some() || setup.learner == Learner::QLearning {
+                continue;
+            }
+            let remembered = if setup.learner == Learner::SarsaAuthors {
+                used[l] = 4;
+                second[l]
+            } else {
+                first[l]
+            };
+            let st = states[run[l]].as_mut().expect("a running lane has its run");
+            update(
+                &mut st.q[qa[l] as usize],
+                setup.alpha,
+                reward[l] + setup.gamma * slot[remembered as usize][l],
+            );
+            qa[l] = setup.qbase[s[l] as usize] + remembered;
         }
         // Each lane keeps the agent words its decisions used.
         for i in 0..4 {

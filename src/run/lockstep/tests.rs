@@ -7,7 +7,7 @@ use super::*;
 use crate::agents::AGENT_NAMES;
 use crate::fidelity::Fidelity;
 use crate::layout::{Layout, builtin};
-use crate::run::Protocol;
+use crate::run::{Engine, Protocol};
 use crate::sigma::Sigma;
 use crate::world::WorldSpec;
 
@@ -37,6 +37,7 @@ fn runs(
             sweep_seed: 11,
             seed,
             fidelity,
+            engine: Engine::Lockstep,
         })
         .collect()
 }

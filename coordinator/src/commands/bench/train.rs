@@ -247,6 +247,7 @@ pub fn execute(args: &BenchTrainArgs) -> Result<()> {
                             sweep_seed: 1,
                             seed,
                             fidelity: Fidelity::EXACT,
+                            engine: Default::default(),
                         })
                         .collect()
                 };
