@@ -43,6 +43,7 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use indoor_core::agents::AgentSpec;
 use indoor_core::agents::BitSet;
+use indoor_core::fidelity::Fidelity;
 use indoor_core::plan::{ComparisonKind, Job, Shard, Sweep, TrainReturns};
 use indoor_core::run::{Protocol, RunResult, RunSpec};
 use indoor_core::world::WorldSpec;
@@ -497,19 +498,40 @@ pub struct Store {
 /// with 255, so no blob of the first layout (a job's id length first) starts with it.
 const SPEC_WITH_FIDELITY: u8 = 0xFF;
 
+/// First byte of a `spec` blob whose runs ask for an engine other than the sequential one
+/// (`[protocol] engine`): the whole `Job`, engines included. (254 starts no varint of a
+/// job id's length either.)
+const SPEC_WITH_ENGINE: u8 = 0xFE;
+
 /// Encodes a job for the `spec` column (bincode 2, serde API, standard config). A job whose
 /// runs are all exact is written as stores wrote every job before runs had a variant set
 /// (`(id, [(train, targets, agent, protocol, sweep_seed, seed)])`), so the store of an exact
 /// sweep is the same as before, and an older store reads unchanged; any other job is
-/// [`SPEC_WITH_FIDELITY`] followed by the whole `Job`.
+/// [`SPEC_WITH_FIDELITY`] followed by the job as it was encoded before runs had an engine
+/// (the same bytes for the same sequential job), and a job with a lockstep run is
+/// [`SPEC_WITH_ENGINE`] followed by the whole `Job`.
 pub fn encode_job(job: &Job) -> Vec<u8> {
     let config = bincode::config::standard();
-    if job.runs.iter().all(|r| r.fidelity.is_exact()) {
+    if job.runs.iter().any(|r| !r.engine.is_sequential()) {
+        let mut out = vec![SPEC_WITH_ENGINE];
+        out.extend(bincode::serde::encode_to_vec(job, config).expect("plain data"));
+        out
+    } else if job.runs.iter().all(|r| r.fidelity.is_exact()) {
         let runs: Vec<_> = job.runs.iter().map(legacy_run).collect();
         bincode::serde::encode_to_vec((&job.id, runs), config).expect("plain data")
     } else {
+        let runs: Vec<_> = job
+            .runs
+            .iter()
+            .map(|r| (legacy_run(r), r.fidelity))
+            .map(
+                |((train, targets, agent, protocol, sweep_seed, seed), fidelity)| {
+                    (train, targets, agent, protocol, sweep_seed, seed, fidelity)
+                },
+            )
+            .collect();
         let mut out = vec![SPEC_WITH_FIDELITY];
-        out.extend(bincode::serde::encode_to_vec(job, config).expect("plain data"));
+        out.extend(bincode::serde::encode_to_vec((&job.id, runs), config).expect("plain data"));
         out
     }
 }
@@ -561,8 +583,36 @@ pub fn decode_job(blob: &[u8]) -> Result<Job, String> {
             Err(format!("its runs hash to job {id}, not to {}", job.id))
         }
     };
-    if let Some(rest) = blob.strip_prefix(&[SPEC_WITH_FIDELITY]) {
+    if let Some(rest) = blob.strip_prefix(&[SPEC_WITH_ENGINE]) {
         return checked(whole::<Job>(rest)?);
+    }
+    if let Some(rest) = blob.strip_prefix(&[SPEC_WITH_FIDELITY]) {
+        type Run = (
+            WorldSpec,
+            Vec<WorldSpec>,
+            AgentSpec,
+            Protocol,
+            u64,
+            u64,
+            Fidelity,
+        );
+        let (id, runs) = whole::<(String, Vec<Run>)>(rest)?;
+        let runs = runs
+            .into_iter()
+            .map(
+                |(train, targets, agent, protocol, sweep_seed, seed, fidelity)| RunSpec {
+                    train,
+                    targets,
+                    agent,
+                    protocol,
+                    sweep_seed,
+                    seed,
+                    fidelity,
+                    engine: Default::default(),
+                },
+            )
+            .collect();
+        return checked(Job { id, runs });
     }
     let legacy = whole::<(String, Vec<LegacyRun>)>(blob).map(|(id, runs)| Job {
         id,

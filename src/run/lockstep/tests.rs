@@ -161,3 +161,35 @@ fn a_job_told_to_stop_returns_none() {
     let job = runs(&w, &[w.clone()], "qlearning-boltzmann", Fidelity::EXACT, 2);
     assert_eq!(run_job(&job, &|| true).unwrap(), None);
 }
+
+/// The rule of [`Engine::of`]: a job's lockstep runs go to the lanes, a run the engine does
+/// not cover (and a sequential one) to the sequential engine, each result in its place; the
+/// engine enters a run's identity only when it is the lockstep one.
+#[test]
+fn a_job_sends_each_run_to_its_engine() {
+    let w = world("v2", Some("random"), 0.5);
+    let mut job = runs(&w, &[w.clone()], "sarsa-egreedy", Fidelity::EXACT, 2);
+    let mut learning = job[0].clone();
+    learning.fidelity = Fidelity::of(&[Variant::SarsaTestLearning]);
+    let mut sequential = job[1].clone();
+    sequential.engine = Engine::Sequential;
+    job.push(learning.clone());
+    job.push(sequential.clone());
+    assert_eq!(Engine::of(&job[0]), Engine::Lockstep);
+    assert_eq!(Engine::of(&learning), Engine::Sequential);
+    let results = crate::run::run_tabular_job(&job, &|| false)
+        .unwrap()
+        .unwrap();
+    let lanes = run_job_scalar(&job[..2]).unwrap();
+    assert_eq!(results[..2], lanes[..]);
+    let mut seq = vec![learning.clone(), sequential.clone()];
+    seq[0].engine = Engine::Sequential;
+    let today = crate::run::run_tabular_job(&seq, &|| false)
+        .unwrap()
+        .unwrap();
+    assert_eq!(results[2..], today[..]);
+    // The uncovered run is the sequential run it was, identity included.
+    assert_eq!(learning.identity(), seq[0].identity());
+    assert_ne!(job[1].identity(), sequential.identity());
+    assert_ne!(results[1], results[3]);
+}
