@@ -1651,6 +1651,34 @@ fn job_specs_keep_the_layout_older_stores_wrote() {
     // Damage is an error, not a misread job.
     assert!(decode_job(&bytes[..bytes.len() - 3]).is_err());
     assert!(decode_job(&old_bytes[..old_bytes.len() / 2]).is_err());
+    // The variant layout is the bytes it was before runs had an engine: the whole job as
+    // the struct without that field encoded it.
+    let before_engines: Vec<_> = varied
+        .runs
+        .iter()
+        .map(|r| {
+            let (train, targets, agent, protocol, sweep_seed, seed) = legacy_run(r);
+            (
+                train, targets, agent, protocol, sweep_seed, seed, r.fidelity,
+            )
+        })
+        .collect();
+    let mut was = vec![SPEC_WITH_FIDELITY];
+    was.extend(
+        bincode::serde::encode_to_vec((&varied.id, before_engines), bincode::config::standard())
+            .unwrap(),
+    );
+    assert_eq!(bytes, was);
+    // A job of the lockstep engine round-trips through a third layout, with its engine.
+    let mut lanes = varied.clone();
+    for r in &mut lanes.runs {
+        r.engine = indoor_core::run::Engine::Lockstep;
+    }
+    lanes.id = indoor_core::plan::job_id(&lanes.runs);
+    assert_ne!(lanes.id, varied.id);
+    let bytes = encode_job(&lanes);
+    assert_eq!(bytes[0], SPEC_WITH_ENGINE);
+    assert_eq!(decode_job(&bytes).unwrap(), lanes);
 }
 
 /// The store at `path` as schema version 3 wrote it, before runs recorded their variant set:

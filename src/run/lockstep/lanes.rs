@@ -188,13 +188,13 @@ pub fn run_lanes<'a, const L: usize>(
         steps: 0,
     };
 
-    for l in 0..L {
+    for (l, lane_run) in run.iter_mut().enumerate() {
         let Some(r) = queue.next() else { break };
         if should_stop() {
             return None;
         }
         let st = states[r].insert(fresh(&setups[r]));
-        run[l] = r;
+        *lane_run = r;
         start(
             l, r, st, &mut ctx, &mut agent, &mut env, &mut s, &mut a, &mut qa,
         );

@@ -55,9 +55,8 @@ impl Prepared {
             for w in std::iter::once(&r.train).chain(&r.targets) {
                 let mdp = worlds.mdp_with(w, f)?;
                 let key = Arc::as_ptr(mdp);
-                if !tables.contains_key(&key) {
-                    let table = Table::new(mdp)?;
-                    tables.insert(key, table);
+                if let std::collections::hash_map::Entry::Vacant(e) = tables.entry(key) {
+                    e.insert(Table::new(mdp)?);
                 }
             }
             let noise = |w| worlds.episode_noise(w, r.noise_seed(), f);

@@ -82,7 +82,13 @@ fn every_agent_on_every_game_is_its_scalar_reference_noise_free_and_noisy() {
                 Fidelity::EXACT,
                 3,
             );
-            job.extend(runs(&noisy, &[noisy.clone()], agent, Fidelity::EXACT, 3));
+            job.extend(runs(
+                &noisy,
+                std::slice::from_ref(&noisy),
+                agent,
+                Fidelity::EXACT,
+                3,
+            ));
             check(&job);
         }
     }
@@ -144,7 +150,14 @@ fn every_covered_variant_is_its_scalar_reference() {
 #[test]
 fn what_the_engine_does_not_cover_is_named() {
     let w = world("v2", Some("random"), 0.0);
-    let mut spec = runs(&w, &[w.clone()], "sarsa-egreedy", Fidelity::EXACT, 1).remove(0);
+    let mut spec = runs(
+        &w,
+        std::slice::from_ref(&w),
+        "sarsa-egreedy",
+        Fidelity::EXACT,
+        1,
+    )
+    .remove(0);
     assert_eq!(uncovered(&spec), None);
     spec.fidelity = Fidelity::of(&[Variant::SarsaTestLearning]);
     assert_eq!(uncovered(&spec), Some("the sarsa-test-learning variant"));
@@ -158,7 +171,13 @@ fn what_the_engine_does_not_cover_is_named() {
 #[test]
 fn a_job_told_to_stop_returns_none() {
     let w = world("b1", None, 0.0);
-    let job = runs(&w, &[w.clone()], "qlearning-boltzmann", Fidelity::EXACT, 2);
+    let job = runs(
+        &w,
+        std::slice::from_ref(&w),
+        "qlearning-boltzmann",
+        Fidelity::EXACT,
+        2,
+    );
     assert_eq!(run_job(&job, &|| true).unwrap(), None);
 }
 
@@ -168,7 +187,13 @@ fn a_job_told_to_stop_returns_none() {
 #[test]
 fn a_job_sends_each_run_to_its_engine() {
     let w = world("v2", Some("random"), 0.5);
-    let mut job = runs(&w, &[w.clone()], "sarsa-egreedy", Fidelity::EXACT, 2);
+    let mut job = runs(
+        &w,
+        std::slice::from_ref(&w),
+        "sarsa-egreedy",
+        Fidelity::EXACT,
+        2,
+    );
     let mut learning = job[0].clone();
     learning.fidelity = Fidelity::of(&[Variant::SarsaTestLearning]);
     let mut sequential = job[1].clone();
