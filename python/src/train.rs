@@ -147,6 +147,7 @@ pub fn train<'py>(
             sweep_seed,
             seed,
             fidelity,
+            engine: Default::default(),
         })
         .collect();
 
