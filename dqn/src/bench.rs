@@ -132,6 +132,7 @@ pub fn bench(
             sweep_seed: 0,
             seed: 0,
             fidelity: indoor_core::fidelity::Fidelity::EXACT,
+            hyper: None,
         };
         let mut worlds = Worlds::new();
         worlds.prepare(&spec)?;

@@ -44,6 +44,7 @@ fn runs(seeds: std::ops::Range<u64>, params: DqnParams, protocol: Protocol) -> V
             sweep_seed: 5,
             seed: k,
             fidelity: indoor_core::fidelity::Fidelity::EXACT,
+            hyper: None,
         })
         .collect()
 }

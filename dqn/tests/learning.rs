@@ -72,6 +72,7 @@ fn dqn_learns_v3_far_above_random() {
         sweep_seed: 1,
         seed: 0,
         fidelity: indoor_core::fidelity::Fidelity::EXACT,
+        hyper: None,
     };
     let clock = std::time::Instant::now();
     let r = indoor_dqn::run_dqn_job(&[spec], &|| false)

@@ -133,6 +133,7 @@ pub fn train<'py>(
             sweep_seed,
             seed,
             fidelity,
+            hyper: None,
         })
         .collect();
 

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::ClaimFile;
+use super::{ClaimFile, HyperGridFile, HyperSetFile};
 use crate::run::Protocol;
 use crate::sigma::Sigma;
 
@@ -39,6 +39,12 @@ pub struct SweepFile {
     /// The variant sets (SPEC 8) every comparison is run under, e.g. `["exact", "authors"]`.
     #[serde(default = "default_fidelity")]
     pub fidelity: Vec<String>,
+    /// Named hyper-parameter sets every comparison is run under (docs/sweeps.md).
+    #[serde(default)]
+    pub hyper_set: Vec<HyperSetFile>,
+    /// Or a grid of them: the Cartesian product of a list per key.
+    #[serde(default)]
+    pub hyper_grid: Option<HyperGridFile>,
     /// The paper's claims, checked against the results in the report.
     #[serde(default)]
     pub claim: Vec<ClaimFile>,

@@ -4,14 +4,17 @@
 use std::collections::BTreeMap;
 
 use super::{Sweep, TrainReturns};
+use crate::agents::AgentSpec;
 use crate::fidelity::Fidelity;
-use crate::run::RunSpec;
+use crate::run::{Protocol, RunSpec};
+use crate::world::WorldSpec;
 
 impl Sweep {
     /// A hash of everything that determines the results (not where they are stored, nor
     /// the claims, which only say how to read them), and what the store keeps of them. A
     /// sweep run under the exact model alone, keeping block means, hashes as it did before
-    /// sweeps had variant sets and that choice.
+    /// sweeps had variant sets and that choice; a sweep without hyper-parameter sets as it
+    /// did before those.
     pub fn fingerprint(&self) -> String {
         let config = bincode::config::standard();
         let core = (
@@ -24,13 +27,21 @@ impl Sweep {
             &self.comparisons,
         );
         let sets: Vec<String> = self.fidelities.iter().map(Fidelity::to_string).collect();
-        let bytes = match (self.fidelities == [Fidelity::EXACT], self.train_returns) {
-            (true, TrainReturns::BlockMeans) => bincode::serde::encode_to_vec(core, config),
-            (false, TrainReturns::BlockMeans) => {
+        let bytes = match (
+            self.hyper_sets.is_empty(),
+            self.fidelities == [Fidelity::EXACT],
+            self.train_returns,
+        ) {
+            (true, true, TrainReturns::BlockMeans) => bincode::serde::encode_to_vec(core, config),
+            (true, false, TrainReturns::BlockMeans) => {
                 bincode::serde::encode_to_vec((core, sets), config)
             }
-            (_, TrainReturns::Episodes) => {
+            (true, _, TrainReturns::Episodes) => {
                 bincode::serde::encode_to_vec((core, sets, "train_returns=episodes"), config)
+            }
+            // With hyper-parameter sets: everything, the sets' names and values included.
+            (false, _, train_returns) => {
+                bincode::serde::encode_to_vec((core, sets, train_returns, &self.hyper_sets), config)
             }
         }
         .expect("plain data");
@@ -81,25 +92,27 @@ fn flatten(prefix: &str, v: &serde_json::Value, out: &mut BTreeMap<String, Strin
 /// A job's identity: blake3 of its runs' canonical encoding (first 128 bits, hex).
 pub fn job_id(runs: &[RunSpec]) -> String {
     let config = bincode::config::standard();
-    // Exact runs hash as they did before runs had a fidelity (the same bytes as the struct
-    // without that field), so the job ids, and so the stores, of exact sweeps stay as they were.
-    let bytes = if runs.iter().all(|r| r.fidelity.is_exact()) {
-        let legacy: Vec<_> = runs
-            .iter()
-            .map(|r| {
-                (
-                    &r.train,
-                    &r.targets,
-                    &r.agent,
-                    &r.protocol,
-                    r.sweep_seed,
-                    r.seed,
-                )
-            })
-            .collect();
-        bincode::serde::encode_to_vec(legacy, config)
-    } else {
+    // Runs hash as they did before runs had a fidelity (the same bytes as the struct without
+    // that field) when they are exact, and before they had a hyper-parameter set (the struct
+    // without that one) when they have none, so the job ids, and so the stores, of sweeps
+    // that use neither stay as they were.
+    fn legacy(r: &RunSpec) -> (&WorldSpec, &Vec<WorldSpec>, &AgentSpec, &Protocol, u64, u64) {
+        (
+            &r.train,
+            &r.targets,
+            &r.agent,
+            &r.protocol,
+            r.sweep_seed,
+            r.seed,
+        )
+    }
+    let bytes = if runs.iter().any(|r| r.hyper.is_some()) {
         bincode::serde::encode_to_vec(runs, config)
+    } else if runs.iter().all(|r| r.fidelity.is_exact()) {
+        bincode::serde::encode_to_vec(runs.iter().map(legacy).collect::<Vec<_>>(), config)
+    } else {
+        let with_fidelity: Vec<_> = runs.iter().map(|r| (legacy(r), r.fidelity)).collect();
+        bincode::serde::encode_to_vec(with_fidelity, config)
     }
     .expect("plain data");
     blake3::hash(&bytes).to_hex()[..32].to_string()

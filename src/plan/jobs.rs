@@ -58,10 +58,11 @@ impl Sweep {
                             train: t.world.clone(),
                             targets: t.targets.clone(),
                             agent: t.agent,
-                            protocol: self.protocol,
+                            protocol: t.protocol,
                             sweep_seed: self.sweep_seed,
                             seed,
                             fidelity: t.fidelity,
+                            hyper: t.hyper.clone(),
                         });
                     }
                 }

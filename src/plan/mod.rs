@@ -8,13 +8,16 @@
 //! hands this module their text.
 //!
 //! The steps, one file each: `file` (the sweep file as written), `parse` (TOML, `--set`
-//! overrides, the lines errors name), `resolve` (names to worlds, agents, variant sets and
-//! claims, and the run limit), `comparison`, `claim` (a claim's declaration), `trainings`,
+//! overrides, the lines errors name), `resolve` (names to worlds, agents, variant sets,
+//! hyper-parameter sets and claims, and the run limit), `hyper` (hyper-parameter sets), `comparison`, `claim` (a claim's declaration), `trainings`,
 //! `jobs` (the plan), `identity` (fingerprint and job ids) and `shard`.
 
 mod claim;
 mod comparison;
 mod file;
+mod hyper;
+#[cfg(test)]
+mod hyper_tests;
 mod identity;
 mod jobs;
 mod parse;
@@ -30,12 +33,13 @@ pub use file::{
     ComparisonFile, HyperFile, MAX_RUNS, NoiseGroup, ProtocolFile, SemanticGroup, SweepFile,
     TrainReturns,
 };
+pub use hyper::{HyperError, HyperGridFile, HyperKey, HyperSet, HyperSetFile, resolve_hyper_sets};
 pub use identity::job_id;
 pub use jobs::{Job, JobOutcome, Plan};
 pub use parse::{dqn_params, parse_sweep};
 pub use resolve::thousands;
 pub use shard::{Shard, ShardError, shard_of};
-pub use trainings::{Training, TrainingIndex, TrainingKey};
+pub use trainings::{AgentSetting, Training, TrainingIndex, TrainingKey};
 
 use serde::{Deserialize, Serialize};
 
@@ -80,6 +84,11 @@ pub struct Sweep {
     /// The variant sets every comparison is run under, as written (not reduced to what acts
     /// on each cell: [`Sweep::trainings`] does that per run).
     pub fidelities: Vec<Fidelity>,
+    /// The hyper-parameter sets every comparison is run under (`[[hyper_set]]` or
+    /// `[hyper_grid]`); empty when the file names none, and then absent from the JSON, so
+    /// that a sweep without sets is recorded (and fingerprinted) as before sets existed.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub hyper_sets: Vec<HyperSet>,
     pub claims: Vec<Claim>,
     /// Absent from the JSON when the default, so that the sweep recorded in a store made
     /// before this key existed re-encodes to the same text.

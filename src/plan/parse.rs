@@ -71,22 +71,37 @@ pub fn parse_sweep(
     })
 }
 
-/// The line (1-based) where a key is written: `seeds`, `protocol.blocks`, `noise[1]`.
+/// The line (1-based) where a key is written: `seeds`, `protocol.blocks`, `noise[1]`,
+/// `hyper_set[1].alpha`, `hyper_grid`.
 fn line_of(text: &str, key: &str) -> Option<usize> {
     let lines: Vec<&str> = text.lines().map(str::trim).collect();
     let is_key = |l: &str, k: &str| {
         l.strip_prefix(k)
             .is_some_and(|rest| rest.trim_start().starts_with('='))
     };
-    if let Some((group, index)) = key.strip_suffix(']').and_then(|k| k.split_once('[')) {
+    // `group[i]` (the i-th `[[group]]`), or `group[i].name` (its key `name`).
+    if let Some((group, rest)) = key.split_once('[') {
+        let (index, name) = rest.split_once(']')?;
         let header = format!("[[{group}]]");
         let index: usize = index.parse().ok()?;
-        return lines
+        let start = lines
             .iter()
             .enumerate()
             .filter(|(_, l)| **l == header)
             .nth(index)
-            .map(|(i, _)| i + 1);
+            .map(|(i, _)| i)?;
+        let Some(name) = name.strip_prefix('.') else {
+            return Some(start + 1);
+        };
+        return lines[start + 1..]
+            .iter()
+            .take_while(|l| !l.starts_with('['))
+            .position(|l| is_key(l, name))
+            .map(|i| start + 2 + i);
+    }
+    // A table named as a whole: its header.
+    if let Some(i) = lines.iter().position(|l| *l == format!("[{key}]")) {
+        return Some(i + 1);
     }
     let (table, name) = key
         .split_once('.')

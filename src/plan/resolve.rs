@@ -1,12 +1,14 @@
-//! From the sweep file as written to a sweep with every name resolved: agents, worlds,
-//! comparisons, variant sets and claims, with the run limit checked as comparisons come.
+//! From the sweep file as written to a sweep with every name resolved, one step per
+//! function: counts, `[hyper]`, agents, variant sets, hyper-parameter sets, comparisons
+//! (worlds, with the run limit checked as they come) and claims.
 
 use std::collections::{BTreeMap, HashSet};
 use std::sync::Arc;
 
 use super::comparison::comparison;
 use super::{
-    Claim, Comparison, ComparisonKind, MAX_RUNS, PlanError, Sweep, SweepFile, TrainingIndex,
+    Claim, Comparison, ComparisonKind, HyperFile, HyperKey, MAX_RUNS, PlanError, Sweep, SweepFile,
+    TrainingIndex, resolve_hyper_sets,
 };
 use crate::agents::AgentSpec;
 use crate::explore::{Boltzmann, EpsilonGreedy, Exploration};
@@ -16,26 +18,68 @@ use crate::run::Protocol;
 use crate::sigma::{Sigma, dynamics_and_sigma};
 use crate::world::WorldSpec;
 
-pub(super) fn resolve(
-    file: &str,
-    f: &SweepFile,
-    layout: &dyn Fn(&str) -> Result<Layout, String>,
-) -> Result<Sweep, PlanError> {
-    let bad = |key: &str, message: String| PlanError::Value {
+/// An error about `key` of the sweep file; `parse_sweep` adds the line.
+fn bad(file: &str, key: &str, message: String) -> PlanError {
+    PlanError::Value {
         file: file.into(),
         key: key.into(),
         line: None,
         from_set: false,
         message,
+    }
+}
+
+pub(super) fn resolve(
+    file: &str,
+    f: &SweepFile,
+    layout: &dyn Fn(&str) -> Result<Layout, String>,
+) -> Result<Sweep, PlanError> {
+    let bad = |key: &str, message: String| bad(file, key, message);
+    check_counts(f).map_err(|(key, m)| bad(key, m))?;
+    check_hyper(&f.hyper).map_err(|(key, m)| bad(&key, m))?;
+    let agents = agents(f).map_err(|(key, m)| bad(&key, m))?;
+    let fidelities = fidelities(&f.fidelity).map_err(|m| bad("fidelity", m))?;
+    let hyper_sets = resolve_hyper_sets(
+        &f.hyper,
+        f.protocol.blocks,
+        &f.hyper_set,
+        f.hyper_grid.as_ref(),
+    )
+    .map_err(|e| bad(&e.key, e.message))?;
+    let p = &f.protocol;
+    let mut sweep = Sweep {
+        store: f.store.clone(),
+        sweep_seed: f.sweep_seed,
+        seeds: f.seeds,
+        seeds_per_job: f.seeds_per_job,
+        agents,
+        protocol: Protocol {
+            blocks: p.blocks,
+            train_episodes_per_block: p.train_episodes_per_block,
+            test_episodes: p.test_episodes,
+            max_steps: p.max_steps,
+        },
+        comparisons: Vec::new(),
+        fidelities,
+        hyper_sets,
+        claims: Vec::new(),
+        train_returns: f.train_returns,
     };
+    sweep.comparisons = comparisons(file, f, &sweep, layout)?;
+    sweep.claims = claims(f, &sweep.agents).map_err(|(key, m)| bad(&key, m))?;
+    Ok(sweep)
+}
+
+/// The counts and names that must be there: seeds, the store, the protocol's sizes.
+fn check_counts(f: &SweepFile) -> Result<(), (&'static str, String)> {
     if f.seeds == 0 {
-        return Err(bad("seeds", "must be at least 1".into()));
+        return Err(("seeds", "must be at least 1".into()));
     }
     if f.seeds_per_job == 0 {
-        return Err(bad("seeds_per_job", "must be at least 1".into()));
+        return Err(("seeds_per_job", "must be at least 1".into()));
     }
     if f.store.trim().is_empty() {
-        return Err(bad("store", "must name a file".into()));
+        return Err(("store", "must name a file".into()));
     }
     let p = &f.protocol;
     for (v, k) in [
@@ -48,38 +92,38 @@ pub(super) fn resolve(
         (p.max_steps, "protocol.max_steps"),
     ] {
         if v == 0 {
-            return Err(bad(k, "must be at least 1".into()));
+            return Err((k, "must be at least 1".into()));
         }
     }
-    let h = &f.hyper;
-    for (v, k, lo, hi) in [
-        (h.alpha, "hyper.alpha", 0.0, 1.0),
-        (h.gamma, "hyper.gamma", 0.0, 1.0),
-        (h.epsilon_first, "hyper.epsilon_first", 0.0, 1.0),
-        (h.epsilon_later, "hyper.epsilon_later", 0.0, 1.0),
+    Ok(())
+}
+
+/// `[hyper]`'s values, in the ranges a hyper-parameter set's must be in ([`HyperKey::check`]).
+fn check_hyper(h: &HyperFile) -> Result<(), (String, String)> {
+    for (key, v) in [
+        (HyperKey::Alpha, h.alpha),
+        (HyperKey::Gamma, h.gamma),
+        (HyperKey::Temperature, h.temperature),
+        (HyperKey::EpsilonFirst, h.epsilon_first),
+        (HyperKey::EpsilonLater, h.epsilon_later),
     ] {
-        if !(lo..=hi).contains(&v) {
-            return Err(bad(k, format!("must be in [{lo}, {hi}], got {v}")));
-        }
+        key.check(v)
+            .map_err(|m| (format!("hyper.{}", key.name()), m))?;
     }
-    // Written so that a NaN alpha is refused too.
-    if h.alpha.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
-        return Err(bad("hyper.alpha", "must be > 0".into()));
-    }
-    if !(h.temperature > 0.0 && h.temperature.is_finite()) {
-        return Err(bad(
-            "hyper.temperature",
-            format!("must be a positive number, got {}", h.temperature),
-        ));
-    }
+    Ok(())
+}
+
+/// The agent types by name, with `[hyper]`'s values (the DQN's own from `[dqn]`).
+fn agents(f: &SweepFile) -> Result<Vec<AgentSpec>, (String, String)> {
+    let h = &f.hyper;
     if f.agents.is_empty() {
-        return Err(bad("agents", "name at least one agent type".into()));
+        return Err(("agents".into(), "name at least one agent type".into()));
     }
     // Checked whether or not a DQN agent is listed: a `[dqn]` value no DQN could use is a
     // mistake in the file either way, and adding the agent later must not reveal it.
     if let Err(e) = f.dqn.check() {
-        return Err(bad(
-            &format!("dqn.{}", e.name),
+        return Err((
+            format!("dqn.{}", e.name),
             format!("must be {}, got {}", e.expected, e.value),
         ));
     }
@@ -87,32 +131,61 @@ pub(super) fn resolve(
     for name in &f.agents {
         let mut a: AgentSpec = name
             .parse()
-            .map_err(|e: crate::agents::UnknownAgent| bad("agents", e.to_string()))?;
+            .map_err(|e: crate::agents::UnknownAgent| ("agents".to_string(), e.to_string()))?;
         if let crate::agents::Algorithm::Dqn(_) = a.algorithm {
             // The DQN agent's own values count; alpha, gamma and ε only mirror them.
             a = AgentSpec::dqn(f.dqn);
-            if agents.contains(&a) {
-                return Err(bad("agents", format!("{name} is listed twice")));
-            }
-            agents.push(a);
-            continue;
+        } else {
+            a.alpha = h.alpha;
+            a.gamma = h.gamma;
+            a.exploration = match a.exploration {
+                Exploration::Boltzmann(_) => Exploration::Boltzmann(Boltzmann {
+                    temperature: h.temperature,
+                }),
+                Exploration::EpsilonGreedy(_) => Exploration::EpsilonGreedy(EpsilonGreedy {
+                    first_episode: h.epsilon_first,
+                    later: h.epsilon_later,
+                }),
+            };
         }
-        a.alpha = h.alpha;
-        a.gamma = h.gamma;
-        a.exploration = match a.exploration {
-            Exploration::Boltzmann(_) => Exploration::Boltzmann(Boltzmann {
-                temperature: h.temperature,
-            }),
-            Exploration::EpsilonGreedy(_) => Exploration::EpsilonGreedy(EpsilonGreedy {
-                first_episode: h.epsilon_first,
-                later: h.epsilon_later,
-            }),
-        };
         if agents.contains(&a) {
-            return Err(bad("agents", format!("{name} is listed twice")));
+            return Err(("agents".into(), format!("{name} is listed twice")));
         }
         agents.push(a);
     }
+    Ok(agents)
+}
+
+/// The variant sets by name, each once.
+fn fidelities(names: &[String]) -> Result<Vec<Fidelity>, String> {
+    if names.is_empty() {
+        return Err("name at least one variant set (e.g. \"exact\")".into());
+    }
+    let mut fidelities = Vec::new();
+    for text in names {
+        let set: Fidelity = text
+            .parse()
+            .map_err(|e: crate::fidelity::FidelityError| e.to_string())?;
+        if fidelities.contains(&set) {
+            return Err(format!("{text:?} is listed twice (as {set})"));
+        }
+        fidelities.push(set);
+    }
+    Ok(fidelities)
+}
+
+/// The comparisons of the noise, semantic and explicit groups, duplicates dropped. They are
+/// added one by one and their trainings (under every variant set and agent setting of
+/// `sweep`) counted as they come: a sweep over the run limit is refused as soon as it is,
+/// before the rest is expanded (a list of millions of sigmas is not), and long before
+/// `plan()` would materialise its runs.
+fn comparisons(
+    file: &str,
+    f: &SweepFile,
+    sweep: &Sweep,
+    layout: &dyn Fn(&str) -> Result<Layout, String>,
+) -> Result<Vec<Comparison>, PlanError> {
+    let bad = |key: &str, message: String| bad(file, key, message);
     // Each layout is read and parsed once; every world on it shares the parse.
     let mut layouts: BTreeMap<String, Arc<Layout>> = BTreeMap::new();
     let mut world = |key: &str,
@@ -127,29 +200,6 @@ pub(super) fn resolve(
         // Checks the dynamics fits the game now, not in a worker.
         WorldSpec::build(&layouts[name], dynamics, sigma).map_err(|e| bad(key, e.to_string()))
     };
-    if f.fidelity.is_empty() {
-        return Err(bad(
-            "fidelity",
-            "name at least one variant set (e.g. \"exact\")".into(),
-        ));
-    }
-    let mut fidelities = Vec::new();
-    for text in &f.fidelity {
-        let set: Fidelity = text
-            .parse()
-            .map_err(|e: crate::fidelity::FidelityError| bad("fidelity", e.to_string()))?;
-        if fidelities.contains(&set) {
-            return Err(bad(
-                "fidelity",
-                format!("{text:?} is listed twice (as {set})"),
-            ));
-        }
-        fidelities.push(set);
-    }
-    // Comparisons are added one by one, duplicates dropped, and their trainings counted as
-    // they come: a sweep over the run limit is refused as soon as it is, before the rest is
-    // expanded (a list of millions of sigmas is not), and long before `plan()` would
-    // materialise its runs.
     let entries: u128 = f
         .noise
         .iter()
@@ -157,6 +207,7 @@ pub(super) fn resolve(
         .chain(f.semantic.iter().map(|g| g.layouts.len() as u128))
         .sum::<u128>()
         + f.comparison.len() as u128;
+    let settings = sweep.agent_settings();
     let mut comparisons: Vec<Comparison> = Vec::new();
     let mut seen: HashSet<String> = HashSet::new();
     let mut index = TrainingIndex::default();
@@ -166,9 +217,9 @@ pub(super) fn resolve(
         if !seen.insert(c.name.clone()) {
             return Ok(());
         }
-        for &requested in &fidelities {
-            for agent in agents.iter().enumerate() {
-                index.add(&c, agent, requested, |_, _| ());
+        for &requested in &sweep.fidelities {
+            for setting in &settings {
+                index.add(&c, setting, requested, |_, _| ());
             }
         }
         comparisons.push(c);
@@ -278,37 +329,21 @@ pub(super) fn resolve(
             "the sweep has no comparisons".into(),
         ));
     }
+    Ok(comparisons)
+}
+
+/// The claims, each id once.
+fn claims(f: &SweepFile, agents: &[AgentSpec]) -> Result<Vec<Claim>, (String, String)> {
     let mut claims = Vec::new();
     for (i, c) in f.claim.iter().enumerate() {
-        let claim = c
-            .resolve(&agents)
-            .map_err(|message| bad(&format!("claim[{i}]"), message))?;
+        let key = format!("claim[{i}]");
+        let claim = c.resolve(agents).map_err(|m| (key.clone(), m))?;
         if claims.iter().any(|x: &Claim| x.id == claim.id) {
-            return Err(bad(
-                &format!("claim[{i}]"),
-                format!("id {:?} is used twice", claim.id),
-            ));
+            return Err((key, format!("id {:?} is used twice", claim.id)));
         }
         claims.push(claim);
     }
-    let sweep = Sweep {
-        store: f.store.clone(),
-        sweep_seed: f.sweep_seed,
-        seeds: f.seeds,
-        seeds_per_job: f.seeds_per_job,
-        agents,
-        protocol: Protocol {
-            blocks: p.blocks,
-            train_episodes_per_block: p.train_episodes_per_block,
-            test_episodes: p.test_episodes,
-            max_steps: p.max_steps,
-        },
-        comparisons,
-        fidelities,
-        claims,
-        train_returns: f.train_returns,
-    };
-    Ok(sweep)
+    Ok(claims)
 }
 
 /// `5000000` as `5,000,000`.

@@ -1,12 +1,69 @@
-//! A sweep's distinct trainings: (world, agent type, effective variant set), each with the
-//! targets it is tested on, found through a hash map.
+//! A sweep's distinct trainings: (world, agent type, effective variant set, acting
+//! hyper-parameters), each with the targets it is tested on, found through a hash map.
 
 use std::collections::{HashMap, HashSet};
 
 use super::{Comparison, Sweep};
 use crate::agents::AgentSpec;
 use crate::fidelity::{Fidelity, Variant};
+use crate::run::Protocol;
 use crate::world::WorldSpec;
+
+/// An agent type as one hyper-parameter set trains it: what a sweep crosses with its
+/// comparisons and variant sets. Without sets, one per agent type with the sweep's values.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AgentSetting {
+    /// The agent type's number in the sweep's list.
+    pub agent: usize,
+    pub spec: AgentSpec,
+    pub protocol: Protocol,
+    /// The first set (in the file's order) that trains the agent so; None without sets.
+    pub set: Option<String>,
+    /// The values of the set's keys that act on the agent ([`super::HyperSet::acting`]).
+    pub acting: Option<String>,
+}
+
+impl Sweep {
+    /// Every agent type under every hyper-parameter set, a set that trains an agent type as an
+    /// earlier set does left out (a τ set does not multiply ε-greedy runs): sets in the file's
+    /// order, agent types in the sweep's within each.
+    pub fn agent_settings(&self) -> Vec<AgentSetting> {
+        if self.hyper_sets.is_empty() {
+            return self
+                .agents
+                .iter()
+                .enumerate()
+                .map(|(agent, &spec)| AgentSetting {
+                    agent,
+                    spec,
+                    protocol: self.protocol,
+                    set: None,
+                    acting: None,
+                })
+                .collect();
+        }
+        let mut out: Vec<AgentSetting> = Vec::new();
+        for set in &self.hyper_sets {
+            for (agent, base) in self.agents.iter().enumerate() {
+                let acting = set.acting(base);
+                if out
+                    .iter()
+                    .any(|s| s.agent == agent && s.acting.as_deref() == Some(&acting))
+                {
+                    continue;
+                }
+                out.push(AgentSetting {
+                    agent,
+                    spec: set.agent(base),
+                    protocol: set.protocol(self.protocol),
+                    set: Some(set.name.clone()),
+                    acting: Some(acting),
+                });
+            }
+        }
+        out
+    }
+}
 
 /// One training of a sweep: a world, an agent type and the variants that act on it, tested
 /// on `targets`.
@@ -16,16 +73,21 @@ pub struct Training {
     pub agent: AgentSpec,
     /// The effective variant set (only the variants that act on this game and agent).
     pub fidelity: Fidelity,
+    pub protocol: Protocol,
+    /// The hyper-parameter set the training is stored under (None without sets).
+    pub hyper: Option<String>,
     pub targets: Vec<WorldSpec>,
 }
 
 /// What identifies a training: its world, agent type (index in the sweep's list), effective
-/// variant set and, under `sarsa-test-learning`, its one target.
+/// variant set, the hyper-parameter values that act on it (with sets) and, under
+/// `sarsa-test-learning`, its one target.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub struct TrainingKey {
     pub world: WorldSpec,
     pub agent: usize,
     pub fidelity: Fidelity,
+    pub acting: Option<String>,
     pub alone_on: Option<WorldSpec>,
 }
 
@@ -39,23 +101,23 @@ pub struct TrainingIndex {
 }
 
 impl TrainingIndex {
-    /// Adds the two trainings (L, then G) of comparison `c` for agent type number `agent`
-    /// (`spec`) under the variant set `requested`, calling `each(number, key)` for both,
-    /// new or not.
+    /// Adds the two trainings (L, then G) of comparison `c` for the agent `setting` under
+    /// the variant set `requested`, calling `each(number, key)` for both, new or not.
     pub fn add(
         &mut self,
         c: &Comparison,
-        (agent, spec): (usize, &AgentSpec),
+        setting: &AgentSetting,
         requested: Fidelity,
         mut each: impl FnMut(usize, &TrainingKey),
     ) {
-        let fidelity = requested.effective(c.target.game(), spec.algorithm);
+        let fidelity = requested.effective(c.target.game(), setting.spec.algorithm);
         let alone = fidelity.contains(Variant::SarsaTestLearning);
         for train in [&c.l_train, &c.g_train] {
             let key = TrainingKey {
                 world: train.clone(),
-                agent,
+                agent: setting.agent,
                 fidelity,
+                acting: setting.acting.clone(),
                 alone_on: alone.then(|| c.target.clone()),
             };
             let next = self.ids.len();
@@ -76,8 +138,10 @@ impl TrainingIndex {
 
 impl Sweep {
     /// Every distinct training, with the targets it must be tested on, in a deterministic
-    /// order. A training is (world, agent type, effective variant set): a variant set that
-    /// does not act on a cell adds no runs (its runs are the exact ones, or another set's).
+    /// order. A training is (world, agent type, effective variant set, acting hyper-parameter
+    /// values): a variant set that does not act on a cell adds no runs (its runs are the exact
+    /// ones, or another set's), and no more does a hyper-parameter key on an agent it does not
+    /// act on.
     /// Under `sarsa-test-learning` the tests change the training, so each target is a
     /// training of its own.
     pub fn trainings(&self) -> Vec<Training> {
@@ -85,15 +149,18 @@ impl Sweep {
         let mut out: Vec<Training> = Vec::new();
         // Per training, the targets it already has.
         let mut tested: Vec<HashSet<&WorldSpec>> = Vec::new();
+        let settings = self.agent_settings();
         for &requested in &self.fidelities {
-            for agent in self.agents.iter().enumerate() {
+            for setting in &settings {
                 for c in &self.comparisons {
-                    index.add(c, agent, requested, |i, key| {
+                    index.add(c, setting, requested, |i, key| {
                         if i == out.len() {
                             out.push(Training {
                                 world: key.world.clone(),
-                                agent: *agent.1,
+                                agent: setting.spec,
                                 fidelity: key.fidelity,
+                                protocol: setting.protocol,
+                                hyper: setting.set.clone(),
                                 targets: Vec::new(),
                             });
                             tested.push(HashSet::new());

@@ -67,6 +67,11 @@ pub struct RunSpec {
     /// variants that act on the run's game and algorithm count ([`RunSpec::effective_fidelity`]).
     #[serde(default)]
     pub fidelity: Fidelity,
+    /// The hyper-parameter set the run is stored under, when its sweep names sets. Not part
+    /// of [`RunSpec::identity`]: the values it sets are (in `agent` and `protocol`), so two
+    /// sets that train an agent alike share its runs.
+    #[serde(default)]
+    pub hyper: Option<String>,
 }
 
 impl RunSpec {
@@ -233,6 +238,7 @@ pub(crate) mod tests {
             sweep_seed: 7,
             seed,
             fidelity: Fidelity::EXACT,
+            hyper: None,
         }
     }
 

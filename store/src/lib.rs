@@ -493,29 +493,50 @@ pub struct Store {
     _lock: Option<File>,
 }
 
-/// First byte of a `spec` blob whose runs carry variant sets. A bincode 2 varint never starts
-/// with 255, so no blob of the first layout (a job's id length first) starts with it.
+/// First byte of a `spec` blob whose runs carry variant sets but no hyper-parameter set. A
+/// bincode 2 varint never starts with 255, so no blob of the first layout (a job's id length
+/// first) starts with it.
 const SPEC_WITH_FIDELITY: u8 = 0xFF;
 
+/// First byte of a `spec` blob whose runs carry hyper-parameter sets (the whole `Job`). 254
+/// starts no varint either.
+const SPEC_WITH_HYPER: u8 = 0xFE;
+
 /// Encodes a job for the `spec` column (bincode 2, serde API, standard config). A job whose
-/// runs are all exact is written as stores wrote every job before runs had a variant set
-/// (`(id, [(train, targets, agent, protocol, sweep_seed, seed)])`), so the store of an exact
-/// sweep is the same as before, and an older store reads unchanged; any other job is
-/// [`SPEC_WITH_FIDELITY`] followed by the whole `Job`.
+/// runs are all exact and of no hyper-parameter set is written as stores wrote every job
+/// before runs had a variant set (`(id, [(train, targets, agent, protocol, sweep_seed,
+/// seed)])`), so the store of an exact sweep is the same as before, and an older store reads
+/// unchanged; a job of no hyper-parameter set is [`SPEC_WITH_FIDELITY`] followed by the job
+/// as it was encoded before runs had such a set; any other job is [`SPEC_WITH_HYPER`]
+/// followed by the whole `Job`.
 pub fn encode_job(job: &Job) -> Vec<u8> {
-    let config = bincode::config::standard();
-    if job.runs.iter().all(|r| r.fidelity.is_exact()) {
+    fn encode(value: &impl serde::Serialize) -> Vec<u8> {
+        bincode::serde::encode_to_vec(value, bincode::config::standard()).expect("plain data")
+    }
+    if job.runs.iter().any(|r| r.hyper.is_some()) {
+        let mut out = vec![SPEC_WITH_HYPER];
+        out.extend(encode(&job));
+        out
+    } else if job.runs.iter().all(|r| r.fidelity.is_exact()) {
         let runs: Vec<_> = job.runs.iter().map(legacy_run).collect();
-        bincode::serde::encode_to_vec((&job.id, runs), config).expect("plain data")
+        encode(&(&job.id, runs))
     } else {
+        let runs: Vec<_> = job
+            .runs
+            .iter()
+            .map(|r| (legacy_run(r), r.fidelity))
+            .collect();
         let mut out = vec![SPEC_WITH_FIDELITY];
-        out.extend(bincode::serde::encode_to_vec(job, config).expect("plain data"));
+        out.extend(encode(&(&job.id, runs)));
         out
     }
 }
 
 /// A run as specs held it before runs had a variant set.
 type LegacyRun = (WorldSpec, Vec<WorldSpec>, AgentSpec, Protocol, u64, u64);
+
+/// A run as specs held it before runs had a hyper-parameter set.
+type FidelityRun = (LegacyRun, indoor_core::fidelity::Fidelity);
 
 fn legacy_run(r: &RunSpec) -> LegacyRun {
     (
@@ -526,6 +547,22 @@ fn legacy_run(r: &RunSpec) -> LegacyRun {
         r.sweep_seed,
         r.seed,
     )
+}
+
+fn from_legacy(
+    (train, targets, agent, protocol, sweep_seed, seed): LegacyRun,
+    fidelity: indoor_core::fidelity::Fidelity,
+) -> RunSpec {
+    RunSpec {
+        train,
+        targets,
+        agent,
+        protocol,
+        sweep_seed,
+        seed,
+        fidelity,
+        hyper: None,
+    }
 }
 
 /// The most bytes a `spec` blob may inflate to (the paper's jobs have 126 kB): a damaged
@@ -561,27 +598,20 @@ pub fn decode_job(blob: &[u8]) -> Result<Job, String> {
             Err(format!("its runs hash to job {id}, not to {}", job.id))
         }
     };
-    if let Some(rest) = blob.strip_prefix(&[SPEC_WITH_FIDELITY]) {
+    if let Some(rest) = blob.strip_prefix(&[SPEC_WITH_HYPER]) {
         return checked(whole::<Job>(rest)?);
     }
-    let legacy = whole::<(String, Vec<LegacyRun>)>(blob).map(|(id, runs)| Job {
-        id,
-        runs: runs
-            .into_iter()
-            .map(
-                |(train, targets, agent, protocol, sweep_seed, seed)| RunSpec {
-                    train,
-                    targets,
-                    agent,
-                    protocol,
-                    sweep_seed,
-                    seed,
-                    fidelity: indoor_core::fidelity::Fidelity::EXACT,
-                },
-            )
-            .collect(),
-    });
-    checked(legacy?)
+    if let Some(rest) = blob.strip_prefix(&[SPEC_WITH_FIDELITY]) {
+        let (id, runs) = whole::<(String, Vec<FidelityRun>)>(rest)?;
+        let runs = runs.into_iter().map(|(r, f)| from_legacy(r, f)).collect();
+        return checked(Job { id, runs });
+    }
+    let (id, runs) = whole::<(String, Vec<LegacyRun>)>(blob)?;
+    let runs = runs
+        .into_iter()
+        .map(|r| from_legacy(r, indoor_core::fidelity::Fidelity::EXACT))
+        .collect();
+    checked(Job { id, runs })
 }
 
 /// The keys whose values differ between two flat configs (added, removed or changed),

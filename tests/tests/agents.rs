@@ -227,6 +227,7 @@ fn specs(agent: &str, seeds: u64) -> Vec<RunSpec> {
                 sweep_seed: 2024,
                 seed: k,
                 fidelity: Fidelity::EXACT,
+                hyper: None,
             });
         }
     }
@@ -312,6 +313,7 @@ fn learning_beats_the_random_policy_on_pacman_v3() {
                 sweep_seed: 1,
                 seed: k,
                 fidelity: Fidelity::EXACT,
+                hyper: None,
             })
             .collect();
         let mut worlds = Worlds::new();

@@ -1051,3 +1051,41 @@ fn layout_reads_are_bounded_to_regular_files_of_64_kib() {
         );
     }
 }
+
+/// Issue 23: a bad hyper-parameter set is refused by `plan` and `run` with exit status 2,
+/// naming the key and its line, and `run` writes no store.
+#[test]
+fn a_bad_hyper_parameter_set_is_refused_before_anything_is_written() {
+    let dir = scratch("bad-hyper-set");
+    let store = dir.join("never.sqlite");
+    let cases = [
+        (
+            "[[hyper_set]]\nname = \"hot\"\ntemperature = 0\n",
+            "key `hyper_set[0].temperature` (line 12): must be a positive number, got 0",
+        ),
+        (
+            "[[hyper_set]]\nname = \"a\"\n[[hyper_set]]\nname = \"a\"\n",
+            "key `hyper_set[1].name` (line 13): \"a\" names two hyper-parameter sets",
+        ),
+        (
+            "[hyper_grid]\nalpha = []\n",
+            "key `hyper_grid.alpha` (line 11): the list is empty",
+        ),
+        ("[hyper_grid]\nalfa = [0.1]\n", "unknown field `alfa`"),
+    ];
+    for (i, (extra, keyword)) in cases.iter().enumerate() {
+        let file = dir.join(format!("sweep{i}.toml"));
+        std::fs::write(
+            &file,
+            format!(
+                "store = {:?}\nseeds = 2\nagents = [\"qlearning-boltzmann\"]\n[protocol]\nblocks = 2\n[[noise]]\nlayouts = [\"v2\"]\ndynamics = [\"random\"]\nsigmas = [0.5]\n{extra}",
+                store.to_str().unwrap()
+            ),
+        )
+        .unwrap();
+        let file = file.to_str().unwrap();
+        assert_bad(&["plan", file], keyword);
+        assert_bad(&["run", file, "--workers", "1", "--no-report"], keyword);
+        assert!(!store.exists(), "{extra}: a store was written");
+    }
+}

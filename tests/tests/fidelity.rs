@@ -45,6 +45,7 @@ fn spec(agent: &str, train: WorldSpec, targets: Vec<WorldSpec>, fidelity: &str) 
         sweep_seed: 2025,
         seed: 3,
         fidelity: fidelity.parse().unwrap(),
+        hyper: None,
     }
 }
 

@@ -200,6 +200,7 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
             sweep_seed: args.sweep_seed,
             seed,
             fidelity,
+            hyper: None,
         })
         .collect();
     let start = std::time::Instant::now();

@@ -184,6 +184,7 @@ pub fn execute(args: &BenchTrainArgs) -> Result<()> {
                             sweep_seed: 1,
                             seed,
                             fidelity: Fidelity::EXACT,
+                            hyper: None,
                         })
                         .collect()
                 };
