@@ -75,6 +75,12 @@ pub fn write_for_store(
     write_report(&sweep, &analyses, &claims, &report_info, &out)
 }
 
+/// Why a sweep with hyper-parameter sets has no report yet. Its runs of one agent type
+/// differ only in their hyper-parameters, which the analysis (cells keyed by world, agent
+/// type and variant set) does not tell apart: it would pool the sets' runs into one cell, a
+/// wrong result, so it is refused instead.
+pub const NO_HYPER_REPORT: &str = "no report: the sweep runs hyper-parameter sets, which the report does not read yet (cells per set, the robustness map); its results are in the store (indoor status, indoor digest)";
+
 /// A store's sweep analysed: what the report shows, before any of it is written.
 pub struct Analysed {
     pub sweep: Sweep,
@@ -106,6 +112,9 @@ pub fn analyse_store(
             sweep.fingerprint(),
             info.fingerprint
         );
+    }
+    if !sweep.hyper_sets.is_empty() {
+        bail!("{}: {NO_HYPER_REPORT}", store_path.display());
     }
     if let Some(claims) = claims {
         sweep.claims = claims;

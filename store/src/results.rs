@@ -233,7 +233,7 @@ impl Store {
             .at(path)?;
         let limits = self.limits()?;
         let mut curves_stmt = self.conn.prepare(CURVES_SQL).at(path)?;
-        let mut curves = CurveReader::new(&mut curves_stmt, [], path, version, limits)?;
+        let mut curves = CurveReader::new(&mut curves_stmt, [], path, version, limits.clone())?;
         let mut fidelity = FidelityOfRuns::new(&self.conn, path, version);
         let mut rows = runs.query([]).at(path)?;
         let mut inflater = blob::Inflater::new();
@@ -265,11 +265,13 @@ impl Store {
                 blob::f32s(&bytes).map_err(|e| place.corrupt(path, format!("{column}: {e}")))
             };
             let targets = curves.of(&job_id, run_index)?;
+            // The run's training length: its curves' (checked to be one of the sweep's).
+            let blocks = targets.first().map_or(limits.blocks, |t| t.scores.len());
             let train_returns = column::<Option<Vec<u8>>>(r, 11, &place, path)?
-                .map(|b| f32s_of("train_returns", b, limits.episodes))
+                .map(|b| f32s_of("train_returns", b, blocks * limits.per_block))
                 .transpose()?;
             let train_block_means = match column::<Option<Vec<u8>>>(r, 10, &place, path)? {
-                Some(blob) => f32s_of("train_block_means", blob, limits.blocks)?,
+                Some(blob) => f32s_of("train_block_means", blob, blocks)?,
                 None => {
                     let returns = train_returns.as_deref().unwrap_or_default();
                     let blocks = targets.first().map_or(0, |t| t.scores.len());
@@ -1051,7 +1053,7 @@ impl Verified<'_> {
             params.clone(),
             path,
             store.version,
-            limits,
+            limits.clone(),
         )?;
         let mut fidelity = FidelityOfRuns::new(&store.conn, path, store.version);
         let mut rows = runs.query(params).at(path)?;

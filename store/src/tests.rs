@@ -2252,3 +2252,62 @@ fn merge_errors_name_the_shard_table_and_job_and_mixed_builds_are_named() {
         Store::open_read_only(&out).unwrap().digest().unwrap()
     );
 }
+
+/// Issue 23: a sweep with hyper-parameter sets of two training lengths is stored, verified,
+/// read and digested; each run's set comes back from its job's spec; a sweep without sets
+/// keeps the spec layout (and so the store) it had before sets existed.
+#[test]
+fn a_sweep_of_hyper_parameter_sets_of_two_lengths_round_trips() {
+    let dir = TempDir::new("hyper-sets");
+    let path = dir.join("sets.sqlite");
+    let sets =
+        ["hyper_set=[{name = \"short\"}, {name = \"long-hot\", blocks = 9, temperature = 5}]"];
+    let s = sweep(&sets);
+    assert_eq!(s.hyper_sets.len(), 2);
+    let planned = s.plan().jobs;
+    {
+        let (mut store, _) = Store::create_or_open(&path, &init(&s, &sets)).unwrap();
+        store.insert_jobs(&planned).unwrap();
+        for job in &planned {
+            assert!(lease_and_complete(&mut store, job, "w"));
+        }
+    }
+    let store = Store::open_read_only(&path).unwrap();
+    assert!(store.verify_results().unwrap().damaged.is_empty());
+    assert_eq!(store.check_values().unwrap() as usize, s.plan().runs());
+    assert_eq!(store.digest().unwrap().len(), 64);
+    let mut lengths = std::collections::BTreeSet::new();
+    for run in store.load_results().unwrap() {
+        let blocks = run.targets[0].scores.len();
+        assert_eq!(run.train_block_means.len(), blocks);
+        lengths.insert(blocks);
+    }
+    assert_eq!(lengths.into_iter().collect::<Vec<_>>(), [6, 9]);
+    let mut names = std::collections::BTreeMap::new();
+    for job in &planned {
+        let stored = store.job(&job.id).unwrap().unwrap();
+        assert_eq!(&stored, job);
+        for r in &stored.runs {
+            *names
+                .entry((r.hyper.clone().unwrap(), r.agent.name(), r.protocol.blocks))
+                .or_insert(0) += 1;
+        }
+    }
+    // The ε-greedy agent is trained alike under both sets but for the length: no set shares.
+    let keys: Vec<_> = names.keys().cloned().collect();
+    assert_eq!(
+        keys,
+        [
+            ("long-hot".to_string(), "qlearning-boltzmann", 9),
+            ("long-hot".to_string(), "sarsa-egreedy", 9),
+            ("short".to_string(), "qlearning-boltzmann", 6),
+            ("short".to_string(), "sarsa-egreedy", 6),
+        ]
+    );
+    // Without sets, the spec blob of an exact job is the layout of stores before sets.
+    let plain = &jobs()[0];
+    assert!(plain.runs.iter().all(|r| r.hyper.is_none()));
+    assert_ne!(encode_job(plain)[0], 0xFE);
+    assert_ne!(encode_job(plain)[0], 0xFF);
+    assert_eq!(encode_job(&planned[0])[0], 0xFE);
+}

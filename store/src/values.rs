@@ -28,11 +28,15 @@ use super::*;
 const MAX_VALUES: usize = 16 << 20;
 
 /// What the sweep row implies of every stored run (its flat config's protocol and seeds).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub(crate) struct Limits {
-    /// Blocks of every curve.
+    /// Blocks of the longest curve: `protocol.blocks`, or the most of a hyper-parameter set.
     pub blocks: usize,
-    /// Training episodes of a run (blocks × episodes per block).
+    /// Every training length a run may have: `protocol.blocks`, and each hyper-parameter
+    /// set's `blocks` when the sweep has sets.
+    pub lengths: Vec<usize>,
+    pub per_block: usize,
+    /// Training episodes of the longest run (blocks × episodes per block).
     pub episodes: usize,
     pub test_episodes: usize,
     /// The step cap of every episode.
@@ -74,7 +78,15 @@ impl Limits {
             Ok(v as usize)
         };
         let most = MAX_VALUES as u64;
-        let blocks = size("protocol.blocks", most)?;
+        let mut lengths = vec![size("protocol.blocks", most)?];
+        for key in info.flat.keys() {
+            if key.starts_with("hyper_sets[") && key.ends_with("].blocks") {
+                lengths.push(size(key, most)?);
+            }
+        }
+        lengths.sort_unstable();
+        lengths.dedup();
+        let blocks = *lengths.last().expect("protocol.blocks");
         let per_block = size("protocol.train_episodes_per_block", most)?;
         let episodes = blocks
             .checked_mul(per_block)
@@ -89,6 +101,8 @@ impl Limits {
             })?;
         Ok(Limits {
             blocks,
+            lengths,
+            per_block,
             episodes,
             test_episodes: size("protocol.test_episodes", most)?,
             max_steps: size("protocol.max_steps", u64::from(u32::MAX))?,
@@ -127,12 +141,13 @@ pub(crate) fn check_blocks(
     blocks: i64,
     limits: &Limits,
 ) -> Result<()> {
-    if blocks != limits.blocks as i64 {
+    if !limits.lengths.iter().any(|&l| l as i64 == blocks) {
+        let lengths: Vec<String> = limits.lengths.iter().map(usize::to_string).collect();
         return Err(at.corrupt(
             path,
             format!(
                 "a curve of {blocks} blocks, where the sweep has {}",
-                limits.blocks
+                lengths.join(" or ")
             ),
         ));
     }
@@ -434,7 +449,7 @@ fn check_run(
         check_seed(at, path, seed, limits)?;
     }
     let p = spec.protocol;
-    if p.blocks != limits.blocks || p.blocks * p.train_episodes_per_block != limits.episodes {
+    if !limits.lengths.contains(&p.blocks) || p.train_episodes_per_block != limits.per_block {
         return Err(at.corrupt(
             path,
             format!(
@@ -462,7 +477,7 @@ fn check_run(
                 path,
                 "train_returns",
                 v,
-                limits.episodes * 4,
+                p.blocks * p.train_episodes_per_block * 4,
                 version,
                 inflater,
             )?;

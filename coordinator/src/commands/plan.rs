@@ -79,6 +79,35 @@ pub fn execute(args: &PlanArgs) -> Result<()> {
         names.join(" | "),
         acting
     );
+    if !sweep.hyper_sets.is_empty() {
+        let settings = sweep.agent_settings();
+        let per_agent: Vec<String> = sweep
+            .agents
+            .iter()
+            .enumerate()
+            .map(|(i, a)| {
+                let n = settings.iter().filter(|s| s.agent == i).count();
+                format!("{} {n}", a.name())
+            })
+            .collect();
+        say!(
+            "hyper      {} sets; distinct settings per agent type: {} (docs/sweeps.md)",
+            sweep.hyper_sets.len(),
+            per_agent.join(", ")
+        );
+        // The first sets in full; a grid's names say the rest.
+        const SHOWN: usize = 8;
+        for set in sweep.hyper_sets.iter().take(SHOWN) {
+            let values: Vec<String> = indoor_core::plan::HyperKey::ALL
+                .into_iter()
+                .map(|k| format!("{}={}", k.name(), set.value(k)))
+                .collect();
+            say!("  {}: {}", set.name, values.join(" "));
+        }
+        if sweep.hyper_sets.len() > SHOWN {
+            say!("  ... and {} more sets", sweep.hyper_sets.len() - SHOWN);
+        }
+    }
     say!(
         "runs       {} trainings x {} seeds = {} runs",
         trainings.len(),
@@ -94,7 +123,7 @@ pub fn execute(args: &PlanArgs) -> Result<()> {
     let per_seed = if args.no_estimate {
         None
     } else {
-        let (per_seed, sampled) = estimate_per_seed(sweep, &plan)?;
+        let (per_seed, sampled) = estimate_per_seed(&plan)?;
         let seconds: f64 = plan.jobs.iter().map(|j| job_seconds(&per_seed, j)).sum();
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         say!(

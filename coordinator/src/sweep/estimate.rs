@@ -6,18 +6,9 @@ use std::time::Instant;
 use anyhow::Result;
 
 use indoor_core::agents::{AgentSpec, Algorithm, DqnParams};
-use indoor_core::plan::{Job, Plan, Sweep};
+use indoor_core::plan::{Job, Plan};
 use indoor_core::run::{Protocol, RunSpec};
 use indoor_runner::run_job;
-
-/// Times, per layout, the first job's first seeds at two short protocols, fits
-/// time = setup + blocks × per-block cost, and scales that to every job of the layout.
-/// Returns (seconds on one core, runs timed).
-pub fn estimate_seconds(sweep: &Sweep, plan: &Plan) -> Result<(f64, usize)> {
-    let (per_seed, timed) = estimate_per_seed(sweep, plan)?;
-    let total = plan.jobs.iter().map(|j| job_seconds(&per_seed, j)).sum();
-    Ok((total, timed))
-}
 
 /// Seconds one job takes on one core, from the per-layout seconds a seed of
 /// [`estimate_per_seed`].
@@ -30,16 +21,11 @@ pub fn job_seconds(per_seed: &BTreeMap<String, f64>, job: &Job) -> f64 {
         * seeds as f64
 }
 
-/// Times, per layout, the first job's first seeds (as [`estimate_seconds`]); returns the
-/// seconds a seed of each layout takes on one core, and the runs timed.
-pub fn estimate_per_seed(sweep: &Sweep, plan: &Plan) -> Result<(BTreeMap<String, f64>, usize)> {
+/// Times, per layout, the first job's first seeds at two short protocols, fits (per training
+/// length) time as setup plus blocks × per-block cost, and returns the seconds a seed of each
+/// layout takes on one core (to scale to every job of the layout), and the runs timed.
+pub fn estimate_per_seed(plan: &Plan) -> Result<(BTreeMap<String, f64>, usize)> {
     const SEEDS: u64 = 2;
-    // Later blocks cost more (agents that survive longer play longer episodes): fit over a
-    // span that reaches past the first blocks.
-    let (short, long) = (
-        2usize.min(sweep.protocol.blocks),
-        12usize.min(sweep.protocol.blocks.max(3)),
-    );
     let mut layouts: Vec<&str> = Vec::new();
     for job in &plan.jobs {
         let l = job.runs[0].train.layout_name();
@@ -70,24 +56,34 @@ pub fn estimate_per_seed(sweep: &Sweep, plan: &Plan) -> Result<(BTreeMap<String,
             Ok(start.elapsed().as_secs_f64())
         };
         let mut seconds = 0.0;
-        if !tabular.is_empty() {
+        // Per training length (hyper-parameter sets may change it), fitted on its own runs.
+        let mut lengths: Vec<usize> = tabular.iter().map(|r| r.protocol.blocks).collect();
+        lengths.sort_unstable();
+        lengths.dedup();
+        for blocks in lengths {
+            let runs: Vec<&RunSpec> = tabular
+                .iter()
+                .filter(|r| r.protocol.blocks == blocks)
+                .collect();
+            // Later blocks cost more (agents that survive longer play longer episodes): fit
+            // over a span that reaches past the first blocks.
+            let (short, long) = (2usize.min(blocks), 12usize.min(blocks.max(3)));
             let with_blocks = |blocks: usize| -> Vec<RunSpec> {
-                tabular
-                    .iter()
+                runs.iter()
                     .map(|r| RunSpec {
                         protocol: Protocol {
                             blocks,
                             ..r.protocol
                         },
-                        ..r.clone()
+                        ..(*r).clone()
                     })
                     .collect()
             };
             let (t_short, t_long) = (time(&with_blocks(short))?, time(&with_blocks(long))?);
             let per_block = ((t_long - t_short) / (long - short) as f64).max(0.0);
             let setup = (t_short - per_block * short as f64).max(0.0);
-            seconds += setup + per_block * sweep.protocol.blocks as f64;
-            timed += 2 * tabular.len();
+            seconds += setup + per_block * blocks as f64;
+            timed += 2 * runs.len();
         }
         if !dqn.is_empty() {
             seconds += dqn_seconds(&dqn, &time)?;
