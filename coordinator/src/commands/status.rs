@@ -105,6 +105,30 @@ pub fn execute(args: &StatusArgs) -> Result<()> {
             sets.join(" | ")
         }
     );
+    // The hyper-parameter sets, in the file's order (the flat keys sort `[10]` before `[2]`).
+    let mut hyper: Vec<(usize, &str)> = info
+        .flat
+        .iter()
+        .filter_map(|(k, v)| {
+            let index = k.strip_prefix("hyper_sets[")?.strip_suffix("].name")?;
+            Some((index.parse().ok()?, v.trim_matches('"')))
+        })
+        .collect();
+    hyper.sort_unstable();
+    if !hyper.is_empty() {
+        const SHOWN: usize = 6;
+        let names: Vec<&str> = hyper.iter().take(SHOWN).map(|(_, n)| *n).collect();
+        say!(
+            "hyper    {} sets: {}{}",
+            hyper.len(),
+            names.join(" | "),
+            if hyper.len() > SHOWN {
+                format!(" | ... {} more", hyper.len() - SHOWN)
+            } else {
+                String::new()
+            }
+        );
+    }
     if let Some(shard) = store.shard_info()? {
         say!(
             "shard    {} ({} of the sweep's {} jobs)",
