@@ -135,6 +135,7 @@ pub fn bench(
             seed: 0,
             fidelity: indoor_core::fidelity::Fidelity::EXACT,
             engine: Default::default(),
+            hyper: None,
         };
         let mut worlds = Worlds::new();
         worlds.prepare(&spec)?;

@@ -45,6 +45,7 @@ fn runs(seeds: std::ops::Range<u64>, params: DqnParams, protocol: Protocol) -> V
             seed: k,
             fidelity: indoor_core::fidelity::Fidelity::EXACT,
             engine: Default::default(),
+            hyper: None,
         })
         .collect()
 }

@@ -73,6 +73,7 @@ fn dqn_learns_v3_far_above_random() {
         seed: 0,
         fidelity: indoor_core::fidelity::Fidelity::EXACT,
         engine: Default::default(),
+        hyper: None,
     };
     let clock = std::time::Instant::now();
     let r = indoor_dqn::run_dqn_job(&[spec], &|| false)

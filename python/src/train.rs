@@ -148,6 +148,7 @@ pub fn train<'py>(
             seed,
             fidelity,
             engine: Default::default(),
+            hyper: None,
         })
         .collect();
 

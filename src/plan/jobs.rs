@@ -58,11 +58,12 @@ impl Sweep {
                             train: t.world.clone(),
                             targets: t.targets.clone(),
                             agent: t.agent,
-                            protocol: self.protocol,
+                            protocol: t.protocol,
                             sweep_seed: self.sweep_seed,
                             seed,
                             fidelity: t.fidelity,
                             engine: self.engine,
+                            hyper: t.hyper.clone(),
                         });
                     }
                 }

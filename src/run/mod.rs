@@ -101,6 +101,11 @@ pub struct RunSpec {
     /// The engine asked for (see [`Engine::of`] for the one that runs it).
     #[serde(default)]
     pub engine: Engine,
+    /// The hyper-parameter set the run is stored under, when its sweep names sets. Not part
+    /// of [`RunSpec::identity`]: the values it sets are (in `agent` and `protocol`), so two
+    /// sets that train an agent alike share its runs.
+    #[serde(default)]
+    pub hyper: Option<String>,
 }
 
 impl RunSpec {
@@ -274,6 +279,7 @@ pub(crate) mod tests {
             seed,
             fidelity: Fidelity::EXACT,
             engine: Engine::Sequential,
+            hyper: None,
         }
     }
 

@@ -228,6 +228,7 @@ fn specs(agent: &str, seeds: u64) -> Vec<RunSpec> {
                 seed: k,
                 fidelity: Fidelity::EXACT,
                 engine: Default::default(),
+                hyper: None,
             });
         }
     }
@@ -314,6 +315,7 @@ fn learning_beats_the_random_policy_on_pacman_v3() {
                 seed: k,
                 fidelity: Fidelity::EXACT,
                 engine: Default::default(),
+                hyper: None,
             })
             .collect();
         let mut worlds = Worlds::new();

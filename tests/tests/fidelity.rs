@@ -46,6 +46,7 @@ fn spec(agent: &str, train: WorldSpec, targets: Vec<WorldSpec>, fidelity: &str) 
         seed: 3,
         fidelity: fidelity.parse().unwrap(),
         engine: Default::default(),
+        hyper: None,
     }
 }
 

@@ -201,6 +201,7 @@ pub fn execute(args: &TrainArgs) -> Result<()> {
             seed,
             fidelity,
             engine: Default::default(),
+            hyper: None,
         })
         .collect();
     let start = std::time::Instant::now();

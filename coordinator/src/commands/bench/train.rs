@@ -248,6 +248,7 @@ pub fn execute(args: &BenchTrainArgs) -> Result<()> {
                             seed,
                             fidelity: Fidelity::EXACT,
                             engine: Default::default(),
+                            hyper: None,
                         })
                         .collect()
                 };
