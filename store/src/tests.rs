@@ -1677,7 +1677,7 @@ fn job_specs_keep_the_layout_older_stores_wrote() {
     lanes.id = indoor_core::plan::job_id(&lanes.runs);
     assert_ne!(lanes.id, varied.id);
     let bytes = encode_job(&lanes);
-    assert_eq!(bytes[0], SPEC_WITH_ENGINE);
+    assert_eq!(bytes[0], SPEC_WHOLE_JOB);
     assert_eq!(decode_job(&bytes).unwrap(), lanes);
 }
 

@@ -420,7 +420,7 @@ fn analysing_group_by_group_with_r_star_first_is_analysing_all_at_once() {
             &two,
             fidelity,
             Options::default(),
-            || Ok::<_, indoor_core::games::GameError>(&optimal),
+            || Ok::<_, indoor_core::analysis::AnalysisError>(&optimal),
             &members,
             |g| {
                 asked.push(g);
@@ -434,7 +434,7 @@ fn analysing_group_by_group_with_r_star_first_is_analysing_all_at_once() {
                     })
                     .cloned()
                     .collect();
-                Ok::<_, indoor_core::games::GameError>(std::borrow::Cow::Owned(mine))
+                Ok::<_, indoor_core::analysis::AnalysisError>(std::borrow::Cow::Owned(mine))
             },
         )
         .unwrap();

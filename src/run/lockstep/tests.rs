@@ -38,6 +38,7 @@ fn runs(
             seed,
             fidelity,
             engine: Engine::Lockstep,
+            hyper: None,
         })
         .collect()
 }
