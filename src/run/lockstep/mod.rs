@@ -1,5 +1,5 @@
 //! The lockstep engine for tabular runs: a job's runs in SIMD-friendly lanes, one step of
-//! every lane per iteration (issue 24).
+//! every lane per iteration.
 //!
 //! Today's engine ([`super::run`]) runs one seed at a time: a chain of dependent loads and
 //! unpredictable branches. Our work is hundreds of independent runs on the same MDPs, so
