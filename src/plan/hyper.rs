@@ -138,6 +138,20 @@ pub struct HyperError {
 }
 
 impl HyperSet {
+    /// The values of `[hyper]` and `protocol.blocks`: what a set does not write.
+    pub fn defaults(base: &HyperFile, blocks: usize) -> HyperSet {
+        HyperSet {
+            name: String::new(),
+            alpha: base.alpha,
+            gamma: base.gamma,
+            temperature: base.temperature,
+            epsilon_first: base.epsilon_first,
+            epsilon_later: base.epsilon_later,
+            blocks,
+            written: Vec::new(),
+        }
+    }
+
     /// The value of `key` in this set.
     pub fn value(&self, key: HyperKey) -> f64 {
         match key {
@@ -200,16 +214,7 @@ pub fn resolve_hyper_sets(
     sets: &[HyperSetFile],
     grid: Option<&HyperGridFile>,
 ) -> Result<Vec<HyperSet>, HyperError> {
-    let defaults = HyperSet {
-        name: String::new(),
-        alpha: base.alpha,
-        gamma: base.gamma,
-        temperature: base.temperature,
-        epsilon_first: base.epsilon_first,
-        epsilon_later: base.epsilon_later,
-        blocks,
-        written: Vec::new(),
-    };
+    let defaults = HyperSet::defaults(base, blocks);
     match (sets.is_empty(), grid) {
         (false, Some(_)) => Err(HyperError {
             key: "hyper_grid".into(),

@@ -7,11 +7,10 @@ use std::sync::Arc;
 
 use super::comparison::comparison;
 use super::{
-    Claim, Comparison, ComparisonKind, HyperFile, HyperKey, MAX_RUNS, PlanError, Sweep, SweepFile,
-    TrainingIndex, resolve_hyper_sets,
+    Claim, Comparison, ComparisonKind, HyperFile, HyperKey, HyperSet, MAX_RUNS, PlanError, Sweep,
+    SweepFile, TrainingIndex, resolve_hyper_sets,
 };
 use crate::agents::AgentSpec;
-use crate::explore::{Boltzmann, EpsilonGreedy, Exploration};
 use crate::fidelity::Fidelity;
 use crate::layout::Layout;
 use crate::run::Protocol;
@@ -133,22 +132,12 @@ fn agents(f: &SweepFile) -> Result<Vec<AgentSpec>, (String, String)> {
         let mut a: AgentSpec = name
             .parse()
             .map_err(|e: crate::agents::UnknownAgent| ("agents".to_string(), e.to_string()))?;
-        if let crate::agents::Algorithm::Dqn(_) = a.algorithm {
+        a = if let crate::agents::Algorithm::Dqn(_) = a.algorithm {
             // The DQN agent's own values count; alpha, gamma and ε only mirror them.
-            a = AgentSpec::dqn(f.dqn);
+            AgentSpec::dqn(f.dqn)
         } else {
-            a.alpha = h.alpha;
-            a.gamma = h.gamma;
-            a.exploration = match a.exploration {
-                Exploration::Boltzmann(_) => Exploration::Boltzmann(Boltzmann {
-                    temperature: h.temperature,
-                }),
-                Exploration::EpsilonGreedy(_) => Exploration::EpsilonGreedy(EpsilonGreedy {
-                    first_episode: h.epsilon_first,
-                    later: h.epsilon_later,
-                }),
-            };
-        }
+            HyperSet::defaults(h, f.protocol.blocks).agent(&a)
+        };
         if agents.contains(&a) {
             return Err(("agents".into(), format!("{name} is listed twice")));
         }

@@ -258,6 +258,11 @@ fn bench_train_json_has_one_row_per_agent_layout_and_sigma() {
             "ratio",
             "all_cores_ns_per_step",
             "build_ms_per_seed",
+            "lockstep_ns_per_step",
+            "lockstep_scalar_ns_per_step",
+            "lockstep_seeds",
+            "lockstep_speedup",
+            "load",
         ];
         expected.sort();
         let mut keys = keys;
@@ -268,11 +273,18 @@ fn bench_train_json_has_one_row_per_agent_layout_and_sigma() {
             "ns_per_step",
             "reference_ns_per_step",
             "all_cores_ns_per_step",
+            "lockstep_ns_per_step",
+            "lockstep_scalar_ns_per_step",
         ] {
             assert!(figure(k).is_finite() && figure(k) > 0.0, "{k} in {row}");
         }
         let ratio = figure("ns_per_step") / figure("reference_ns_per_step");
         assert!((figure("ratio") - ratio).abs() <= 1e-9 * ratio, "{row}");
+        let speedup = figure("ns_per_step") / figure("lockstep_ns_per_step");
+        assert!(
+            (figure("lockstep_speedup") - speedup).abs() <= 1e-9 * speedup,
+            "{row}"
+        );
         assert!(figure("build_ms_per_seed") >= 0.0, "{row}");
         let sigma = figure("sigma");
         assert!(sigma == 0.0 || sigma == 0.5, "{row}");
@@ -313,16 +325,25 @@ fn bench_train_table_has_the_reference_and_ratio_columns() {
         })
         .collect();
     assert_eq!(rows.len(), 24, "{out}");
-    // agent, layout, sigma, "x M" (steps a second), ns/step, reference, ratio, then all cores'
-    // "x M" and ns/step, and the build time: 12 words.
+    // agent, layout, sigma, "x M" (steps a second), ns/step, reference, ratio, the lockstep
+    // lanes' and scalar reference's ns/step and the speedup, then all cores' "x M" and
+    // ns/step, the build time and the load: 16 words.
     for row in rows {
         let words: Vec<&str> = row.split_whitespace().collect();
-        assert_eq!(words.len(), 12, "{row}");
+        assert_eq!(words.len(), 16, "{row}");
         let ratio: f64 = words[7].parse().expect("a ratio");
-        let (engine, reference): (f64, f64) =
-            (words[5].parse().unwrap(), words[6].parse().unwrap());
+        let (engine, reference, lanes): (f64, f64, f64) = (
+            words[5].parse().unwrap(),
+            words[6].parse().unwrap(),
+            words[8].parse().unwrap(),
+        );
         assert!(
             (ratio - engine / reference).abs() < 0.02 + 0.01 * ratio,
+            "{row}"
+        );
+        let speedup: f64 = words[10].parse().expect("a speedup");
+        assert!(
+            (speedup - engine / lanes).abs() < 0.02 + 0.01 * speedup,
             "{row}"
         );
     }
