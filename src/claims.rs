@@ -19,11 +19,16 @@
 //! Verdicts are the report's (Student t-test at the final block, Holm-adjusted within the
 //! variant set, level 0.05). Cells with no data (a partial sweep) are left out; a claim with
 //! no covered cell that has data is **no data**. D_LG is the paper's state coverage count.
+//!
+//! A sweep with hyper-parameter sets is checked under each set, as a sweep of its own: the
+//! claims table shows its reference set, and per variant set whether a claim is **robust**
+//! (holds under every set), **fragile** (under some; the keys whose change alone flips it are
+//! named) or **absent** (under none).
 
 use serde::{Deserialize, Serialize};
 
 use crate::analysis::{Analysis, Cell};
-use crate::plan::{CellFilter, Claim, Statement, Sweep};
+use crate::plan::{CellFilter, Claim, HyperKey, HyperSet, Statement, Sweep};
 use crate::stats::{self, Verdict, mean_or_nan as mean};
 
 /// How a claim fares in one variant set.
@@ -242,22 +247,183 @@ fn format_p(p: f64) -> String {
 #[derive(Debug, Clone, Serialize)]
 pub struct ClaimRow {
     pub claim: Claim,
-    /// One check per analysed variant set, in the sweep's order.
+    /// One check per analysed variant set, in the sweep's order (of a sweep with
+    /// hyper-parameter sets: under its reference set, [`Sweep::reference_hyper_set`]).
     pub checks: Vec<ClaimCheck>,
     /// When the claim does not hold in the exact model: the single-variant sets under which
     /// it holds (empty: none does, or the sweep ran no single-variant set).
     pub made_to_hold_by: Vec<String>,
     /// The same for sets under which it holds at least partly where exact fails.
     pub made_partly_by: Vec<String>,
+    /// Of a sweep with hyper-parameter sets, per variant set: how the claim fares across the
+    /// sets (empty without sets).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub robustness: Vec<Robustness>,
 }
 
-/// Checks every claim of `sweep` against the analyses of its variant sets (one per set).
+/// A claim across the hyper-parameter sets of one variant set.
+#[derive(Debug, Clone, Serialize)]
+pub struct Robustness {
+    /// The variant set.
+    pub fidelity: String,
+    /// The claim's status under each hyper-parameter set, in the sweep's order of sets.
+    pub statuses: Vec<Status>,
+    /// The sets where the claim has data, and of those the sets where it holds.
+    pub sets_with_data: usize,
+    pub holds_in: usize,
+    pub verdict: RobustnessVerdict,
+    /// Per key the sets vary, the pairs of sets with data that differ in that key alone, and
+    /// how many of them the claim holds in one of and not the other: a key that flips a
+    /// claim is named by these (keys that flip none are left out).
+    pub flips: Vec<KeyFlips>,
+}
+
+/// Whether a claim's verdict is a property of the worlds or of one choice of
+/// hyper-parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RobustnessVerdict {
+    /// It holds under every set with data.
+    Robust,
+    /// It holds under some sets and not under others.
+    Fragile,
+    /// It holds under no set.
+    Absent,
+    /// No set has data.
+    NoData,
+}
+
+impl RobustnessVerdict {
+    pub fn name(self) -> &'static str {
+        match self {
+            RobustnessVerdict::Robust => "robust",
+            RobustnessVerdict::Fragile => "fragile",
+            RobustnessVerdict::Absent => "absent",
+            RobustnessVerdict::NoData => "no data",
+        }
+    }
+}
+
+/// Pairs of sets that differ in one key alone, and of those the ones that flip a claim.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct KeyFlips {
+    /// The key as a set names it (`alpha`, `blocks`).
+    pub key: String,
+    pub flips: usize,
+    pub pairs: usize,
+}
+
+impl Robustness {
+    /// The claim's statuses under `sets` (the sweep's hyper-parameter sets, in order).
+    fn of(fidelity: String, statuses: Vec<Status>, sets: &[HyperSet]) -> Robustness {
+        let with_data = |i: usize| statuses[i] != Status::NoData;
+        let holds = |i: usize| statuses[i] == Status::Holds;
+        let sets_with_data = (0..statuses.len()).filter(|&i| with_data(i)).count();
+        let holds_in = (0..statuses.len()).filter(|&i| holds(i)).count();
+        let verdict = if sets_with_data == 0 {
+            RobustnessVerdict::NoData
+        } else if holds_in == sets_with_data {
+            RobustnessVerdict::Robust
+        } else if holds_in == 0 {
+            RobustnessVerdict::Absent
+        } else {
+            RobustnessVerdict::Fragile
+        };
+        let mut flips: Vec<KeyFlips> = Vec::new();
+        for key in HyperKey::ALL {
+            let (mut pairs, mut flipped) = (0, 0);
+            for i in 0..sets.len() {
+                for j in i + 1..sets.len() {
+                    let differ: Vec<HyperKey> = HyperKey::ALL
+                        .into_iter()
+                        .filter(|&k| sets[i].value(k) != sets[j].value(k))
+                        .collect();
+                    if differ != [key] || !with_data(i) || !with_data(j) {
+                        continue;
+                    }
+                    pairs += 1;
+                    if holds(i) != holds(j) {
+                        flipped += 1;
+                    }
+                }
+            }
+            if flipped > 0 {
+                flips.push(KeyFlips {
+                    key: key.name().to_string(),
+                    flips: flipped,
+                    pairs,
+                });
+            }
+        }
+        // The key that flips the claim most often (in share of its pairs) first.
+        flips.sort_by(|a, b| {
+            let share = |f: &KeyFlips| f.flips as f64 / f.pairs as f64;
+            share(b).total_cmp(&share(a))
+        });
+        Robustness {
+            fidelity,
+            statuses,
+            sets_with_data,
+            holds_in,
+            verdict,
+            flips,
+        }
+    }
+
+    /// The verdict in words: `fragile: holds in 47 of 180 sets; flipped by blocks (38 of 90
+    /// pairs of sets that differ in it alone), alpha (12 of 144)`.
+    pub fn summary(&self) -> String {
+        let (k, n) = (self.holds_in, self.sets_with_data);
+        match self.verdict {
+            RobustnessVerdict::NoData => "no data: no hyper-parameter set has results".into(),
+            RobustnessVerdict::Robust => format!("robust: holds in all {n} sets"),
+            RobustnessVerdict::Absent => format!("absent: holds in none of {n} sets"),
+            RobustnessVerdict::Fragile if self.flips.is_empty() => format!(
+                "fragile: holds in {k} of {n} sets; no change of one key alone flips it (the sets that differ in it differ in several keys)"
+            ),
+            RobustnessVerdict::Fragile => {
+                let keys: Vec<String> = self
+                    .flips
+                    .iter()
+                    .enumerate()
+                    .map(|(i, f)| {
+                        if i == 0 {
+                            format!(
+                                "{} ({} of {} pairs of sets that differ in it alone)",
+                                f.key, f.flips, f.pairs
+                            )
+                        } else {
+                            format!("{} ({} of {})", f.key, f.flips, f.pairs)
+                        }
+                    })
+                    .collect();
+                format!(
+                    "fragile: holds in {k} of {n} sets; flipped by {}",
+                    keys.join(", ")
+                )
+            }
+        }
+    }
+}
+
+/// Checks every claim of `sweep` against its analyses ([`crate::analysis::analyse_all`]: one
+/// per variant set, and within each one per hyper-parameter set when the sweep names sets).
 pub fn check_all(sweep: &Sweep, analyses: &[Analysis]) -> Vec<ClaimRow> {
+    let reference = sweep
+        .reference_hyper_set()
+        .map(|i| sweep.hyper_sets[i].name.as_str());
+    let reference_analyses: Vec<&Analysis> = analyses
+        .iter()
+        .filter(|a| a.hyper.as_deref() == reference)
+        .collect();
     sweep
         .claims
         .iter()
         .map(|claim| {
-            let checks: Vec<ClaimCheck> = analyses.iter().map(|a| check(claim, sweep, a)).collect();
+            let checks: Vec<ClaimCheck> = reference_analyses
+                .iter()
+                .map(|a| check(claim, sweep, a))
+                .collect();
             let exact = checks
                 .iter()
                 .find(|c| c.fidelity == "exact")
@@ -278,12 +444,105 @@ pub fn check_all(sweep: &Sweep, analyses: &[Analysis]) -> Vec<ClaimRow> {
                     }
                 }
             }
+            let robustness = if sweep.hyper_sets.is_empty() {
+                Vec::new()
+            } else {
+                sweep
+                    .fidelities
+                    .iter()
+                    .map(|f| {
+                        let name = f.to_string();
+                        let statuses = sweep
+                            .hyper_sets
+                            .iter()
+                            .map(|set| {
+                                analyses
+                                    .iter()
+                                    .find(|a| {
+                                        a.fidelity == name
+                                            && a.hyper.as_deref() == Some(set.name.as_str())
+                                    })
+                                    .map_or(Status::NoData, |a| check(claim, sweep, a).status)
+                            })
+                            .collect();
+                        Robustness::of(name, statuses, &sweep.hyper_sets)
+                    })
+                    .collect()
+            };
             ClaimRow {
                 claim: claim.clone(),
                 checks,
                 made_to_hold_by,
                 made_partly_by,
+                robustness,
             }
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plan::{HyperFile, HyperGridFile, resolve_hyper_sets};
+
+    /// Four sets: α ∈ {0.05, 0.2} × blocks ∈ {10, 40}, the last key varying fastest.
+    fn grid() -> Vec<HyperSet> {
+        let grid = HyperGridFile {
+            alpha: Some(vec![0.05, 0.2]),
+            blocks: Some(vec![10, 40]),
+            ..Default::default()
+        };
+        resolve_hyper_sets(&HyperFile::default(), 10, &[], Some(&grid)).unwrap()
+    }
+
+    #[test]
+    fn a_claim_is_robust_fragile_or_absent_and_the_key_that_flips_it_is_named() {
+        use Status::*;
+        let sets = grid();
+        let names: Vec<&str> = sets.iter().map(|s| s.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "alpha=0.05,blocks=10",
+                "alpha=0.05,blocks=40",
+                "alpha=0.2,blocks=10",
+                "alpha=0.2,blocks=40"
+            ]
+        );
+        // Fails only at α 0.05 and 40 blocks: each key flips one of its two pairs.
+        let r = Robustness::of("exact".into(), vec![Holds, Fails, Holds, Holds], &sets);
+        assert_eq!((r.holds_in, r.sets_with_data), (3, 4));
+        assert_eq!(r.verdict, RobustnessVerdict::Fragile);
+        let flips: Vec<(&str, usize, usize)> = r
+            .flips
+            .iter()
+            .map(|f| (f.key.as_str(), f.flips, f.pairs))
+            .collect();
+        assert_eq!(flips, [("alpha", 1, 2), ("blocks", 1, 2)]);
+        // Holds only with the longer training: blocks flips both of its pairs, α none.
+        let r = Robustness::of("exact".into(), vec![Partly, Holds, Fails, Holds], &sets);
+        assert_eq!(r.verdict, RobustnessVerdict::Fragile);
+        assert_eq!(
+            r.flips,
+            [KeyFlips {
+                key: "blocks".into(),
+                flips: 2,
+                pairs: 2
+            }]
+        );
+        assert_eq!(
+            r.summary(),
+            "fragile: holds in 2 of 4 sets; flipped by blocks (2 of 2 pairs of sets that differ in it alone)"
+        );
+        // A set without data counts in no pair and in no share.
+        let r = Robustness::of("exact".into(), vec![Holds, NoData, Holds, Holds], &sets);
+        assert_eq!(r.verdict, RobustnessVerdict::Robust);
+        assert_eq!(r.summary(), "robust: holds in all 3 sets");
+        let r = Robustness::of("exact".into(), vec![Fails, Partly, Fails, NoData], &sets);
+        assert_eq!(r.verdict, RobustnessVerdict::Absent);
+        assert!(r.flips.is_empty());
+        assert_eq!(r.summary(), "absent: holds in none of 3 sets");
+        let r = Robustness::of("exact".into(), vec![NoData; 4], &sets);
+        assert_eq!(r.verdict, RobustnessVerdict::NoData);
+    }
 }

@@ -170,6 +170,11 @@ impl NativeStore {
 
     /// The report's claims.csv of this store, as text.
     fn claims_csv(&self, py: Python<'_>) -> PyResult<String> {
-        py.detach(|| guard(|| Ok(csv::claims(&self.analysed()?.claims))))
+        py.detach(|| {
+            guard(|| {
+                let analysed = self.analysed()?;
+                Ok(csv::claims(&analysed.sweep, &analysed.claims))
+            })
+        })
     }
 }

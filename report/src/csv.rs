@@ -1,10 +1,11 @@
-//! The report's tables as CSV (RFC 4180): summary.csv, curves.csv, exploration.csv.
+//! The report's tables as CSV (RFC 4180): summary.csv, curves.csv, exploration.csv,
+//! claims.csv and, for a sweep with hyper-parameter sets, robustness.csv.
 //! Numbers are written with Rust's shortest round-trip representation, so they are the
 //! values in report.json; a NaN or infinite value is an empty field.
 
 use indoor_core::analysis::{Analysis, Cell, Coverage};
 use indoor_core::claims::ClaimRow;
-use indoor_core::plan::Sweep;
+use indoor_core::plan::{HyperKey, Sweep};
 use indoor_core::stats::MannWhitneyMethod;
 
 use super::fmt::{mean, sem, verdict_code};
@@ -150,9 +151,13 @@ pub fn kind_name(c: &Cell) -> String {
         .unwrap_or_default()
 }
 
-pub fn summary(analyses: &[Analysis]) -> String {
-    let mut t = Table::new(SUMMARY_HEADER);
-    for (analysis, c) in cells(analyses) {
+/// One row per cell of every analysis given; with hyper-parameter sets, a last column
+/// `hyper` names the cell's set.
+pub fn summary<'a>(analyses: impl IntoIterator<Item = &'a Analysis>) -> String {
+    let analyses: Vec<&Analysis> = analyses.into_iter().collect();
+    let sets = has_sets(&analyses);
+    let mut t = Table::new(&header(SUMMARY_HEADER, sets));
+    for (analysis, c) in cells(&analyses) {
         let kind = kind_name(c);
         let game = c.game.to_string();
         let (l_mean, l_sem) = (mean(&c.l_final), sem(&c.l_final));
@@ -174,7 +179,7 @@ pub fn summary(analyses: &[Analysis]) -> String {
             Some(MannWhitneyMethod::Asymptotic) => "asymptotic",
             None => "",
         };
-        t.row(&[
+        let fields = vec![
             Field::Text(&c.comparison),
             Field::Text(&kind),
             Field::Text(&game),
@@ -237,7 +242,8 @@ pub fn summary(analyses: &[Analysis]) -> String {
             Field::Count(c.l_truncated),
             Field::Count(c.g_truncated),
             Field::Text(&analysis.fidelity),
-        ]);
+        ];
+        t.row(&with_set(fields, analysis, sets));
     }
     t.finish()
 }
@@ -257,14 +263,16 @@ pub const CURVES_HEADER: &[&str] = &[
 
 /// Long format: one row per (cell, role, block). `block` counts from 1; `episode` is the
 /// number of training episodes before that test, block × train_episodes_per_block.
-pub fn curves(sweep: &Sweep, analyses: &[Analysis]) -> String {
+pub fn curves<'a>(sweep: &Sweep, analyses: impl IntoIterator<Item = &'a Analysis>) -> String {
+    let analyses: Vec<&Analysis> = analyses.into_iter().collect();
+    let sets = has_sets(&analyses);
     let per_block = sweep.protocol.train_episodes_per_block as u64;
-    let mut t = Table::new(CURVES_HEADER);
-    for (analysis, c) in cells(analyses) {
+    let mut t = Table::new(&header(CURVES_HEADER, sets));
+    for (analysis, c) in cells(&analyses) {
         for (role, curve) in [("L", &c.l_curve), ("G", &c.g_curve)] {
             for (i, b) in curve.iter().enumerate() {
                 let block = i as u64 + 1;
-                t.row(&[
+                let fields = vec![
                     Field::Text(&c.comparison),
                     Field::Text(&c.agent),
                     Field::Text(role),
@@ -275,7 +283,8 @@ pub fn curves(sweep: &Sweep, analyses: &[Analysis]) -> String {
                     Field::Number(b.sem),
                     Field::Count(b.n as u64),
                     Field::Text(&analysis.fidelity),
-                ]);
+                ];
+                t.row(&with_set(fields, analysis, sets));
             }
         }
     }
@@ -295,13 +304,15 @@ pub const EXPLORATION_HEADER: &[&str] = &[
     "fidelity",
 ];
 
-pub fn exploration(analyses: &[Analysis]) -> String {
-    let mut t = Table::new(EXPLORATION_HEADER);
-    for (analysis, c) in cells(analyses) {
+pub fn exploration<'a>(analyses: impl IntoIterator<Item = &'a Analysis>) -> String {
+    let analyses: Vec<&Analysis> = analyses.into_iter().collect();
+    let sets = has_sets(&analyses);
+    let mut t = Table::new(&header(EXPLORATION_HEADER, sets));
+    for (analysis, c) in cells(&analyses) {
         let Some(e) = &c.exploration else { continue };
         for (measure, cov) in [("by_state", &e.by_state), ("by_action", &e.by_action)] {
             let cov: &Coverage = cov;
-            t.row(&[
+            let fields = vec![
                 Field::Text(&c.comparison),
                 Field::Text(&c.agent),
                 Field::Text(measure),
@@ -312,17 +323,39 @@ pub fn exploration(analyses: &[Analysis]) -> String {
                 Field::Number(cov.d_lg_sem),
                 Field::Count(c.n_paired as u64),
                 Field::Text(&analysis.fidelity),
-            ]);
+            ];
+            t.row(&with_set(fields, analysis, sets));
         }
     }
     t.finish()
 }
 
-/// Every cell of every variant set's analysis, with its analysis.
-fn cells(analyses: &[Analysis]) -> impl Iterator<Item = (&Analysis, &Cell)> {
+/// Every cell of every analysis, with its analysis.
+fn cells<'a>(analyses: &[&'a Analysis]) -> impl Iterator<Item = (&'a Analysis, &'a Cell)> {
     analyses
         .iter()
-        .flat_map(|a| a.cells.iter().map(move |c| (a, c)))
+        .flat_map(|&a| a.cells.iter().map(move |c| (a, c)))
+}
+
+/// Whether the analyses are of a sweep with hyper-parameter sets: its tables then end in a
+/// `hyper` column (a sweep without sets writes the tables it always wrote).
+fn has_sets(analyses: &[&Analysis]) -> bool {
+    analyses.iter().any(|a| a.hyper.is_some())
+}
+
+fn header<'h>(header: &[&'h str], sets: bool) -> Vec<&'h str> {
+    let mut out = header.to_vec();
+    if sets {
+        out.push("hyper");
+    }
+    out
+}
+
+fn with_set<'a>(mut fields: Vec<Field<'a>>, analysis: &'a Analysis, sets: bool) -> Vec<Field<'a>> {
+    if sets {
+        fields.push(Field::Text(analysis.hyper.as_deref().unwrap_or("")));
+    }
+    fields
 }
 
 pub const CLAIMS_HEADER: &[&str] = &[
@@ -337,13 +370,31 @@ pub const CLAIMS_HEADER: &[&str] = &[
     "made_to_hold_by",
 ];
 
-/// One row per (claim, variant set).
-pub fn claims(rows: &[ClaimRow]) -> String {
-    let mut t = Table::new(CLAIMS_HEADER);
+/// What claims.csv adds for a sweep with hyper-parameter sets: the reference set the status
+/// is of, and how the claim fares across the sets of that variant set.
+pub const CLAIMS_SETS_HEADER: &[&str] = &[
+    "hyper",
+    "sets_with_data",
+    "holds_in",
+    "robustness",
+    "flipped_by",
+];
+
+/// One row per (claim, variant set); with hyper-parameter sets, the reference set's status
+/// and the claim's robustness across the sets ([`CLAIMS_SETS_HEADER`]).
+pub fn claims(sweep: &Sweep, rows: &[ClaimRow]) -> String {
+    let reference = sweep
+        .reference_hyper_set()
+        .map(|i| sweep.hyper_sets[i].name.as_str());
+    let mut header = CLAIMS_HEADER.to_vec();
+    if reference.is_some() {
+        header.extend(CLAIMS_SETS_HEADER);
+    }
+    let mut t = Table::new(&header);
     for row in rows {
         let made = row.made_to_hold_by.join(" ");
         for check in &row.checks {
-            t.row(&[
+            let mut fields = vec![
                 Field::Text(&row.claim.id),
                 Field::Text(&row.claim.figure),
                 Field::Text(row.claim.statement.name()),
@@ -353,7 +404,50 @@ pub fn claims(rows: &[ClaimRow]) -> String {
                 Field::Count(check.cells.len() as u64),
                 Field::Count(check.meeting.len() as u64),
                 Field::Text(&made),
-            ]);
+            ];
+            let robust = row.robustness.iter().find(|r| r.fidelity == check.fidelity);
+            let flipped: String;
+            if let (Some(reference), Some(r)) = (reference, robust) {
+                flipped = r
+                    .flips
+                    .iter()
+                    .map(|f| format!("{}:{}/{}", f.key, f.flips, f.pairs))
+                    .collect::<Vec<_>>()
+                    .join(" ");
+                fields.extend([
+                    Field::Text(reference),
+                    Field::Count(r.sets_with_data as u64),
+                    Field::Count(r.holds_in as u64),
+                    Field::Text(r.verdict.name()),
+                    Field::Text(&flipped),
+                ]);
+            }
+            t.row(&fields);
+        }
+    }
+    t.finish()
+}
+
+/// robustness.csv (a sweep with hyper-parameter sets): one row per (claim, variant set,
+/// hyper-parameter set), the claim's status there, with the set's values as columns.
+pub fn robustness(sweep: &Sweep, rows: &[ClaimRow]) -> String {
+    let mut header = vec!["claim", "fidelity", "hyper", "reference", "status"];
+    header.extend(HyperKey::ALL.map(HyperKey::name));
+    let reference = sweep.reference_hyper_set();
+    let mut t = Table::new(&header);
+    for row in rows {
+        for r in &row.robustness {
+            for (i, (set, status)) in sweep.hyper_sets.iter().zip(&r.statuses).enumerate() {
+                let mut fields = vec![
+                    Field::Text(&row.claim.id),
+                    Field::Text(&r.fidelity),
+                    Field::Text(&set.name),
+                    Field::Flag(reference == Some(i)),
+                    Field::Text(status.name()),
+                ];
+                fields.extend(HyperKey::ALL.map(|k| Field::Number(set.value(k))));
+                t.row(&fields);
+            }
         }
     }
     t.finish()

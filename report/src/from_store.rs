@@ -75,17 +75,12 @@ pub fn write_for_store(
     write_report(&sweep, &analyses, &claims, &report_info, &out)
 }
 
-/// Why a sweep with hyper-parameter sets has no report yet. Its runs of one agent type
-/// differ only in their hyper-parameters, which the analysis (cells keyed by world, agent
-/// type and variant set) does not tell apart: it would pool the sets' runs into one cell, a
-/// wrong result, so it is refused instead.
-pub const NO_HYPER_REPORT: &str = "no report: the sweep runs hyper-parameter sets, which the report does not read yet (cells per set, the robustness map); its results are in the store (indoor status, indoor digest)";
-
 /// A store's sweep analysed: what the report shows, before any of it is written.
 pub struct Analysed {
     pub sweep: Sweep,
     pub info: SweepInfo,
-    /// One analysis per variant set of the sweep.
+    /// One analysis per variant set of the sweep and, with hyper-parameter sets, per set
+    /// within each ([`analysis::analyse_all`]'s order).
     pub analyses: Vec<analysis::Analysis>,
     pub claims: Vec<indoor_core::claims::ClaimRow>,
 }
@@ -112,9 +107,6 @@ pub fn analyse_store(
             sweep.fingerprint(),
             info.fingerprint
         );
-    }
-    if !sweep.hyper_sets.is_empty() {
-        bail!("{}: {NO_HYPER_REPORT}", store_path.display());
     }
     if let Some(claims) = claims {
         sweep.claims = claims;
@@ -163,11 +155,15 @@ pub fn analyse_store(
                 }
                 Ok(optimal.get().expect("set above"))
             };
-            sweep
-                .fidelities
-                .iter()
-                .map(|&fidelity| {
-                    analysis::analyse_in_groups(sweep, fidelity, options, wait, members, |g| {
+            let mut analyses = Vec::new();
+            for &fidelity in &sweep.fidelities {
+                analyses.extend(analysis::analyse_in_groups(
+                    sweep,
+                    fidelity,
+                    options,
+                    wait,
+                    members,
+                    |g| {
                         // The reader sends the groups in the order they are asked for; it
                         // stops early only on an error, which it returns itself.
                         let (read, runs) = receive
@@ -175,9 +171,10 @@ pub fn analyse_store(
                             .map_err(|_| anyhow::anyhow!("the reading of the store stopped"))?;
                         assert_eq!(read, g, "the groups are read in the analysis' order");
                         Ok::<_, anyhow::Error>(Cow::Owned(runs))
-                    })
-                })
-                .collect()
+                    },
+                )?);
+            }
+            Ok(analyses)
         });
         let read = store.read_verified(|verified| -> Result<()> {
             for _ in &sweep.fidelities {

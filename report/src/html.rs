@@ -74,6 +74,9 @@ pub struct PageContext<'a> {
     pub current: usize,
     /// The claims table (on the index page only; empty elsewhere).
     pub claims: &'a [ClaimRow],
+    /// Every analysis of the sweep, of every hyper-parameter set (the index page's
+    /// robustness map reads them).
+    pub analyses: &'a [Analysis],
 }
 
 /// Where each cell of the analysis is, by (comparison, agent).
@@ -408,11 +411,16 @@ pub fn page(sweep: &Sweep, analysis: &Analysis, info: &ReportInfo, ctx: &PageCon
     let phase = phase_lines(sweep, analysis);
     let _ = writeln!(
         h,
-        r##"<nav class="toc">{}<a href="#glance">At a glance</a><a href="#overview">Overview table</a><a href="#ranks">Rank statistics</a>{}<a href="#curves">Learning curves</a><a href="#exploration">Exploration</a><a href="#dlg">D_LG and outcome</a><a href="#regret">Regret</a><a href="#methods">Methods</a><a href="#files">Files</a></nav>"##,
+        r##"<nav class="toc">{}{}<a href="#glance">At a glance</a><a href="#overview">Overview table</a><a href="#ranks">Rank statistics</a>{}<a href="#curves">Learning curves</a><a href="#exploration">Exploration</a><a href="#dlg">D_LG and outcome</a><a href="#regret">Regret</a><a href="#methods">Methods</a><a href="#files">Files</a></nav>"##,
         if ctx.claims.is_empty() {
             ""
         } else {
             r##"<a href="#claims">Claims</a>"##
+        },
+        if ctx.current == 0 && !sweep.hyper_sets.is_empty() {
+            r##"<a href="#robustness">Robustness</a>"##
+        } else {
+            ""
         },
         if phase.is_empty() {
             ""
@@ -421,6 +429,9 @@ pub fn page(sweep: &Sweep, analysis: &Analysis, info: &ReportInfo, ctx: &PageCon
         }
     );
     claims(&mut h, ctx);
+    if ctx.current == 0 {
+        super::robustness::section(&mut h, sweep, ctx.analyses, ctx.claims);
+    }
     glance(&mut h, analysis);
     overview(&mut h, sweep, analysis);
     rank_statistics(&mut h, analysis);
@@ -495,6 +506,16 @@ fn header(h: &mut String, sweep: &Sweep, analysis: &Analysis, info: &ReportInfo)
             p.blocks, p.train_episodes_per_block, p.test_episodes, p.max_steps
         ),
     );
+    if let Some(set) = &analysis.hyper {
+        row(
+            "hyper-parameter set",
+            &format!(
+                r##"<code>{}</code>: the reference of the sweep's {} sets; the <a href="index.html#robustness">robustness map</a> shows every set"##,
+                escape(set),
+                sweep.hyper_sets.len()
+            ),
+        );
+    }
     row(
         "agents",
         &escape(

@@ -12,6 +12,7 @@ mod fmt;
 pub mod from_store;
 mod html;
 mod png;
+mod robustness;
 mod svg;
 
 use std::path::{Path, PathBuf};
@@ -81,7 +82,8 @@ struct ReportJson<'a> {
     schema: u32,
     info: &'a ReportInfo,
     sweep: &'a Sweep,
-    /// One per variant set, in the sweep's order.
+    /// One per variant set, in the sweep's order (of the reference hyper-parameter set, when
+    /// the sweep names sets).
     analyses: Vec<AnalysisEntry<'a>>,
     claims: &'a [ClaimRow],
 }
@@ -110,10 +112,26 @@ pub fn analysis_file(name: &str) -> String {
     format!("analysis-{}.json", name.replace(',', "+"))
 }
 
+/// The analyses a report shows in full: every analysis of a sweep without hyper-parameter
+/// sets, else those of its reference set ([`Sweep::reference_hyper_set`]), one per variant
+/// set. The other sets' cells are in summary.csv and the robustness map.
+pub fn shown<'a>(sweep: &Sweep, analyses: &'a [Analysis]) -> Vec<&'a Analysis> {
+    let reference = sweep
+        .reference_hyper_set()
+        .map(|i| sweep.hyper_sets[i].name.as_str());
+    analyses
+        .iter()
+        .filter(|a| a.hyper.as_deref() == reference)
+        .collect()
+}
+
 /// Writes the report as the folder `out_dir` and returns the path of `index.html`: one page per
 /// variant set (the first is `index.html`, which also holds the claims table), `summary.csv`,
 /// `curves.csv`, `exploration.csv` (every set, with a `fidelity` column), `claims.csv`,
-/// `report.json` and one `analysis-NAME.json` per set. All or nothing ([`replace_folder`]): a
+/// `report.json` and one `analysis-NAME.json` per set. A sweep with hyper-parameter sets shows
+/// its reference set so ([`shown`]); summary.csv holds every set's cells (a `hyper` column),
+/// `robustness.csv` every claim's status under every set, and the index page the robustness
+/// map. All or nothing ([`replace_folder`]): a
 /// previous report there stays whole until the new one is complete, and a failure (a full
 /// disk) leaves it as it was. Files are written one at a time, each dropped from memory once
 /// on disk (the JSON is encoded straight into its file).
@@ -124,20 +142,24 @@ pub fn write_report(
     info: &ReportInfo,
     out_dir: &Path,
 ) -> Result<PathBuf> {
-    anyhow::ensure!(!analyses.is_empty(), "a report needs at least one analysis");
+    let shown = shown(sweep, analyses);
+    anyhow::ensure!(!shown.is_empty(), "a report needs at least one analysis");
     std::fs::create_dir_all(out_dir)
         .with_context(|| format!("cannot create the report directory {}", out_dir.display()))?;
-    let sets: Vec<(String, String)> = analyses
+    let sets: Vec<(String, String)> = shown
         .iter()
         .enumerate()
         .map(|(i, a)| (a.fidelity.clone(), page_file(i, &a.fidelity)))
         .collect();
     replace_folder(out_dir, |folder| {
-        folder.text("summary.csv", &csv::summary(analyses))?;
-        folder.text("curves.csv", &csv::curves(sweep, analyses))?;
-        folder.text("exploration.csv", &csv::exploration(analyses))?;
-        folder.text("claims.csv", &csv::claims(claims))?;
-        let entries = analyses
+        folder.text("summary.csv", &csv::summary(analyses.iter()))?;
+        folder.text("curves.csv", &csv::curves(sweep, shown.iter().copied()))?;
+        folder.text("exploration.csv", &csv::exploration(shown.iter().copied()))?;
+        folder.text("claims.csv", &csv::claims(sweep, claims))?;
+        if !sweep.hyper_sets.is_empty() {
+            folder.text("robustness.csv", &csv::robustness(sweep, claims))?;
+        }
+        let entries = shown
             .iter()
             .zip(&sets)
             .map(|(a, (name, page))| AnalysisEntry {
@@ -156,12 +178,13 @@ pub fn write_report(
                 claims,
             },
         )?;
-        for (i, analysis) in analyses.iter().enumerate() {
+        for (i, analysis) in shown.iter().enumerate() {
             folder.json(&analysis_file(&analysis.fidelity), analysis)?;
             let ctx = html::PageContext {
                 sets: &sets,
                 current: i,
                 claims: if i == 0 { claims } else { &[] },
+                analyses,
             };
             folder.text(&sets[i].1, &html::page(sweep, analysis, info, &ctx))?;
         }
@@ -217,6 +240,7 @@ fn is_report_file(name: &str) -> bool {
             | "curves.csv"
             | "exploration.csv"
             | "claims.csv"
+            | "robustness.csv"
             | "report.json"
     ) || (name.starts_with("fidelity-") && name.ends_with(".html"))
         || (name.starts_with("analysis-") && name.ends_with(".json"))

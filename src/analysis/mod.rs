@@ -87,11 +87,14 @@ fn check_sets(runs: &[&RunRecord], train: &crate::mdp::Mdp) -> Result<(), Record
     Ok(())
 }
 
-/// The analysis of one variant set of a sweep.
+/// The analysis of one variant set of a sweep (and of one hyper-parameter set, with sets).
 #[derive(Debug, Clone, Serialize)]
 pub struct Analysis {
     /// The variant set (canonical name, as the sweep file names it: `exact`, `authors`, ...).
     pub fidelity: String,
+    /// The hyper-parameter set, when the sweep names sets (absent from the JSON otherwise).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hyper: Option<String>,
     pub cells: Vec<Cell>,
     pub d_lg_by_verdict: VerdictGroups,
     pub d_lg_by_verdict_per_game: Vec<GameVerdictGroups>,
@@ -124,7 +127,8 @@ pub(super) fn effective(fidelity: Fidelity, c: &Comparison, agent: &AgentSpec) -
     fidelity.effective(c.target.game(), agent.algorithm)
 }
 
-/// Analyses the sweep once per variant set it ran, in the sweep's order.
+/// Analyses the sweep once per variant set it ran and, within each, once per
+/// hyper-parameter set (one analysis per variant set without sets), in the sweep's order.
 pub fn analyse_all(
     sweep: &Sweep,
     runs: &[RunRecord],
@@ -140,16 +144,18 @@ pub fn analyse_all_with(
     options: Options,
     known: &OptimalReturns,
 ) -> Result<Vec<Analysis>, AnalysisError> {
-    sweep
-        .fidelities
-        .iter()
-        .map(|&f| analyse_with(sweep, f, runs, options, known))
-        .collect()
+    let mut out = Vec::new();
+    for &f in &sweep.fidelities {
+        out.extend(analyse_sets_with(sweep, f, runs, options, known)?);
+    }
+    Ok(out)
 }
 
 /// Analyses every comparison × agent type of the sweep under the variant set `fidelity`,
 /// from the runs present (a partial sweep gives cells with fewer seeds). A cell's runs are
 /// those whose effective set is what `fidelity` reduces to on the cell's game and agent.
+/// Of a sweep with hyper-parameter sets, the analysis of its reference set
+/// ([`Sweep::reference_hyper_set`]; [`analyse_sets_with`] gives every set's).
 pub fn analyse(
     sweep: &Sweep,
     fidelity: Fidelity,
@@ -167,6 +173,19 @@ pub fn analyse_with(
     options: Options,
     known: &OptimalReturns,
 ) -> Result<Analysis, AnalysisError> {
+    let mut sets = analyse_sets_with(sweep, fidelity, runs, options, known)?;
+    Ok(sets.swap_remove(sweep.reference_hyper_set().unwrap_or(0)))
+}
+
+/// The analyses of `fidelity`, one per hyper-parameter set of the sweep (one without sets),
+/// in the sweep's order of sets.
+pub fn analyse_sets_with(
+    sweep: &Sweep,
+    fidelity: Fidelity,
+    runs: &[RunRecord],
+    options: Options,
+    known: &OptimalReturns,
+) -> Result<Vec<Analysis>, AnalysisError> {
     let all = vec![(0..sweep.comparisons.len()).collect()];
     analyse_in_groups(
         sweep,
@@ -199,12 +218,18 @@ pub fn layout_groups(sweep: &Sweep) -> Vec<(Vec<String>, Vec<usize>)> {
     groups
 }
 
-/// [`analyse_with`], reading the runs group by group: `groups` partitions the comparisons
-/// (e.g. [`layout_groups`]), and `runs_of(g)` gives (at least) the runs the comparisons of
-/// group `g` train on. Only one group's runs are held at a time; the analysis is the same as
-/// of all runs at once. `known` gives the R* known beforehand; it is asked for once, after
-/// every cell was computed, so that R* may be computed meanwhile elsewhere (the report does
-/// it on another thread while it reads the store).
+/// [`analyse_sets_with`], reading the runs group by group: `groups` partitions the
+/// comparisons (e.g. [`layout_groups`]), and `runs_of(g)` gives (at least) the runs the
+/// comparisons of group `g` train on. Only one group's runs are held at a time, read once for
+/// every hyper-parameter set; the analyses are the same as of all runs at once. `known` gives
+/// the R* known beforehand; it is asked for once, after every cell was computed, so that R*
+/// may be computed meanwhile elsewhere (the report does it on another thread while it reads
+/// the store).
+///
+/// A hyper-parameter set is analysed as a sweep of its own: its cells, its Holm family, its
+/// D_LG groups and correlations. Only the reference set's cells keep their exploration grids
+/// (the report draws them for that set alone): a grid is a value per state and action, and a
+/// sweep of many sets would hold thousands.
 pub fn analyse_in_groups<'r, 'k, E: From<GameError> + From<RecordMismatch>>(
     sweep: &Sweep,
     fidelity: Fidelity,
@@ -212,7 +237,7 @@ pub fn analyse_in_groups<'r, 'k, E: From<GameError> + From<RecordMismatch>>(
     known: impl FnOnce() -> Result<&'k OptimalReturns, E>,
     groups: &[Vec<usize>],
     mut runs_of: impl FnMut(usize) -> Result<std::borrow::Cow<'r, [RunRecord]>, E>,
-) -> Result<Analysis, E> {
+) -> Result<Vec<Analysis>, E> {
     let models = Models::new(sweep, fidelity)?;
     // Cells are independent of each other until the Holm adjustment, and R* depends only on
     // the target: both are computed on every core. Each value is computed exactly as in
@@ -223,57 +248,83 @@ pub fn analyse_in_groups<'r, 'k, E: From<GameError> + From<RecordMismatch>>(
         .iter()
         .flat_map(|c| sweep.agents.iter().map(move |a| (c, a)))
         .collect();
-    let mut slots: Vec<Option<Cell>> = vec![None; pairs.len()];
+    // Per set and agent type, the set its runs are stored under.
+    let stored = sweep.stored_hyper_sets();
+    let reference = sweep.reference_hyper_set().unwrap_or(0);
+    let mut slots: Vec<Vec<Option<Cell>>> = vec![vec![None; pairs.len()]; stored.len()];
     for (g, members) in groups.iter().enumerate() {
         let runs = runs_of(g)?;
-        let mut by_training: HashMap<(&str, &str, Fidelity), Vec<&RunRecord>> = HashMap::new();
+        type Key<'a> = (&'a str, &'a str, Fidelity, Option<&'a str>);
+        let mut by_training: HashMap<Key, Vec<&RunRecord>> = HashMap::new();
         for r in runs.iter() {
             by_training
-                .entry((r.train.as_str(), r.agent.as_str(), r.fidelity))
+                .entry((
+                    r.train.as_str(),
+                    r.agent.as_str(),
+                    r.fidelity,
+                    r.hyper.as_deref(),
+                ))
                 .or_default()
                 .push(r);
         }
         for list in by_training.values_mut() {
             list.sort_by_key(|r| r.seed);
         }
-        let mine: Vec<usize> = members
-            .iter()
-            .flat_map(|&c| (0..n_agents).map(move |a| c * n_agents + a))
+        let mine: Vec<(usize, usize)> = (0..stored.len())
+            .flat_map(|set| {
+                members
+                    .iter()
+                    .flat_map(move |&c| (0..n_agents).map(move |a| (set, c * n_agents + a)))
+            })
             .collect();
         let empty = Vec::new();
         let done: Vec<Cell> = mine
             .par_iter()
-            .map(|&i| -> Result<Cell, RecordMismatch> {
+            .map(|&(set, i)| -> Result<Cell, RecordMismatch> {
                 let (c, agent) = pairs[i];
                 let name = agent.name();
+                let hyper = stored[set][i % n_agents].as_deref();
                 let eff = effective(fidelity, c, agent);
                 let (l_name, g_name) = (c.l_train.name(), c.g_train.name());
                 let l = by_training
-                    .get(&(l_name.as_str(), name, eff))
+                    .get(&(l_name.as_str(), name, eff, hyper))
                     .unwrap_or(&empty);
                 let g = by_training
-                    .get(&(g_name.as_str(), name, eff))
+                    .get(&(g_name.as_str(), name, eff, hyper))
                     .unwrap_or(&empty);
                 check_sets(l, models.get(&c.l_train, eff))?;
                 check_sets(g, models.get(&c.g_train, eff))?;
-                Ok(cell(sweep, c, name, eff, l, g, &models, options))
+                let mut cell = cell(sweep, c, name, eff, l, g, &models, options);
+                if set != reference
+                    && let Some(e) = cell.exploration.as_mut()
+                {
+                    e.grid.cells = Vec::new();
+                }
+                Ok(cell)
             })
             .collect::<Result<_, _>>()?;
-        for (i, cell) in mine.into_iter().zip(done) {
-            slots[i] = Some(cell);
+        for ((set, i), cell) in mine.into_iter().zip(done) {
+            slots[set][i] = Some(cell);
         }
     }
-    let mut cells: Vec<Cell> = slots
+    let sets: Vec<Vec<Cell>> = slots
         .into_iter()
-        .map(|c| c.expect("the groups cover every comparison"))
+        .map(|cells| {
+            cells
+                .into_iter()
+                .map(|c| c.expect("the groups cover every comparison"))
+                .collect()
+        })
         .collect();
-    // R* of every target a cell with both curves needs and `known` does not hold.
+    // R* of every target a cell with both curves needs and `known` does not hold, once for
+    // every set (R* is the target's, whatever trains on it).
     let known = known()?;
     let mut needed: Vec<(StarKey, (&Comparison, Fidelity))> = Vec::new();
-    for (&(c, agent), cell) in pairs.iter().zip(&cells) {
+    for (i, &(c, agent)) in pairs.iter().enumerate() {
         let key = star_key(fidelity, c, agent, options.regret_noise_draws);
-        if !cell.l_curve.is_empty()
-            && !cell.g_curve.is_empty()
+        if sets
+            .iter()
+            .any(|cells| !cells[i].l_curve.is_empty() && !cells[i].g_curve.is_empty())
             && !known.values.contains_key(&key)
             && !needed.iter().any(|(k, _)| *k == key)
         {
@@ -285,12 +336,38 @@ pub fn analyse_in_groups<'r, 'k, E: From<GameError> + From<RecordMismatch>>(
     let computed: HashMap<&StarKey, (f64, usize)> =
         needed.iter().map(|(k, _)| k).zip(stars).collect();
     let r_star_of = |key: &StarKey| known.values.get(key).or(computed.get(key)).copied();
+    let names: Vec<Option<String>> = if sweep.hyper_sets.is_empty() {
+        vec![None]
+    } else {
+        sweep.hyper_sets.iter().map(|s| Some(s.name.clone())).collect()
+    };
+    Ok(sets
+        .into_iter()
+        .zip(names)
+        .map(|(cells, hyper)| {
+            finish(fidelity, hyper, cells, &pairs, options, |c, agent| {
+                r_star_of(&star_key(fidelity, c, agent, options.regret_noise_draws))
+                    .expect("computed above when not known")
+            })
+        })
+        .collect())
+}
+
+/// One set's analysis from its cells: regret against R*, the Holm adjustment across its
+/// non-trivial cells, its verdicts, the D_LG groups and correlations.
+fn finish(
+    fidelity: Fidelity,
+    hyper: Option<String>,
+    mut cells: Vec<Cell>,
+    pairs: &[(&Comparison, &AgentSpec)],
+    options: Options,
+    r_star_of: impl Fn(&Comparison, &AgentSpec) -> (f64, usize),
+) -> Analysis {
     for (&(c, agent), cell) in pairs.iter().zip(&mut cells) {
         if cell.l_curve.is_empty() || cell.g_curve.is_empty() {
             continue;
         }
-        let (r_star, draws) = r_star_of(&star_key(fidelity, c, agent, options.regret_noise_draws))
-            .expect("computed above when not known");
+        let (r_star, draws) = r_star_of(c, agent);
         let regret = |curve: &[MeanSem]| curve.iter().map(|b| r_star - b.mean).sum::<f64>();
         let (lr, gr) = (regret(&cell.l_curve), regret(&cell.g_curve));
         cell.regret = Some(Regret {
@@ -382,8 +459,9 @@ pub fn analyse_in_groups<'r, 'k, E: From<GameError> + From<RecordMismatch>>(
             n: x.len(),
         });
     }
-    Ok(Analysis {
+    Analysis {
         fidelity: fidelity.to_string(),
+        hyper,
         cells,
         d_lg_by_verdict_per_game: per_game,
         d_lg_by_verdict: VerdictGroups {
@@ -394,5 +472,5 @@ pub fn analyse_in_groups<'r, 'k, E: From<GameError> + From<RecordMismatch>>(
         correlations,
         regret_noise_draws: options.regret_noise_draws,
         bootstrap_seed: options.bootstrap_seed,
-    })
+    }
 }

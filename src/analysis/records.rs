@@ -18,6 +18,8 @@ pub struct RunRecord {
     pub agent: String,
     /// The variants that acted on the run (its effective set).
     pub fidelity: Fidelity,
+    /// The hyper-parameter set the run is stored under (`RunSpec::hyper`).
+    pub hyper: Option<String>,
     pub seed: u64,
     /// (target name, scores per block, truncated test episodes). The scores are f32, the
     /// precision a store keeps (docs/store.md): a sweep's runs take half the memory, and an
@@ -35,6 +37,7 @@ impl RunRecord {
             train: spec.train.name(),
             agent: spec.agent.name().to_string(),
             fidelity: spec.effective_fidelity(),
+            hyper: spec.hyper.clone(),
             seed: spec.seed,
             curves: result
                 .targets

@@ -65,6 +65,48 @@ impl Sweep {
     }
 }
 
+impl Sweep {
+    /// The hyper-parameter set that trains as the sweep's own values do (`[hyper]` and
+    /// `protocol.blocks`): the first set that leaves every agent type and the training length
+    /// as they are, or the first set when none does; None without sets. The report shows its
+    /// cells in full and the other sets' beside it (the robustness map).
+    pub fn reference_hyper_set(&self) -> Option<usize> {
+        if self.hyper_sets.is_empty() {
+            return None;
+        }
+        let own = |set: &super::HyperSet| {
+            set.blocks == self.protocol.blocks && self.agents.iter().all(|a| set.agent(a) == *a)
+        };
+        Some(self.hyper_sets.iter().position(own).unwrap_or(0))
+    }
+
+    /// Per hyper-parameter set (one entry without sets) and agent type, the set the runs
+    /// are stored under ([`AgentSetting::set`]): a set that trains an agent type as an earlier
+    /// set does shares that set's runs.
+    pub fn stored_hyper_sets(&self) -> Vec<Vec<Option<String>>> {
+        if self.hyper_sets.is_empty() {
+            return vec![vec![None; self.agents.len()]];
+        }
+        let settings = self.agent_settings();
+        self.hyper_sets
+            .iter()
+            .map(|set| {
+                self.agents
+                    .iter()
+                    .enumerate()
+                    .map(|(agent, base)| {
+                        let acting = set.acting(base);
+                        settings
+                            .iter()
+                            .find(|s| s.agent == agent && s.acting.as_deref() == Some(&acting))
+                            .and_then(|s| s.set.clone())
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+}
+
 /// One training of a sweep: a world, an agent type and the variants that act on it, tested
 /// on `targets`.
 #[derive(Debug, Clone, PartialEq)]

@@ -430,6 +430,9 @@ pub struct StoredRun {
     pub agent: String,
     /// The variants that acted on the run (from its job's spec).
     pub fidelity: indoor_core::fidelity::Fidelity,
+    /// The hyper-parameter set the run is stored under (from its job's spec; None when the
+    /// sweep names no sets).
+    pub hyper: Option<String>,
     pub seed: u64,
     /// `RunSpec::identity()`.
     pub identity: u64,
@@ -734,6 +737,24 @@ impl Store {
     }
 
     /// The sweep row.
+    /// Whether the store's sweep names hyper-parameter sets (its runs' sets are then read
+    /// from their jobs' specs). A store made before stores kept their sweep has none.
+    pub fn has_hyper_sets(&self) -> Result<bool> {
+        #[derive(serde::Deserialize)]
+        struct Sets {
+            #[serde(default)]
+            hyper_sets: Vec<serde::de::IgnoredAny>,
+        }
+        let Some(text) = self.meta("sweep")? else {
+            return Ok(false);
+        };
+        let sets: Sets = serde_json::from_str(&text).map_err(|e| StoreError::Corrupt {
+            path: self.path.clone(),
+            reason: format!("meta.sweep is not a sweep: {e}"),
+        })?;
+        Ok(!sets.hyper_sets.is_empty())
+    }
+
     pub fn sweep_info(&self) -> Result<SweepInfo> {
         open::read_sweep(&self.conn, &self.path)
     }

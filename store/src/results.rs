@@ -234,7 +234,7 @@ impl Store {
         let limits = self.limits()?;
         let mut curves_stmt = self.conn.prepare(CURVES_SQL).at(path)?;
         let mut curves = CurveReader::new(&mut curves_stmt, [], path, version, limits.clone())?;
-        let mut fidelity = FidelityOfRuns::new(&self.conn, path, version);
+        let mut specs = SpecOfRuns::new(self)?;
         let mut rows = runs.query([]).at(path)?;
         let mut inflater = blob::Inflater::new();
         while let Some(r) = rows.next().at(path)? {
@@ -286,8 +286,10 @@ impl Store {
                     means.iter().map(|&m| m as f32).collect()
                 }
             };
+            let (fidelity, hyper) = specs.of(&job_id, run_index, column(r, 18, &place, path)?)?;
             let run = StoredRun {
-                fidelity: fidelity.of(&job_id, run_index, column(r, 18, &place, path)?)?,
+                fidelity,
+                hyper,
                 targets,
                 job_ordinal: r.get::<_, i64>(2).at(path)? as u64,
                 run_index,
@@ -895,6 +897,7 @@ struct RawRecord {
     job_id: String,
     run_index: i64,
     fidelity: indoor_core::fidelity::Fidelity,
+    hyper: Option<String>,
     curves: Vec<RawCurve>,
     train: String,
     agent: String,
@@ -915,6 +918,7 @@ impl RawRecord {
         };
         Ok(RunRecord {
             fidelity: self.fidelity,
+            hyper: self.hyper,
             curves: self
                 .curves
                 .into_iter()
@@ -946,28 +950,36 @@ fn decode_all(raw: Vec<RawRecord>, path: &Path, version: u32) -> Result<Vec<RunR
 }
 
 /// The column of `runs` that holds a run's variant set: `fidelity` from schema version 4 on;
-/// before, none (NULL), and [`FidelityOfRuns`] recovers it from the job's spec.
+/// before, none (NULL), and [`SpecOfRuns`] recovers it from the job's spec.
 fn fidelity_column(version: u32) -> &'static str {
     if version >= 4 { "r.fidelity" } else { "NULL" }
 }
 
-/// The variant set of each run: as stored (schema version 4), else from its job's spec,
-/// decoded once per job (runs come job by job).
-struct FidelityOfRuns<'c> {
+/// What the analysis reads of each run's spec, decoded once per job (runs come job by job):
+/// its variant set, as stored (schema version 4) or else from the spec, and its
+/// hyper-parameter set, from the spec when the sweep names sets.
+struct SpecOfRuns<'c> {
     conn: &'c Connection,
     path: &'c Path,
     version: u32,
-    job: Option<(String, Vec<indoor_core::fidelity::Fidelity>)>,
+    /// The sweep names hyper-parameter sets: every job's spec is read.
+    sets: bool,
+    /// The job read last: its id, and per run its variant set and hyper-parameter set (None:
+    /// its spec was not read, the runs of a sweep without sets that store their variant set).
+    job: Option<(String, Option<Vec<RunOfSpec>>)>,
 }
 
-impl<'c> FidelityOfRuns<'c> {
-    fn new(conn: &'c Connection, path: &'c Path, version: u32) -> FidelityOfRuns<'c> {
-        FidelityOfRuns {
-            conn,
-            path,
-            version,
+type RunOfSpec = (indoor_core::fidelity::Fidelity, Option<String>);
+
+impl<'c> SpecOfRuns<'c> {
+    fn new(store: &'c Store) -> Result<SpecOfRuns<'c>> {
+        Ok(SpecOfRuns {
+            conn: &store.conn,
+            path: &store.path,
+            version: store.version,
+            sets: store.has_hyper_sets()?,
             job: None,
-        }
+        })
     }
 
     fn of(
@@ -975,37 +987,50 @@ impl<'c> FidelityOfRuns<'c> {
         job_id: &str,
         run_index: u32,
         stored: Option<String>,
-    ) -> Result<indoor_core::fidelity::Fidelity> {
+    ) -> Result<(indoor_core::fidelity::Fidelity, Option<String>)> {
         let path = self.path;
-        if let Some(text) = stored {
-            return text.parse().map_err(|e| {
-                corrupt(
-                    path,
-                    format!("job {job_id} run {run_index}: runs.fidelity {text:?}: {e}"),
-                )
-            });
-        }
         if self.job.as_ref().is_none_or(|(id, _)| id != job_id) {
-            let blob: Vec<u8> = self
-                .conn
-                .prepare_cached("SELECT spec FROM jobs WHERE job_id = ?1")
-                .at(path)?
-                .query_row([job_id], |row| row.get(0))
-                .at(path)?;
-            let job = decode_spec(self.version, &blob)
-                .map_err(|e| corrupt(path, format!("the spec of job {job_id}: {e}")))?;
-            let sets = job.runs.iter().map(|r| r.effective_fidelity()).collect();
-            self.job = Some((job_id.to_string(), sets));
+            let runs = if stored.is_some() && !self.sets {
+                None
+            } else {
+                let blob: Vec<u8> = self
+                    .conn
+                    .prepare_cached("SELECT spec FROM jobs WHERE job_id = ?1")
+                    .at(path)?
+                    .query_row([job_id], |row| row.get(0))
+                    .at(path)?;
+                let job = decode_spec(self.version, &blob)
+                    .map_err(|e| corrupt(path, format!("the spec of job {job_id}: {e}")))?;
+                Some(
+                    job.runs
+                        .iter()
+                        .map(|r| (r.effective_fidelity(), r.hyper.clone()))
+                        .collect(),
+                )
+            };
+            self.job = Some((job_id.to_string(), runs));
         }
-        self.job
-            .as_ref()
-            .and_then(|(_, sets)| sets.get(run_index as usize).copied())
-            .ok_or_else(|| {
+        let from_spec = match &self.job {
+            Some((_, Some(runs))) => Some(runs.get(run_index as usize).cloned().ok_or_else(|| {
                 corrupt(
                     path,
                     format!("job {job_id} has no run {run_index} in its spec"),
                 )
-            })
+            })?),
+            _ => None,
+        };
+        let hyper = from_spec.as_ref().and_then(|(_, h)| h.clone());
+        let fidelity = match (stored, from_spec) {
+            (Some(text), _) => text.parse().map_err(|e| {
+                corrupt(
+                    path,
+                    format!("job {job_id} run {run_index}: runs.fidelity {text:?}: {e}"),
+                )
+            })?,
+            (None, Some((fidelity, _))) => fidelity,
+            (None, None) => unreachable!("a run without a stored variant set has its spec read"),
+        };
+        Ok((fidelity, hyper))
     }
 }
 
@@ -1055,7 +1080,7 @@ impl Verified<'_> {
             store.version,
             limits.clone(),
         )?;
-        let mut fidelity = FidelityOfRuns::new(&store.conn, path, store.version);
+        let mut specs = SpecOfRuns::new(store)?;
         let mut rows = runs.query(params).at(path)?;
         // The rows are read in batches (SQLite on this thread) and each batch's blobs are
         // decoded on every core (inflating them was most of the reading).
@@ -1077,8 +1102,11 @@ impl Verified<'_> {
                     target_index: None,
                 };
                 let train_truncated = column(r, 5, &place, path)?;
+                let (fidelity, hyper) =
+                    specs.of(&job_id, run_index, column(r, 10, &place, path)?)?;
                 batch.push(RawRecord {
-                    fidelity: fidelity.of(&job_id, run_index, column(r, 10, &place, path)?)?,
+                    fidelity,
+                    hyper,
                     curves: curves.raw_of(&job_id, run_index)?,
                     train: column(r, 2, &place, path)?,
                     agent: column(r, 3, &place, path)?,

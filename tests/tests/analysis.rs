@@ -57,6 +57,7 @@ fn record(
         train: train.into(),
         agent: "qlearning-egreedy".into(),
         fidelity: Fidelity::EXACT,
+        hyper: None,
         seed,
         curves: vec![(target.into(), curve.to_vec(), 0)],
         train_truncated: 0,

@@ -416,7 +416,7 @@ fn analysing_group_by_group_with_r_star_first_is_analysing_all_at_once() {
     let whole = analyse_all(&two, &runs, Options::default()).unwrap();
     for (&fidelity, whole) in two.fidelities.iter().zip(&whole) {
         let mut asked = Vec::new();
-        let by_group = analyse_in_groups(
+        let mut by_group = analyse_in_groups(
             &two,
             fidelity,
             Options::default(),
@@ -438,6 +438,8 @@ fn analysing_group_by_group_with_r_star_first_is_analysing_all_at_once() {
             },
         )
         .unwrap();
+        assert_eq!(by_group.len(), 1, "a sweep without hyper-parameter sets: one analysis");
+        let by_group = by_group.remove(0);
         assert_eq!(asked, [0, 1], "each group's runs are asked for once");
         assert_eq!(
             serde_json::to_value(&by_group).unwrap(),

@@ -135,8 +135,6 @@ pub fn execute(args: &RunArgs) -> Result<Exit> {
         eprintln!(
             "shard {shard} of the sweep in {store}; merge the shards with `indoor merge OUT SHARD_STORE...`"
         );
-    } else if !args.no_report && !loaded.sweep.hyper_sets.is_empty() {
-        eprintln!("{}", indoor_report::from_store::NO_HYPER_REPORT);
     } else if !args.no_report && counts.done > 0 {
         let out = write_for_store(Path::new(&store), None, None, super::report::reparse)?;
         say!("report: {}", out.display());
