@@ -312,29 +312,40 @@ pub(crate) fn gemm(
         (n as isize, 1)
     };
     if gemm_crate_takes(m, k, n) {
-        // SAFETY: as below. `gemm`'s dst := alpha · dst + beta · lhs · rhs, its strides
-        // given column first; with read_dst false it never reads c.
+        // `gemm::gemm` for f32 without the crate's other element types (each a crate of
+        // its own to build): it gives the column-major microkernel a row-major destination
+        // (c's column stride 1 < its row stride n) transposed, c = a·b as cᵀ = bᵀ·aᵀ, and
+        // calls f32's kernel with these arguments, the same bits. `gemm-f32`'s dst := alpha
+        // · dst + beta · lhs · rhs, strides given column first; with read_dst false it never
+        // reads c.
+        let (m, n, lhs, (lhs_cs, lhs_rs), rhs, (rhs_cs, rhs_rs), (dst_cs, dst_rs)) = if 1 < n {
+            (n, m, b, (rsb, csb), a, (rsa, csa), (n as isize, 1))
+        } else {
+            (m, n, a, (csa, rsa), b, (csb, rsb), (1, n as isize))
+        };
+        // SAFETY: as below: the assert keeps every index inside the slices, for these
+        // dimensions and strides; c does not alias a or b (&mut).
         unsafe {
-            gemm::gemm(
+            gemm_f32::gemm::f32::get_gemm_fn()(
                 m,
                 n,
                 k,
                 c.as_mut_ptr(),
-                1,
-                n as isize,
+                dst_cs,
+                dst_rs,
                 beta != 0.0,
-                a.as_ptr(),
-                csa,
-                rsa,
-                b.as_ptr(),
-                csb,
-                rsb,
+                lhs.as_ptr(),
+                lhs_cs,
+                lhs_rs,
+                rhs.as_ptr(),
+                rhs_cs,
+                rhs_rs,
                 beta,
                 1.0,
                 false,
                 false,
                 false,
-                gemm::Parallelism::None,
+                gemm_common::Parallelism::None,
             );
         }
         return;

@@ -112,6 +112,10 @@ impl NativeStore {
         d.set_item("agent", col(&|r| r.agent.clone()))?;
         d.set_item("fidelity", col(&|r| r.fidelity.to_string()))?;
         d.set_item(
+            "hyper",
+            runs.iter().map(|r| r.hyper.clone()).collect::<Vec<_>>(),
+        )?;
+        d.set_item(
             "seed",
             PyArray1::from_vec(py, runs.iter().map(|r| r.seed as i64).collect()),
         )?;
@@ -161,6 +165,40 @@ impl NativeStore {
         d.set_item("block", PyArray1::from_vec(py, block))?;
         d.set_item("score", PyArray1::from_vec(py, score))?;
         Ok(d)
+    }
+
+    /// The sweep's hyper-parameter sets (empty without sets), in its order: per set its
+    /// name, its values, whether it is the reference set, and per agent type the set its runs
+    /// are stored under (a set that trains an agent type as an earlier set does shares that
+    /// set's runs).
+    fn hyper_sets<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        let sweep = py.detach(|| {
+            guard(|| {
+                let store = self.store.lock().expect("no reader panicked holding it");
+                store.stored_sweep().map_err(store_error)
+            })
+        })?;
+        let Some(sweep) = sweep else {
+            return Ok(Vec::new());
+        };
+        let reference = sweep.reference_hyper_set();
+        let stored = sweep.stored_hyper_sets();
+        let mut out = Vec::new();
+        for (i, set) in sweep.hyper_sets.iter().enumerate() {
+            let d = PyDict::new(py);
+            d.set_item("name", &set.name)?;
+            for key in indoor_core::plan::HyperKey::ALL {
+                d.set_item(key.name(), set.value(key))?;
+            }
+            d.set_item("reference", reference == Some(i))?;
+            let runs = PyDict::new(py);
+            for (agent, under) in sweep.agents.iter().zip(&stored[i]) {
+                runs.set_item(agent.name(), under)?;
+            }
+            d.set_item("runs_stored_under", runs)?;
+            out.push(d);
+        }
+        Ok(out)
     }
 
     /// The report's summary.csv of this store, as text.

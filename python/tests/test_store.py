@@ -98,6 +98,48 @@ def test_runs_and_curves(sweep: Path) -> None:
         np.testing.assert_array_equal(scores["sarsa-egreedy/L"][:, j], by_seed)
 
 
+SETS = SWEEP.replace('"tiny.sqlite"', '"sets.sqlite"') + "\n[hyper_grid]\ntemperature = [1.5, 5]\n"
+
+
+@pytest.fixture(scope="module")
+def sets_sweep(indoor_bin: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The small sweep under two temperatures (its report written beside it)."""
+    d = tmp_path_factory.mktemp("sets")
+    (d / "sets.toml").write_text(SETS)
+    subprocess.run([str(indoor_bin), "run", "sets.toml", "--workers", "1"], cwd=d, check=True, capture_output=True)
+    return d
+
+
+def test_a_sweep_of_hyper_parameter_sets(sets_sweep: Path, sweep: Path) -> None:
+    store = indoor.open_store(sets_sweep / "sets.sqlite")
+    sets = store.hyper_sets()
+    assert list(sets.name) == ["temperature=1.5", "temperature=5"]
+    assert list(sets.reference) == [True, False]
+    assert list(sets.temperature) == [1.5, 5.0] and list(sets.blocks) == [5, 5]
+    summary = store.summary()
+    pd.testing.assert_frame_equal(summary, pd.read_csv(sets_sweep / "sets-report" / "summary.csv"))
+    assert len(summary) == 2 * 4 and set(summary.hyper) == set(sets.name)
+    runs = store.runs()
+    # The temperature acts on the Boltzmann agent only: the epsilon-greedy runs are stored once.
+    assert set(runs[runs.agent == "sarsa-egreedy"].hyper) == {"temperature=1.5"}
+    assert set(runs[runs.agent == "qlearning-boltzmann"].hyper) == set(sets.name)
+    with pytest.raises(ValueError, match="2 hyper-parameter sets: name one"):
+        store.scores()
+    with pytest.raises(ValueError, match="no hyper-parameter set 'hot'"):
+        store.scores(hyper="hot")
+    hot, cool = store.scores(hyper="temperature=5"), store.scores(hyper="temperature=1.5")
+    np.testing.assert_array_equal(hot["sarsa-egreedy/L"], cool["sarsa-egreedy/L"])
+    assert hot["qlearning-boltzmann/L"].shape == (4, 2)
+    assert not np.array_equal(hot["qlearning-boltzmann/L"], cool["qlearning-boltzmann/L"])
+    # The reference set's scores are the sweep's without sets (the same runs).
+    plain = indoor.open_store(sweep / "tiny.sqlite")
+    assert plain.hyper_sets().empty and plain.runs().hyper.isna().all()
+    for agent, table in plain.scores().items():
+        np.testing.assert_array_equal(cool[agent], table)
+    with pytest.raises(ValueError, match="names no hyper-parameter sets"):
+        plain.scores(hyper="temperature=5")
+
+
 def test_a_file_that_is_not_a_store(tmp_path: Path) -> None:
     p = tmp_path / "notes.sqlite"
     p.write_text("hello")

@@ -155,7 +155,10 @@ fn map_svg(map: &Map) -> String {
         top,
         width,
         body_h,
-        &format!("data:image/png;base64,{}", png::base64(&img.png(&palette()))),
+        &format!(
+            "data:image/png;base64,{}",
+            png::base64(&img.png(&palette()))
+        ),
     );
     for (y, label) in labels {
         svg.text(left - 6.0, top + y + 9.5, &label, 10.0, Anchor::End, "");
@@ -233,7 +236,9 @@ pub fn section(h: &mut String, sweep: &Sweep, analyses: &[Analysis], claims: &[C
         escape(&sets[reference].name)
     );
     if claims.is_empty() {
-        h.push_str("<p class=\"note\">The sweep declares no claims: there is no map to draw.</p>\n");
+        h.push_str(
+            "<p class=\"note\">The sweep declares no claims: there is no map to draw.</p>\n",
+        );
         return;
     }
     h.push_str(
@@ -262,7 +267,8 @@ pub fn section(h: &mut String, sweep: &Sweep, analyses: &[Analysis], claims: &[C
         .collect();
     for row in claims {
         for (check, r) in row.checks.iter().zip(&row.robustness) {
-            let Some(first) = by_name.get(&(check.fidelity.as_str(), sets[reference].name.as_str()))
+            let Some(first) =
+                by_name.get(&(check.fidelity.as_str(), sets[reference].name.as_str()))
             else {
                 continue;
             };

@@ -339,7 +339,11 @@ pub fn analyse_in_groups<'r, 'k, E: From<GameError> + From<RecordMismatch>>(
     let names: Vec<Option<String>> = if sweep.hyper_sets.is_empty() {
         vec![None]
     } else {
-        sweep.hyper_sets.iter().map(|s| Some(s.name.clone())).collect()
+        sweep
+            .hyper_sets
+            .iter()
+            .map(|s| Some(s.name.clone()))
+            .collect()
     };
     Ok(sets
         .into_iter()

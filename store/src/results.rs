@@ -1011,12 +1011,14 @@ impl<'c> SpecOfRuns<'c> {
             self.job = Some((job_id.to_string(), runs));
         }
         let from_spec = match &self.job {
-            Some((_, Some(runs))) => Some(runs.get(run_index as usize).cloned().ok_or_else(|| {
-                corrupt(
-                    path,
-                    format!("job {job_id} has no run {run_index} in its spec"),
-                )
-            })?),
+            Some((_, Some(runs))) => {
+                Some(runs.get(run_index as usize).cloned().ok_or_else(|| {
+                    corrupt(
+                        path,
+                        format!("job {job_id} has no run {run_index} in its spec"),
+                    )
+                })?)
+            }
             _ => None,
         };
         let hyper = from_spec.as_ref().and_then(|(_, h)| h.clone());

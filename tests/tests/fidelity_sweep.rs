@@ -438,7 +438,11 @@ fn analysing_group_by_group_with_r_star_first_is_analysing_all_at_once() {
             },
         )
         .unwrap();
-        assert_eq!(by_group.len(), 1, "a sweep without hyper-parameter sets: one analysis");
+        assert_eq!(
+            by_group.len(),
+            1,
+            "a sweep without hyper-parameter sets: one analysis"
+        );
         let by_group = by_group.remove(0);
         assert_eq!(asked, [0, 1], "each group's runs are asked for once");
         assert_eq!(

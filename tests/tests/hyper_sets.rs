@@ -98,7 +98,11 @@ fn each_set_is_analysed_as_the_sweep_of_its_values_alone() {
     // identity), same cells, same Holm family.
     let hot = sweep(
         BASE,
-        &["hyper.alpha=0.3", "hyper.temperature=5", "protocol.blocks=3"],
+        &[
+            "hyper.alpha=0.3",
+            "hyper.temperature=5",
+            "protocol.blocks=3",
+        ],
     );
     let hot_alone = analyse_all(&hot, &records(&hot), Options::default()).unwrap();
     assert_eq!(
@@ -189,8 +193,14 @@ fn a_sweep_of_sets_runs_and_reports_the_robustness_map() {
     assert!(o.status.success(), "{}", text(&o));
     let report = dir.join("sets-report");
     let index = std::fs::read_to_string(report.join("index.html")).unwrap();
-    assert!(index.contains(r#"id="robustness""#), "the robustness section");
-    assert!(index.contains(r#"id="map-all-at-least-exact""#), "a map per claim");
+    assert!(
+        index.contains(r#"id="robustness""#),
+        "the robustness section"
+    );
+    assert!(
+        index.contains(r#"id="map-all-at-least-exact""#),
+        "a map per claim"
+    );
     assert!(index.contains("reference of the sweep's 4 sets"));
     // The reference is the set with the sweep's own values: α 0.05 (the default), 4 blocks.
     assert!(index.contains("<code>alpha=0.05,blocks=4</code>"));
@@ -209,7 +219,12 @@ fn a_sweep_of_sets_runs_and_reports_the_robustness_map() {
     }
     // curves.csv: the reference set's curves only, 4 blocks each.
     let curves = std::fs::read_to_string(report.join("curves.csv")).unwrap();
-    assert!(curves.lines().skip(1).all(|l| l.ends_with("\"alpha=0.05,blocks=4\"")));
+    assert!(
+        curves
+            .lines()
+            .skip(1)
+            .all(|l| l.ends_with("\"alpha=0.05,blocks=4\""))
+    );
     assert_eq!(curves.lines().count(), 1 + cells_per_set * 2 * 4);
     // claims.csv: the robustness columns; robustness.csv: a row per claim and set.
     let claims = std::fs::read_to_string(report.join("claims.csv")).unwrap();
