@@ -268,9 +268,11 @@ pub struct Robustness {
     pub fidelity: String,
     /// The claim's status under each hyper-parameter set, in the sweep's order of sets.
     pub statuses: Vec<Status>,
-    /// The sets where the claim has data, and of those the sets where it holds.
+    /// The sets where the claim has data, and of those the sets where it holds, and where
+    /// it holds partly.
     pub sets_with_data: usize,
     pub holds_in: usize,
+    pub partly_in: usize,
     pub verdict: RobustnessVerdict,
     /// Per key the sets vary, the pairs of sets with data that differ in that key alone, and
     /// how many of them the claim holds in one of and not the other: a key that flips a
@@ -320,6 +322,7 @@ impl Robustness {
         let holds = |i: usize| statuses[i] == Status::Holds;
         let sets_with_data = (0..statuses.len()).filter(|&i| with_data(i)).count();
         let holds_in = (0..statuses.len()).filter(|&i| holds(i)).count();
+        let partly_in = statuses.iter().filter(|&&s| s == Status::Partly).count();
         let verdict = if sets_with_data == 0 {
             RobustnessVerdict::NoData
         } else if holds_in == sets_with_data {
@@ -365,6 +368,7 @@ impl Robustness {
             statuses,
             sets_with_data,
             holds_in,
+            partly_in,
             verdict,
             flips,
         }
@@ -377,6 +381,10 @@ impl Robustness {
         match self.verdict {
             RobustnessVerdict::NoData => "no data: no hyper-parameter set has results".into(),
             RobustnessVerdict::Robust => format!("robust: holds in all {n} sets"),
+            RobustnessVerdict::Absent if self.partly_in > 0 => format!(
+                "absent: holds in none of {n} sets (partly in {})",
+                self.partly_in
+            ),
             RobustnessVerdict::Absent => format!("absent: holds in none of {n} sets"),
             RobustnessVerdict::Fragile if self.flips.is_empty() => format!(
                 "fragile: holds in {k} of {n} sets; no change of one key alone flips it (the sets that differ in it differ in several keys)"
@@ -541,7 +549,8 @@ mod tests {
         let r = Robustness::of("exact".into(), vec![Fails, Partly, Fails, NoData], &sets);
         assert_eq!(r.verdict, RobustnessVerdict::Absent);
         assert!(r.flips.is_empty());
-        assert_eq!(r.summary(), "absent: holds in none of 3 sets");
+        assert_eq!(r.partly_in, 1);
+        assert_eq!(r.summary(), "absent: holds in none of 3 sets (partly in 1)");
         let r = Robustness::of("exact".into(), vec![NoData; 4], &sets);
         assert_eq!(r.verdict, RobustnessVerdict::NoData);
     }

@@ -121,20 +121,6 @@ pub trait QNetwork: Send {
     }
 }
 
-/// The network to train with: candle's on the first CUDA GPU with the `cuda` feature when
-/// there is one, else the native one.
-pub fn build(
-    grid: Grid,
-    params: &DqnParams,
-    init_rngs: &mut [crate::Rng],
-) -> Result<Box<dyn QNetwork>, crate::DqnError> {
-    #[cfg(feature = "cuda")]
-    if let Some(net) = crate::candle_net::CandleNet::on_cuda(grid, params, init_rngs)? {
-        return Ok(Box::new(net));
-    }
-    Ok(Box::new(Native::new(grid, params, init_rngs)))
-}
-
 /// max over the legal actions of q (4 values), `legal` being 1 for legal and 0 for illegal.
 /// A state with no legal action (a terminal state) gets 0: its value is never bootstrapped on.
 pub fn masked_max(q: &[f32], legal: &[f32; ACTIONS]) -> f32 {

@@ -232,7 +232,7 @@ impl<'a> Trainer<'a> {
         train_legal: &'a Legal,
         target_obs: &'a [(Observations, Legal)],
     ) -> Result<Trainer<'a>, DqnError> {
-        let net = crate::net::build(train_obs.grid, &params, init_rngs)?;
+        let net = network(train_obs.grid, &params, init_rngs)?;
         let (n, rows) = (seeds.len(), seeds.len() * params.batch_size);
         let len = train_obs.grid.len();
         let batch = Minibatch {
@@ -462,4 +462,18 @@ impl<'a> Trainer<'a> {
         }
         Ok(())
     }
+}
+
+/// The network to train with: candle's on the first CUDA GPU with the `cuda` feature when
+/// there is one, else the native one.
+fn network(
+    grid: crate::obs::Grid,
+    params: &DqnParams,
+    init_rngs: &mut [crate::Rng],
+) -> Result<Box<dyn crate::net::QNetwork>, crate::DqnError> {
+    #[cfg(feature = "cuda")]
+    if let Some(net) = crate::candle_net::CandleNet::on_cuda(grid, params, init_rngs)? {
+        return Ok(Box::new(net));
+    }
+    Ok(Box::new(crate::net::Native::new(grid, params, init_rngs)))
 }

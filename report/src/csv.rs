@@ -376,6 +376,7 @@ pub const CLAIMS_SETS_HEADER: &[&str] = &[
     "hyper",
     "sets_with_data",
     "holds_in",
+    "partly_in",
     "robustness",
     "flipped_by",
 ];
@@ -418,6 +419,7 @@ pub fn claims(sweep: &Sweep, rows: &[ClaimRow]) -> String {
                     Field::Text(reference),
                     Field::Count(r.sets_with_data as u64),
                     Field::Count(r.holds_in as u64),
+                    Field::Count(r.partly_in as u64),
                     Field::Text(r.verdict.name()),
                     Field::Text(&flipped),
                 ]);

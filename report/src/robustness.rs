@@ -87,6 +87,8 @@ fn shade(rank: usize, n: usize) -> u8 {
 /// One figure: rows of pixel codes, one code per set.
 struct Map<'a> {
     title: String,
+    /// The claim's verdict across the sets, in words (a line under the title).
+    subtitle: String,
     status: Vec<u8>,
     rows: Vec<(String, Vec<u8>)>,
     keys: &'a [(HyperKey, Vec<f64>)],
@@ -98,7 +100,7 @@ struct Map<'a> {
 /// pixel: sharp on a high-density screen), the reference set's column framed.
 fn map_svg(map: &Map) -> String {
     let n = map.sets.len().max(1);
-    let (left, top, row_h, gap) = (330.0, 26.0, 12.0, 6.0);
+    let (left, top, row_h, gap) = (330.0, 52.0, 12.0, 6.0);
     // Whole image pixels per set, at most 14 page pixels a column, about 900 in all.
     let col_px = ((1800 / n).clamp(2, 28)) as f64;
     let width = col_px * n as f64 / 2.0;
@@ -113,6 +115,14 @@ fn map_svg(map: &Map) -> String {
         12.0,
         Anchor::Start,
         r#"font-weight="bold""#,
+    );
+    svg.text(
+        4.0,
+        31.0,
+        &map.subtitle,
+        10.5,
+        Anchor::Start,
+        r##"fill="#444""##,
     );
     let px = |v: f64| (v * 2.0).round() as usize;
     let mut img = png::Indexed::new(px(width), px(body_h));
@@ -209,7 +219,7 @@ fn map_svg(map: &Map) -> String {
         Anchor::Start,
         r##"fill="#555""##,
     );
-    svg.finish(&map.title)
+    svg.finish(&format!("{}: {}", map.title, map.subtitle))
 }
 
 fn verdict_badge(v: RobustnessVerdict) -> &'static str {
@@ -242,16 +252,17 @@ pub fn section(h: &mut String, sweep: &Sweep, analyses: &[Analysis], claims: &[C
         return;
     }
     h.push_str(
-        r#"<div class="scroll"><table class="claims"><tr><th>claim</th><th>states</th><th>variant set</th><th>holds in</th><th>verdict across the sets</th></tr>"#,
+        r#"<div class="scroll"><table class="claims"><tr><th>claim</th><th>states</th><th>variant set</th><th>holds in</th><th>partly in</th><th>verdict across the sets</th></tr>"#,
     );
     for row in claims {
         for r in &row.robustness {
             let _ = writeln!(
                 h,
-                r##"<tr><td><a href="#map-{id}-{f}"><code>{id}</code></a></td><td><code>{}</code></td><td>{f}</td><td class="n">{} of {}</td><td><span class="c {}">{}</span> {}</td></tr>"##,
+                r##"<tr><td><a href="#map-{id}-{f}"><code>{id}</code></a></td><td><code>{}</code></td><td>{f}</td><td class="n">{} of {}</td><td class="n">{}</td><td><span class="c {}">{}</span> {}</td></tr>"##,
                 escape(row.claim.statement.name()),
                 r.holds_in,
                 r.sets_with_data,
+                r.partly_in,
                 verdict_badge(r.verdict),
                 r.verdict.name(),
                 escape(&r.summary()),
@@ -292,12 +303,12 @@ pub fn section(h: &mut String, sweep: &Sweep, analyses: &[Analysis], claims: &[C
                 .collect();
             let map = Map {
                 title: format!(
-                    "{} ({}) under {}: {}",
+                    "{} ({}) under {}",
                     row.claim.id,
                     row.claim.statement.name(),
-                    check.fidelity,
-                    r.summary()
+                    check.fidelity
                 ),
+                subtitle: r.summary(),
                 status: r.statuses.iter().map(|&s| status_code(s)).collect(),
                 rows,
                 keys: &keys,

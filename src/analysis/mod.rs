@@ -5,7 +5,8 @@
 //!
 //! Pure: it takes the sweep and the runs' results in memory and rebuilds the MDPs it needs.
 //!
-//! Here: the analysis and its entry points; `records` (what a run and a cell hold),
+//! Here: the analysis and its entry points; `records` (what a run and a cell hold, its
+//! exploration included),
 //! `exploration` (coverage grids and D_LG), `models` (the MDPs and matchings, built once),
 //! `cell` (one comparison and agent type), `wins` (when a seed won its final block),
 //! `optimal` (R*).
@@ -17,9 +18,11 @@ mod optimal;
 mod records;
 mod wins;
 
-pub use exploration::{Coverage, Exploration, Grid};
 pub use optimal::{OptimalReturn, OptimalReturns};
-pub use records::{Cell, GameCorrelation, GameVerdictGroups, Regret, RunRecord, VerdictGroups};
+pub use records::{
+    Cell, Coverage, Exploration, GameCorrelation, GameVerdictGroups, Grid, Regret, RunRecord,
+    VerdictGroups,
+};
 pub use wins::win_threshold;
 
 use std::collections::HashMap;

@@ -1,6 +1,6 @@
-//! What one stored run contributes, and what the analysis finds per cell.
+//! What one stored run contributes, and what the analysis finds per cell (its exploration
+//! overlap and grid included; `exploration` computes them).
 
-use super::exploration::{Exploration, as_f32s};
 use serde::Serialize;
 
 use crate::agents::BitSet;
@@ -149,4 +149,77 @@ pub struct GameCorrelation {
     /// Spearman ρ between D_LG and R_G - R_L over the game's non-trivial cells.
     pub spearman: Option<Spearman>,
     pub n: usize,
+}
+
+/// Overlap of the (state, action) pairs L and G met, as percentages of the pairs either met.
+#[derive(Debug, Clone, Serialize)]
+pub struct Coverage {
+    pub p_lg: f64,
+    pub p_l: f64,
+    pub p_g: f64,
+    /// D_LG = P_L + P_G, mean over paired seeds.
+    pub d_lg: f64,
+    pub d_lg_sem: f64,
+    pub per_seed_d_lg: Vec<f64>,
+}
+
+/// The exploration grid of one seed: per target row (state, action), who met it. Serialised
+/// (report.json) with the cells as one string of codes, `codes`: character `s * n_actions +
+/// a` is the code of state s and action a, `0` for a pair met by neither or an action the
+/// state does not have (a tenth of the size of a list of triples).
+#[derive(Debug, Clone)]
+pub struct Grid {
+    pub seed: u64,
+    pub n_states: usize,
+    pub n_actions: usize,
+    pub action_names: Vec<String>,
+    /// (target state, action, 1 = both, 2 = only L, 3 = only G), by state coverage.
+    pub cells: Vec<(u32, u8, u8)>,
+}
+
+impl Grid {
+    /// The cells as [`Grid`]'s string of codes.
+    pub fn codes(&self) -> String {
+        let mut codes = vec![b'0'; self.n_states * self.n_actions];
+        for &(s, a, code) in &self.cells {
+            if let Some(c) = codes.get_mut(s as usize * self.n_actions + a as usize) {
+                *c = b'0' + code;
+            }
+        }
+        String::from_utf8(codes).expect("ASCII digits")
+    }
+}
+
+impl Serialize for Grid {
+    fn serialize<S: serde::Serializer>(&self, ser: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let mut st = ser.serialize_struct("Grid", 5)?;
+        st.serialize_field("seed", &self.seed)?;
+        st.serialize_field("n_states", &self.n_states)?;
+        st.serialize_field("n_actions", &self.n_actions)?;
+        st.serialize_field("action_names", &self.action_names)?;
+        st.serialize_field("codes", &self.codes())?;
+        st.end()
+    }
+}
+
+/// Values that are f32 (scores, as a store keeps them) serialised as f32: the shortest
+/// decimal that reads back as the same f32 (`12.3`, not `12.300000190734863`, the f64 that
+/// holds it).
+pub(super) fn as_f32s<S: serde::Serializer>(xs: &[f64], ser: S) -> Result<S::Ok, S::Error> {
+    use serde::ser::SerializeSeq;
+    let mut seq = ser.serialize_seq(Some(xs.len()))?;
+    for &x in xs {
+        seq.serialize_element(&(x as f32))?;
+    }
+    seq.end()
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Exploration {
+    /// The paper's count: a pair is met when its state was visited.
+    pub by_state: Coverage,
+    /// The stricter count: the action was actually taken in that state.
+    pub by_action: Coverage,
+    pub grid: Grid,
 }

@@ -233,7 +233,7 @@ fn a_sweep_of_sets_runs_and_reports_the_robustness_map() {
             .lines()
             .next()
             .unwrap()
-            .ends_with("hyper,sets_with_data,holds_in,robustness,flipped_by")
+            .ends_with("hyper,sets_with_data,holds_in,partly_in,robustness,flipped_by")
     );
     let robustness = std::fs::read_to_string(report.join("robustness.csv")).unwrap();
     assert_eq!(
