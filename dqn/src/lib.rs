@@ -71,3 +71,9 @@ pub enum DqnError {
     #[error("DQN hyper-parameter {0}")]
     BadParam(#[from] indoor_core::agents::DqnParamError),
 }
+
+/// Bytes of a vector's allocation (its capacity, not its length): the memory figures of the
+/// bench.
+pub(crate) fn allocated<T>(v: &Vec<T>) -> usize {
+    v.capacity() * std::mem::size_of::<T>()
+}

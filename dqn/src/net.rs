@@ -24,6 +24,7 @@ use rand::RngExt;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use crate::allocated;
 use crate::obs::{CHANNELS, Grid};
 
 pub const ACTIONS: usize = 4;
@@ -199,11 +200,6 @@ impl Activations {
             .map(allocated)
             .sum()
     }
-}
-
-/// Bytes of a vector's allocation (its capacity, not its length).
-pub(crate) fn allocated<T>(v: &Vec<T>) -> usize {
-    v.capacity() * std::mem::size_of::<T>()
 }
 
 /// Bytes of one seed's network, each figure from the allocations that hold it.

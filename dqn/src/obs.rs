@@ -78,7 +78,7 @@ impl Observations {
 
     /// Bytes of the observations.
     pub fn bytes(&self) -> usize {
-        crate::net::allocated(&self.values)
+        crate::allocated(&self.values)
     }
 
     /// The observation of state `s`.

@@ -50,7 +50,7 @@ impl Replay {
 
     /// Bytes allocated now.
     pub fn allocated_bytes(&self) -> usize {
-        crate::net::allocated(&self.items)
+        crate::allocated(&self.items)
     }
 
     pub fn push(&mut self, t: Transition) {

@@ -31,7 +31,8 @@ use rand::RngExt;
 
 use serde::Serialize;
 
-use crate::net::{ACTIONS, Minibatch, NetBytes, QNetwork, allocated};
+use crate::allocated;
+use crate::net::{ACTIONS, Minibatch, NetBytes, QNetwork};
 use crate::obs::Observations;
 use crate::replay::{Replay, Transition};
 use crate::{DqnError, Rng};
