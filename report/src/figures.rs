@@ -382,24 +382,18 @@ pub fn exploration_grid(grid: &Grid, title: &str) -> String {
         Anchor::Middle,
         "",
     );
-    let ly = bottom + 48.0;
-    let mut lx = left;
-    for (label, color) in [
-        ("both", BOTH_COLOR),
-        ("only L", L_COLOR),
-        ("only G", G_COLOR),
-        ("neither (or no such action)", "#fff"),
-    ] {
-        svg.rect(
-            lx,
-            ly - 9.0,
-            12.0,
-            10.0,
-            &format!(r##"fill="{color}" stroke="#666" stroke-width="0.5""##),
-        );
-        svg.text(lx + 16.0, ly, label, 11.0, Anchor::Start, "");
-        lx += 16.0 + 7.0 * label.chars().count() as f64 + 18.0;
-    }
+    svg.legend(
+        left,
+        bottom + 48.0,
+        &[
+            ("both", BOTH_COLOR),
+            ("only L", L_COLOR),
+            ("only G", G_COLOR),
+            ("neither (or no such action)", "#fff"),
+        ],
+        11.0,
+        7.0,
+    );
     svg.finish(title)
 }
 

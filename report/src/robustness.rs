@@ -189,28 +189,23 @@ fn map_svg(map: &Map) -> String {
         Anchor::Middle,
         "",
     );
-    let mut lx = 4.0;
-    for (label, color) in [
-        ("cell G > L", G_COLOR),
-        ("cell L > G", L_COLOR),
-        ("no difference", "#d9d9d9"),
-        ("undetermined", "#f4f4f4"),
-        ("claim holds", "#1b7837"),
-        ("partly", "#f1b6da"),
-        ("fails", "#762a83"),
-        ("no data", "#eeeeee"),
-        ("key value: low → high", SHADES[0]),
-    ] {
-        svg.rect(
-            lx,
-            legend_y - 9.0,
-            12.0,
-            10.0,
-            &format!(r##"fill="{color}" stroke="#666" stroke-width="0.5""##),
-        );
-        svg.text(lx + 16.0, legend_y, label, 10.0, Anchor::Start, "");
-        lx += 16.0 + 5.6 * label.chars().count() as f64 + 14.0;
-    }
+    svg.legend(
+        4.0,
+        legend_y,
+        &[
+            ("cell G > L", G_COLOR),
+            ("cell L > G", L_COLOR),
+            ("no difference", "#d9d9d9"),
+            ("undetermined", "#f4f4f4"),
+            ("claim holds", "#1b7837"),
+            ("partly", "#f1b6da"),
+            ("fails", "#762a83"),
+            ("no data", "#eeeeee"),
+            ("key value: low → high", SHADES[0]),
+        ],
+        10.0,
+        5.6,
+    );
     svg.text(
         4.0,
         legend_y + 20.0,

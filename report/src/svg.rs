@@ -228,6 +228,23 @@ impl Svg {
         );
     }
 
+    /// A row of legend swatches from (x, baseline y): a 12 × 10 box of each colour and its
+    /// label, `char_w` page pixels a character of label.
+    pub fn legend(&mut self, x: f64, y: f64, items: &[(&str, &str)], size: f64, char_w: f64) {
+        let mut lx = x;
+        for &(label, color) in items {
+            self.rect(
+                lx,
+                y - 9.0,
+                12.0,
+                10.0,
+                &format!(r##"fill="{color}" stroke="#666" stroke-width="0.5""##),
+            );
+            self.text(lx + 16.0, y, label, size, Anchor::Start, "");
+            lx += 16.0 + char_w * label.chars().count() as f64 + 18.0;
+        }
+    }
+
     /// A text rotated by -90° around its anchor point (for y-axis labels).
     pub fn text_vertical(&mut self, x: f64, y: f64, text: &str, size: f64) {
         let _ = writeln!(

@@ -276,3 +276,17 @@ pub fn world(name: &str, dynamics: &str, sigma: f64) -> indoor_core::world::Worl
     )
     .unwrap()
 }
+
+/// Every run of a sweep's plan, run in this process, as the analysis reads it.
+pub fn records(sweep: &indoor_core::plan::Sweep) -> Vec<indoor_core::analysis::RunRecord> {
+    let mut out = Vec::new();
+    for job in &sweep.plan().jobs {
+        let results = indoor_core::run::run_tabular_job(&job.runs, &|| false)
+            .expect("the job runs")
+            .expect("nothing stops it");
+        for (spec, result) in job.runs.iter().zip(&results) {
+            out.push(indoor_core::analysis::RunRecord::from_run(spec, result));
+        }
+    }
+    out
+}

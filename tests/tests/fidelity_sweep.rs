@@ -9,9 +9,8 @@ use indoor_core::fidelity::{Fidelity, Variant};
 use indoor_core::layout::builtin_layout;
 use indoor_core::plan::Statement;
 use indoor_core::plan::{PlanError, Sweep, parse_sweep};
-use indoor_core::run::run_tabular_job;
 use indoor_core::stats::Verdict;
-use indoor_tests::{indoor, run, scratch, text};
+use indoor_tests::{indoor, records, run, scratch, text};
 
 fn parse(text: &str) -> Result<Sweep, PlanError> {
     parse_sweep("test.toml", text, &[], &builtin_layout)
@@ -38,19 +37,6 @@ sigmas = [0.1, 0.5]
 
 fn with_sets(sets: &str) -> String {
     format!("fidelity = {sets}\n{BASE}")
-}
-
-/// Every run of a sweep's plan, with its results.
-fn records(s: &Sweep) -> Vec<RunRecord> {
-    let plan = s.plan();
-    let mut out = Vec::new();
-    for job in &plan.jobs {
-        let results = run_tabular_job(&job.runs, &|| false).unwrap().unwrap();
-        for (spec, result) in job.runs.iter().zip(&results) {
-            out.push(RunRecord::from_run(spec, result));
-        }
-    }
-    out
 }
 
 #[test]

@@ -3,12 +3,11 @@
 //! the key that flips them, absent), and `indoor run` writes the robustness map and the
 //! set-aware tables.
 
-use indoor_core::analysis::{Analysis, Options, RunRecord, analyse_all};
+use indoor_core::analysis::{Analysis, Options, analyse_all};
 use indoor_core::claims::{RobustnessVerdict, Status, check_all};
 use indoor_core::layout::builtin_layout;
 use indoor_core::plan::{Sweep, parse_sweep};
-use indoor_core::run::run_tabular_job;
-use indoor_tests::{indoor, run, scratch, text};
+use indoor_tests::{indoor, records, run, scratch, text};
 
 const BASE: &str = r#"
 store = "unused.sqlite"
@@ -53,18 +52,6 @@ blocks = 3
 fn sweep(text: &str, overrides: &[&str]) -> Sweep {
     let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
     parse_sweep("test.toml", text, &overrides, &builtin_layout).expect("the sweep parses")
-}
-
-/// Every run of a sweep's plan, with its results.
-fn records(s: &Sweep) -> Vec<RunRecord> {
-    let mut out = Vec::new();
-    for job in &s.plan().jobs {
-        let results = run_tabular_job(&job.runs, &|| false).unwrap().unwrap();
-        for (spec, result) in job.runs.iter().zip(&results) {
-            out.push(RunRecord::from_run(spec, result));
-        }
-    }
-    out
 }
 
 /// An analysis' cells as JSON, exploration grids left out (only the reference set keeps
