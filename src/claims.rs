@@ -332,32 +332,33 @@ impl Robustness {
         } else {
             RobustnessVerdict::Fragile
         };
-        let mut flips: Vec<KeyFlips> = Vec::new();
-        for key in HyperKey::ALL {
-            let (mut pairs, mut flipped) = (0, 0);
-            for i in 0..sets.len() {
-                for j in i + 1..sets.len() {
-                    let differ: Vec<HyperKey> = HyperKey::ALL
-                        .into_iter()
-                        .filter(|&k| sets[i].value(k) != sets[j].value(k))
-                        .collect();
-                    if differ != [key] || !with_data(i) || !with_data(j) {
-                        continue;
-                    }
-                    pairs += 1;
-                    if holds(i) != holds(j) {
-                        flipped += 1;
-                    }
+        // Per key: the pairs of sets with data that differ in that key alone, and of those
+        // the pairs the claim holds in one of and not the other.
+        let mut counts = [(0usize, 0usize); HyperKey::ALL.len()];
+        for i in 0..sets.len() {
+            for j in i + 1..sets.len() {
+                if !with_data(i) || !with_data(j) {
+                    continue;
+                }
+                let mut differ = (0..HyperKey::ALL.len()).filter(|&k| {
+                    sets[i].value(HyperKey::ALL[k]) != sets[j].value(HyperKey::ALL[k])
+                });
+                if let (Some(k), None) = (differ.next(), differ.next()) {
+                    counts[k].0 += 1;
+                    counts[k].1 += usize::from(holds(i) != holds(j));
                 }
             }
-            if flipped > 0 {
-                flips.push(KeyFlips {
-                    key: key.name().to_string(),
-                    flips: flipped,
-                    pairs,
-                });
-            }
         }
+        let mut flips: Vec<KeyFlips> = HyperKey::ALL
+            .into_iter()
+            .zip(counts)
+            .filter(|&(_, (_, flipped))| flipped > 0)
+            .map(|(key, (pairs, flips))| KeyFlips {
+                key: key.name().to_string(),
+                flips,
+                pairs,
+            })
+            .collect();
         // The key that flips the claim most often (in share of its pairs) first.
         flips.sort_by(|a, b| {
             let share = |f: &KeyFlips| f.flips as f64 / f.pairs as f64;
