@@ -1,6 +1,6 @@
 //! Bar figures: D_LG by verdict group, and the regret ratios on a log₂ axis.
 
-use super::*;
+use super::colors::*;
 use crate::fmt::{self, NA, num};
 use crate::svg::{Anchor, Frame, Scale, Svg, nice_range};
 

@@ -2,7 +2,7 @@
 
 use indoor_core::stats::MeanSem;
 
-use super::*;
+use super::colors::*;
 use crate::svg::{Anchor, Frame, RelPath, Svg, nice_range, tenths, to_tenths};
 
 /// One line of a learning-curve panel.

@@ -2,7 +2,7 @@
 
 use indoor_core::analysis::Grid;
 
-use super::*;
+use super::colors::*;
 use crate::fmt::num;
 use crate::png;
 use crate::svg::{Anchor, Scale, Svg, nice_ticks, tick_label};

@@ -2,7 +2,7 @@
 
 use indoor_core::stats::Verdict;
 
-use super::*;
+use super::colors::*;
 use crate::svg::{Anchor, Frame, Svg, nice_range};
 
 /// One cell in the D_LG versus reward-gap scatter.
