@@ -228,6 +228,18 @@ impl Svg {
         );
     }
 
+    /// A figure's title: bold, 13 px, centred on the figure's width at baseline `y`.
+    pub fn title(&mut self, y: f64, text: &str) {
+        self.text(
+            self.width / 2.0,
+            y,
+            text,
+            13.0,
+            Anchor::Middle,
+            r#"font-weight="bold""#,
+        );
+    }
+
     /// A row of legend swatches from (x, baseline y): a 12 × 10 box of each colour and its
     /// label, `char_w` page pixels a character of label.
     pub fn legend(&mut self, x: f64, y: f64, items: &[(&str, &str)], size: f64, char_w: f64) {

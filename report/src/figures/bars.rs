@@ -15,14 +15,7 @@ pub fn d_lg_bars(groups: &[BarGroup], title: &str, subtitle: &str) -> String {
     let (w, h) = (440.0, 320.0);
     let (left, right, top, bottom) = (64.0, w - 20.0, 46.0, h - 46.0);
     let mut svg = Svg::new(w, h);
-    svg.text(
-        w / 2.0,
-        17.0,
-        title,
-        13.0,
-        Anchor::Middle,
-        r#"font-weight="bold""#,
-    );
+    svg.title(17.0, title);
     svg.text(w / 2.0, 34.0, subtitle, 11.0, Anchor::Middle, "");
     let mut hi: f64 = 0.0;
     for g in groups {
@@ -151,14 +144,7 @@ pub fn regret_bars(bars: &[RatioBar], title: &str) -> String {
     let bottom = top + row_h * bars.len().max(1) as f64;
     let h = bottom + 44.0;
     let mut svg = Svg::new(w, h);
-    svg.text(
-        w / 2.0,
-        17.0,
-        title,
-        13.0,
-        Anchor::Middle,
-        r#"font-weight="bold""#,
-    );
+    svg.title(17.0, title);
     for (x, text, anchor) in [
         (left, "← L closer to R*", Anchor::Start),
         (

@@ -62,14 +62,7 @@ pub fn curves_panel(
     let bottom = top + plot_h;
     let h = bottom + 44.0 + legend_rows as f64 * 17.0 + 6.0;
     let mut svg = Svg::new(w, h);
-    svg.text(
-        w / 2.0,
-        18.0,
-        title,
-        13.0,
-        Anchor::Middle,
-        r#"font-weight="bold""#,
-    );
+    svg.title(18.0, title);
 
     let blocks = series.iter().map(|s| s.curve.len()).max().unwrap_or(0);
     let x_of = |i: usize| ((i + 1) * episodes_per_block) as f64;

@@ -34,14 +34,7 @@ pub fn phase_diagram(lines: &[PhaseLine], title: &str) -> String {
     let legend_rows = lines.len().div_ceil(3);
     let (left, right, top, bottom) = (72.0, w - 16.0, 34.0, h - 56.0);
     let mut svg = Svg::new(w, h + legend_rows as f64 * 16.0);
-    svg.text(
-        w / 2.0,
-        18.0,
-        title,
-        13.0,
-        Anchor::Middle,
-        r#"font-weight="bold""#,
-    );
+    svg.title(18.0, title);
     let finite = |x: f64| x.is_finite();
     let (mut x1, mut y0, mut y1) = (0.0f64, 0.0f64, 0.0f64);
     for p in lines.iter().flat_map(|l| &l.points) {

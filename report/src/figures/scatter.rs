@@ -18,14 +18,7 @@ pub fn scatter(points: &[Point], title: &str, subtitle: &str) -> String {
     let (w, h) = (440.0, 330.0);
     let (left, right, top, bottom) = (70.0, w - 16.0, 46.0, h - 66.0);
     let mut svg = Svg::new(w, h);
-    svg.text(
-        w / 2.0,
-        17.0,
-        title,
-        13.0,
-        Anchor::Middle,
-        r#"font-weight="bold""#,
-    );
+    svg.title(17.0, title);
     svg.text(w / 2.0, 34.0, subtitle, 11.0, Anchor::Middle, "");
     let finite: Vec<&Point> = points
         .iter()
