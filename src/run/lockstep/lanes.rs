@@ -1,26 +1,38 @@
 //! The lockstep engine proper: `L` runs at once, one step of every lane per iteration.
 //!
 //! A job's runs fill the lanes; a lane whose run finishes takes the next one, so lanes stay
-//! busy however unevenly episodes end. Each lane has its own run's Q table, streams and
-//! state; what is shared is the loop. The streams of all lanes advance together (an
-//! iteration draws two environment words and four agent words in every lane, eight lanes
-//! per AVX2 register) and a lane then keeps as many agent words as its decisions used
-//! (0, 2 or 4): a lane's streams advance exactly as the scalar reference's, whichever lane
-//! it is. Per lane, an iteration is: the step of the chosen action, the Q update, the next
-//! decision; the rare end of an episode (and the start of the next, on the same or another
-//! world) is handled out of the loop's straight line.
+//! busy however unevenly episodes end. Each lane has its own run's Q table, trace, streams
+//! and state; what is shared is the loop. The streams of all lanes advance together (an
+//! iteration draws two environment words and two agent words in every lane, four when a
+//! lane plays the authors' SARSA) and a lane then keeps as many agent words as its
+//! decisions used (0, 2 or 4): a lane's streams advance exactly as the scalar reference's,
+//! whichever lane it is.
+//!
+//! Why the iteration is cut into phases, each a short loop over the lanes: a step is a
+//! chain of dependent loads (the state's row, its successor slots, the successor's Q
+//! slots), each a likely cache miss on the larger MDPs. One lane's chain cannot go faster
+//! than its loads; the lanes' chains are independent, and a phase that issues the same
+//! load for every lane back to back lets the CPU have all of them in flight at once (a
+//! lane's whole step is too long a stretch of code for the CPU's window to overlap more
+//! than two). The phases: step (the successor), learn (trace, Q-learning's update, the
+//! successor's Q slots), decide (all lanes' choices at once, straight-line arithmetic that
+//! is compiled for the CPU's widest SIMD, AVX2 or AVX-512, chosen at run time by `pulp`),
+//! take (the choice, SARSA's update). The rare end of an episode (and the start of the
+//! next, on the same or another world) is handled out of that straight line.
 //!
 //! The order of a lane's float operations is the scalar reference's ([`super::protocol`]),
-//! so the results are the same bits; the tests check it on every game and agent.
+//! and vector instructions round as the scalar ones do (no fused multiply-add is ever
+//! formed), so the results are the same bits on every CPU; the tests check it on every game
+//! and agent.
 
-use crate::agents::Trace;
+use crate::agents::{BitSet, Trace};
 use crate::noise::Phase;
 use crate::run::{RunResult, TargetCurve};
 
 use super::generator::Xoshiro128pp;
-use super::policy::{Rule, decide, top};
+use super::policy::{Rule, decide, decide_lanes, top};
 use super::protocol::{Learner, RunSetup, slots_at, slots_of, update};
-use super::sampler::{ACTIONS, Ground};
+use super::sampler::{ACTIONS, Ground, Table};
 
 /// The streams of L lanes, word i of every lane side by side.
 #[derive(Clone, Copy)]
@@ -67,7 +79,17 @@ enum Episode {
     Test { block: usize, t: usize, j: usize },
 }
 
-/// A run in progress.
+/// What a lane's current episode does at each step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Mode {
+    /// Training with the run's learner.
+    Train(Learner),
+    /// A greedy test on a target: no learning.
+    Test,
+}
+
+/// A run between its episodes: what the lanes need only when an episode ends (its Q table
+/// and trace are in the lane while it runs).
 struct RunState {
     q: Vec<f32>,
     trace: Trace,
@@ -82,14 +104,130 @@ struct RunState {
     steps: u64,
 }
 
-/// What a lane's current episode plays.
-#[derive(Clone, Copy)]
-struct Ctx<'a> {
-    ground: Ground<'a>,
-    rule: Rule,
-    /// `None` in training; a target's Q slots in a test.
-    test: Option<&'a [[u32; ACTIONS]]>,
-    stream: usize,
+impl RunState {
+    fn new(setup: &RunSetup) -> RunState {
+        RunState {
+            q: setup.initial_q(),
+            trace: setup.new_trace(),
+            streams: std::iter::once((setup.agent_seed, setup.env_seed))
+                .chain(setup.targets.iter().map(|t| (t.agent_seed, t.env_seed)))
+                .map(|(x, y)| (Xoshiro128pp::seeded(x), Xoshiro128pp::seeded(y)))
+                .collect(),
+            episode: Episode::Train { block: 0, e: 0 },
+            train_returns: Vec::with_capacity(
+                setup.protocol.blocks * setup.protocol.train_episodes_per_block,
+            ),
+            train_truncated: 0,
+            curves: setup
+                .targets
+                .iter()
+                .map(|t| TargetCurve {
+                    target: t.name.clone(),
+                    scores: Vec::with_capacity(setup.protocol.blocks),
+                    truncated: 0,
+                })
+                .collect(),
+            test_total: 0.0,
+            steps: 0,
+        }
+    }
+
+    /// The episode after the current one, `None` when the run is over; books the current
+    /// one's return and truncation.
+    fn advance(&mut self, setup: &RunSetup, episode_return: f64, cut: bool) -> Option<Episode> {
+        let p = setup.protocol;
+        match self.episode {
+            Episode::Train { block, e } => {
+                self.train_returns.push(episode_return);
+                self.train_truncated += cut as u32;
+                if e + 1 < p.train_episodes_per_block {
+                    Some(Episode::Train { block, e: e + 1 })
+                } else {
+                    Some(Episode::Test { block, t: 0, j: 0 })
+                }
+            }
+            Episode::Test { block, t, j } => {
+                self.test_total += episode_return;
+                self.curves[t].truncated += cut as u32;
+                if j + 1 < p.test_episodes {
+                    return Some(Episode::Test { block, t, j: j + 1 });
+                }
+                let total = std::mem::take(&mut self.test_total);
+                self.curves[t].scores.push(total / p.test_episodes as f64);
+                if t + 1 < setup.targets.len() {
+                    Some(Episode::Test {
+                        block,
+                        t: t + 1,
+                        j: 0,
+                    })
+                } else if block + 1 < p.blocks {
+                    Some(Episode::Train {
+                        block: block + 1,
+                        e: 0,
+                    })
+                } else {
+                    None
+                }
+            }
+        }
+    }
+
+    fn result(self) -> RunResult {
+        RunResult {
+            targets: self.curves,
+            train_returns: self.train_returns,
+            train_truncated: self.train_truncated,
+            visited_states: self.trace.visited_states,
+            taken_rows: self.trace.taken_rows,
+            steps: self.steps,
+        }
+    }
+}
+
+fn no_trace() -> Trace {
+    Trace {
+        visited_states: BitSet::new(0),
+        taken_rows: BitSet::new(0),
+    }
+}
+
+/// The lanes: per lane, its run and what its current episode's steps read, side by side.
+struct Lanes<'a, const L: usize> {
+    setups: &'a [RunSetup<'a>],
+    /// Per run, its state between episodes (`None` before it starts and after it ends).
+    states: Vec<Option<RunState>>,
+    results: Vec<Option<RunResult>>,
+    /// The runs not yet started.
+    queue: std::ops::Range<usize>,
+    /// The lane's run, `usize::MAX` for an idle lane.
+    run: [usize; L],
+    running: [bool; L],
+    /// The lane's run's Q table and trace, while it runs.
+    q: [Vec<f32>; L],
+    trace: [Trace; L],
+    // The current episode's constants.
+    mode: [Mode; L],
+    ground: [Ground<'a>; L],
+    qbase: [&'a [u32]; L],
+    /// A test's target slots (empty in training).
+    slots: [&'a [[u32; ACTIONS]]; L],
+    alpha: [f32; L],
+    gamma: [f32; L],
+    max_steps: [u64; L],
+    boltzmann: [bool; L],
+    inv_temperature: [f32; L],
+    epsilon: [f32; L],
+    stream: [usize; L],
+    // The episode so far.
+    s: [u32; L],
+    a: [u32; L],
+    /// The Q slot the next update writes: the state's slot of the action taken (SARSA: of
+    /// the remembered action).
+    qa: [u32; L],
+    step: [u64; L],
+    ret: [f64; L],
+    agent: Streams<L>,
+    env: Streams<L>,
 }
 
 /// Runs `setups` in L lanes; results in their order. `None` if `should_stop` said stop (it
@@ -98,41 +236,113 @@ pub fn run_lanes<'a, const L: usize>(
     setups: &'a [RunSetup<'a>],
     should_stop: &dyn Fn() -> bool,
 ) -> Option<Vec<RunResult>> {
-    let mut states: Vec<Option<RunState>> = (0..setups.len()).map(|_| None).collect();
-    let mut results: Vec<Option<RunResult>> = (0..setups.len()).map(|_| None).collect();
-    let mut queue = 0..setups.len();
-    let mut run = [usize::MAX; L];
-    let mut ctx: [Option<Ctx<'a>>; L] = [None; L];
-    let (mut s, mut a, mut qa, mut step) = ([0u32; L], [0u32; L], [0u32; L], [0u32; L]);
-    let mut ret = [0.0f64; L];
-    let mut agent = Streams::<L> { s: [[0; L]; 4] };
-    let mut env = Streams::<L> { s: [[0; L]; 4] };
+    let Some(first) = setups.first() else {
+        return Some(Vec::new());
+    };
+    let mut lanes = Lanes::<L> {
+        setups,
+        states: (0..setups.len()).map(|_| None).collect(),
+        results: (0..setups.len()).map(|_| None).collect(),
+        queue: 0..setups.len(),
+        run: [usize::MAX; L],
+        running: [false; L],
+        q: std::array::from_fn(|_| Vec::new()),
+        trace: std::array::from_fn(|_| no_trace()),
+        mode: [Mode::Test; L],
+        ground: [first.train; L],
+        qbase: [&[]; L],
+        slots: [&[]; L],
+        alpha: [0.0; L],
+        gamma: [0.0; L],
+        max_steps: [0; L],
+        boltzmann: [false; L],
+        inv_temperature: [0.0; L],
+        epsilon: [0.0; L],
+        stream: [0; L],
+        s: [0; L],
+        a: [0; L],
+        qa: [0; L],
+        step: [0; L],
+        ret: [0.0; L],
+        agent: Streams { s: [[0; L]; 4] },
+        env: Streams { s: [[0; L]; 4] },
+    };
+    for l in 0..L {
+        if !lanes.take_next_run(l, should_stop)? {
+            break;
+        }
+    }
+    // The authors' SARSA decides twice a step.
+    let authors = setups.iter().any(|s| s.learner == Learner::SarsaAuthors);
+    pulp::Arch::new().dispatch(Iterate {
+        lanes: &mut lanes,
+        authors,
+        should_stop,
+    })?;
+    Some(
+        lanes
+            .results
+            .into_iter()
+            .map(|r| r.expect("every run was run"))
+            .collect(),
+    )
+}
 
-    // Starts the current episode of run `r` in lane `l`: its world, rule and streams, the
-    // start state and the first decision.
-    let start = |l: usize,
-                 r: usize,
-                 st: &mut RunState,
-                 ctx: &mut [Option<Ctx<'a>>; L],
-                 agent: &mut Streams<L>,
-                 env: &mut Streams<L>,
-                 s: &mut [u32; L],
-                 a: &mut [u32; L],
-                 qa: &mut [u32; L]| {
+/// [`Lanes::iterate`] as a `pulp` operation: inlined (a closure's body would not be) into
+/// the function that `pulp` compiles for the CPU's SIMD level, so that the loop is.
+struct Iterate<'l, 'a, const L: usize> {
+    lanes: &'l mut Lanes<'a, L>,
+    authors: bool,
+    should_stop: &'l dyn Fn() -> bool,
+}
+
+impl<const L: usize> pulp::WithSimd for Iterate<'_, '_, L> {
+    type Output = Option<()>;
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) -> Option<()> {
+        self.lanes.iterate(self.authors, self.should_stop)
+    }
+}
+
+impl<'a, const L: usize> Lanes<'a, L> {
+    /// Starts the next run of the queue in lane `l`; `Some(false)` if there is none left,
+    /// `None` if `should_stop` said stop.
+    fn take_next_run(&mut self, l: usize, should_stop: &dyn Fn() -> bool) -> Option<bool> {
+        let Some(r) = self.queue.next() else {
+            return Some(false);
+        };
+        if should_stop() {
+            return None;
+        }
+        let mut st = RunState::new(&self.setups[r]);
+        self.q[l] = std::mem::take(&mut st.q);
+        self.trace[l] = std::mem::replace(&mut st.trace, no_trace());
+        self.states[r] = Some(st);
+        self.run[l] = r;
+        self.running[l] = true;
+        self.start(l);
+        Some(true)
+    }
+
+    /// Starts the current episode of lane `l`'s run: its world, rule and streams, the start
+    /// state and the first decision.
+    fn start(&mut self, l: usize) {
+        let r = self.run[l];
+        let setups = self.setups;
         let setup = &setups[r];
-        let c = match st.episode {
+        let st = self.states[r].as_mut().expect("a running lane has its run");
+        let (rule, stream) = match st.episode {
             Episode::Train { block, e } => {
                 let index = block * setup.protocol.train_episodes_per_block + e;
                 if let Some(noise) = setup.train_noise {
                     noise.begin(Phase::Train, index as u64);
                 }
-                st.trace.visited_states.insert(0);
-                Ctx {
-                    ground: setup.train,
-                    rule: setup.train_rule(index),
-                    test: None,
-                    stream: 0,
-                }
+                self.trace[l].visited_states.insert(0);
+                self.mode[l] = Mode::Train(setup.learner);
+                self.ground[l] = setup.train;
+                self.slots[l] = &[];
+                (setup.train_rule(index), 0)
             }
             Episode::Test { block, t, j } => {
                 let target = &setup.targets[t];
@@ -142,279 +352,208 @@ pub fn run_lanes<'a, const L: usize>(
                         (block * setup.protocol.test_episodes + j) as u64,
                     );
                 }
-                Ctx {
-                    ground: target.ground,
-                    rule: Rule::GREEDY,
-                    test: Some(&target.slots),
-                    stream: 1 + t,
-                }
+                self.mode[l] = Mode::Test;
+                self.ground[l] = target.ground;
+                self.slots[l] = &target.slots;
+                (Rule::GREEDY, 1 + t)
             }
         };
-        let (mut ag, ev) = st.streams[c.stream];
-        env.set(l, ev);
-        let values = match c.test {
-            None => slots_at(&st.q, setup.qbase[0] as usize),
-            Some(slots) => slots_of(&st.q, &slots[0]),
+        self.qbase[l] = &setup.qbase;
+        self.alpha[l] = setup.alpha;
+        self.gamma[l] = setup.gamma;
+        self.max_steps[l] = setup.max_steps as u64;
+        self.boltzmann[l] = rule.boltzmann;
+        self.inv_temperature[l] = rule.inv_temperature;
+        self.epsilon[l] = rule.epsilon;
+        self.stream[l] = stream;
+        let (mut ag, ev) = st.streams[stream];
+        self.env.set(l, ev);
+        let q = &self.q[l];
+        let values = match self.mode[l] {
+            Mode::Test => slots_of(q, &self.slots[l][0]),
+            Mode::Train(_) => slots_at(q, setup.qbase[0] as usize),
         };
-        let first = decide(values, c.ground.table.n_legal[0] as u32, c.rule, ag.pair());
-        agent.set(l, ag);
-        s[l] = 0;
-        a[l] = first;
-        qa[l] = setup.qbase[0] + first;
-        ctx[l] = Some(c);
-    };
-    let fresh = |setup: &RunSetup| RunState {
-        q: setup.initial_q(),
-        trace: setup.new_trace(),
-        streams: std::iter::once((setup.agent_seed, setup.env_seed))
-            .chain(setup.targets.iter().map(|t| (t.agent_seed, t.env_seed)))
-            .map(|(x, y)| (Xoshiro128pp::seeded(x), Xoshiro128pp::seeded(y)))
-            .collect(),
-        episode: Episode::Train { block: 0, e: 0 },
-        train_returns: Vec::with_capacity(
-            setup.protocol.blocks * setup.protocol.train_episodes_per_block,
-        ),
-        train_truncated: 0,
-        curves: setup
-            .targets
-            .iter()
-            .map(|t| TargetCurve {
-                target: t.name.clone(),
-                scores: Vec::with_capacity(setup.protocol.blocks),
-                truncated: 0,
-            })
-            .collect(),
-        test_total: 0.0,
-        steps: 0,
-    };
-
-    for (l, lane_run) in run.iter_mut().enumerate() {
-        let Some(r) = queue.next() else { break };
-        if should_stop() {
-            return None;
-        }
-        let st = states[r].insert(fresh(&setups[r]));
-        *lane_run = r;
-        start(
-            l, r, st, &mut ctx, &mut agent, &mut env, &mut s, &mut a, &mut qa,
+        let first = decide(
+            values,
+            self.ground[l].table.n_legal[0] as u32,
+            rule,
+            ag.pair(),
         );
+        self.agent.set(l, ag);
+        self.s[l] = 0;
+        self.a[l] = first;
+        self.qa[l] = setup.qbase[0] + first;
+        self.step[l] = 0;
+        self.ret[l] = 0.0;
     }
 
-    let mut ended = [false; L];
-    let mut truncated = [false; L];
-    // The decision inputs of every lane, side by side.
-    let mut slot = [[0.0f32; L]; ACTIONS];
-    let mut legal = [0u32; L];
-    let mut boltzmann = [false; L];
-    let mut inv_temperature = [0.0f32; L];
-    let mut epsilon = [0.0f32; L];
-    // The authors' SARSA decides twice a step.
-    let authors = setups.iter().any(|s| s.learner == Learner::SarsaAuthors);
-    while run.iter().any(|&r| r != usize::MAX) {
-        let e1 = env.next();
-        let e2 = env.next();
-        let before = agent.s;
-        let u1 = agent.next();
-        let u2 = agent.next();
-        let after2 = agent.s;
-        let u3 = agent.next();
-        let u4 = agent.next();
-        let after4 = agent.s;
-        // Pass 1, lane by lane: the step, the Q-learning update, the next state's slots.
-        let mut used = [0u8; L];
-        let mut decides = [false; L];
-        let mut reward = [0.0f32; L];
-        for l in 0..L {
-            let Some(c) = &ctx[l] else { continue };
-            let setup = &setups[run[l]];
-            let st = states[run[l]].as_mut().expect("a running lane has its run");
-            let table = c.ground.table;
-            let here = s[l] as usize;
-            let row = table.row_start[here] as usize + a[l] as usize;
-            let (next, r, done) = c.ground.step(here, row, (e1[l], e2[l]));
-            let next = next as usize;
-            ret[l] += r as f64;
-            step[l] += 1;
-            reward[l] = r;
-            let capped = step[l] as usize == setup.max_steps;
-            let values = match c.test {
-                Some(slots) => {
-                    decides[l] = !done && !capped;
-                    slots_of(&st.q, &slots[next])
-                }
-                None => {
-                    st.trace.taken_rows.insert(row);
-                    st.trace.visited_states.insert(next);
-                    let q = &mut st.q;
-                    let b2 = setup.qbase[next] as usize;
-                    if setup.learner == Learner::QLearning {
-                        let b = setup.qbase[here] as usize;
-                        let bootstrap = if done { 0.0 } else { top(slots_at(q, b2)) };
-                        update(
-                            &mut q[b + a[l] as usize],
-                            setup.alpha,
-                            r + setup.gamma * bootstrap,
-                        );
-                        decides[l] = !done && !capped;
-                    } else {
-                        // SARSA bootstraps on the next decision, even at the step cap.
-                        decides[l] = !done;
-                        if done {
-                            update(&mut q[qa[l] as usize], setup.alpha, r);
-                        }
-                    }
-                    // Read after a Q-learning update: the next decision sees it.
-                    slots_at(q, b2)
-                }
-            };
-            for k in 0..ACTIONS {
-                slot[k][l] = values[k];
-            }
-            legal[l] = table.n_legal[next] as u32;
-            boltzmann[l] = c.rule.boltzmann;
-            inv_temperature[l] = c.rule.inv_temperature;
-            epsilon[l] = c.rule.epsilon;
-            s[l] = next as u32;
-            ended[l] = done || capped;
-            truncated[l] = capped && !done;
+    /// Lane `l`'s episode has ended: book it, and start its run's next episode, or the
+    /// queue's next run, or leave the lane idle. `None` if `should_stop` said stop.
+    fn end_episode(&mut self, l: usize, cut: bool, should_stop: &dyn Fn() -> bool) -> Option<()> {
+        let r = self.run[l];
+        let setups = self.setups;
+        let setup = &setups[r];
+        let st = self.states[r].as_mut().expect("a running lane has its run");
+        st.streams[self.stream[l]] = (self.agent.get(l), self.env.get(l));
+        st.steps += self.step[l];
+        if let Some(episode) = st.advance(setup, self.ret[l], cut) {
+            st.episode = episode;
+            self.start(l);
+            return Some(());
         }
-        // Pass 2, all lanes at once (straight-line code the compiler can vectorise): the
-        // decisions, from each lane's words; a lane that does not decide ignores its own.
-        let mut first = [0u32; L];
-        let mut second = [0u32; L];
-        let rule = |l: usize| Rule {
-            boltzmann: boltzmann[l],
-            inv_temperature: inv_temperature[l],
-            epsilon: epsilon[l],
-        };
-        let values = |l: usize| std::array::from_fn(|k| slot[k][l]);
-        for l in 0..L {
-            first[l] = decide(values(l), legal[l], rule(l), (u1[l], u2[l]));
-        }
-        if authors {
-            for l in 0..L {
-                second[l] = decide(values(l), legal[l], rule(l), (u3[l], u4[l]));
-            }
-        }
-        // Pass 3, lane by lane: take the decision; SARSA's update.
-        for l in 0..L {
-            if !decides[l] {
-                continue;
-            }
-            let c = ctx[l].as_ref().expect("a deciding lane is running");
-            let setup = &setups[run[l]];
-            a[l] = first[l];
-            used[l] = 2;
-            if c.test.is_some() || setup.learner == Learner::QLearning {
-                continue;
-            }
-            let remembered = if setup.learner == Learner::SarsaAuthors {
-                used[l] = 4;
-                second[l]
-            } else {
-                first[l]
-            };
-            let st = states[run[l]].as_mut().expect("a running lane has its run");
-            update(
-                &mut st.q[qa[l] as usize],
-                setup.alpha,
-                reward[l] + setup.gamma * slot[remembered as usize][l],
-            );
-            qa[l] = setup.qbase[s[l] as usize] + remembered;
-        }
-        // Each lane keeps the agent words its decisions used.
-        for i in 0..4 {
-            for l in 0..L {
-                agent.s[i][l] = match used[l] {
-                    0 => before[i][l],
-                    2 => after2[i][l],
-                    _ => after4[i][l],
-                };
-            }
-        }
-        for l in 0..L {
-            if !std::mem::take(&mut ended[l]) {
-                continue;
-            }
-            let c = ctx[l].expect("an ended lane was running");
-            let r = run[l];
-            let setup = &setups[r];
-            let p = setup.protocol;
-            let st = states[r].as_mut().expect("a running lane has its run");
-            st.streams[c.stream] = (agent.get(l), env.get(l));
-            st.steps += step[l] as u64;
-            let cut = std::mem::take(&mut truncated[l]);
-            let episode_return = ret[l];
-            (ret[l], step[l]) = (0.0, 0);
-            let following = match st.episode {
-                Episode::Train { block, e } => {
-                    st.train_returns.push(episode_return);
-                    st.train_truncated += cut as u32;
-                    if e + 1 < p.train_episodes_per_block {
-                        Some(Episode::Train { block, e: e + 1 })
-                    } else {
-                        Some(Episode::Test { block, t: 0, j: 0 })
-                    }
-                }
-                Episode::Test { block, t, j } => {
-                    st.test_total += episode_return;
-                    st.curves[t].truncated += cut as u32;
-                    if j + 1 < p.test_episodes {
-                        Some(Episode::Test { block, t, j: j + 1 })
-                    } else {
-                        let total = std::mem::take(&mut st.test_total);
-                        st.curves[t].scores.push(total / p.test_episodes as f64);
-                        if t + 1 < setup.targets.len() {
-                            Some(Episode::Test {
-                                block,
-                                t: t + 1,
-                                j: 0,
-                            })
-                        } else if block + 1 < p.blocks {
-                            Some(Episode::Train {
-                                block: block + 1,
-                                e: 0,
-                            })
-                        } else {
-                            None
-                        }
-                    }
-                }
-            };
-            if let Some(episode) = following {
-                st.episode = episode;
-                start(
-                    l, r, st, &mut ctx, &mut agent, &mut env, &mut s, &mut a, &mut qa,
-                );
-                continue;
-            }
-            let done = states[r].take().expect("a finished run has its state");
-            results[r] = Some(RunResult {
-                targets: done.curves,
-                train_returns: done.train_returns,
-                train_truncated: done.train_truncated,
-                visited_states: done.trace.visited_states,
-                taken_rows: done.trace.taken_rows,
-                steps: done.steps,
-            });
-            ctx[l] = None;
-            run[l] = usize::MAX;
-            if let Some(next) = queue.next() {
-                if should_stop() {
-                    return None;
-                }
-                let st = states[next].insert(fresh(&setups[next]));
-                run[l] = next;
-                start(
-                    l, next, st, &mut ctx, &mut agent, &mut env, &mut s, &mut a, &mut qa,
-                );
-            }
-        }
+        let mut done = self.states[r].take().expect("a finished run has its state");
+        done.q = std::mem::take(&mut self.q[l]);
+        done.trace = std::mem::replace(&mut self.trace[l], no_trace());
+        self.results[r] = Some(done.result());
+        self.run[l] = usize::MAX;
+        self.running[l] = false;
+        self.take_next_run(l, should_stop).map(|_| ())
     }
-    Some(
-        results
-            .into_iter()
-            .map(|r| r.expect("every run was run"))
-            .collect(),
-    )
+
+    /// Iterations until every lane is idle. `None` if `should_stop` said stop.
+    #[inline(always)]
+    fn iterate(&mut self, authors: bool, should_stop: &dyn Fn() -> bool) -> Option<()> {
+        // The phases' results, per lane.
+        let mut row = [0usize; L];
+        let mut next = [0u32; L];
+        let mut reward = [0.0f32; L];
+        let mut done = [false; L];
+        let mut decides = [false; L];
+        let mut slot = [[0.0f32; L]; ACTIONS];
+        let mut legal = [0u32; L];
+        while self.running.iter().any(|&x| x) {
+            let e1 = self.env.next();
+            let e2 = self.env.next();
+            // Phase 1, step: the successor of every lane's state and action.
+            for l in 0..L {
+                if !self.running[l] {
+                    continue;
+                }
+                let g = &self.ground[l];
+                let here = self.s[l] as usize;
+                row[l] = g.table.row_start[here] as usize + self.a[l] as usize;
+                let (n, r, d) = g.step(here, row[l], (e1[l], e2[l]));
+                (next[l], reward[l], done[l]) = (n, r, d);
+            }
+            // Phase 2, learn: the trace, Q-learning's update (before the successor's slots
+            // are read, so that the next decision sees it), SARSA's update of an episode's
+            // last step; the successor's Q slots.
+            for l in 0..L {
+                if !self.running[l] {
+                    decides[l] = false;
+                    continue;
+                }
+                let table: &Table = self.ground[l].table;
+                let nx = next[l] as usize;
+                let r = reward[l];
+                self.ret[l] += r as f64;
+                self.step[l] += 1;
+                let capped = self.step[l] == self.max_steps[l];
+                let q = &mut self.q[l];
+                let values = match self.mode[l] {
+                    Mode::Test => {
+                        decides[l] = !done[l] && !capped;
+                        slots_of(q, &self.slots[l][nx])
+                    }
+                    Mode::Train(learner) => {
+                        let trace = &mut self.trace[l];
+                        trace.taken_rows.insert(row[l]);
+                        trace.visited_states.insert(nx);
+                        let b2 = self.qbase[l][nx] as usize;
+                        let qa = self.qa[l] as usize;
+                        if learner == Learner::QLearning {
+                            let bootstrap = if done[l] { 0.0 } else { top(slots_at(q, b2)) };
+                            update(&mut q[qa], self.alpha[l], r + self.gamma[l] * bootstrap);
+                            decides[l] = !done[l] && !capped;
+                        } else {
+                            // SARSA bootstraps on the next decision, even at the step cap.
+                            decides[l] = !done[l];
+                            if done[l] {
+                                update(&mut q[qa], self.alpha[l], r);
+                            }
+                        }
+                        slots_at(q, b2)
+                    }
+                };
+                for k in 0..ACTIONS {
+                    slot[k][l] = values[k];
+                }
+                legal[l] = table.n_legal[nx] as u32;
+                self.s[l] = nx as u32;
+            }
+            // Phase 3, decide: all lanes at once, from each lane's words (a lane that does
+            // not decide ignores its own).
+            let before = self.agent.s;
+            let u1 = self.agent.next();
+            let u2 = self.agent.next();
+            let after2 = self.agent.s;
+            let choose = |u1: &[u32; L], u2: &[u32; L]| {
+                decide_lanes(
+                    &slot,
+                    &legal,
+                    &self.boltzmann,
+                    &self.inv_temperature,
+                    &self.epsilon,
+                    u1,
+                    u2,
+                )
+            };
+            let first = choose(&u1, &u2);
+            let mut second = [0u32; L];
+            let mut after4 = after2;
+            if authors {
+                let u3 = self.agent.next();
+                let u4 = self.agent.next();
+                after4 = self.agent.s;
+                second = choose(&u3, &u4);
+            }
+            // Phase 4, take: the decision; SARSA's update. Each lane keeps the agent words
+            // its decisions used.
+            let four: [bool; L] =
+                std::array::from_fn(|l| self.mode[l] == Mode::Train(Learner::SarsaAuthors));
+            for i in 0..4 {
+                self.agent.s[i] = std::array::from_fn(|l| match (decides[l], four[l]) {
+                    (false, _) => before[i][l],
+                    (true, false) => after2[i][l],
+                    (true, true) => after4[i][l],
+                });
+            }
+            for l in 0..L {
+                if !decides[l] {
+                    continue;
+                }
+                self.a[l] = first[l];
+                let remembered = match self.mode[l] {
+                    // A test learns nothing (and its states are the target's).
+                    Mode::Test => continue,
+                    Mode::Train(Learner::QLearning) => first[l],
+                    Mode::Train(learner) => {
+                        let remembered = if learner == Learner::SarsaAuthors {
+                            second[l]
+                        } else {
+                            first[l]
+                        };
+                        update(
+                            &mut self.q[l][self.qa[l] as usize],
+                            self.alpha[l],
+                            reward[l] + self.gamma[l] * slot[remembered as usize][l],
+                        );
+                        remembered
+                    }
+                };
+                self.qa[l] = self.qbase[l][self.s[l] as usize] + remembered;
+            }
+            // The ends of episodes.
+            for l in 0..L {
+                if !self.running[l] {
+                    continue;
+                }
+                let capped = self.step[l] == self.max_steps[l];
+                if done[l] || capped {
+                    self.end_episode(l, capped && !done[l], should_stop)?;
+                }
+            }
+        }
+        Some(())
+    }
 }

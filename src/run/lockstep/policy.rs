@@ -86,9 +86,138 @@ pub fn decide(q: [f32; ACTIONS], n: u32, rule: Rule, (u1, u2): (u32, u32)) -> u3
     }
 }
 
+/// [`decide`] for L lanes at once: lane l's choice from its slots `q[k][l]`, `n[l]` legal
+/// actions, its rule and its words, the same bits as [`decide`] on that lane's inputs (the
+/// same float operations in the same order). Each step is one array over the lanes with a
+/// branch-free body, so that the compiler makes it a few vector instructions.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn decide_lanes<const L: usize>(
+    q: &[[f32; L]; ACTIONS],
+    n: &[u32; L],
+    boltzmann: &[bool; L],
+    inv_temperature: &[f32; L],
+    epsilon: &[f32; L],
+    u1: &[u32; L],
+    u2: &[u32; L],
+) -> [u32; L] {
+    use std::array::from_fn;
+    let best: [f32; L] = from_fn(|l| q[0][l].max(q[1][l]).max(q[2][l].max(q[3][l])));
+    let unit: [f32; L] = from_fn(|l| unit_f32(u1[l]));
+    // Boltzmann: the running sums of the legal weights, the last legal one's bound +∞
+    // (skipped when no lane is Boltzmann: ε-greedy training and every test).
+    let mut picked = [0u32; L];
+    if boltzmann.contains(&true) {
+        picked = boltzmann_lanes(q, n, &best, inv_temperature, &unit);
+    }
+    // Greedy: the j-th of the slots equal to the largest, j uniform among them; the rank
+    // of a tied slot is the number of tied slots before it.
+    let tied: [[u32; L]; ACTIONS] = from_fn(|k| from_fn(|l| (q[k][l] == best[l]) as u32));
+    let ties: [u32; L] = from_fn(|l| tied[0][l] + tied[1][l] + tied[2][l] + tied[3][l]);
+    let j: [u32; L] = from_fn(|l| below(u2[l], ties[l]));
+    let mut rank = [0u32; L];
+    let mut greedy = [0u32; L];
+    for (k, t) in tied.iter().enumerate() {
+        greedy = from_fn(|l| greedy[l] + (t[l] & (rank[l] == j[l]) as u32) * k as u32);
+        rank = from_fn(|l| rank[l] + t[l]);
+    }
+    from_fn(|l| {
+        let explore = below(u2[l], n[l]);
+        if boltzmann[l] {
+            picked[l]
+        } else if unit[l] < epsilon[l] {
+            explore
+        } else {
+            greedy[l]
+        }
+    })
+}
+
+/// The Boltzmann choices of [`decide_lanes`], lane by lane [`decide`]'s.
+#[inline(always)]
+fn boltzmann_lanes<const L: usize>(
+    q: &[[f32; L]; ACTIONS],
+    n: &[u32; L],
+    best: &[f32; L],
+    inv_temperature: &[f32; L],
+    unit: &[f32; L],
+) -> [u32; L] {
+    use std::array::from_fn;
+    let weight: [[f32; L]; ACTIONS] = from_fn(|k| {
+        from_fn(|l| {
+            let w = exp_nonpositive((q[k][l] - best[l]) * inv_temperature[l]);
+            if (k as u32) < n[l] { w } else { 0.0 }
+        })
+    });
+    let mut sum = [0.0f32; L];
+    let mut picked = [0u32; L];
+    let mut bound = [[0.0f32; L]; ACTIONS];
+    for k in 0..ACTIONS {
+        sum = from_fn(|l| sum[l] + weight[k][l]);
+        bound[k] = from_fn(|l| {
+            if k as u32 + 1 >= n[l] {
+                f32::INFINITY
+            } else {
+                sum[l]
+            }
+        });
+    }
+    let x: [f32; L] = from_fn(|l| unit[l] * sum[l]);
+    for b in &bound {
+        picked = from_fn(|l| picked[l] + (b[l] <= x[l]) as u32);
+    }
+    picked
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Lane by lane, [`decide_lanes`] is [`decide`]: random slots (with −∞ past the legal
+    /// ones, ties, large gaps), legal counts, rules and words.
+    #[test]
+    fn the_lanes_decide_as_the_scalar_rule() {
+        let mut g = super::super::generator::Xoshiro128pp::seeded(9);
+        for _ in 0..20_000 {
+            const L: usize = 8;
+            let mut q = [[0.0f32; L]; ACTIONS];
+            let (mut n, mut boltzmann) = ([0u32; L], [false; L]);
+            let (mut inv, mut eps, mut u1, mut u2) = ([0.0; L], [0.0; L], [0; L], [0; L]);
+            for l in 0..L {
+                n[l] = 1 + below(g.next_u32(), 4);
+                for k in 0..ACTIONS {
+                    q[k][l] = if k as u32 >= n[l] {
+                        f32::NEG_INFINITY
+                    } else {
+                        // Few distinct values, so that ties are common.
+                        (below(g.next_u32(), 5) as f32 - 2.0) * [0.5, 40.0][k % 2]
+                    };
+                }
+                boltzmann[l] = g.next_u32() & 1 == 1;
+                inv[l] = if boltzmann[l] { 1.0 / 1.5 } else { 0.0 };
+                eps[l] = if boltzmann[l] {
+                    0.0
+                } else {
+                    unit_f32(g.next_u32())
+                };
+                (u1[l], u2[l]) = g.pair();
+            }
+            let lanes = decide_lanes(&q, &n, &boltzmann, &inv, &eps, &u1, &u2);
+            for l in 0..L {
+                let rule = Rule {
+                    boltzmann: boltzmann[l],
+                    inv_temperature: inv[l],
+                    epsilon: eps[l],
+                };
+                let slots = std::array::from_fn(|k| q[k][l]);
+                assert_eq!(
+                    lanes[l],
+                    decide(slots, n[l], rule, (u1[l], u2[l])),
+                    "lane {l}"
+                );
+            }
+        }
+    }
 
     const NEG: f32 = f32::NEG_INFINITY;
 

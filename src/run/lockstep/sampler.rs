@@ -99,12 +99,20 @@ impl Table {
     #[inline(always)]
     pub fn standard(&self, r: usize, u: u32) -> (u32, f32) {
         let x = unit_f32(u);
-        let slots = r * self.width..(r + 1) * self.width;
-        let k = self.bound[slots.clone()]
-            .iter()
-            .map(|&b| (b <= x) as usize)
-            .sum::<usize>();
-        (self.next[slots.start + k], self.reward[slots.start + k])
+        let start = r * self.width;
+        let k = if self.width == 4 {
+            // Every game's rows but the teleporting ghost's: four compares, no loop.
+            let b: [f32; 4] = self.bound[start..start + 4]
+                .try_into()
+                .expect("a row of 4 slots");
+            b.iter().map(|&b| (b <= x) as u32).sum::<u32>() as usize
+        } else {
+            self.bound[start..start + self.width]
+                .iter()
+                .map(|&b| (b <= x) as usize)
+                .sum::<usize>()
+        };
+        (self.next[start + k], self.reward[start + k])
     }
 }
 

@@ -51,10 +51,16 @@ pub struct BenchTrainArgs {
     /// Only these layouts among v2, p2 and b2 (repeatable; default all three).
     #[arg(long = "layout")]
     pub layouts: Vec<String>,
+    /// Only these noise levels among 0 and 0.5 (repeatable; default both).
+    #[arg(long = "sigma")]
+    pub sigmas: Vec<f64>,
 }
 
 /// The layouts measured.
 const LAYOUTS: [&str; 3] = ["v2", "p2", "b2"];
+
+/// The noise levels measured.
+const SIGMAS: [f64; 2] = [0.0, 0.5];
 
 /// One row of the table.
 #[derive(Serialize)]
@@ -200,6 +206,11 @@ pub fn execute(args: &BenchTrainArgs) -> Result<()> {
             bail!("--layout {l}: expected one of {}", LAYOUTS.join(", "));
         }
     }
+    for &sigma in &args.sigmas {
+        if !SIGMAS.contains(&sigma) {
+            bail!("--sigma {sigma}: expected 0 or 0.5");
+        }
+    }
     let chosen = |list: &[String], x: &str| list.is_empty() || list.iter().any(|y| y == x);
     let cores = rayon::current_num_threads();
     if !args.json {
@@ -236,7 +247,10 @@ pub fn execute(args: &BenchTrainArgs) -> Result<()> {
     let mut rows = Vec::new();
     for &agent in AGENT_NAMES.iter().filter(|a| chosen(&args.agents, a)) {
         for &layout in LAYOUTS.iter().filter(|l| chosen(&args.layouts, l)) {
-            for sigma in [0.0, 0.5] {
+            for sigma in SIGMAS
+                .into_iter()
+                .filter(|s| args.sigmas.is_empty() || args.sigmas.contains(s))
+            {
                 let make = |n: u64| -> Vec<RunSpec> {
                     (0..n)
                         .map(|seed| RunSpec {
