@@ -307,6 +307,31 @@ fn bench_train_json_has_one_row_per_agent_layout_and_sigma() {
 }
 
 #[test]
+fn bench_train_rows_are_picked_by_agent_layout_and_sigma() {
+    let v = json(&[
+        "bench",
+        "train",
+        "--seeds",
+        "1",
+        "--rounds",
+        "1",
+        "--json",
+        "--agent",
+        "sarsa-egreedy",
+        "--layout",
+        "b2",
+        "--sigma",
+        "0.5",
+    ]);
+    let rows = v.as_array().expect("a JSON array of rows");
+    assert_eq!(rows.len(), 1, "{v}");
+    assert_eq!(rows[0]["agent"], "sarsa-egreedy");
+    assert_eq!(rows[0]["layout"], "b2");
+    assert_eq!(rows[0]["sigma"], 0.5);
+    assert_bad(&["bench", "train", "--sigma", "0.3"], "--sigma 0.3");
+}
+
+#[test]
 fn bench_train_table_has_the_reference_and_ratio_columns() {
     let out = ok(&["bench", "train", "--seeds", "1", "--rounds", "1"]);
     let header = out

@@ -84,8 +84,20 @@ enum Episode {
 enum Mode {
     /// Training with the run's learner.
     Train(Learner),
+    /// A test that learns (`sarsa-test-learning`): SARSA on the target, untraced.
+    TestLearn(Learner),
     /// A greedy test on a target: no learning.
     Test,
+}
+
+impl Mode {
+    /// The learner of an episode that learns.
+    fn learner(self) -> Option<Learner> {
+        match self {
+            Mode::Train(l) | Mode::TestLearn(l) => Some(l),
+            Mode::Test => None,
+        }
+    }
 }
 
 /// A run between its episodes: what the lanes need only when an episode ends (its Q table
@@ -341,6 +353,7 @@ impl<'a, const L: usize> Lanes<'a, L> {
                 self.trace[l].visited_states.insert(0);
                 self.mode[l] = Mode::Train(setup.learner);
                 self.ground[l] = setup.train;
+                self.qbase[l] = &setup.qbase;
                 self.slots[l] = &[];
                 (setup.train_rule(index), 0)
             }
@@ -352,13 +365,22 @@ impl<'a, const L: usize> Lanes<'a, L> {
                         (block * setup.protocol.test_episodes + j) as u64,
                     );
                 }
-                self.mode[l] = Mode::Test;
                 self.ground[l] = target.ground;
                 self.slots[l] = &target.slots;
-                (Rule::GREEDY, 1 + t)
+                match &target.learn {
+                    None => {
+                        self.mode[l] = Mode::Test;
+                        self.qbase[l] = &setup.qbase;
+                        (Rule::GREEDY, 1 + t)
+                    }
+                    Some(bases) => {
+                        self.mode[l] = Mode::TestLearn(setup.learner);
+                        self.qbase[l] = bases;
+                        (setup.test_learning_rule(block), 1 + t)
+                    }
+                }
             }
         };
-        self.qbase[l] = &setup.qbase;
         self.alpha[l] = setup.alpha;
         self.gamma[l] = setup.gamma;
         self.max_steps[l] = setup.max_steps as u64;
@@ -371,7 +393,7 @@ impl<'a, const L: usize> Lanes<'a, L> {
         let q = &self.q[l];
         let values = match self.mode[l] {
             Mode::Test => slots_of(q, &self.slots[l][0]),
-            Mode::Train(_) => slots_at(q, setup.qbase[0] as usize),
+            Mode::Train(_) | Mode::TestLearn(_) => slots_at(q, self.qbase[l][0] as usize),
         };
         let first = decide(
             values,
@@ -382,7 +404,7 @@ impl<'a, const L: usize> Lanes<'a, L> {
         self.agent.set(l, ag);
         self.s[l] = 0;
         self.a[l] = first;
-        self.qa[l] = setup.qbase[0] + first;
+        self.qa[l] = self.qbase[l][0] + first;
         self.step[l] = 0;
         self.ret[l] = 0.0;
     }
@@ -455,10 +477,12 @@ impl<'a, const L: usize> Lanes<'a, L> {
                         decides[l] = !done[l] && !capped;
                         slots_of(q, &self.slots[l][nx])
                     }
-                    Mode::Train(learner) => {
-                        let trace = &mut self.trace[l];
-                        trace.taken_rows.insert(row[l]);
-                        trace.visited_states.insert(nx);
+                    mode @ (Mode::Train(learner) | Mode::TestLearn(learner)) => {
+                        if let Mode::Train(_) = mode {
+                            let trace = &mut self.trace[l];
+                            trace.taken_rows.insert(row[l]);
+                            trace.visited_states.insert(nx);
+                        }
                         let b2 = self.qbase[l][nx] as usize;
                         let qa = self.qa[l] as usize;
                         if learner == Learner::QLearning {
@@ -510,7 +534,7 @@ impl<'a, const L: usize> Lanes<'a, L> {
             // Phase 4, take: the decision; SARSA's update. Each lane keeps the agent words
             // its decisions used.
             let four: [bool; L] =
-                std::array::from_fn(|l| self.mode[l] == Mode::Train(Learner::SarsaAuthors));
+                std::array::from_fn(|l| self.mode[l].learner() == Some(Learner::SarsaAuthors));
             for i in 0..4 {
                 self.agent.s[i] = std::array::from_fn(|l| match (decides[l], four[l]) {
                     (false, _) => before[i][l],
@@ -523,11 +547,11 @@ impl<'a, const L: usize> Lanes<'a, L> {
                     continue;
                 }
                 self.a[l] = first[l];
-                let remembered = match self.mode[l] {
+                let remembered = match self.mode[l].learner() {
                     // A test learns nothing (and its states are the target's).
-                    Mode::Test => continue,
-                    Mode::Train(Learner::QLearning) => first[l],
-                    Mode::Train(learner) => {
+                    None => continue,
+                    Some(Learner::QLearning) => first[l],
+                    Some(learner) => {
                         let remembered = if learner == Learner::SarsaAuthors {
                             second[l]
                         } else {

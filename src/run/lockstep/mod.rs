@@ -18,10 +18,10 @@
 //! `protocol` (a run's setup and the scalar reference), `lanes` (the lockstep loop).
 //!
 //! Coverage ([`uncovered`]): every tabular agent (Q-learning, SARSA; Boltzmann, ε-greedy),
-//! noise-free and noisy targets (one draw, `noise-per-episode`, `signed-noise`), and the
-//! variants `jump`, `sarsa-update`, `aliased-ball`, `no-step-cap` (and those that act on
-//! the models: `physics`, `teleport-noop`). Not `sarsa-test-learning` (tests that learn on
-//! an extended table): a run with it goes to today's engine.
+//! noise-free and noisy targets (one draw, `noise-per-episode`, `signed-noise`), and every
+//! variant: `jump`, `sarsa-update`, `sarsa-test-learning` (tests that learn on an extended
+//! table), `aliased-ball`, `no-step-cap`, and those that act on the models (`physics`,
+//! `teleport-noop`). A DQN run goes to its own engine.
 
 mod exp;
 mod generator;
@@ -33,26 +33,23 @@ mod sampler;
 pub use sampler::TooManyActions;
 
 use crate::agents::Algorithm;
-use crate::fidelity::Variant;
 
 use super::{RunError, RunResult, RunSpec};
 
 /// Runs stepped together.
 pub const LANES: usize = 8;
 
-/// The version of the engine's algorithm: results of different versions differ.
-pub const ENGINE_VERSION: &str = "lockstep-1";
+/// The version of the engine: what it runs and how. It enters the identity of every run it
+/// runs and the fingerprint of a sweep that asks for it, so that a store begun by another
+/// version is another sweep. `lockstep-2` (0.5.1): `sarsa-test-learning` runs, which
+/// `lockstep-1` left to the sequential engine, run in lanes; every other run gives the same
+/// results as under `lockstep-1`.
+pub const ENGINE_VERSION: &str = "lockstep-2";
 
 /// Why the lockstep engine does not run `spec` (it then runs on today's engine), or `None`.
 pub fn uncovered(spec: &RunSpec) -> Option<&'static str> {
     if matches!(spec.agent.algorithm, Algorithm::Dqn(_)) {
         return Some("a DQN agent");
-    }
-    if spec
-        .effective_fidelity()
-        .contains(Variant::SarsaTestLearning)
-    {
-        return Some("the sarsa-test-learning variant");
     }
     None
 }

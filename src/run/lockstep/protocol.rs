@@ -8,6 +8,9 @@
 //! and one holding −∞. An aliased learner (SPEC 8.6) keeps the slots of the first state of
 //! each picture only; `qbase[s]` is where state s's slots start. A test on a target reads
 //! each target state's slots through `slots[s]` (the matching training state's, 0 or −∞).
+//! Under `sarsa-test-learning` (SPEC 8.3) a test is a SARSA episode on the target that
+//! learns in the same table: a target state starts its slots at `learn[s]`, the matching
+//! training state's, or 4 slots of its own after the table's (0 on its legal actions).
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -87,6 +90,8 @@ pub struct TargetSetup<'a> {
     pub noise: Option<&'a EpisodeNoise>,
     /// Per target state, its 4 Q slots.
     pub slots: Vec<[u32; ACTIONS]>,
+    /// Under `sarsa-test-learning`: per target state, the start of its 4 learning slots.
+    pub learn: Option<Vec<u32>>,
     pub agent_seed: u64,
     pub env_seed: u64,
     pub name: String,
@@ -105,6 +110,10 @@ pub struct RunSetup<'a> {
     pub train_mdp: &'a Mdp,
     /// Per training state, the start of its Q slots.
     pub qbase: Vec<u32>,
+    /// The slot that holds 0 (a target state the training MDP lacks).
+    zero: u32,
+    /// The table's length: the training states' slots, the 0 and −∞ slots, then the
+    /// learning slots of target states the training MDP lacks.
     pub q_len: usize,
     pub agent_seed: u64,
     pub env_seed: u64,
@@ -148,8 +157,12 @@ impl<'a> RunSetup<'a> {
         } else {
             (0..mdp.n_states()).map(|s| (ACTIONS * s) as u32).collect()
         };
-        let q_len = ACTIONS * mdp.n_states() + 2;
-        let (zero, neg) = ((q_len - 2) as u32, (q_len - 1) as u32);
+        let (zero, neg) = (
+            (ACTIONS * mdp.n_states()) as u32,
+            (ACTIONS * mdp.n_states() + 1) as u32,
+        );
+        let mut q_len = ACTIONS * mdp.n_states() + 2;
+        let test_learning = fidelity.contains(Variant::SarsaTestLearning);
         let id = spec.identity();
         let mut targets = Vec::with_capacity(spec.targets.len());
         for (t, episode) in spec.targets.iter().zip(&noise.1) {
@@ -183,11 +196,34 @@ impl<'a> RunSetup<'a> {
                     })
                 })
                 .collect();
+            // The matching state's slots start at the training state's first one: matched
+            // states have the same actions in the same order.
+            let learn = test_learning.then(|| {
+                (0..tm.n_states())
+                    .map(|s| {
+                        let first = tm.rows(s).start;
+                        match row_map {
+                            None => qbase[s],
+                            Some(map) => match map[first] {
+                                Some(tr) => {
+                                    let ts = mdp.row_state(tr as usize);
+                                    qbase[ts] + (tr - mdp.row_start[ts])
+                                }
+                                None => {
+                                    q_len += ACTIONS;
+                                    (q_len - ACTIONS) as u32
+                                }
+                            },
+                        }
+                    })
+                    .collect()
+            });
             let tid = seed::stable_hash(t.name().as_bytes());
             targets.push(TargetSetup {
                 ground: g,
                 noise: episode.as_ref(),
                 slots,
+                learn,
                 agent_seed: seed::derive(&[spec.sweep_seed, stream::AGENT, id, tid]),
                 env_seed: seed::derive(&[spec.sweep_seed, stream::ENV, id, tid]),
                 name: t.name(),
@@ -208,6 +244,7 @@ impl<'a> RunSetup<'a> {
             train_noise: noise.0.as_ref(),
             train_mdp: mdp,
             qbase,
+            zero,
             q_len,
             agent_seed: seed::derive(&[spec.sweep_seed, stream::AGENT, id]),
             env_seed: seed::derive(&[spec.sweep_seed, stream::ENV, id]),
@@ -215,16 +252,33 @@ impl<'a> RunSetup<'a> {
         })
     }
 
-    /// The Q table before learning: 0 on the legal slots, −∞ elsewhere, then 0 and −∞.
+    /// The Q table before learning: 0 on the legal slots, −∞ elsewhere, then 0 and −∞, then
+    /// the target states' own learning slots likewise.
     pub fn initial_q(&self) -> Vec<f32> {
         let mut q = vec![f32::NEG_INFINITY; self.q_len];
+        let mut legal = |base: u32, n: u8| {
+            for k in 0..n as usize {
+                q[base as usize + k] = 0.0;
+            }
+        };
         for (s, &b) in self.qbase.iter().enumerate() {
-            for k in 0..self.train.table.n_legal[s] as usize {
-                q[b as usize + k] = 0.0;
+            legal(b, self.train.table.n_legal[s]);
+        }
+        for t in &self.targets {
+            for (s, &b) in t.learn.iter().flatten().enumerate() {
+                if b > self.zero {
+                    legal(b, t.ground.table.n_legal[s]);
+                }
             }
         }
-        q[self.q_len - 2] = 0.0;
+        q[self.zero as usize] = 0.0;
         q
+    }
+
+    /// The rule of a learning test after block `block` (`sarsa-test-learning`): exploring
+    /// as in training after the first episode.
+    pub fn test_learning_rule(&self, block: usize) -> Rule {
+        self.train_rule((block + 1) * self.protocol.train_episodes_per_block)
     }
 
     /// The rule of training episode `index` (ε-greedy's ε depends on it).
@@ -302,10 +356,12 @@ pub fn run_scalar(setup: &RunSetup) -> RunResult {
             }
             let rule = setup.train_rule(index);
             let streams = (&mut agent, &mut env);
+            let train = (&setup.train, setup.qbase.as_slice());
             let (ret, n, cut) = match setup.learner {
                 Learner::QLearning => qlearning(setup, &mut q, rule, streams, &mut trace),
-                Learner::Sarsa => sarsa(setup, &mut q, rule, streams, &mut trace, false),
-                Learner::SarsaAuthors => sarsa(setup, &mut q, rule, streams, &mut trace, true),
+                Learner::Sarsa | Learner::SarsaAuthors => {
+                    sarsa(setup, train, &mut q, rule, streams, Some(&mut trace))
+                }
             };
             train_returns.push(ret);
             train_truncated += cut as u32;
@@ -317,7 +373,20 @@ pub fn run_scalar(setup: &RunSetup) -> RunResult {
                 if let Some(noise) = t.noise {
                     noise.begin(Phase::Test, (block * p.test_episodes + j) as u64);
                 }
-                let (ret, n, cut) = test(setup, t, &q, agent, env);
+                let (ret, n, cut) = match &t.learn {
+                    None => test(setup, t, &q, agent, env),
+                    Some(bases) => {
+                        let rule = setup.test_learning_rule(block);
+                        sarsa(
+                            setup,
+                            (&t.ground, bases.as_slice()),
+                            &mut q,
+                            rule,
+                            (agent, env),
+                            None,
+                        )
+                    }
+                };
                 total += ret;
                 steps += n as u64;
                 curve.truncated += cut as u32;
@@ -370,35 +439,41 @@ fn qlearning(
     (ret, setup.max_steps, true)
 }
 
-/// A SARSA training episode (`authors`: the bootstrap action is a second draw, which is
-/// then the remembered one, SPEC 8.2).
+/// A SARSA episode on `world` whose states' slots start at `qbase` (the training world, or
+/// a target under `sarsa-test-learning`, untraced); under `sarsa-update` the bootstrap
+/// action is a second draw, which is then the remembered one (SPEC 8.2).
 fn sarsa(
     setup: &RunSetup,
+    (g, qbase): (&Ground, &[u32]),
     q: &mut [f32],
     rule: Rule,
     (agent, env): (&mut Xoshiro128pp, &mut Xoshiro128pp),
-    trace: &mut Trace,
-    authors: bool,
+    mut trace: Option<&mut Trace>,
 ) -> Outcome {
-    let (g, t) = (&setup.train, setup.train.table);
+    let authors = setup.learner == Learner::SarsaAuthors;
+    let t = g.table;
     let mut s = 0usize;
     let mut ret = 0.0;
-    trace.visited_states.insert(s);
-    let b = setup.qbase[s] as usize;
+    if let Some(trace) = trace.as_deref_mut() {
+        trace.visited_states.insert(s);
+    }
+    let b = qbase[s] as usize;
     let mut a = decide(slots_at(q, b), t.n_legal[s] as u32, rule, agent.pair()) as usize;
     let mut qa = b + a;
     for step in 1..=setup.max_steps {
         let row = t.row_start[s] as usize + a;
         let (s2, r, done) = g.step(s, row, env.pair());
         let s2 = s2 as usize;
-        trace.taken_rows.insert(row);
-        trace.visited_states.insert(s2);
+        if let Some(trace) = trace.as_deref_mut() {
+            trace.taken_rows.insert(row);
+            trace.visited_states.insert(s2);
+        }
         ret += r as f64;
         if done {
             update(&mut q[qa], setup.alpha, r);
             return (ret, step, false);
         }
-        let b2 = setup.qbase[s2] as usize;
+        let b2 = qbase[s2] as usize;
         let next = slots_at(q, b2);
         let n = t.n_legal[s2] as u32;
         let executed = decide(next, n, rule, agent.pair()) as usize;

@@ -3,9 +3,10 @@
 
 use std::sync::Arc;
 
+use super::sampler::ACTIONS;
 use super::*;
 use crate::agents::AGENT_NAMES;
-use crate::fidelity::Fidelity;
+use crate::fidelity::{Fidelity, Variant};
 use crate::layout::{Layout, builtin};
 use crate::run::{Engine, Protocol};
 use crate::sigma::Sigma;
@@ -148,6 +149,56 @@ fn every_covered_variant_is_its_scalar_reference() {
     }
 }
 
+/// `sarsa-test-learning` (SPEC 8.3): the tests learn by SARSA in the training table, a
+/// target state the training MDP lacks in slots of its own; on the same MDP, and on a
+/// row-matched target with states of its own (the teleporting ghost), with and without
+/// `sarsa-update`.
+#[test]
+fn learning_tests_are_their_scalar_reference() {
+    let random = world("v2", Some("random"), 0.5);
+    let teleporting = world("v2", Some("teleporting:0.5"), 0.0);
+    for (agent, variants) in [
+        ("sarsa-boltzmann", &[Variant::SarsaTestLearning][..]),
+        (
+            "sarsa-egreedy",
+            &[Variant::SarsaTestLearning, Variant::SarsaUpdate][..],
+        ),
+    ] {
+        for target in [&random, &teleporting] {
+            let fidelity = Fidelity::of(variants);
+            let mut job = runs(&random, std::slice::from_ref(target), agent, fidelity, 3);
+            for r in &mut job {
+                // Tests long enough to learn what the next block's training meets.
+                (r.protocol.blocks, r.protocol.test_episodes) = (6, 8);
+            }
+            assert_eq!(uncovered(&job[0]), None);
+            check(&job);
+            // The tests learned: the same runs with greedy tests train alike until the
+            // first test, and (in some run) differ after it.
+            let prepared = protocol::Prepared::new(&job).unwrap();
+            let mut setups = prepared.setups(&job).unwrap();
+            // The teleporting ghost reaches states the random one does not: they learn in
+            // slots of their own, after the training states' and the 0 and −∞ slots.
+            let own = setups[0].q_len - (ACTIONS * setups[0].train_mdp.n_states() + 2);
+            assert_eq!(own > 0, std::ptr::eq(target, &teleporting), "{own}");
+            let block = job[0].protocol.train_episodes_per_block;
+            let mut later_differ = false;
+            for setup in &mut setups {
+                let learning = protocol::run_scalar(setup);
+                setup.targets[0].learn = None;
+                let greedy = protocol::run_scalar(setup);
+                assert_eq!(
+                    learning.train_returns[..block],
+                    greedy.train_returns[..block]
+                );
+                assert_ne!(learning.targets, greedy.targets);
+                later_differ |= learning.train_returns[block..] != greedy.train_returns[block..];
+            }
+            assert!(later_differ, "{agent} on {}", target.name());
+        }
+    }
+}
+
 #[test]
 fn what_the_engine_does_not_cover_is_named() {
     let w = world("v2", Some("random"), 0.0);
@@ -161,9 +212,6 @@ fn what_the_engine_does_not_cover_is_named() {
     .remove(0);
     assert_eq!(uncovered(&spec), None);
     spec.fidelity = Fidelity::of(&[Variant::SarsaTestLearning]);
-    assert_eq!(uncovered(&spec), Some("the sarsa-test-learning variant"));
-    // Not acting on Q-learning, the variant does not take the run from the engine.
-    spec.agent = "qlearning-egreedy".parse().unwrap();
     assert_eq!(uncovered(&spec), None);
     spec.agent = "dqn-egreedy".parse().unwrap();
     assert_eq!(uncovered(&spec), Some("a DQN agent"));
@@ -182,9 +230,9 @@ fn a_job_told_to_stop_returns_none() {
     assert_eq!(run_job(&job, &|| true).unwrap(), None);
 }
 
-/// The rule of [`Engine::of`]: a job's lockstep runs go to the lanes, a run the engine does
-/// not cover (and a sequential one) to the sequential engine, each result in its place; the
-/// engine enters a run's identity only when it is the lockstep one.
+/// The rule of [`Engine::of`]: a job's lockstep runs go to the lanes, a sequential one to
+/// the sequential engine, each result in its place; the engine enters a run's identity only
+/// when it is the lockstep one.
 #[test]
 fn a_job_sends_each_run_to_its_engine() {
     let w = world("v2", Some("random"), 0.5);
@@ -193,29 +241,23 @@ fn a_job_sends_each_run_to_its_engine() {
         std::slice::from_ref(&w),
         "sarsa-egreedy",
         Fidelity::EXACT,
-        2,
+        3,
     );
-    let mut learning = job[0].clone();
-    learning.fidelity = Fidelity::of(&[Variant::SarsaTestLearning]);
     let mut sequential = job[1].clone();
     sequential.engine = Engine::Sequential;
-    job.push(learning.clone());
-    job.push(sequential.clone());
+    job.insert(1, sequential.clone());
     assert_eq!(Engine::of(&job[0]), Engine::Lockstep);
-    assert_eq!(Engine::of(&learning), Engine::Sequential);
+    assert_eq!(Engine::of(&job[1]), Engine::Sequential);
     let results = crate::run::run_tabular_job(&job, &|| false)
         .unwrap()
         .unwrap();
-    let lanes = run_job_scalar(&job[..2]).unwrap();
-    assert_eq!(results[..2], lanes[..]);
-    let mut seq = vec![learning.clone(), sequential.clone()];
-    seq[0].engine = Engine::Sequential;
-    let today = crate::run::run_tabular_job(&seq, &|| false)
+    let lanes = run_job_scalar(&[job[0].clone(), job[2].clone(), job[3].clone()]).unwrap();
+    assert_eq!((&results[0], &results[2..]), (&lanes[0], &lanes[1..]));
+    let today = crate::run::run_tabular_job(std::slice::from_ref(&sequential), &|| false)
         .unwrap()
         .unwrap();
-    assert_eq!(results[2..], today[..]);
-    // The uncovered run is the sequential run it was, identity included.
-    assert_eq!(learning.identity(), seq[0].identity());
-    assert_ne!(job[1].identity(), sequential.identity());
-    assert_ne!(results[1], results[3]);
+    assert_eq!(results[1], today[0]);
+    // The same seed on the two engines: two runs, two identities.
+    assert_ne!(job[2].identity(), sequential.identity());
+    assert_ne!(results[1], results[2]);
 }
