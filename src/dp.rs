@@ -115,9 +115,15 @@ impl<'a> Backup<'a> {
 
     /// One Bellman sweep of the worlds `active` (indices into the scales): q from v, then
     /// the new v; `change[i]` is the largest change of world `active[i]`'s v. Compiled for
-    /// the CPU's widest SIMD, chosen once a sweep (see [`dots`]).
+    /// the CPU's widest SIMD, chosen once a sweep (see [`dots`] and [`Sweep`]).
     fn sweep(&self, gamma: f64, active: &[usize], worlds: &mut [World], change: &mut [f64]) {
-        pulp::Arch::new().dispatch(|| self.sweep_rows(gamma, active, worlds, change));
+        pulp::Arch::new().dispatch(Sweep {
+            backup: self,
+            gamma,
+            active,
+            worlds,
+            change,
+        });
     }
 
     #[inline(always)]
@@ -265,6 +271,27 @@ pub fn undiscounted_together(mdp: &Mdp, envs: &[&DeltaEnv], horizon: usize) -> V
 /// Lanes of partial sums per vector in [`dots`]: several independent chains of adds, so that
 /// the products are bound by the loads rather than by the latency of one add after another.
 const LANES: usize = 16;
+
+/// [`Backup::sweep_rows`] as a `pulp` operation. Its body is inlined into the function that
+/// `pulp` compiles for the CPU's SIMD level; a closure's body is not (until 0.5.1 the sweep
+/// was passed as a closure, and a profile showed its products in SSE2 only).
+struct Sweep<'b, 'a> {
+    backup: &'b Backup<'a>,
+    gamma: f64,
+    active: &'b [usize],
+    worlds: &'b mut [World],
+    change: &'b mut [f64],
+}
+
+impl pulp::WithSimd for Sweep<'_, '_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) {
+        self.backup
+            .sweep_rows(self.gamma, self.active, self.worlds, self.change)
+    }
+}
 
 /// Σ_j a_j b_j in f32 for every `b` of `bs` (into `out`, in f64), reading `a` once for all
 /// of them: three at a time, each with [`LANES`] partial sums, so that every b's sum is the
