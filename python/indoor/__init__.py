@@ -1,6 +1,6 @@
 """The Indoor-Training Effect engine for Python.
 
-Gymnasium environments of every world of the engine (``gymnasium.make("indoor/PacMan-v2",
+Gymnasium environments of every world of the engine (``gymnasium.make("indoor/PacManV2-v0",
 sigma=0.1)``, registered when this package is imported), their explicit model as NumPy
 arrays (``env.unwrapped.model``, :func:`mdp`), a native vector environment
 (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``), in-process training
@@ -10,11 +10,12 @@ arrays (``env.unwrapped.model``, :func:`mdp`), a native vector environment
 from __future__ import annotations
 
 import warnings as _warnings
+from collections.abc import Callable
 
 import gymnasium as _gym
 
 from . import _native
-from ._layouts import IDS
+from ._layouts import IDS, RENAMED
 from ._native import StoreError, sweep_noise_seed
 from .env import IndoorEnv, make_world
 from .model import DEFAULT_MAX_ENTRIES, Model, OptimalValues
@@ -30,6 +31,7 @@ __all__ = [
     "IndoorVectorEnv",
     "Model",
     "OptimalValues",
+    "RENAMED",
     "Store",
     "StoreError",
     "TargetCurves",
@@ -81,9 +83,26 @@ def mdp(
     return Model(make_world(layout, dynamics, sigma, noise_seed, fidelity, max_steps), max_entries)
 
 
+def _renamed(old: str, new: str, vector: bool) -> Callable[..., object]:
+    """The entry point of an id of 0.5.0 and before: the environment of its new id, with a
+    DeprecationWarning that names it."""
+
+    def entry_point(*args: object, **kwargs: object) -> object:
+        _warnings.warn(
+            f"indoor/{old} is indoor/{new} since indoor 0.5.1; the old id goes in a later version",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+        if vector:
+            return IndoorVectorEnv(*args, **kwargs)  # type: ignore[arg-type]
+        return IndoorEnv(*args, **kwargs)  # type: ignore[arg-type]
+
+    return entry_point
+
+
 def _register() -> None:
-    # gymnasium reads "PacMan-v2" .. "PacMan-v4" as versions of one environment and calls the
-    # older ones out of date; they are three layouts, none newer than another.
+    # gymnasium reads the old "PacMan-v2" .. "PacMan-v4" as versions of one environment and
+    # calls the first two out of date, which they are not: their own warning says what to use.
     _warnings.filterwarnings("ignore", message=r".*The environment indoor/PacMan-v\d is out of date")
     for env_id, layout in IDS.items():
         full = f"indoor/{env_id}"
@@ -94,6 +113,15 @@ def _register() -> None:
             entry_point="indoor.env:IndoorEnv",
             vector_entry_point="indoor.vector:IndoorVectorEnv",
             kwargs={"layout": layout},
+        )
+    for old, new in RENAMED.items():
+        if f"indoor/{old}" in _gym.registry:
+            continue
+        _gym.register(
+            id=f"indoor/{old}",
+            entry_point=_renamed(old, new, vector=False),
+            vector_entry_point=_renamed(old, new, vector=True),
+            kwargs={"layout": IDS[new]},
         )
 
 

@@ -51,7 +51,7 @@ def vector_rate(env_id: str, n: int, mode: str, seconds: float, **kw: object) ->
 
 def main() -> None:
     parser = argparse.ArgumentParser(prog="python -m indoor.bench", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--env", default="indoor/PacMan-v2")
+    parser.add_argument("--env", default="indoor/PacManV2-v0")
     parser.add_argument("--sigma", type=float, default=0.0)
     parser.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
     parser.add_argument("--sizes", default="1,64,256,1024")

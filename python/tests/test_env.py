@@ -17,6 +17,37 @@ import indoor
 
 def test_every_builtin_layout_has_an_id() -> None:
     assert sorted(indoor.IDS.values()) == sorted(indoor.builtin_layouts())
+    # gymnasium's form, Name-vN, one environment per name: no id reads as an older version of
+    # another (the ids of 0.5.0, "PacMan-v2" .. "PacMan-v4", did).
+    names = [gym.envs.registration.parse_env_id(f"indoor/{i}") for i in indoor.IDS]
+    assert all(version == 0 for _, _, version in names)
+    assert len({name for _, name, _ in names}) == len(names)
+
+
+@pytest.mark.parametrize("old", sorted(indoor.RENAMED))
+def test_an_id_of_0_5_0_makes_its_new_environment_and_says_so(old: str) -> None:
+    new = indoor.RENAMED[old]
+    with pytest.warns(DeprecationWarning, match=f"indoor/{new}"):
+        env = gym.make(f"indoor/{old}", sigma=0.5, noise_seed=1)
+    fresh = gym.make(f"indoor/{new}", sigma=0.5, noise_seed=1)
+    # The same world: the same states, and the same episode for the same seed and actions.
+    assert env.unwrapped.model.name == fresh.unwrapped.model.name
+    assert env.unwrapped.model.states == fresh.unwrapped.model.states
+    (a, info_a), (b, info_b) = env.reset(seed=3), fresh.reset(seed=3)
+    for _ in range(30):
+        assert np.array_equal(a, b) and info_a["state"] == info_b["state"]
+        assert np.array_equal(info_a["action_mask"], info_b["action_mask"])
+        action = int(np.flatnonzero(info_a["action_mask"])[0])
+        a, r_a, end_a, cut_a, info_a = env.step(action)
+        b, r_b, end_b, cut_b, info_b = fresh.step(action)
+        assert (r_a, end_a, cut_a) == (r_b, end_b, cut_b)
+        if end_a or cut_a:
+            (a, info_a), (b, info_b) = env.reset(), fresh.reset()
+    env.close()
+    fresh.close()
+    with pytest.warns(DeprecationWarning, match=f"indoor/{new}"):
+        vec = gym.make_vec(f"indoor/{old}", num_envs=2, vectorization_mode="vector_entry_point")
+    vec.close()
 
 
 @pytest.mark.parametrize("env_id", sorted(f"indoor/{i}" for i in indoor.IDS))
@@ -54,13 +85,13 @@ def test_reset_seed_fixes_the_episodes_and_not_the_draw() -> None:
             done = term or trunc
         return states
 
-    a = gym.make("indoor/PacMan-v3", sigma=0.5, noise_seed=3)
-    b = gym.make("indoor/PacMan-v3", sigma=0.5, noise_seed=3)
+    a = gym.make("indoor/PacManV3-v0", sigma=0.5, noise_seed=3)
+    b = gym.make("indoor/PacManV3-v0", sigma=0.5, noise_seed=3)
     assert episode(a, 7) == episode(b, 7)
     assert episode(a, 7) != episode(a, 8) or episode(a, 7) != episode(a, 9)
     # The δ draw is noise_seed's, whatever the episodes' seed.
     np.testing.assert_array_equal(a.unwrapped.model.row(0, 2), b.unwrapped.model.row(0, 2))
-    c = gym.make("indoor/PacMan-v3", sigma=0.5, noise_seed=4)
+    c = gym.make("indoor/PacManV3-v0", sigma=0.5, noise_seed=4)
     assert not np.array_equal(a.unwrapped.model.row(0, 2), c.unwrapped.model.row(0, 2))
 
 
@@ -149,7 +180,7 @@ def chi_square_against_model(env: gym.Env, steps: int, seed: int) -> tuple[float
 
 @pytest.mark.parametrize("sigma", [0.0, 0.5])
 def test_step_frequencies_match_the_model(sigma: float) -> None:
-    env = gym.make("indoor/PacMan-v3", sigma=sigma, noise_seed=0)
+    env = gym.make("indoor/PacManV3-v0", sigma=sigma, noise_seed=0)
     p, rows = chi_square_against_model(env, 100_000, seed=12345)
     assert rows > 100
     assert p > 1e-3, f"chi-square p = {p} over {rows} rows"
@@ -157,7 +188,7 @@ def test_step_frequencies_match_the_model(sigma: float) -> None:
 
 def test_chi_square_catches_a_wrong_model() -> None:
     # The same test against another draw's model fails: the check has power.
-    env = gym.make("indoor/PacMan-v3", sigma=0.5, noise_seed=0)
+    env = gym.make("indoor/PacManV3-v0", sigma=0.5, noise_seed=0)
     env.unwrapped.__dict__["model"] = indoor.mdp("v3", sigma=0.5, noise_seed=1)
     p, _ = chi_square_against_model(env, 100_000, seed=12345)
     assert p < 1e-6

@@ -46,7 +46,7 @@ def test_a_layout_file_of_ones_own(tmp_path: Path) -> None:
 
 
 def test_illegal_and_out_of_space_actions_name_state_and_legal_actions() -> None:
-    env = gym.make("indoor/PacMan-v2")
+    env = gym.make("indoor/PacManV2-v0")
     obs, info = env.reset(seed=0)
     illegal = int(np.flatnonzero(info["action_mask"] == 0)[0])
     with pytest.raises(

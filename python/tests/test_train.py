@@ -158,7 +158,7 @@ def test_plain_python_q_learning_learns_v3() -> None:
     policy's by more than 600 (a win is +500, a loss -500; the random policy mostly loses)."""
     learnt, chance = [], []
     for seed in range(20):
-        env = gym.make("indoor/PacMan-v3")
+        env = gym.make("indoor/PacManV3-v0")
         rng = np.random.default_rng(seed)
         learnt.append(q_learning_scores(env, 150, seed, rng))
         chance.append(random_policy_score(env, 20, seed + 1000, rng))

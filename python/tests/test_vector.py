@@ -18,8 +18,8 @@ def random_legal(rng: np.random.Generator, masks: np.ndarray) -> np.ndarray:
 def test_native_vector_env_equals_sync_vector_env(sigma: float, fidelity: str) -> None:
     n = 6
     kw = dict(sigma=sigma, noise_seed=2, fidelity=fidelity, max_steps=30)
-    native = gym.make_vec("indoor/PacMan-v3", num_envs=n, vectorization_mode="vector_entry_point", **kw)
-    sync = gym.make_vec("indoor/PacMan-v3", num_envs=n, vectorization_mode="sync", **kw)
+    native = gym.make_vec("indoor/PacManV3-v0", num_envs=n, vectorization_mode="vector_entry_point", **kw)
+    sync = gym.make_vec("indoor/PacManV3-v0", num_envs=n, vectorization_mode="sync", **kw)
     assert native.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
     assert native.action_space == sync.action_space
     assert native.observation_space == sync.observation_space
