@@ -568,13 +568,13 @@ impl<'a, const L: usize> Lanes<'a, L> {
                 self.qa[l] = self.qbase[l][self.s[l] as usize] + remembered;
             }
             // The ends of episodes.
-            for l in 0..L {
+            for (l, &done) in done.iter().enumerate() {
                 if !self.running[l] {
                     continue;
                 }
                 let capped = self.step[l] == self.max_steps[l];
-                if done[l] || capped {
-                    self.end_episode(l, capped && !done[l], should_stop)?;
+                if done || capped {
+                    self.end_episode(l, capped && !done, should_stop)?;
                 }
             }
         }
