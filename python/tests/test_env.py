@@ -25,6 +25,9 @@ def test_every_builtin_layout_has_an_id() -> None:
 
 
 @pytest.mark.parametrize("old", sorted(indoor.RENAMED))
+# gymnasium's own warning for the old PacMan ids ("out of date"), which the package filters
+# at import and pytest lets through again: the test is about the package's.
+@pytest.mark.filterwarnings("ignore:.*is out of date")
 def test_an_id_of_0_5_0_makes_its_new_environment_and_says_so(old: str) -> None:
     new = indoor.RENAMED[old]
     with pytest.warns(DeprecationWarning, match=f"indoor/{new}"):
