@@ -24,7 +24,7 @@
 //! - the native network's gradients against central finite differences (`tests/net.rs`);
 //! - with `--features candle`, its forward pass, gradients and one Adam step against the
 //!   same network on candle's CPU backend within 1e-4 relative (`tests/candle_reference.rs`).
-//!   candle is an optional dependency, not built by default;
+//!   candle is an optional dependency, not built by default; CI builds it for this test;
 //! - the `cuda` feature trains with that candle network on the first CUDA GPU when there is
 //!   one. It needs the CUDA toolkit to build, and neither it nor a GPU run is built or
 //!   tested here: only the candle CPU network it runs is (above).
