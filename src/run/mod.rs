@@ -65,8 +65,8 @@ pub enum Engine {
     /// One run at a time, f64 Q tables, PCG64-MCG streams ([`run`]).
     #[default]
     Sequential,
-    /// Runs in lanes ([`lockstep`]); a run it does not cover ([`lockstep::uncovered`]) runs
-    /// on the sequential engine.
+    /// Runs in lanes ([`lockstep`]); a run it does not cover ([`lockstep::uncovered`]: a
+    /// DQN run) runs on its own engine.
     Lockstep,
 }
 
