@@ -37,7 +37,14 @@ fn build_binaries() -> PathBuf {
         Some(other) => other.to_string(),
         None => panic!("cannot tell the profile of {}", exe.display()),
     };
-    let out = Command::new(env!("CARGO"))
+    // Through `sh` with umask 022: iceoryx2 sets the process's umask for a moment while it
+    // makes a socket (iceoryx2-bb-posix, unix_datagram_socket.rs), and a test thread doing so
+    // while this one spawns cargo gave cargo umask 077: binaries of mode 0600 that no test
+    // could run ("Permission denied", seen in CI).
+    let out = Command::new("sh")
+        .arg("-c")
+        .arg("umask 022 && exec \"$0\" \"$@\"")
+        .arg(env!("CARGO"))
         .args([
             "build",
             "--quiet",
