@@ -540,7 +540,9 @@ fn ci_runs_the_test_command_of_the_readme() {
         [
             "cargo fmt --all --check",
             "cargo clippy --release --workspace --all-targets -- -D warnings",
-            command
+            command,
+            // The DQN network against candle's, behind a feature the workspace leaves out.
+            "cargo test --release -p indoor-dqn --features candle --test candle_reference",
         ]
     );
     assert!(ci.contains("set -euo pipefail"));
