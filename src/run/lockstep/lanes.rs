@@ -101,10 +101,8 @@ impl Mode {
 }
 
 /// A run between its episodes: what the lanes need only when an episode ends (its Q table
-/// and trace are in the lane while it runs).
+/// and trace are the lane's while it runs).
 struct RunState {
-    q: Vec<f32>,
-    trace: Trace,
     /// The streams of training (0) and of each target's tests (1 + t), between episodes.
     streams: Vec<(Xoshiro128pp, Xoshiro128pp)>,
     episode: Episode,
@@ -119,8 +117,6 @@ struct RunState {
 impl RunState {
     fn new(setup: &RunSetup) -> RunState {
         RunState {
-            q: setup.initial_q(),
-            trace: setup.new_trace(),
             streams: std::iter::once((setup.agent_seed, setup.env_seed))
                 .chain(setup.targets.iter().map(|t| (t.agent_seed, t.env_seed)))
                 .map(|(x, y)| (Xoshiro128pp::seeded(x), Xoshiro128pp::seeded(y)))
@@ -184,13 +180,13 @@ impl RunState {
         }
     }
 
-    fn result(self) -> RunResult {
+    fn result(self, trace: Trace) -> RunResult {
         RunResult {
             targets: self.curves,
             train_returns: self.train_returns,
             train_truncated: self.train_truncated,
-            visited_states: self.trace.visited_states,
-            taken_rows: self.trace.taken_rows,
+            visited_states: trace.visited_states,
+            taken_rows: trace.taken_rows,
             steps: self.steps,
         }
     }
@@ -211,7 +207,7 @@ struct Lanes<'a, const L: usize> {
     results: Vec<Option<RunResult>>,
     /// The runs not yet started.
     queue: std::ops::Range<usize>,
-    /// The lane's run, `usize::MAX` for an idle lane.
+    /// The lane's run, while `running`.
     run: [usize; L],
     running: [bool; L],
     /// The lane's run's Q table and trace, while it runs.
@@ -256,7 +252,7 @@ pub fn run_lanes<'a, const L: usize>(
         states: (0..setups.len()).map(|_| None).collect(),
         results: (0..setups.len()).map(|_| None).collect(),
         queue: 0..setups.len(),
-        run: [usize::MAX; L],
+        run: [0; L],
         running: [false; L],
         q: std::array::from_fn(|_| Vec::new()),
         trace: std::array::from_fn(|_| no_trace()),
@@ -327,10 +323,10 @@ impl<'a, const L: usize> Lanes<'a, L> {
         if should_stop() {
             return None;
         }
-        let mut st = RunState::new(&self.setups[r]);
-        self.q[l] = std::mem::take(&mut st.q);
-        self.trace[l] = std::mem::replace(&mut st.trace, no_trace());
-        self.states[r] = Some(st);
+        let setup = &self.setups[r];
+        self.q[l] = setup.initial_q();
+        self.trace[l] = setup.new_trace();
+        self.states[r] = Some(RunState::new(setup));
         self.run[l] = r;
         self.running[l] = true;
         self.start(l);
@@ -423,11 +419,9 @@ impl<'a, const L: usize> Lanes<'a, L> {
             self.start(l);
             return Some(());
         }
-        let mut done = self.states[r].take().expect("a finished run has its state");
-        done.q = std::mem::take(&mut self.q[l]);
-        done.trace = std::mem::replace(&mut self.trace[l], no_trace());
-        self.results[r] = Some(done.result());
-        self.run[l] = usize::MAX;
+        let done = self.states[r].take().expect("a finished run has its state");
+        let trace = std::mem::replace(&mut self.trace[l], no_trace());
+        self.results[r] = Some(done.result(trace));
         self.running[l] = false;
         self.take_next_run(l, should_stop).map(|_| ())
     }
