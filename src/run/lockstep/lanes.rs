@@ -505,36 +505,45 @@ impl<'a, const L: usize> Lanes<'a, L> {
             let u1 = self.agent.next();
             let u2 = self.agent.next();
             let after2 = self.agent.s;
-            let choose = |u1: &[u32; L], u2: &[u32; L]| {
-                decide_lanes(
-                    &slot,
-                    &legal,
-                    &self.boltzmann,
-                    &self.inv_temperature,
-                    &self.epsilon,
-                    u1,
-                    u2,
-                )
-            };
-            let first = choose(&u1, &u2);
+            // (Calls, not a closure: a closure's body is not inlined into the loop, and
+            // would be compiled without the loop's SIMD level.)
+            let first = decide_lanes(
+                &slot,
+                &legal,
+                &self.boltzmann,
+                &self.inv_temperature,
+                &self.epsilon,
+                &u1,
+                &u2,
+            );
             let mut second = [0u32; L];
             let mut after4 = after2;
             if authors {
                 let u3 = self.agent.next();
                 let u4 = self.agent.next();
                 after4 = self.agent.s;
-                second = choose(&u3, &u4);
+                second = decide_lanes(
+                    &slot,
+                    &legal,
+                    &self.boltzmann,
+                    &self.inv_temperature,
+                    &self.epsilon,
+                    &u3,
+                    &u4,
+                );
             }
             // Phase 4, take: the decision; SARSA's update. Each lane keeps the agent words
             // its decisions used.
-            let four: [bool; L] =
-                std::array::from_fn(|l| self.mode[l].learner() == Some(Learner::SarsaAuthors));
-            for i in 0..4 {
-                self.agent.s[i] = std::array::from_fn(|l| match (decides[l], four[l]) {
-                    (false, _) => before[i][l],
-                    (true, false) => after2[i][l],
-                    (true, true) => after4[i][l],
-                });
+            for l in 0..L {
+                let four = self.mode[l].learner() == Some(Learner::SarsaAuthors);
+                let kept = match (decides[l], four) {
+                    (false, _) => &before,
+                    (true, false) => &after2,
+                    (true, true) => &after4,
+                };
+                for i in 0..4 {
+                    self.agent.s[i][l] = kept[i][l];
+                }
             }
             for l in 0..L {
                 if !decides[l] {

@@ -88,8 +88,10 @@ pub fn decide(q: [f32; ACTIONS], n: u32, rule: Rule, (u1, u2): (u32, u32)) -> u3
 
 /// [`decide`] for L lanes at once: lane l's choice from its slots `q[k][l]`, `n[l]` legal
 /// actions, its rule and its words, the same bits as [`decide`] on that lane's inputs (the
-/// same float operations in the same order). Each step is one array over the lanes with a
-/// branch-free body, so that the compiler makes it a few vector instructions.
+/// same float operations in the same order). Each step is a loop over the lanes with a
+/// branch-free body, so that the compiler makes it a few vector instructions. (Loops, not
+/// `std::array::from_fn`: a closure that the compiler does not inline is compiled without
+/// the caller's SIMD level.)
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub fn decide_lanes<const L: usize>(
@@ -101,9 +103,12 @@ pub fn decide_lanes<const L: usize>(
     u1: &[u32; L],
     u2: &[u32; L],
 ) -> [u32; L] {
-    use std::array::from_fn;
-    let best: [f32; L] = from_fn(|l| q[0][l].max(q[1][l]).max(q[2][l].max(q[3][l])));
-    let unit: [f32; L] = from_fn(|l| unit_f32(u1[l]));
+    let mut best = [0.0f32; L];
+    let mut unit = [0.0f32; L];
+    for l in 0..L {
+        best[l] = q[0][l].max(q[1][l]).max(q[2][l].max(q[3][l]));
+        unit[l] = unit_f32(u1[l]);
+    }
     // Boltzmann: the running sums of the legal weights, the last legal one's bound +∞
     // (skipped when no lane is Boltzmann: ε-greedy training and every test).
     let mut picked = [0u32; L];
@@ -112,25 +117,38 @@ pub fn decide_lanes<const L: usize>(
     }
     // Greedy: the j-th of the slots equal to the largest, j uniform among them; the rank
     // of a tied slot is the number of tied slots before it.
-    let tied: [[u32; L]; ACTIONS] = from_fn(|k| from_fn(|l| (q[k][l] == best[l]) as u32));
-    let ties: [u32; L] = from_fn(|l| tied[0][l] + tied[1][l] + tied[2][l] + tied[3][l]);
-    let j: [u32; L] = from_fn(|l| below(u2[l], ties[l]));
+    let mut tied = [[0u32; L]; ACTIONS];
+    let mut ties = [0u32; L];
+    for k in 0..ACTIONS {
+        for l in 0..L {
+            tied[k][l] = (q[k][l] == best[l]) as u32;
+            ties[l] += tied[k][l];
+        }
+    }
+    let mut j = [0u32; L];
+    for l in 0..L {
+        j[l] = below(u2[l], ties[l]);
+    }
     let mut rank = [0u32; L];
     let mut greedy = [0u32; L];
     for (k, t) in tied.iter().enumerate() {
-        greedy = from_fn(|l| greedy[l] + (t[l] & (rank[l] == j[l]) as u32) * k as u32);
-        rank = from_fn(|l| rank[l] + t[l]);
+        for l in 0..L {
+            greedy[l] += (t[l] & (rank[l] == j[l]) as u32) * k as u32;
+            rank[l] += t[l];
+        }
     }
-    from_fn(|l| {
+    let mut choice = [0u32; L];
+    for l in 0..L {
         let explore = below(u2[l], n[l]);
-        if boltzmann[l] {
+        choice[l] = if boltzmann[l] {
             picked[l]
         } else if unit[l] < epsilon[l] {
             explore
         } else {
             greedy[l]
-        }
-    })
+        };
+    }
+    choice
 }
 
 /// The Boltzmann choices of [`decide_lanes`], lane by lane [`decide`]'s.
@@ -142,29 +160,25 @@ fn boltzmann_lanes<const L: usize>(
     inv_temperature: &[f32; L],
     unit: &[f32; L],
 ) -> [u32; L] {
-    use std::array::from_fn;
-    let weight: [[f32; L]; ACTIONS] = from_fn(|k| {
-        from_fn(|l| {
-            let w = exp_nonpositive((q[k][l] - best[l]) * inv_temperature[l]);
-            if (k as u32) < n[l] { w } else { 0.0 }
-        })
-    });
     let mut sum = [0.0f32; L];
-    let mut picked = [0u32; L];
     let mut bound = [[0.0f32; L]; ACTIONS];
     for k in 0..ACTIONS {
-        sum = from_fn(|l| sum[l] + weight[k][l]);
-        bound[k] = from_fn(|l| {
-            if k as u32 + 1 >= n[l] {
+        for l in 0..L {
+            let w = exp_nonpositive((q[k][l] - best[l]) * inv_temperature[l]);
+            sum[l] += if (k as u32) < n[l] { w } else { 0.0 };
+            bound[k][l] = if k as u32 + 1 >= n[l] {
                 f32::INFINITY
             } else {
                 sum[l]
-            }
-        });
+            };
+        }
     }
-    let x: [f32; L] = from_fn(|l| unit[l] * sum[l]);
-    for b in &bound {
-        picked = from_fn(|l| picked[l] + (b[l] <= x[l]) as u32);
+    let mut picked = [0u32; L];
+    for l in 0..L {
+        let x = unit[l] * sum[l];
+        for b in &bound {
+            picked[l] += (b[l] <= x) as u32;
+        }
     }
     picked
 }
