@@ -541,8 +541,8 @@ impl<'a, const L: usize> Lanes<'a, L> {
                     (true, false) => &after2,
                     (true, true) => &after4,
                 };
-                for i in 0..4 {
-                    self.agent.s[i][l] = kept[i][l];
+                for (word, kept) in self.agent.s.iter_mut().zip(kept) {
+                    word[l] = kept[l];
                 }
             }
             for l in 0..L {
