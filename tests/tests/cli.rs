@@ -332,6 +332,39 @@ fn bench_train_rows_are_picked_by_agent_layout_and_sigma() {
 }
 
 #[test]
+fn bench_sweep_engines_times_every_job_under_both_engines() {
+    let quick = repo_file("configs/quick.toml");
+    let v = json(&[
+        "bench",
+        "sweep",
+        quick.to_str().unwrap(),
+        "--engines",
+        "--json",
+        "--workers",
+        "2",
+        "--set",
+        "seeds=5",
+        "--set",
+        "protocol.blocks=4",
+    ]);
+    let rows = v.as_array().expect("a JSON array of rows");
+    let layouts: Vec<&str> = rows.iter().map(|r| r["layout"].as_str().unwrap()).collect();
+    assert_eq!(layouts, ["v2", "v3", "p1", "b1", "b3", "all"], "{v}");
+    let all = &rows[5];
+    assert_eq!(all["jobs"], 5, "{v}");
+    for r in rows {
+        for key in ["sequential_seconds", "lockstep_seconds", "ratio"] {
+            let x = r[key].as_f64().unwrap();
+            assert!(x.is_finite() && x > 0.0, "{key} in {r}");
+        }
+        // Both engines ran: their random streams differ, so do their step counts.
+        assert_ne!(r["sequential_steps"], r["lockstep_steps"], "{r}");
+    }
+    let sum = |key: &str| -> f64 { rows[..5].iter().map(|r| r[key].as_f64().unwrap()).sum() };
+    assert!((sum("lockstep_seconds") - all["lockstep_seconds"].as_f64().unwrap()).abs() < 1e-9);
+}
+
+#[test]
 fn bench_train_table_has_the_reference_and_ratio_columns() {
     let out = ok(&["bench", "train", "--seeds", "1", "--rounds", "1"]);
     let header = out

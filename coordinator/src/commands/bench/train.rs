@@ -16,6 +16,8 @@
 
 use std::time::Instant;
 
+use super::thread_seconds;
+
 use anyhow::{Result, bail};
 use clap::Args;
 use rand::RngExt;
@@ -109,14 +111,6 @@ fn prepare(runs: &[RunSpec]) -> Result<(Worlds, f64)> {
         worlds.prepare(r)?;
     }
     Ok((worlds, build.elapsed().as_secs_f64()))
-}
-
-/// Seconds of CPU time the calling thread has used. The single-thread figures are per CPU
-/// second of that thread, so that the time it spends descheduled on a shared machine does not
-/// count (on 2 busy cores, wall-clock figures of the same loop varied by a factor of 2).
-fn thread_seconds() -> f64 {
-    let t = rustix::time::clock_gettime(rustix::time::ClockId::ThreadCPUTime);
-    t.tv_sec as f64 + 1e-9 * t.tv_nsec as f64
 }
 
 /// Nanoseconds per step of the engine's `runs`: on one thread (its CPU time), or on all cores
