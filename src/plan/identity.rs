@@ -54,7 +54,9 @@ impl Sweep {
         blake3::hash(&bytes).to_hex()[..32].to_string()
     }
 
-    /// The sweep as flat `key = value` pairs, to name what differs between two configs.
+    /// The sweep as flat `key = value` pairs, to name what differs between two configs. A
+    /// lockstep sweep has `engine_version` too (the fingerprint's engine version), so that a
+    /// store begun by another version is refused naming both.
     pub fn flat(&self) -> BTreeMap<String, String> {
         let mut out = BTreeMap::new();
         let mut copy = self.clone();
@@ -62,6 +64,12 @@ impl Sweep {
         copy.claims.clear();
         let value = serde_json::to_value(&copy).expect("plain data");
         flatten("", &value, &mut out);
+        if !self.engine.is_sequential() {
+            out.insert(
+                "engine_version".into(),
+                crate::run::lockstep::ENGINE_VERSION.into(),
+            );
+        }
         out
     }
 }

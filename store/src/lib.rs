@@ -127,9 +127,13 @@ pub enum StoreError {
     #[error(
         "the sweep config differs from the one this store was made for ({} key(s) differ: {}); run the original config to resume, or name a new store (--set store=PATH)",
         differing_keys.len(),
-        list_keys(differing_keys)
+        list_keys(changes)
     )]
-    ConfigChanged { differing_keys: Vec<String> },
+    ConfigChanged {
+        differing_keys: Vec<String>,
+        /// Per differing key, `key: the store's value → this sweep's`.
+        changes: Vec<String>,
+    },
     #[error("{}: {found}, but {wanted}; the file was left untouched", path.display())]
     ShardMismatch {
         path: PathBuf,
@@ -638,6 +642,21 @@ pub fn differing_keys(
     keys.sort();
     keys.dedup();
     keys
+}
+
+/// `key: old → new` for each of `keys`, "(none)" where a side lacks the key: what a refusal
+/// to resume names, so that the user sees both values (the engine's version among them).
+pub fn describe_changes(
+    old: &BTreeMap<String, String>,
+    new: &BTreeMap<String, String>,
+    keys: &[String],
+) -> Vec<String> {
+    let value = |m: &BTreeMap<String, String>, k: &str| {
+        m.get(k).cloned().unwrap_or_else(|| "(none)".into())
+    };
+    keys.iter()
+        .map(|k| format!("{k}: {} → {}", value(old, k), value(new, k)))
+        .collect()
 }
 
 /// Milliseconds since the Unix epoch (lease deadlines and timestamps in the store).

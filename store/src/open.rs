@@ -76,11 +76,20 @@ impl Store {
             read_sweep(&conn, &path)?
         };
         if info.fingerprint != init.fingerprint {
-            let mut differing = differing_keys(&info.flat, &init.flat);
+            let differing = differing_keys(&info.flat, &init.flat);
             if differing.is_empty() {
-                differing.push("fingerprint".into());
+                // The same keys and values, another fingerprint: what identifies the
+                // results changed in the binary (a store of an older format or engine).
+                return Err(StoreError::ConfigChanged {
+                    differing_keys: vec!["fingerprint".into()],
+                    changes: vec![format!(
+                        "fingerprint: {} → {}",
+                        info.fingerprint, init.fingerprint
+                    )],
+                });
             }
             return Err(StoreError::ConfigChanged {
+                changes: describe_changes(&info.flat, &init.flat, &differing),
                 differing_keys: differing,
             });
         }

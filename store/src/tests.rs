@@ -306,6 +306,43 @@ fn completing_twice_is_a_no_op() {
     assert_eq!(store.counts().unwrap().done, 1);
 }
 
+/// A lockstep store begun by another engine version is refused, naming both versions (a
+/// store of this version records its own, `engine_version` in its flat config).
+#[test]
+fn a_store_of_another_engine_version_is_refused_naming_both() {
+    let dir = TempDir::new("engine-version");
+    let path = dir.join("s.sqlite");
+    let o = ["protocol.engine=\"lockstep\""];
+    let lockstep = sweep(&o);
+    let mut older = init(&lockstep, &o);
+    assert_eq!(
+        older.flat.get("engine_version").map(String::as_str),
+        Some(indoor_core::run::lockstep::ENGINE_VERSION)
+    );
+    // As an older binary would have written it: another version, another fingerprint.
+    older
+        .flat
+        .insert("engine_version".into(), "lockstep-0".into());
+    older.fingerprint = "0".repeat(32);
+    drop(Store::create_or_open(&path, &older).unwrap());
+    let err = Store::create_or_open(&path, &init(&lockstep, &o))
+        .err()
+        .unwrap();
+    let StoreError::ConfigChanged { changes, .. } = &err else {
+        panic!("expected ConfigChanged, got {err}");
+    };
+    assert_eq!(
+        changes,
+        &[format!(
+            "engine_version: lockstep-0 → {}",
+            indoor_core::run::lockstep::ENGINE_VERSION
+        )],
+        "{err}"
+    );
+    // The sequential engine's results have no engine version.
+    assert!(!sweep(&[]).flat().contains_key("engine_version"));
+}
+
 #[test]
 fn a_changed_config_is_refused_with_the_differing_keys() {
     let dir = TempDir::new("changed");
@@ -321,12 +358,25 @@ fn a_changed_config_is_refused_with_the_differing_keys() {
         .err()
         .unwrap();
     match &err {
-        StoreError::ConfigChanged { differing_keys } => {
+        StoreError::ConfigChanged {
+            differing_keys,
+            changes,
+        } => {
             assert_eq!(differing_keys, &["protocol.blocks", "seeds"], "{err}");
+            // Both values of each key: the store's, then this sweep's.
+            let stored = sweep(&[]);
+            assert_eq!(
+                changes,
+                &[
+                    format!("protocol.blocks: {} → 7", stored.protocol.blocks),
+                    format!("seeds: {} → 5", stored.seeds),
+                ],
+                "{err}"
+            );
         }
         other => panic!("expected ConfigChanged, got {other}"),
     }
-    assert!(err.to_string().contains("protocol.blocks, seeds"), "{err}");
+    assert!(err.to_string().contains("seeds: "), "{err}");
     eprintln!("{err}");
     assert_eq!(
         snapshot_stores(&dir.0),
@@ -335,7 +385,7 @@ fn a_changed_config_is_refused_with_the_differing_keys() {
     );
     // Added and removed keys count too.
     let fewer = sweep(&["agents=[\"sarsa-egreedy\"]"]);
-    let Err(StoreError::ConfigChanged { differing_keys }) =
+    let Err(StoreError::ConfigChanged { differing_keys, .. }) =
         Store::create_or_open(&path, &init(&fewer, &[]))
     else {
         panic!("expected ConfigChanged");

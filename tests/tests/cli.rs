@@ -839,7 +839,7 @@ fn bad_shards_and_slurm_input_are_one_line_and_exit_status_2() {
     assert_eq!(r.code, 3, "indoor {other:?}: {}", r.stderr);
     assert!(
         r.stderr
-            .contains("a shard store of another sweep (keys that differ: seeds"),
+            .contains("a shard store of another sweep (keys that differ, the store's value → this sweep's: seeds: "),
         "{}",
         r.stderr
     );

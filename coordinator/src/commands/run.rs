@@ -108,18 +108,18 @@ pub fn execute(args: &RunArgs) -> Result<Exit> {
         shard,
     };
     let counts = match run_sweep(&path, &loaded, &options)? {
-        SweepEnd::ConfigChanged { differing_keys } if shard.is_some() => {
+        SweepEnd::ConfigChanged { changes } if shard.is_some() => {
             // The same exit as a whole store's (3): a script tells the case apart by status.
             eprintln!(
-                "{store}: a shard store of another sweep (keys that differ: {}); the file was left untouched",
-                differing_keys.join(", ")
+                "{store}: a shard store of another sweep (keys that differ, the store's value → this sweep's: {}); the file was left untouched",
+                changes.join("; ")
             );
             return Ok(Exit::ConfigChanged);
         }
-        SweepEnd::ConfigChanged { differing_keys } => {
+        SweepEnd::ConfigChanged { changes } => {
             eprintln!(
-                "the store {store} holds a sweep with another configuration; keys that differ: {}. Name a new store (--set store=...) to start afresh",
-                differing_keys.join(", ")
+                "the store {store} holds a sweep with another configuration; keys that differ (the store's value → this sweep's): {}. Name a new store (--set store=...) to start afresh",
+                changes.join("; ")
             );
             return Ok(Exit::ConfigChanged);
         }

@@ -57,8 +57,9 @@ pub struct SweepOptions {
 /// How a sweep run ended.
 #[derive(Debug)]
 pub enum SweepEnd {
-    /// The store holds a sweep of another configuration; nothing was run.
-    ConfigChanged { differing_keys: Vec<String> },
+    /// The store holds a sweep of another configuration; nothing was run. `changes`: per
+    /// differing key, `key: the store's value → this sweep's`.
+    ConfigChanged { changes: Vec<String> },
     /// Dispatching ended (done, with failures, or interrupted: see the counts).
     Dispatched(JobCounts),
 }
@@ -105,8 +106,8 @@ pub fn run_sweep(
     };
     let (mut store, opened) = match Store::create_or_open_with(&sweep.store, &init, resume) {
         Ok(x) => x,
-        Err(StoreError::ConfigChanged { differing_keys, .. }) => {
-            return Ok(SweepEnd::ConfigChanged { differing_keys });
+        Err(StoreError::ConfigChanged { changes, .. }) => {
+            return Ok(SweepEnd::ConfigChanged { changes });
         }
         Err(e) => return Err(e.into()),
     };
