@@ -55,8 +55,9 @@ use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 /// Version of the wire protocol. Bump on any change of the payload layouts or message kinds.
 /// 2: a job's runs carry their fidelity (SPEC 8), so the job bytes of version 1 no longer
 /// decode. 3: heartbeats renew a job's lease (kinds `Heartbeat`, `Renewed`, `Lost`), and a
-/// `Job` reply starts with the heartbeat interval.
-pub const PROTOCOL_VERSION: u32 = 3;
+/// `Job` reply starts with the heartbeat interval. 4: a job's outcome names the worker's
+/// lockstep engine version.
+pub const PROTOCOL_VERSION: u32 = 4;
 
 /// Longest job id a [`Heartbeat`] may carry (the plan's ids are hex hashes, far shorter).
 pub const MAX_JOB_ID_LEN: usize = 128;

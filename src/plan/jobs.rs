@@ -22,6 +22,11 @@ pub struct JobOutcome {
     /// One result per run, in the job's order; or why the job failed.
     pub results: Result<Vec<RunResult>, String>,
     pub seconds: f64,
+    /// The version of the lockstep engine the worker was built with
+    /// ([`crate::run::lockstep::ENGINE_VERSION`]): the coordinator takes a job's lockstep
+    /// results only from a worker of its own version (a stale worker binary would compute
+    /// another engine's results under this sweep's name).
+    pub engine_version: String,
 }
 
 /// The jobs of a sweep, in a deterministic order.

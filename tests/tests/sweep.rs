@@ -380,6 +380,53 @@ fn a_worker_of_another_protocol_version_is_refused_and_the_sweep_completes() {
     assert_eq!(digest(&store), want);
 }
 
+/// A worker built with another version of the lockstep engine (a stale binary beside a
+/// rebuilt coordinator) computes other numbers: its results are refused, naming both
+/// versions, it is served no more, and the sweep completes with the results of its own
+/// workers.
+#[test]
+fn a_worker_of_another_lockstep_engine_is_refused_and_its_results_never_kept() {
+    let dir = scratch("engine-version");
+    let lockstep: Vec<&str> = [SLOW_SWEEP, &["--set", "protocol.engine=\"lockstep\""]].concat();
+    let want = reference(&dir, &lockstep);
+    let store = dir.join("e.sqlite");
+    let (mut child, id, stderr) = spawn_with_id(&small(
+        &store,
+        &[&["--workers", "1", "--no-report"], &lockstep[..]].concat(),
+    ));
+    let stale = Command::new(indoor_tests::worker())
+        .args([
+            "--sweep",
+            &id,
+            "--worker-id",
+            "stale",
+            "--test-engine-version",
+            "lockstep-0",
+            "--connect-timeout",
+            "10",
+        ])
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&stale.stderr);
+    assert_eq!(
+        stale.status.code(),
+        Some(Exit::Refused.code().into()),
+        "{}",
+        text(&stale)
+    );
+    let ours = indoor_core::run::lockstep::ENGINE_VERSION;
+    assert!(
+        said.contains(&format!(
+            "runs the lockstep engine lockstep-0, this sweep's is {ours}"
+        )),
+        "{said}"
+    );
+    let log = rest(stderr);
+    assert!(child.wait().unwrap().success(), "{log}");
+    assert!(log.contains("lockstep-0"), "{log}");
+    assert_eq!(digest(&store), want);
+}
+
 /// Starts a sweep and returns it with its id (read from its first line on stderr) and the
 /// reader of the rest of its stderr.
 fn spawn_with_id(

@@ -48,6 +48,9 @@ struct Args {
     /// Test only: the protocol version to claim in requests.
     #[arg(long, default_value_t = PROTOCOL_VERSION, hide = true)]
     demo_wire_version: u32,
+    /// Test only: the lockstep engine version to claim in job outcomes (a stale binary).
+    #[arg(long, default_value = indoor_core::run::lockstep::ENGINE_VERSION, hide = true)]
+    test_engine_version: String,
 }
 
 fn main() -> ExitCode {
@@ -166,6 +169,7 @@ fn execute(bytes: &[u8], bus: &WorkerBus, args: &Args) -> Option<Vec<u8>> {
         job_id,
         results,
         seconds: start.elapsed().as_secs_f64(),
+        engine_version: args.test_engine_version.clone(),
     };
     Some(encode_payload("job outcome", &outcome).expect("a job outcome always encodes"))
 }

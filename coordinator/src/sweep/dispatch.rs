@@ -34,6 +34,7 @@ use anyhow::Result;
 use indoor_bus::frame::{PayloadError, ReplyRef, decode_payload, encode_payload};
 use indoor_bus::{CoordinatorBus, Incoming, PendingRequest};
 use indoor_core::plan::{Job, JobOutcome};
+use indoor_core::run::{Engine, lockstep};
 
 use crate::sweep::progress::Progress;
 use crate::sweep::refusals::RefusalLog;
@@ -44,6 +45,23 @@ use indoor_store::{Released, Store, now_ms};
 /// longer served. One refused result can be a fluke (a spoiled write); three in a row from
 /// one process are a broken worker, which would otherwise take and spoil job after job.
 pub const MAX_REFUSED_RESULTS: u32 = 3;
+
+/// Why a worker's result was refused, and whether the worker can never send one this sweep
+/// takes (then it is no longer served at once, not after [`MAX_REFUSED_RESULTS`]).
+struct Fault {
+    why: String,
+    fatal: bool,
+}
+
+impl Fault {
+    fn strike(why: String) -> Fault {
+        Fault { why, fatal: false }
+    }
+
+    fn fatal(why: String) -> Fault {
+        Fault { why, fatal: true }
+    }
+}
 
 /// Longest interval between a worker's heartbeats: one SQLite commit per heartbeat is nothing
 /// at this rate, and a worker that stops beating is seen within a lease anyway.
@@ -269,21 +287,34 @@ impl<'a> Dispatcher<'a> {
                 let why = format!("worker {worker} asked for new work without returning its job");
                 let out = self.out.remove(&worker).expect("checked");
                 self.park(out, &why)?;
-                Some(why)
+                Some(Fault::strike(why))
             }
             None => None,
         };
-        if let Some(why) = fault {
+        if let Some(Fault { why, fatal }) = fault {
             let strikes = self.strikes.entry(client.clone()).or_insert(0);
-            *strikes += 1;
+            *strikes = if fatal {
+                MAX_REFUSED_RESULTS
+            } else {
+                *strikes + 1
+            };
             if *strikes >= MAX_REFUSED_RESULTS {
                 let n = *strikes;
-                let reason = format!(
-                    "this worker's results were refused {n} times (last: {why}); it is no longer served"
-                );
+                let reason = if fatal {
+                    format!("{why}; this worker is no longer served")
+                } else {
+                    format!(
+                        "this worker's results were refused {n} times (last: {why}); it is no longer served"
+                    )
+                };
                 let local = self.local.contains(&worker);
                 self.progress.log(&format!(
-                    "worker {worker} refused {n} results: no longer served{}",
+                    "worker {worker} {}: no longer served{}",
+                    if fatal {
+                        "cannot give results this sweep takes".to_string()
+                    } else {
+                        format!("refused {n} results")
+                    },
                     if local {
                         ", stopped and not replaced"
                     } else {
@@ -388,7 +419,7 @@ impl<'a> Dispatcher<'a> {
         &mut self,
         worker: &str,
         outcome: Result<JobOutcome, PayloadError>,
-    ) -> Result<Option<String>> {
+    ) -> Result<Option<Fault>> {
         let held = self.out.remove(worker);
         let outcome = match outcome {
             Ok(o) => o,
@@ -398,7 +429,7 @@ impl<'a> Dispatcher<'a> {
                     Some(out) => self.park(out, &why)?,
                     None => self.progress.log(&why),
                 }
-                return Ok(Some(why));
+                return Ok(Some(Fault::strike(why)));
             }
         };
         let job_id = outcome.job_id.clone();
@@ -415,7 +446,7 @@ impl<'a> Dispatcher<'a> {
                 short(&job_id)
             );
             self.park(out, &why)?;
-            fault = Some(why);
+            fault = Some(Fault::strike(why));
         }
         let results = match outcome.results {
             Ok(results) => results,
@@ -445,7 +476,7 @@ impl<'a> Dispatcher<'a> {
                             job_id
                         );
                         self.progress.log(&why);
-                        return Ok(Some(why));
+                        return Ok(Some(Fault::strike(why)));
                     }
                     Some(_) if !open => {
                         self.progress.log(&format!(
@@ -458,6 +489,22 @@ impl<'a> Dispatcher<'a> {
                 }
             }
         };
+        if outcome.engine_version != lockstep::ENGINE_VERSION
+            && runs.iter().any(|r| Engine::of(r) == Engine::Lockstep)
+        {
+            let why = format!(
+                "worker {worker} runs the lockstep engine {}, this sweep's is {}: its results for job {} were refused (a stale indoor-worker binary? build it again)",
+                outcome.engine_version,
+                lockstep::ENGINE_VERSION,
+                short(&job_id)
+            );
+            match mine {
+                Some(out) => self.park(out, &why)?,
+                None => self.progress.log(&why),
+            }
+            // It will never send results this sweep takes: no longer served, at once.
+            return Ok(Some(Fault::fatal(why)));
+        }
         match self
             .store
             .complete(&job_id, &runs, &results, outcome.seconds)
@@ -489,7 +536,7 @@ impl<'a> Dispatcher<'a> {
                     Some(out) => self.park(out, &why)?,
                     None => self.progress.log(&why),
                 }
-                Ok(Some(why))
+                Ok(Some(Fault::strike(why)))
             }
             Err(e) => Err(e.into()),
         }

@@ -16,7 +16,7 @@
 //! lane's whole step is too long a stretch of code for the CPU's window to overlap more
 //! than two). The phases: step (the successor), learn (trace, Q-learning's update, the
 //! successor's Q slots), decide (all lanes' choices at once, straight-line arithmetic that
-//! is compiled for the CPU's widest SIMD, AVX2 or AVX-512, chosen at run time by `pulp`),
+//! is compiled for AVX2 where the CPU has it, chosen at run time by `pulp`),
 //! take (the choice, SARSA's update). The rare end of an episode (and the start of the
 //! next, on the same or another world) is handled out of that straight line.
 //!
