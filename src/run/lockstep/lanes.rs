@@ -534,15 +534,18 @@ impl<'a, const L: usize> Lanes<'a, L> {
             }
             // Phase 4, take: the decision; SARSA's update. Each lane keeps the agent words
             // its decisions used.
-            for l in 0..L {
-                let four = self.mode[l].learner() == Some(Learner::SarsaAuthors);
-                let kept = match (decides[l], four) {
-                    (false, _) => &before,
-                    (true, false) => &after2,
-                    (true, true) => &after4,
-                };
-                for (word, kept) in self.agent.s.iter_mut().zip(kept) {
-                    word[l] = kept[l];
+            let mut four = [false; L];
+            for (l, four) in four.iter_mut().enumerate() {
+                *four = self.mode[l].learner() == Some(Learner::SarsaAuthors);
+            }
+            // A select per word and lane (which vectorises), not a lane's choice of arrays.
+            for (i, words) in self.agent.s.iter_mut().enumerate() {
+                for l in 0..L {
+                    words[l] = match (decides[l], four[l]) {
+                        (false, _) => before[i][l],
+                        (true, false) => after2[i][l],
+                        (true, true) => after4[i][l],
+                    };
                 }
             }
             for l in 0..L {
