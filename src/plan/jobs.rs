@@ -15,6 +15,14 @@ pub struct Job {
     pub runs: Vec<RunSpec>,
 }
 
+impl Job {
+    /// The layout the job trains on (a job holds one layout's trainings, [`Sweep::plan`]);
+    /// "" for a job without runs.
+    pub fn layout_name(&self) -> &str {
+        self.runs.first().map_or("", |r| r.train.layout_name())
+    }
+}
+
 /// What a worker sends back for a job.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct JobOutcome {

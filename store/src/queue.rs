@@ -60,7 +60,7 @@ impl Store {
                 if exists.exists([&job.id]).at(&path)? {
                     continue;
                 }
-                let layout = job.runs.first().map_or("", |r| r.train.layout_name());
+                let layout = job.layout_name();
                 let ordinal = ordinal.unwrap_or(next);
                 insert
                     .execute(params![

@@ -233,11 +233,7 @@ impl<'a> Dispatcher<'a> {
         self.out
             .iter()
             .map(|(w, o)| {
-                let layout = o
-                    .job
-                    .runs
-                    .first()
-                    .map_or(String::new(), |r| r.train.layout_name().to_string());
+                let layout = o.job.layout_name().to_string();
                 (w.clone(), layout, o.since.elapsed().as_secs_f64())
             })
             .collect()

@@ -195,10 +195,7 @@ fn compare_engines(plan: &Plan, workers: usize, json: bool) -> Result<()> {
                     (time_job(&job.runs, Engine::Sequential)?, l)
                 };
                 Ok(EngineRow {
-                    layout: job
-                        .runs
-                        .first()
-                        .map_or_else(String::new, |r| r.train.layout_name().to_string()),
+                    layout: job.layout_name().to_string(),
                     jobs: 1,
                     sequential_seconds: s,
                     lockstep_seconds: l,
