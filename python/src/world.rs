@@ -17,7 +17,9 @@ use indoor_core::layout::{
     unknown_layout,
 };
 use indoor_core::mdp::Mdp;
-use indoor_core::noise::{DeltaEnv, Draw, EpisodeNoise, Noise, Phase, Sign, UnitNoise, World};
+use indoor_core::noise::{
+    DeltaEnv, Draw, EpisodeNoise, Generator, Noise, Phase, Sign, UnitNoise, World,
+};
 use indoor_core::run::noise_sign;
 use indoor_core::seed;
 use indoor_core::sigma::Sigma;
@@ -174,7 +176,12 @@ pub fn build(args: &WorldArgs) -> Result<Built, String> {
     } else if acting.contains(Variant::NoisePerEpisode) {
         NoiseSpec::PerEpisode { sigma, sign }
     } else {
-        let unit = Arc::new(UnitNoise::with_sign(&mdp, args.noise_seed, sign));
+        let unit = Arc::new(UnitNoise::with_sign(
+            &mdp,
+            args.noise_seed,
+            sign,
+            Generator::Blocks,
+        ));
         NoiseSpec::Fixed(Arc::new(DeltaEnv::scaled(unit, sigma)))
     };
     let jump = if acting.contains(Variant::Jump) {
@@ -202,7 +209,12 @@ impl Built {
         let mut out = self.clone();
         out.noise_seed = noise_seed;
         if let NoiseSpec::Fixed(env) = &self.noise {
-            let unit = Arc::new(UnitNoise::with_sign(&self.mdp, noise_seed, env.sign()));
+            let unit = Arc::new(UnitNoise::with_sign(
+                &self.mdp,
+                noise_seed,
+                env.sign(),
+                Generator::Blocks,
+            ));
             out.noise = NoiseSpec::Fixed(Arc::new(DeltaEnv::scaled(unit, self.sigma)));
         }
         Ok(out)
@@ -235,9 +247,10 @@ impl Built {
     /// Player state for one episode stream of this world.
     pub fn player(&self) -> Result<Player, String> {
         let episode_noise = match self.noise {
-            NoiseSpec::PerEpisode { sigma, sign } => {
-                Some(EpisodeNoise::new(&self.mdp, sigma, sign, self.noise_seed).into())
-            }
+            NoiseSpec::PerEpisode { sigma, sign } => Some(
+                EpisodeNoise::new(&self.mdp, sigma, sign, self.noise_seed, Generator::Blocks)
+                    .into(),
+            ),
             _ => None,
         };
         Ok(Player {

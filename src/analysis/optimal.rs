@@ -150,6 +150,9 @@ pub(super) fn r_stars(
     draws: usize,
 ) -> Vec<(f64, usize)> {
     let horizon = sweep.protocol.max_steps;
+    // The draws the tabular runs face (a DQN run of a lockstep sweep faces the block
+    // generator's draws, which estimate the same expectation).
+    let generator = sweep.engine.noise_generator();
     let draws = draws.clamp(1, sweep.seeds.max(1) as usize);
     // One programme per model and draw: the targets of one MDP and sign rule at several σ
     // share the draw's unit noise, and are solved together (one pass over it a sweep).
@@ -198,6 +201,7 @@ pub(super) fn r_stars(
                 mdp,
                 noise_seed(sweep.sweep_seed, k),
                 *sign,
+                generator,
             ));
             let envs: Vec<DeltaEnv> = members
                 .iter()

@@ -21,6 +21,7 @@ use crate::agents::{AgentSpec, BitSet};
 use crate::fidelity::{Fidelity, NO_STEP_CAP, Variant};
 use crate::games::GameError;
 use crate::layout::GameKind;
+use crate::noise::Generator;
 use crate::seed;
 use crate::seed::stream;
 use crate::world::WorldSpec;
@@ -73,6 +74,15 @@ pub enum Engine {
 impl Engine {
     pub fn is_sequential(&self) -> bool {
         *self == Engine::Sequential
+    }
+
+    /// The generator of the δ draws of the runs this engine runs: the lockstep engine has
+    /// its own (hashed values, landings by rejection, [`crate::noise::Generator::Hashed`]).
+    pub fn noise_generator(&self) -> Generator {
+        match self {
+            Engine::Sequential => Generator::Blocks,
+            Engine::Lockstep => lockstep::GENERATOR,
+        }
     }
 
     /// The engine that actually runs `spec`: the lockstep engine runs what it covers.
@@ -155,6 +165,11 @@ impl RunSpec {
     /// uses and what enters its identity.
     pub fn effective_fidelity(&self) -> Fidelity {
         self.fidelity.effective(self.game(), self.agent.algorithm)
+    }
+
+    /// The generator of this run's δ draws: that of the engine that runs it.
+    pub fn noise_generator(&self) -> Generator {
+        Engine::of(self).noise_generator()
     }
 
     /// The seed of the δ draw of a noisy world in this run (shared by L and G of seed k).

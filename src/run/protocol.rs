@@ -109,11 +109,13 @@ pub fn run(spec: &RunSpec, worlds: &Worlds) -> Result<RunResult, RunError> {
     let test_learning = fidelity.contains(Variant::SarsaTestLearning);
     let aliased = fidelity.contains(Variant::AliasedBall);
     let id = spec.identity();
-    let train_noise = worlds.episode_noise(&spec.train, spec.noise_seed(), fidelity)?;
+    let generator = spec.noise_generator();
+    let train_noise = worlds.episode_noise(&spec.train, spec.noise_seed(), fidelity, generator)?;
     let train = worlds.world(
         &spec.train,
         spec.noise_seed(),
         fidelity,
+        generator,
         train_noise.as_ref(),
     )?;
     let train_key = spec.train.mdp_key(fidelity);
@@ -149,7 +151,7 @@ pub fn run(spec: &RunSpec, worlds: &Worlds) -> Result<RunResult, RunError> {
     let target_noise = spec
         .targets
         .iter()
-        .map(|t| worlds.episode_noise(t, spec.noise_seed(), fidelity))
+        .map(|t| worlds.episode_noise(t, spec.noise_seed(), fidelity, generator))
         .collect::<Result<Vec<_>, _>>()?;
     let mut extra_rows = 0;
     let mut targets = Vec::with_capacity(spec.targets.len());
@@ -166,7 +168,7 @@ pub fn run(spec: &RunSpec, worlds: &Worlds) -> Result<RunResult, RunError> {
                     .as_slice(),
             )
         };
-        let world = worlds.world(t, spec.noise_seed(), fidelity, noise.as_ref())?;
+        let world = worlds.world(t, spec.noise_seed(), fidelity, generator, noise.as_ref())?;
         let learning = if test_learning {
             let (starts, extra) =
                 test_learning_starts(world.mdp, mdp.n_rows() + extra_rows, row_map);

@@ -8,10 +8,13 @@ use crate::games::StateCode;
 use crate::games::pong::picture;
 use crate::jump::PacmanJump;
 use crate::mdp::Mdp;
-use crate::noise::{DeltaEnv, Draw, EpisodeNoise, Noise, Sign, UnitNoise, World};
+use crate::noise::{DeltaEnv, Draw, EpisodeNoise, Generator, Noise, Sign, UnitNoise, World};
 use crate::world::{MdpKey, WorldSpec};
 
 use super::{RunError, RunSpec, validate};
+
+/// A unit draw: (MDP, noise seed, sign rule, generator).
+type UnitKey = (MdpKey, u64, Sign, Generator);
 
 /// A row matching: (training MDP, target MDP, matched by picture for an aliased learner).
 type RowMapKey = (MdpKey, MdpKey, bool);
@@ -22,9 +25,10 @@ type RowMapKey = (MdpKey, MdpKey, bool);
 #[derive(Default)]
 pub struct Worlds {
     mdps: HashMap<MdpKey, Arc<Mdp>>,
-    /// One unit draw per (MDP, noise seed, sign), shared by every σ.
-    units: HashMap<(MdpKey, u64, Sign), Arc<UnitNoise>>,
-    noise: HashMap<(MdpKey, u64, u64, Sign), Arc<DeltaEnv>>,
+    /// One unit draw per (MDP, noise seed, sign, generator), shared by every σ.
+    units: HashMap<UnitKey, Arc<UnitNoise>>,
+    /// The δ-environments: a unit draw at one σ (`Sigma::key`).
+    noise: HashMap<(UnitKey, u64), Arc<DeltaEnv>>,
     /// Target rows → training Q entries, per (training MDP, target MDP, aliased).
     pub(super) row_maps: HashMap<RowMapKey, Arc<Vec<Option<u32>>>>,
     jumps: HashMap<MdpKey, Arc<PacmanJump>>,
@@ -37,8 +41,14 @@ impl Worlds {
         Worlds::default()
     }
 
-    /// Builds whatever `spec` needs that is not built yet.
+    /// Builds whatever `spec` needs that is not built yet, its δ draws by the generator of
+    /// the engine that runs it.
     pub fn prepare(&mut self, spec: &RunSpec) -> Result<(), RunError> {
+        self.prepare_with(spec, spec.noise_generator())
+    }
+
+    /// [`Worlds::prepare`] with the δ draws by `generator`.
+    pub fn prepare_with(&mut self, spec: &RunSpec, generator: Generator) -> Result<(), RunError> {
         let fidelity = spec.effective_fidelity();
         validate(spec, fidelity)?;
         let sign = noise_sign(fidelity);
@@ -61,18 +71,17 @@ impl Worlds {
             if fidelity.contains(Variant::NoisePerEpisode) {
                 continue;
             }
-            let nkey = (key.clone(), w.sigma().key(), spec.noise_seed(), sign);
+            let ukey = (key.clone(), spec.noise_seed(), sign, generator);
+            let nkey = (ukey.clone(), w.sigma().key());
             if !self.noise.contains_key(&nkey) {
-                let unit = self
-                    .units
-                    .entry((key.clone(), spec.noise_seed(), sign))
-                    .or_insert_with(|| {
-                        Arc::new(UnitNoise::with_sign(
-                            &self.mdps[&key],
-                            spec.noise_seed(),
-                            sign,
-                        ))
-                    });
+                let unit = self.units.entry(ukey).or_insert_with(|| {
+                    Arc::new(UnitNoise::with_sign(
+                        &self.mdps[&key],
+                        spec.noise_seed(),
+                        sign,
+                        generator,
+                    ))
+                });
                 self.noise
                     .insert(nkey, Arc::new(DeltaEnv::scaled(unit.clone(), w.sigma())));
             }
@@ -110,14 +119,16 @@ impl Worlds {
             .ok_or_else(|| RunError::NotPrepared(w.name()))
     }
 
-    /// The per-episode noise of a noisy world under `noise-per-episode`, else `None`. A run
-    /// makes its own (the draw changes every episode); L and G of seed k make equal ones for
-    /// the same target, since (MDP identity, noise seed) is all it depends on.
+    /// The per-episode noise of a noisy world under `noise-per-episode`, drawn by
+    /// `generator`, else `None`. A run makes its own (the draw changes every episode); L and
+    /// G of seed k make equal ones for the same target, since (generator, MDP identity,
+    /// noise seed) is all it depends on.
     pub fn episode_noise(
         &self,
         w: &WorldSpec,
         noise_seed: u64,
         fidelity: Fidelity,
+        generator: Generator,
     ) -> Result<Option<EpisodeNoise>, RunError> {
         if w.sigma().is_zero() || !fidelity.contains(Variant::NoisePerEpisode) {
             return Ok(None);
@@ -128,25 +139,29 @@ impl Worlds {
             w.sigma(),
             noise_sign(fidelity),
             noise_seed,
+            generator,
         )))
     }
 
     /// The world `w` of the exact model as seed `noise_seed` meets it: its MDP and, if noisy,
-    /// that seed's δ draw (prepared before). For learners outside this crate (`indoor-dqn`).
+    /// that seed's δ draw by the block generator (prepared before). For learners outside
+    /// this crate (`indoor-dqn`).
     pub fn exact_world<'a>(
         &'a self,
         w: &WorldSpec,
         noise_seed: u64,
     ) -> Result<World<'a>, RunError> {
-        self.world(w, noise_seed, Fidelity::EXACT, None)
+        self.world(w, noise_seed, Fidelity::EXACT, Generator::Blocks, None)
     }
 
-    /// The world to play in; `per_episode` is its [`Worlds::episode_noise`].
+    /// The world to play in, its δ drawn by `generator`; `per_episode` is its
+    /// [`Worlds::episode_noise`].
     pub(super) fn world<'a>(
         &'a self,
         w: &WorldSpec,
         noise_seed: u64,
         fidelity: Fidelity,
+        generator: Generator,
         per_episode: Option<&'a EpisodeNoise>,
     ) -> Result<World<'a>, RunError> {
         let key = w.mdp_key(fidelity);
@@ -157,12 +172,8 @@ impl Worlds {
         let draw = match per_episode {
             Some(env) => Draw::PerEpisode(env),
             None => {
-                let nkey = (
-                    key.clone(),
-                    w.sigma().key(),
-                    noise_seed,
-                    noise_sign(fidelity),
-                );
+                let ukey = (key.clone(), noise_seed, noise_sign(fidelity), generator);
+                let nkey = (ukey, w.sigma().key());
                 Draw::Fixed(
                     self.noise
                         .get(&nkey)
@@ -281,5 +292,43 @@ mod tests {
         worlds.clear_noise();
         assert!(worlds.noise.is_empty() && worlds.units.is_empty());
         assert_eq!(worlds.mdps.len(), 1);
+    }
+
+    /// A lockstep run's δ draw is the hashed generator's, a sequential run's the block
+    /// generator's: both are kept, each found by the generator asked for, and they differ.
+    #[test]
+    fn each_engine_plays_the_draws_of_its_own_generator() {
+        use crate::run::Engine;
+        let noisy = world("v2", "random", 0.5);
+        let sequential = spec(noisy.clone(), vec![noisy.clone()], 0);
+        let mut lockstep = sequential.clone();
+        lockstep.engine = Engine::Lockstep;
+        assert_eq!(sequential.noise_generator(), Generator::Blocks);
+        assert_eq!(lockstep.noise_generator(), Generator::Hashed);
+        let mut worlds = Worlds::new();
+        worlds.prepare(&sequential).unwrap();
+        worlds.prepare(&lockstep).unwrap();
+        assert_eq!(worlds.units.len(), 2);
+        let f = Fidelity::EXACT;
+        let seed = sequential.noise_seed();
+        let row_of = |generator| {
+            let w = worlds.world(&noisy, seed, f, generator, None).unwrap();
+            let Some(Noise {
+                draw: Draw::Fixed(env),
+                ..
+            }) = w.noise
+            else {
+                panic!("a fixed draw");
+            };
+            assert_eq!(env.generator(), generator);
+            let mut row = Vec::new();
+            env.abs_delta_row(3, &mut row);
+            row
+        };
+        let (blocks, hashed) = (row_of(Generator::Blocks), row_of(Generator::Hashed));
+        assert_eq!(blocks.len(), hashed.len());
+        assert!(blocks.iter().zip(&hashed).all(|(a, b)| a != b));
+        // The engines outside this crate play the block generator's draw.
+        assert!(worlds.exact_world(&noisy, seed).is_ok());
     }
 }

@@ -231,7 +231,9 @@ fn bench_model_runs() {
         "v2/teleporting:0.5",
         "b3/deterministic",
         "M values/s",
-        "σ=0.5 ns",
+        "hashed ms",
+        "σ=0.5 blocks",
+        "σ=0.5 hashed",
     ] {
         assert!(out.contains(word), "{word} missing in\n{out}");
     }

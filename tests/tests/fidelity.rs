@@ -14,7 +14,9 @@ use indoor_core::games::{Dynamics, Game, StateKind};
 use indoor_core::jump::PacmanJump;
 use indoor_core::layout::{GameKind, Layout, builtin};
 use indoor_core::mdp::Mdp;
-use indoor_core::noise::{DeltaEnv, Draw, EpisodeNoise, Noise, Phase, Sign, UnitNoise, World};
+use indoor_core::noise::{
+    DeltaEnv, Draw, EpisodeNoise, Generator, Noise, Phase, Sign, UnitNoise, World,
+};
 use indoor_core::run::{
     Protocol, RunError, RunResult, RunSpec, Worlds, alias_starts, match_rows_by, run,
     test_learning_starts,
@@ -819,7 +821,12 @@ fn signed_noise_is_clipped_and_sampled_exactly() {
     for (sigma, seed) in [(0.5, 2u64), (1.0, 3)] {
         let abs = DeltaEnv::new(&m, Sigma::new(sigma).unwrap(), seed);
         let clipped = DeltaEnv::scaled(
-            Arc::new(UnitNoise::with_sign(&m, seed, Sign::Clipped)),
+            Arc::new(UnitNoise::with_sign(
+                &m,
+                seed,
+                Sign::Clipped,
+                Generator::Blocks,
+            )),
             Sigma::new(sigma).unwrap(),
         );
         assert_eq!(clipped.sign(), Sign::Clipped);
@@ -859,7 +866,13 @@ fn signed_noise_is_clipped_and_sampled_exactly() {
 #[test]
 fn noise_per_episode_draws_afresh_and_exactly() {
     let m = build("v3", "random");
-    let per = EpisodeNoise::new(&m, Sigma::new(0.5).unwrap(), Sign::Abs, 11);
+    let per = EpisodeNoise::new(
+        &m,
+        Sigma::new(0.5).unwrap(),
+        Sign::Abs,
+        11,
+        Generator::Blocks,
+    );
     let r = 40;
     per.begin(Phase::Train, 0);
     let train0 = per.dense_row(&m, r);
@@ -875,7 +888,13 @@ fn noise_per_episode_draws_afresh_and_exactly() {
         DeltaEnv::new(&m, Sigma::new(0.5).unwrap(), 11).dense_row(&m, r)
     );
     // Another agent of the same seed on the same target: the same draw, episode by episode.
-    let other = EpisodeNoise::new(&m, Sigma::new(0.5).unwrap(), Sign::Abs, 11);
+    let other = EpisodeNoise::new(
+        &m,
+        Sigma::new(0.5).unwrap(),
+        Sign::Abs,
+        11,
+        Generator::Blocks,
+    );
     other.begin(Phase::Train, 1);
     assert_eq!(other.dense_row(&m, r), train1);
     assert_eq!(
@@ -895,7 +914,13 @@ fn noise_per_episode_draws_afresh_and_exactly() {
     let (chi2, crit) = chi_square(&dense, || per.sample(&m, r, &mut rng), 200_000);
     assert!(chi2 < crit, "chi2 {chi2:.1}, critical {crit:.1}");
     // With clipped noise too.
-    let clipped = EpisodeNoise::new(&m, Sigma::new(1.0).unwrap(), Sign::Clipped, 11);
+    let clipped = EpisodeNoise::new(
+        &m,
+        Sigma::new(1.0).unwrap(),
+        Sign::Clipped,
+        11,
+        Generator::Blocks,
+    );
     clipped.begin(Phase::Test, 3);
     let dense = clipped.dense_row(&m, r);
     assert!(dense.iter().filter(|&&p| p == 0.0).count() > 100);
@@ -923,7 +948,12 @@ fn l_and_g_of_a_seed_face_the_same_draw_per_episode() {
     worlds.prepare(&g).unwrap();
     let of = |s: &RunSpec| {
         worlds
-            .episode_noise(&target, s.noise_seed(), s.effective_fidelity())
+            .episode_noise(
+                &target,
+                s.noise_seed(),
+                s.effective_fidelity(),
+                s.noise_generator(),
+            )
             .unwrap()
             .unwrap()
     };
@@ -944,7 +974,12 @@ fn l_and_g_of_a_seed_face_the_same_draw_per_episode() {
     // A noise-free world has none.
     assert!(
         worlds
-            .episode_noise(&g.train, g.noise_seed(), g.effective_fidelity())
+            .episode_noise(
+                &g.train,
+                g.noise_seed(),
+                g.effective_fidelity(),
+                g.noise_generator()
+            )
             .unwrap()
             .is_none()
     );

@@ -30,6 +30,7 @@ mod policy;
 mod protocol;
 mod sampler;
 
+pub use protocol::GENERATOR;
 pub use sampler::TooManyActions;
 
 use crate::agents::Algorithm;
@@ -43,8 +44,9 @@ pub const LANES: usize = 8;
 /// runs and the fingerprint of a sweep that asks for it, so that a store begun by another
 /// version is another sweep. `lockstep-2` (0.5.1): `sarsa-test-learning` runs, which
 /// `lockstep-1` left to the sequential engine, run in lanes; every other run gives the same
-/// results as under `lockstep-1`.
-pub const ENGINE_VERSION: &str = "lockstep-2";
+/// results as under `lockstep-1`. `lockstep-3` (0.7.0): the δ draws are the hashed
+/// generator's ([`crate::noise::Generator::Hashed`]), so every noisy result changes.
+pub const ENGINE_VERSION: &str = "lockstep-3";
 
 /// Why the lockstep engine does not run `spec` (it then runs on today's engine), or `None`.
 pub fn uncovered(spec: &RunSpec) -> Option<&'static str> {

@@ -19,13 +19,17 @@ use crate::agents::{Algorithm, BitSet, Trace};
 use crate::explore::Exploration;
 use crate::fidelity::{NO_STEP_CAP, Variant};
 use crate::mdp::Mdp;
-use crate::noise::{EpisodeNoise, Phase};
+use crate::noise::{EpisodeNoise, Generator, Phase};
 use crate::run::{Protocol, RunError, RunResult, RunSpec, TargetCurve, Worlds};
 use crate::seed::{self, stream};
 
 use super::generator::Xoshiro128pp;
 use super::policy::{Rule, decide, top};
 use super::sampler::{ACTIONS, Ground, Table};
+
+/// The generator of the engine's δ draws (whatever engine a spec asks for: a bench runs
+/// the same specs on both engines).
+pub const GENERATOR: Generator = Generator::Hashed;
 
 /// The learning rule of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -49,7 +53,7 @@ impl Prepared {
     pub fn new(runs: &[RunSpec]) -> Result<Prepared, RunError> {
         let mut worlds = Worlds::new();
         for r in runs {
-            worlds.prepare(r)?;
+            worlds.prepare_with(r, GENERATOR)?;
         }
         let mut tables = HashMap::new();
         let mut episode_noise = Vec::with_capacity(runs.len());
@@ -62,7 +66,7 @@ impl Prepared {
                     e.insert(Table::new(mdp)?);
                 }
             }
-            let noise = |w| worlds.episode_noise(w, r.noise_seed(), f);
+            let noise = |w| worlds.episode_noise(w, r.noise_seed(), f, GENERATOR);
             episode_noise.push((
                 noise(&r.train)?,
                 r.targets.iter().map(noise).collect::<Result<_, _>>()?,
@@ -135,7 +139,7 @@ impl<'a> RunSetup<'a> {
             Algorithm::Dqn(_) => return Err(RunError::NotTabular(spec.agent.name())),
         };
         let ground = |w, episode: Option<&'a EpisodeNoise>| -> Result<Ground<'a>, RunError> {
-            let world = worlds.world(w, spec.noise_seed(), fidelity, episode)?;
+            let world = worlds.world(w, spec.noise_seed(), fidelity, GENERATOR, episode)?;
             Ok(Ground {
                 table: &prepared.tables[&(world.mdp as *const Mdp)],
                 world,

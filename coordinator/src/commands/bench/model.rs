@@ -1,14 +1,16 @@
 //! `indoor bench model`: plain wall-clock timings of the exact model (no harness).
 //!
 //! - enumeration time of every structural variant (layouts × dynamics);
-//! - δ-environment build rate (noise values per second) for v2, p2, b1 at σ = 0.5;
-//! - ns per noisy step (`DeltaEnv::sample`) at σ = 0.1 and 0.5, against the noise-free
-//!   sampler.
+//! - δ-draw build rate (noise values per second) for v2, p2, b1, by the block generator
+//!   (the sequential engine's) and the hashed one (the lockstep engine's);
+//! - ns per noisy step (`DeltaEnv::sample`) at σ = 0.1 and 0.5 by each generator, against
+//!   the noise-free sampler.
 //!
 //! Each figure is the median over repetitions that together take at least a fixed time.
 
 use std::hint::black_box;
 use std::io::Write;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Result, anyhow};
@@ -17,7 +19,7 @@ use rand::RngExt;
 use indoor_core::games::{Dynamics, experiment_dynamics};
 use indoor_core::layout::{BUILTIN, Layout, builtin};
 use indoor_core::mdp::Mdp;
-use indoor_core::noise::{DeltaEnv, sample_standard};
+use indoor_core::noise::{DeltaEnv, Generator, Sign, UnitNoise, sample_standard};
 use indoor_core::seed;
 use indoor_core::sigma::Sigma;
 
@@ -112,43 +114,48 @@ pub fn execute(args: &BenchModelArgs) -> Result<()> {
         }
     }
 
+    const GENERATORS: [Generator; 2] = [Generator::Blocks, Generator::Hashed];
     let noisy = [("v2", "random"), ("p2", "random"), ("b1", "deterministic")];
     writeln!(
         out,
-        "\nδ-environment build (DeltaEnv::new, sigma 0.5, median)"
+        "\nδ-environment build (a unit draw by each generator, median)"
     )?;
     writeln!(
         out,
-        "{:<20} {:>12} {:>10} {:>14}",
-        "mdp", "values", "time ms", "M values/s"
+        "{:<20} {:>12} {:>10} {:>14} {:>10} {:>14}",
+        "mdp", "values", "blocks ms", "M values/s", "hashed ms", "M values/s"
     )?;
     let mut mdps = Vec::new();
     for (name, d) in noisy {
         let mdp = build(name, d)?;
         let values = mdp.n_rows() * mdp.n_states();
-        let secs = time(&budget, || {
-            DeltaEnv::new(&mdp, Sigma::new(0.5).expect("a noise level"), 1).row_noise(0)
+        let secs = GENERATORS.map(|g| {
+            time(&budget, || {
+                UnitNoise::with_sign(&mdp, 1, Sign::Abs, g).generator()
+            })
         });
         writeln!(
             out,
-            "{:<20} {:>12} {:>10.3} {:>14.1}",
+            "{:<20} {:>12} {:>10.3} {:>14.1} {:>10.3} {:>14.1}",
             mdp.name,
             values,
-            secs * 1e3,
-            values as f64 / secs / 1e6
+            secs[0] * 1e3,
+            values as f64 / secs[0] / 1e6,
+            secs[1] * 1e3,
+            values as f64 / secs[1] / 1e6
         )?;
         mdps.push(mdp);
     }
 
     writeln!(
         out,
-        "\nNoisy step (DeltaEnv::sample on uniformly drawn rows, {} samples)",
+        "\nNoisy step (DeltaEnv::sample on uniformly drawn rows, {} samples; blocks and hashed generators)",
         budget.samples
     )?;
     writeln!(
         out,
-        "{:<20} {:>14} {:>12} {:>12}",
-        "mdp", "noise-free ns", "σ=0.1 ns", "σ=0.5 ns"
+        "{:<20} {:>14} {:>12} {:>12} {:>12} {:>12}",
+        "mdp", "noise-free ns", "σ=0.1 blocks", "σ=0.1 hashed", "σ=0.5 blocks", "σ=0.5 hashed"
     )?;
     for mdp in &mdps {
         let mut rng = seed::rng(&[0xbe_4c4, mdp.identity]);
@@ -169,13 +176,16 @@ pub fn execute(args: &BenchModelArgs) -> Result<()> {
         let plain = per_step(&mut |r, rng| sample_standard(mdp, r, rng.random::<f64>()));
         let mut noisy_ns = Vec::new();
         for sigma in [0.1, 0.5] {
-            let env = DeltaEnv::new(mdp, Sigma::new(sigma).expect("a noise level"), 1);
-            noisy_ns.push(per_step(&mut |r, rng| env.sample(mdp, r, rng)));
+            for g in GENERATORS {
+                let unit = Arc::new(UnitNoise::with_sign(mdp, 1, Sign::Abs, g));
+                let env = DeltaEnv::scaled(unit, Sigma::new(sigma).expect("a noise level"));
+                noisy_ns.push(per_step(&mut |r, rng| env.sample(mdp, r, rng)));
+            }
         }
         writeln!(
             out,
-            "{:<20} {:>14.1} {:>12.1} {:>12.1}",
-            mdp.name, plain, noisy_ns[0], noisy_ns[1]
+            "{:<20} {:>14.1} {:>12.1} {:>12.1} {:>12.1} {:>12.1}",
+            mdp.name, plain, noisy_ns[0], noisy_ns[1], noisy_ns[2], noisy_ns[3]
         )?;
     }
     Ok(())

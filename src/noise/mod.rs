@@ -5,13 +5,14 @@
 //!   T_δ(s'|s,a) = ( n·p(s'|s,a) + |δ(s,a,s')| ) / ( n + Σ_j |δ(s,a,j)| ),  δ ~ Normal(0, σ).
 //!
 //! The n·|rows| noise values (41 M for Pong p2) are never stored. Each value is regenerated
-//! on demand from a counter-based seed: the values of row r, block b (states
-//! b·BLOCK .. b·BLOCK+BLOCK) come from a generator seeded with (MDP identity, seed, r, b). At
-//! build time we keep only, per row, the running sum of |δ| at the end of each block. A
-//! sample then is exact: draw u uniform on [0, n + Σ|δ|); below n it picks a standard
-//! successor by p; above, binary search finds the block and one regenerated block finds the
-//! state. Everything is a pure function of (MDP identity, σ, seed); δ = σ·z with one unit
-//! draw z per (MDP, seed).
+//! on demand from counter-based seeds, by one of two generators ([`Generator`]): the block
+//! generator ([`blocks`]: a PCG stream per row and block of 32 states, the sequential
+//! engine's) or the hashed one ([`hashed`]: a hash per value, the lockstep engine's). At
+//! build time a draw keeps only per-row summaries: the row's sum of |δ|, and the block sums
+//! or the row's largest value. A sample then is exact: draw u uniform on [0, n + Σ|δ|);
+//! below n it picks a standard successor by p; above, the generator picks the state by its
+//! |δ| (regenerating part of a block, or by rejection). Everything is a pure function of
+//! (generator, MDP identity, σ, seed); δ = σ·z with one unit draw z per (MDP, seed).
 //!
 //! Two variants of SPEC 8 live here too: [`Sign::Clipped`] (`signed-noise`: max(δ, 0) in
 //! place of |δ|, from the same z) and [`EpisodeNoise`] (`noise-per-episode`: a fresh draw
@@ -21,15 +22,111 @@
 use std::sync::Arc;
 
 use rand::RngExt;
-use rand_distr::{Distribution, StandardNormal};
 
 use crate::jump::PacmanJump;
 use crate::mdp::Mdp;
 use crate::seed::{self, stream};
 use crate::sigma::Sigma;
 
-/// Number of states whose noise values are regenerated together.
-pub const BLOCK: usize = 32;
+mod blocks;
+mod hashed;
+
+pub use blocks::BLOCK;
+use blocks::Blocks;
+use hashed::Hashed;
+
+/// Which generator draws a δ draw's unit values. SPEC 4 fixes their law (independent
+/// half-normal values, a pure function of (MDP identity, seed)), not the generator; the two
+/// give other values for the same (MDP, seed).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Generator {
+    /// PCG streams by blocks of 32 states, ziggurat normals ([`blocks`]): the sequential and
+    /// DQN engines', and the default of every world built outside the lockstep engine.
+    #[default]
+    Blocks,
+    /// A hash per value, and landings by rejection ([`hashed`]): the lockstep engine's.
+    Hashed,
+}
+
+/// A draw's values, regenerated on demand by its generator, and what it keeps per row
+/// besides the row's sum (its summary, [`Source::summary_len`] values a row): the block
+/// generator its block sums, the hashed one the row's largest value.
+#[derive(Debug, Clone, Copy)]
+enum Source {
+    Blocks(Blocks),
+    Hashed(Hashed),
+}
+
+impl Source {
+    fn new(generator: Generator, key: u64, n_states: usize, sign: Sign) -> Source {
+        match generator {
+            Generator::Blocks => Source::Blocks(Blocks::new(key, n_states, sign)),
+            Generator::Hashed => Source::Hashed(Hashed::new(key, n_states, sign)),
+        }
+    }
+
+    /// The same generator under another key (a per-episode draw's next episode).
+    fn rekey(&mut self, key: u64) {
+        match self {
+            Source::Blocks(b) => b.key = seed::Prefix::of(&[key]),
+            Source::Hashed(h) => h.key = key,
+        }
+    }
+
+    fn n_states(&self) -> usize {
+        match self {
+            Source::Blocks(b) => b.n_states,
+            Source::Hashed(h) => h.n_states,
+        }
+    }
+
+    fn sign(&self) -> Sign {
+        match self {
+            Source::Blocks(b) => b.sign,
+            Source::Hashed(h) => h.sign,
+        }
+    }
+
+    fn summary_len(&self) -> usize {
+        match self {
+            Source::Blocks(b) => b.n_blocks,
+            Source::Hashed(_) => 1,
+        }
+    }
+
+    /// Rows `first .. first + sums.len()`: each row's sum into `sums`, its summary into
+    /// `summary`. Cost: one value per (row, state).
+    fn summarise(&self, first: usize, sums: &mut [f64], summary: &mut [f64]) {
+        match self {
+            Source::Blocks(b) => {
+                let rows = sums.iter_mut().zip(summary.chunks_exact_mut(b.n_blocks));
+                for (i, (sum, cum)) in rows.enumerate() {
+                    *sum = b.cumulate(first + i, cum);
+                }
+            }
+            Source::Hashed(h) => h.summarise(first, sums, summary),
+        }
+    }
+
+    /// The state a landing on row r's noise picks, for v uniform on [0, total] (the row's
+    /// sum): the state whose interval of the running sum holds v, or (hashed) a state drawn
+    /// by rejection from v's bits.
+    #[inline]
+    fn locate(&self, summary: &[f64], total: f64, r: usize, v: f64) -> usize {
+        match self {
+            Source::Blocks(b) => b.locate(summary, total, r, v),
+            Source::Hashed(h) => h.land(r, summary[0], total, v.to_bits()),
+        }
+    }
+
+    /// σ times row r's values, all states (brute force).
+    fn row(&self, sigma: f64, r: usize, out: &mut Vec<f64>) {
+        match self {
+            Source::Blocks(b) => b.row(sigma, r, out),
+            Source::Hashed(h) => h.row(r, sigma, out),
+        }
+    }
+}
 
 /// How a unit normal variate z becomes a noise value: |z| (the authors' code and our
 /// default, SPEC 4) or max(z, 0) (`signed-noise`, SPEC 8.9: the paper's signed δ with the
@@ -52,182 +149,57 @@ impl Sign {
     }
 }
 
-/// The counter-based generator of one draw: the values of row r, block b come from a
-/// generator seeded with (key, r, b), so any block can be regenerated on its own.
-#[derive(Debug, Clone, Copy)]
-struct Blocks {
-    /// The key, mixed once: every block's seed starts with it.
-    key: seed::Prefix,
-    n_states: usize,
-    n_blocks: usize,
-    sign: Sign,
-}
-
-impl Blocks {
-    fn new(key: u64, n_states: usize, sign: Sign) -> Blocks {
-        Blocks {
-            key: seed::Prefix::of(&[key]),
-            n_states,
-            n_blocks: n_states.div_ceil(BLOCK),
-            sign,
-        }
-    }
-
-    /// The generator of row r, block b.
-    #[inline]
-    fn rng(&self, r: usize, b: usize) -> seed::Rng {
-        self.key.rng(&[r as u64, b as u64])
-    }
-
-    /// Fills `out` with the unit noise values of the states of block `b`; returns how many.
-    fn values(&self, r: usize, b: usize, out: &mut [f64; BLOCK]) -> usize {
-        let len = BLOCK.min(self.n_states - b * BLOCK);
-        let mut rng = self.rng(r, b);
-        for v in out[..len].iter_mut() {
-            let z: f64 = StandardNormal.sample(&mut rng);
-            *v = self.sign.apply(z);
-        }
-        len
-    }
-
-    /// The sum of the unit noise values of block `b` of row r, in state order: the sum
-    /// [`Blocks::values`] would give, added as the values are drawn (so that the chain of
-    /// additions overlaps the drawing instead of following it).
-    #[inline]
-    fn block_sum(&self, r: usize, b: usize) -> f64 {
-        let len = BLOCK.min(self.n_states - b * BLOCK);
-        let mut rng = self.rng(r, b);
-        let z = (0..len).map(move |_| -> f64 { StandardNormal.sample(&mut rng) });
-        // The sign rule chosen once a block, not once a value.
-        match self.sign {
-            Sign::Abs => z.map(|z| Sign::Abs.apply(z)).sum(),
-            Sign::Clipped => z.map(|z| Sign::Clipped.apply(z)).sum(),
-        }
-    }
-
-    /// Writes the running sum at the end of every block of row r into `cum` (`n_blocks`
-    /// values); returns the row's total. Cost: one normal variate per state.
-    fn cumulate(&self, r: usize, cum: &mut [f64]) -> f64 {
-        let mut total = 0.0;
-        for (b, c) in cum.iter_mut().enumerate() {
-            total += self.block_sum(r, b);
-            *c = total;
-        }
-        total
-    }
-
-    /// The state j with Σ_{i<j} x_i ≤ v < Σ_{i≤j} x_i in row r, for v in [0, row sum], given
-    /// the row's block sums `cum` and its total (`cum`'s last value, passed from the row sums
-    /// the caller has just read, to spare a cache miss). The block's values are drawn one by
-    /// one and the scan stops at the state: on average half a block is regenerated.
-    fn locate(&self, cum: &[f64], total: f64, r: usize, v: f64) -> usize {
-        let mut b = first_above(cum, total, v);
-        if b == self.n_blocks {
-            // v is the row's total (rounding): the last block that has mass. (With |z| that
-            // is the last block; clipped noise can leave whole blocks at 0.)
-            b = cum.partition_point(|&c| c < cum[self.n_blocks - 1]);
-        }
-        let mut rest = v - if b == 0 { 0.0 } else { cum[b - 1] };
-        let len = BLOCK.min(self.n_states - b * BLOCK);
-        let mut rng = self.rng(r, b);
-        let mut last_with_mass = 0;
-        for j in 0..len {
-            let z: f64 = StandardNormal.sample(&mut rng);
-            let x = self.sign.apply(z);
-            if rest < x {
-                return b * BLOCK + j;
-            }
-            rest -= x;
-            if x > 0.0 {
-                last_with_mass = j;
-            }
-        }
-        // Rounding put v at the very end of the block: the last state with noise mass.
-        b * BLOCK + last_with_mass
-    }
-}
-
-/// `cum.partition_point(|&c| c <= v)` for the non-decreasing block sums `cum` of a row whose
-/// last value is `total`: the first block whose running sum exceeds v. Block sums of i.i.d.
-/// values grow about linearly, so the search starts where v / total puts it and walks: one
-/// or two reads of the row (a binary search reads log2(blocks) scattered ones, each a likely
-/// cache miss), the same answer. A walk that runs long (clipped noise can leave whole blocks
-/// empty) falls back to the binary search.
-#[inline]
-fn first_above(cum: &[f64], total: f64, v: f64) -> usize {
-    const WALK: usize = 4;
-    let n = cum.len();
-    debug_assert_eq!(total, cum[n - 1]);
-    if !(total > 0.0 && v < total) {
-        return cum.partition_point(|&c| c <= v);
-    }
-    // v / total is in [0, 1); rounding can still put the product at n.
-    let mut b = (((v / total) * n as f64) as usize).min(n - 1);
-    if cum[b] <= v {
-        for _ in 0..WALK {
-            b += 1;
-            if cum[b] > v {
-                return b;
-            }
-        }
-        b + 1 + cum[b + 1..].partition_point(|&c| c <= v)
-    } else {
-        for _ in 0..WALK {
-            if b == 0 || cum[b - 1] <= v {
-                return b;
-            }
-            b -= 1;
-        }
-        cum[..b].partition_point(|&c| c <= v)
-    }
-}
-
 /// One draw of |z| (or max(z, 0)), z ~ Normal(0, 1), for every (row, state) of an MDP, kept
 /// as sums only. δ = σ·z, so one unit draw serves every σ of the same (MDP, seed): the σ
 /// levels of a target are common-random-number variants of each other.
 #[derive(Debug, Clone)]
 pub struct UnitNoise {
     pub seed: u64,
-    blocks: Blocks,
+    source: Source,
     /// Σ_j x(r, j) per row.
     row_sum: Vec<f64>,
-    /// Per row, the sum of x up to the end of each block (`n_blocks` values a row).
-    block_cum: Vec<f64>,
+    /// Per row, its summary (`source.summary_len()` values a row).
+    summary: Vec<f64>,
 }
 
 impl UnitNoise {
-    /// Draws the unit noise |z| of `mdp` for `seed`: one normal variate per (row, state).
+    /// Draws the unit noise |z| of `mdp` for `seed` by the block generator: one normal
+    /// variate per (row, state).
     pub fn new(mdp: &Mdp, seed: u64) -> UnitNoise {
-        UnitNoise::with_sign(mdp, seed, Sign::Abs)
+        UnitNoise::with_sign(mdp, seed, Sign::Abs, Generator::Blocks)
     }
 
-    /// The unit noise of `mdp` for `seed` with the values made positive by `sign`.
-    pub fn with_sign(mdp: &Mdp, seed: u64, sign: Sign) -> UnitNoise {
+    /// The unit noise of `mdp` for `seed` by `generator`, with the values made positive by
+    /// `sign`.
+    pub fn with_sign(mdp: &Mdp, seed: u64, sign: Sign, generator: Generator) -> UnitNoise {
         let key = seed::derive(&[stream::NOISE, mdp.identity, seed]);
-        let blocks = Blocks::new(key, mdp.n_states(), sign);
-        let n_blocks = blocks.n_blocks;
-        let mut block_cum = vec![0.0; mdp.n_rows() * n_blocks];
-        let row_sum = block_cum
-            .chunks_exact_mut(n_blocks)
-            .enumerate()
-            .map(|(r, cum)| blocks.cumulate(r, cum))
-            .collect();
+        let source = Source::new(generator, key, mdp.n_states(), sign);
+        let mut summary = vec![0.0; mdp.n_rows() * source.summary_len()];
+        let mut row_sum = vec![0.0; mdp.n_rows()];
+        source.summarise(0, &mut row_sum, &mut summary);
         UnitNoise {
             seed,
-            blocks,
+            source,
             row_sum,
-            block_cum,
+            summary,
         }
     }
 
     pub fn sign(&self) -> Sign {
-        self.blocks.sign
+        self.source.sign()
+    }
+
+    pub fn generator(&self) -> Generator {
+        match self.source {
+            Source::Blocks(_) => Generator::Blocks,
+            Source::Hashed(_) => Generator::Hashed,
+        }
     }
 
     fn locate(&self, r: usize, v: f64) -> usize {
-        let n_blocks = self.blocks.n_blocks;
-        let cum = &self.block_cum[r * n_blocks..(r + 1) * n_blocks];
-        self.blocks.locate(cum, self.row_sum[r], r, v)
+        let k = self.source.summary_len();
+        let summary = &self.summary[r * k..(r + 1) * k];
+        self.source.locate(summary, self.row_sum[r], r, v)
     }
 }
 
@@ -248,7 +220,10 @@ impl DeltaEnv {
     /// [`DeltaEnv::new`] with the noise values made positive by `sign` (`Sign::Clipped` for
     /// `signed-noise`).
     pub fn with_sign(mdp: &Mdp, sigma: Sigma, seed: u64, sign: Sign) -> DeltaEnv {
-        DeltaEnv::scaled(Arc::new(UnitNoise::with_sign(mdp, seed, sign)), sigma)
+        DeltaEnv::scaled(
+            Arc::new(UnitNoise::with_sign(mdp, seed, sign, Generator::Blocks)),
+            sigma,
+        )
     }
 
     /// The δ-environment σ·z of an existing unit draw (no new variates).
@@ -264,6 +239,10 @@ impl DeltaEnv {
         self.unit.seed
     }
 
+    pub fn generator(&self) -> Generator {
+        self.unit.generator()
+    }
+
     /// Σ_j |δ(r, j)|.
     pub fn row_noise(&self, r: usize) -> f64 {
         self.sigma.get() * self.unit.row_sum[r]
@@ -276,13 +255,13 @@ impl DeltaEnv {
     /// All noise values of a row, j = 0 .. n: |δ(r, j)|, or max(δ(r, j), 0) for clipped
     /// noise (for brute-force checks and dynamic programming).
     pub fn abs_delta_row(&self, r: usize, out: &mut Vec<f64>) {
-        noise_row(&self.unit.blocks, self.sigma.get(), r, out);
+        self.unit.source.row(self.sigma.get(), r, out);
     }
 
     /// The unit draw's values x of a row (δ = σ·x), j = 0 .. n: what every σ of this draw
     /// shares (dynamic programming over several σ reads them once).
     pub fn unit_row(&self, r: usize, out: &mut Vec<f64>) {
-        noise_row(&self.unit.blocks, 1.0, r, out);
+        self.unit.source.row(1.0, r, out);
     }
 
     /// Whether `other` is σ'·x of the same unit draw x.
@@ -315,7 +294,7 @@ impl DeltaEnv {
     /// [`DeltaEnv::land`] for the uniform `x` in [0, 1) the step draws (its only draw).
     #[inline(always)]
     fn land_at(&self, mdp: &Mdp, r: usize, x: f64) -> Landing {
-        let n = self.unit.blocks.n_states as f64;
+        let n = self.unit.source.n_states() as f64;
         let u = x * (n + self.row_noise(r));
         if u < n {
             return Landing::Entry(standard_entry(mdp, r, u / n));
@@ -342,16 +321,6 @@ impl Landing {
             Landing::Entry(e) => mdp.next[e] as usize,
             Landing::Noise(s) => s,
         }
-    }
-}
-
-/// σ times the unit noise values of row r, all states (brute force).
-fn noise_row(blocks: &Blocks, sigma: f64, r: usize, out: &mut Vec<f64>) {
-    out.clear();
-    let mut values = [0.0; BLOCK];
-    for b in 0..blocks.n_blocks {
-        let len = blocks.values(r, b, &mut values);
-        out.extend(values[..len].iter().map(|z| sigma * z));
     }
 }
 
@@ -398,19 +367,26 @@ pub struct EpisodeNoise {
 
 #[derive(Debug)]
 struct EpisodeRows {
-    blocks: Blocks,
+    source: Source,
     /// The current episode; a row is valid for it when `stamp[r] == epoch`.
     epoch: u32,
     stamp: Vec<u32>,
     row_sum: Vec<f64>,
-    block_cum: Vec<f64>,
+    summary: Vec<f64>,
 }
 
 impl EpisodeNoise {
-    /// The per-episode noise of `mdp` at `sigma` for noise seed `seed`. No variate is drawn
-    /// until [`EpisodeNoise::begin`] names an episode and a row is taken.
-    pub fn new(mdp: &Mdp, sigma: Sigma, sign: Sign, seed: u64) -> EpisodeNoise {
-        let blocks = Blocks::new(0, mdp.n_states(), sign);
+    /// The per-episode noise of `mdp` at `sigma` for noise seed `seed`, drawn by
+    /// `generator`. No variate is drawn until [`EpisodeNoise::begin`] names an episode and
+    /// a row is taken.
+    pub fn new(
+        mdp: &Mdp,
+        sigma: Sigma,
+        sign: Sign,
+        seed: u64,
+        generator: Generator,
+    ) -> EpisodeNoise {
+        let source = Source::new(generator, 0, mdp.n_states(), sign);
         EpisodeNoise {
             sigma,
             seed,
@@ -418,11 +394,11 @@ impl EpisodeNoise {
             sign,
             n_rows: mdp.n_rows(),
             rows: std::cell::RefCell::new(EpisodeRows {
-                blocks,
+                source,
                 epoch: 0,
                 stamp: vec![0; mdp.n_rows()],
                 row_sum: vec![0.0; mdp.n_rows()],
-                block_cum: vec![0.0; mdp.n_rows() * blocks.n_blocks],
+                summary: vec![0.0; mdp.n_rows() * source.summary_len()],
             }),
         }
     }
@@ -446,7 +422,8 @@ impl EpisodeNoise {
     /// Starts an episode: from now on the draw is that of (phase, index).
     pub fn begin(&self, phase: Phase, index: u64) {
         let mut rows = self.rows.borrow_mut();
-        rows.blocks.key = seed::Prefix::of(&[self.episode_key(phase, index)]);
+        let key = self.episode_key(phase, index);
+        rows.source.rekey(key);
         rows.epoch = rows.epoch.wrapping_add(1);
         if rows.epoch == 0 {
             // After 2^32 episodes a stale stamp could look current: start over.
@@ -457,7 +434,7 @@ impl EpisodeNoise {
 
     /// The noise values of row r in the current episode (brute force, for tests).
     pub fn noise_row(&self, r: usize, out: &mut Vec<f64>) {
-        noise_row(&self.rows.borrow().blocks, self.sigma.get(), r, out);
+        self.rows.borrow().source.row(self.sigma.get(), r, out);
     }
 
     /// T_δ(.|r) of the current episode as a dense vector (brute force, for tests).
@@ -489,21 +466,24 @@ impl EpisodeNoise {
             rows.epoch > 0,
             "EpisodeNoise::begin names the episode first"
         );
-        let n_blocks = rows.blocks.n_blocks;
+        let k = rows.source.summary_len();
         if rows.stamp[r] != rows.epoch {
-            let blocks = rows.blocks;
-            rows.row_sum[r] =
-                blocks.cumulate(r, &mut rows.block_cum[r * n_blocks..(r + 1) * n_blocks]);
+            let source = rows.source;
+            source.summarise(
+                r,
+                &mut rows.row_sum[r..r + 1],
+                &mut rows.summary[r * k..(r + 1) * k],
+            );
             rows.stamp[r] = rows.epoch;
         }
-        let n = rows.blocks.n_states as f64;
+        let n = rows.source.n_states() as f64;
         let u = x * (n + self.sigma.get() * rows.row_sum[r]);
         if u < n {
             return Landing::Entry(standard_entry(mdp, r, u / n));
         }
-        let cum = &rows.block_cum[r * n_blocks..(r + 1) * n_blocks];
-        Landing::Noise(rows.blocks.locate(
-            cum,
+        let summary = &rows.summary[r * k..(r + 1) * k];
+        Landing::Noise(rows.source.locate(
+            summary,
             rows.row_sum[r],
             r,
             ((u - n) / self.sigma.get()).min(rows.row_sum[r]),
@@ -663,48 +643,4 @@ pub fn expected_off_support_share(n: usize, k: usize, sigma: f64) -> f64 {
         sum += f(i as f64 * h) * if i % 2 == 1 { 4.0 } else { 2.0 };
     }
     (n - k) as f64 * sum * h / 3.0
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The interpolation search gives the binary search's block for every v: on rows of
-    /// i.i.d. sums (the guess lands near), of uneven sums (long walks, the fallbacks), with
-    /// runs of empty blocks (clipped noise), at the block boundaries and at the total.
-    #[test]
-    fn first_above_is_the_partition_point() {
-        let mut rng = seed::rng(&[7]);
-        let mut rows: Vec<Vec<f64>> = Vec::new();
-        for n in [1, 2, 3, 5, 31, 130] {
-            rows.push((0..n).map(|_| rng.random::<f64>()).collect());
-            // Mass in a few blocks only: the guess is far off.
-            rows.push((0..n).map(|i| if i % 7 == 3 { 5.0 } else { 0.0 }).collect());
-            rows.push((0..n).map(|i| if i + 1 == n { 1.0 } else { 0.0 }).collect());
-            rows.push((0..n).map(|i| if i == 0 { 1.0 } else { 1e-9 }).collect());
-        }
-        let mut checked = 0;
-        for values in rows {
-            let mut total = 0.0;
-            let cum: Vec<f64> = values
-                .iter()
-                .map(|x| {
-                    total += x;
-                    total
-                })
-                .collect();
-            let mut vs: Vec<f64> = (0..200).map(|_| rng.random::<f64>() * total).collect();
-            vs.extend(cum.iter().copied());
-            vs.extend([0.0, total]);
-            for v in vs {
-                assert_eq!(
-                    first_above(&cum, total, v),
-                    cum.partition_point(|&c| c <= v),
-                    "v = {v} in {cum:?}"
-                );
-                checked += 1;
-            }
-        }
-        assert!(checked > 4000);
-    }
 }
