@@ -13,6 +13,7 @@ pub mod fidelity;
 pub mod games;
 pub mod jump;
 pub mod layout;
+pub mod math32;
 pub mod mdp;
 pub mod noise;
 pub mod plan;

@@ -26,12 +26,13 @@
 //! and agent.
 
 use crate::agents::{BitSet, Trace};
+use crate::explore::Exploration;
 use crate::noise::Phase;
 use crate::run::{RunResult, TargetCurve};
 
 use super::generator::Xoshiro128pp;
 use super::policy::{Rule, decide, decide_lanes, top};
-use super::protocol::{Learner, RunSetup, slots_at, slots_of, update};
+use super::protocol::{Learner, RunSetup, slots_at, test_slots, update};
 use super::sampler::{ACTIONS, Ground, Table};
 
 /// The streams of L lanes, word i of every lane side by side.
@@ -206,7 +207,7 @@ struct Lanes<'a, const L: usize> {
     states: Vec<Option<RunState>>,
     results: Vec<Option<RunResult>>,
     /// The runs not yet started.
-    queue: std::ops::Range<usize>,
+    queue: std::vec::IntoIter<usize>,
     /// The lane's run, while `running`.
     run: [usize; L],
     running: [bool; L],
@@ -217,8 +218,9 @@ struct Lanes<'a, const L: usize> {
     mode: [Mode; L],
     ground: [Ground<'a>; L],
     qbase: [&'a [u32]; L],
-    /// A test's target slots (empty in training).
-    slots: [&'a [[u32; ACTIONS]]; L],
+    /// A test's target slots (`None` in training, and in a test that reads the training
+    /// states' own slots).
+    slots: [Option<&'a [[u32; ACTIONS]]>; L],
     alpha: [f32; L],
     gamma: [f32; L],
     max_steps: [u64; L],
@@ -251,7 +253,7 @@ pub fn run_lanes<'a, const L: usize>(
         setups,
         states: (0..setups.len()).map(|_| None).collect(),
         results: (0..setups.len()).map(|_| None).collect(),
-        queue: 0..setups.len(),
+        queue: queue_order(setups).into_iter(),
         run: [0; L],
         running: [false; L],
         q: std::array::from_fn(|_| Vec::new()),
@@ -259,7 +261,7 @@ pub fn run_lanes<'a, const L: usize>(
         mode: [Mode::Test; L],
         ground: [first.train; L],
         qbase: [&[]; L],
-        slots: [&[]; L],
+        slots: [None; L],
         alpha: [0.0; L],
         gamma: [0.0; L],
         max_steps: [0; L],
@@ -294,6 +296,17 @@ pub fn run_lanes<'a, const L: usize>(
             .map(|r| r.expect("every run was run"))
             .collect(),
     )
+}
+
+/// The order in which the lanes take a job's runs: the Boltzmann learners first, then the
+/// others, each in the job's order. The decisions compute the Boltzmann weights (four exps
+/// a lane) whenever one lane explores by Boltzmann, so lanes that hold learners of one kind
+/// spare them in the ε-greedy half of the job (a job holds every agent type of its layout).
+/// Results do not depend on it: a run's results are the same in any lane at any time.
+fn queue_order(setups: &[RunSetup]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..setups.len()).collect();
+    order.sort_by_key(|&r| !matches!(setups[r].exploration, Exploration::Boltzmann(_)));
+    order
 }
 
 /// [`Lanes::iterate`] as a `pulp` operation: inlined (a closure's body would not be) into
@@ -350,7 +363,7 @@ impl<'a, const L: usize> Lanes<'a, L> {
                 self.mode[l] = Mode::Train(setup.learner);
                 self.ground[l] = setup.train;
                 self.qbase[l] = &setup.qbase;
-                self.slots[l] = &[];
+                self.slots[l] = None;
                 (setup.train_rule(index), 0)
             }
             Episode::Test { block, t, j } => {
@@ -362,7 +375,7 @@ impl<'a, const L: usize> Lanes<'a, L> {
                     );
                 }
                 self.ground[l] = target.ground;
-                self.slots[l] = &target.slots;
+                self.slots[l] = target.slots.as_deref();
                 match &target.learn {
                     None => {
                         self.mode[l] = Mode::Test;
@@ -388,7 +401,7 @@ impl<'a, const L: usize> Lanes<'a, L> {
         self.env.set(l, ev);
         let q = &self.q[l];
         let values = match self.mode[l] {
-            Mode::Test => slots_of(q, &self.slots[l][0]),
+            Mode::Test => test_slots(q, self.slots[l], self.qbase[l], 0),
             Mode::Train(_) | Mode::TestLearn(_) => slots_at(q, self.qbase[l][0] as usize),
         };
         let first = decide(
@@ -469,7 +482,7 @@ impl<'a, const L: usize> Lanes<'a, L> {
                 let values = match self.mode[l] {
                     Mode::Test => {
                         decides[l] = !done[l] && !capped;
-                        slots_of(q, &self.slots[l][nx])
+                        test_slots(q, self.slots[l], self.qbase[l], nx)
                     }
                     mode @ (Mode::Train(learner) | Mode::TestLearn(learner)) => {
                         if let Mode::Train(_) = mode {

@@ -13,8 +13,9 @@
 //! (|r| ≤ 510, γ = 0.9), where f32's 24 bits resolve an update of α·(target − Q) to 3e-4,
 //! and rewards and returns (integers) are exact.
 //!
-//! Files: `generator` (xoshiro128++), `exp` (the softmax's exp), `sampler` (padded successor
-//! rows; noisy steps through today's exact sampler), `policy` (the choice rules),
+//! Files: `generator` (xoshiro128++), `sampler` (padded successor rows; noisy steps through
+//! the exact sampler of the engine's own δ draws, [`GENERATOR`]), `policy` (the choice rules,
+//! the softmax's exp from [`crate::math32`]),
 //! `protocol` (a run's setup and the scalar reference), `lanes` (the lockstep loop).
 //!
 //! Coverage ([`uncovered`]): every tabular agent (Q-learning, SARSA; Boltzmann, ε-greedy),
@@ -23,7 +24,6 @@
 //! table), `aliased-ball`, `no-step-cap`, and those that act on the models (`physics`,
 //! `teleport-noop`). A DQN run goes to its own engine.
 
-mod exp;
 mod generator;
 mod lanes;
 mod policy;

@@ -7,9 +7,9 @@
 //! u2, else it is greedy; greedy breaks ties (uniformly) with u2. A greedy test decision is
 //! ε-greedy with ε = 0.
 
-use super::exp::exp_nonpositive;
 use super::generator::{below, unit_f32};
 use super::sampler::ACTIONS;
+use crate::math32::exp_nonpositive;
 
 /// The rule of one episode.
 #[derive(Debug, Clone, Copy, PartialEq)]

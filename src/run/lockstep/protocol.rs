@@ -92,8 +92,11 @@ impl Prepared {
 pub struct TargetSetup<'a> {
     pub ground: Ground<'a>,
     pub noise: Option<&'a EpisodeNoise>,
-    /// Per target state, its 4 Q slots.
-    pub slots: Vec<[u32; ACTIONS]>,
+    /// Per target state, its 4 Q slots; `None` when the target's states are the training
+    /// states (the same MDP, not aliased): a test then reads a state's own 4 slots, one
+    /// contiguous load instead of 4 through the table (the values are the same: an illegal
+    /// action's own slot holds −∞ forever, as the table's −∞ slot does).
+    pub slots: Option<Vec<[u32; ACTIONS]>>,
     /// Under `sarsa-test-learning`: per target state, the start of its 4 learning slots.
     pub learn: Option<Vec<u32>>,
     pub agent_seed: u64,
@@ -183,23 +186,25 @@ impl<'a> RunSetup<'a> {
                         .ok_or_else(|| RunError::NotPrepared(t.name()))?,
                 )
             };
-            let slots = (0..tm.n_states())
-                .map(|s| {
-                    let rows = tm.rows(s);
-                    std::array::from_fn(|k| {
-                        if k >= rows.len() {
-                            return neg;
-                        }
-                        match row_map {
-                            None => qbase[s] + k as u32,
-                            Some(map) => map[rows.start + k].map_or(zero, |tr| {
-                                let ts = mdp.row_state(tr as usize);
-                                qbase[ts] + (tr - mdp.row_start[ts])
-                            }),
-                        }
+            let slots = row_map.is_some().then(|| {
+                (0..tm.n_states())
+                    .map(|s| {
+                        let rows = tm.rows(s);
+                        std::array::from_fn(|k| {
+                            if k >= rows.len() {
+                                return neg;
+                            }
+                            match row_map {
+                                None => qbase[s] + k as u32,
+                                Some(map) => map[rows.start + k].map_or(zero, |tr| {
+                                    let ts = mdp.row_state(tr as usize);
+                                    qbase[ts] + (tr - mdp.row_start[ts])
+                                }),
+                            }
+                        })
                     })
-                })
-                .collect();
+                    .collect()
+            });
             // The matching state's slots start at the training state's first one: matched
             // states have the same actions in the same order.
             let learn = test_learning.then(|| {
@@ -317,6 +322,20 @@ pub fn slots_at(q: &[f32], b: usize) -> [f32; ACTIONS] {
 #[inline(always)]
 pub fn slots_of(q: &[f32], s: &[u32; ACTIONS]) -> [f32; ACTIONS] {
     s.map(|i| q[i as usize])
+}
+
+/// The Q slots a greedy test reads in target state `s` (see [`TargetSetup::slots`]).
+#[inline(always)]
+pub fn test_slots(
+    q: &[f32],
+    slots: Option<&[[u32; ACTIONS]]>,
+    qbase: &[u32],
+    s: usize,
+) -> [f32; ACTIONS] {
+    match slots {
+        None => slots_at(q, qbase[s] as usize),
+        Some(slots) => slots_of(q, &slots[s]),
+    }
 }
 
 /// One Q update: q ← q + α (target − q).
@@ -506,7 +525,7 @@ fn test(
     let mut s = 0usize;
     let mut ret = 0.0;
     for step in 1..=setup.max_steps {
-        let values = slots_of(q, &target.slots[s]);
+        let values = test_slots(q, target.slots.as_deref(), &setup.qbase, s);
         let a = decide(values, t.n_legal[s] as u32, Rule::GREEDY, agent.pair()) as usize;
         let (s2, r, done) = g.step(s, t.row_start[s] as usize + a, env.pair());
         ret += r as f64;

@@ -1,8 +1,9 @@
-//! The softmax's exp: e^x for x ≤ 0 in f32, written out so that it is the same function,
-//! bit for bit, in the scalar reference and in every lane (libm's `expf` is a call that does
-//! not vectorise, and its last bit is the library's business).
+//! f32 elementary functions written out, so that each is the same function, bit for bit,
+//! in a scalar loop and in every SIMD lane, on every CPU (libm's are calls that do not
+//! vectorise, and their last bit is the library's business): the lockstep engine's softmax
+//! and the hashed δ generator ([`crate::noise`]) use them.
 //!
-//! x is clamped to [−87, 0]; x = n·ln 2 + r with n = round(x·log₂e) (rounded by the
+//! [`exp_nonpositive`]: e^x for x ≤ 0. x is clamped to [−87, 0]; x = n·ln 2 + r with n = round(x·log₂e) (rounded by the
 //! 1.5·2²³ shift, which is exact and needs no rounding instruction) and |r| ≤ ln 2 / 2 by a
 //! two-part ln 2; e^r by its degree-6 Taylor polynomial (truncation ≤ 1.2e-7 relative);
 //! then 2ⁿ put in the exponent bits. Separate multiplies and adds, no fused multiply-add,
@@ -33,6 +34,24 @@ pub fn exp_nonpositive(x: f32) -> f32 {
     f32::from_bits((e.wrapping_add(127) as u32) << 23) * p
 }
 
+/// ln x for x in (0, 1]: x = 2ᵉ·m with m in [√½, √2), ln m = 2·atanh(s) with
+/// s = (m − 1)/(m + 1), |s| ≤ 0.172, by its series to s⁹ (truncation below 3e-9), evaluated
+/// by Estrin's scheme. Relative error below 2e-7 (the test measures it).
+#[inline(always)]
+pub fn ln_unit(x: f32) -> f32 {
+    let bits = x.to_bits();
+    let mut e = ((bits >> 23) & 0xff) as i32 - 127;
+    let mut m = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000);
+    let high = m > std::f32::consts::SQRT_2;
+    m = if high { m * 0.5 } else { m };
+    e += high as i32;
+    let s = (m - 1.0) / (m + 1.0);
+    let t = s * s;
+    let t2 = t * t;
+    let series = (1.0 + t * (1.0 / 3.0)) + t2 * ((1.0 / 5.0 + t * (1.0 / 7.0)) + t2 * (1.0 / 9.0));
+    e as f32 * std::f32::consts::LN_2 + 2.0 * s * series
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -52,5 +71,22 @@ mod tests {
         assert!(worst < 4e-7, "worst relative error {worst}");
         // Not an accident of the grid: the error is that of an f32 (well above f64's).
         assert!(worst > 1e-9);
+    }
+
+    #[test]
+    fn ln_is_within_its_stated_accuracy() {
+        assert_eq!(ln_unit(1.0), 0.0);
+        let mut worst = 0.0f64;
+        let mut x = 1.0f32;
+        while x > 1e-30 {
+            let want = (x as f64).ln();
+            let got = ln_unit(x) as f64;
+            if want != 0.0 {
+                worst = worst.max(((got - want) / want).abs());
+            }
+            x *= 0.999_37;
+        }
+        assert!(worst < 2e-7, "worst relative error {worst}");
+        assert!(worst > 1e-10);
     }
 }
