@@ -5,9 +5,10 @@
 //! wider): the running sums of the probabilities in f32, the last real one replaced by +∞
 //! and the padding +∞ too, with each slot's successor and reward. A uniform u picks the
 //! number of bounds ≤ u: no branch, and a zero-probability successor (a bound equal to the
-//! one before it) can never be picked. A noisy world's step is today's exact f64 sampler
-//! ([`World::play_at`]) fed with the lane's 53-bit uniform: the noise of a row is the same
-//! function of (draw seed, row) in both engines and in every lane.
+//! one before it) can never be picked. A noisy world's step is the exact f64 sampler
+//! ([`World::play_at`]) of the engine's own δ draws ([`super::GENERATOR`]: hashed values,
+//! landings by rejection) fed with the lane's 53-bit uniform: the noise of a row is the same
+//! function of (draw seed, row) in every lane and in the scalar reference.
 
 use crate::mdp::Mdp;
 use crate::noise::World;
@@ -117,7 +118,7 @@ impl Table {
 }
 
 /// Where a lane plays: the table of the world's MDP, and the world itself when it is not
-/// plain (noisy, or under `jump`): then a step is today's exact sampler.
+/// plain (noisy, or under `jump`): then a step is the world's exact sampler.
 #[derive(Clone, Copy)]
 pub struct Ground<'a> {
     pub table: &'a Table,
