@@ -396,9 +396,9 @@ fn unit_open(h: u32) -> f32 {
     (((h >> 8) + 1) as i32) as f32 * (1.0 / 16_777_216.0)
 }
 
-/// The ziggurat's first try on a word: the layer in its low 8 bits, the point across the
-/// layer's box in its top 23; `Some(x)` when the point lies in the part of the box under the
-/// curve (all but about 1 % of the words).
+/// The ziggurat's first try on a word: the layer in its low 8 bits, the point x across the
+/// layer's box in its top 23; (x, true) when x lies in the part of the box under the curve
+/// (all but about 1 % of the words).
 #[inline(always)]
 fn first_try(h: u32) -> (f32, bool) {
     let layer = (h & 0xff) as usize;
@@ -408,7 +408,9 @@ fn first_try(h: u32) -> (f32, bool) {
 
 /// The value of a word whose first try missed: the wedge test of its layer, or the tail
 /// beyond r for the base layer, and new tries with the words of attempts 1, 2, … of the same
-/// state (keys (k₁ ⊕ attempt·φ, k₂): streams no other state's words share).
+/// state, under the keys (k₁ ⊕ attempt·φ, k₂). They are the first words of "states"
+/// j ⊕ attempt·φ, which for the first 16 attempts (more are never needed in practice) are at
+/// least 2²⁴, beyond any MDP's states: no state's value shares them.
 #[inline(never)]
 fn slow_value(j: u32, (k1, k2): (u32, u32), mut h: u32) -> f32 {
     let mut attempt = 0u32;
