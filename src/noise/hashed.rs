@@ -451,15 +451,15 @@ fn values_of<const N: usize>(j: [u32; N], keys: (u32, u32), sign: Sign) -> [f32;
         h[i] = word(j[i], keys);
     }
     let mut x = [0.0f32; N];
+    let mut inside = [true; N];
     let mut missed = false;
     for i in 0..N {
-        let (xi, inside) = first_try(h[i]);
-        x[i] = xi;
-        missed |= !inside;
+        (x[i], inside[i]) = first_try(h[i]);
+        missed |= !inside[i];
     }
     if missed {
         for i in 0..N {
-            if !first_try(h[i]).1 {
+            if !inside[i] {
                 x[i] = slow_value(j[i], keys, h[i]);
             }
         }
@@ -557,15 +557,36 @@ impl Hashed {
         });
     }
 
-    /// The unit values of row r, all states.
+    /// σ times the unit values of row r, all states (for dynamic programming's dense rows:
+    /// compiled for the CPU's SIMD level, as the summaries are).
     pub(super) fn row(&self, r: usize, sigma: f64, out: &mut Vec<f64>) {
-        out.clear();
-        let keys = self.row_keys(r);
-        for j0 in (0..self.n_states).step_by(CHUNK) {
-            let x = self.chunk(keys, j0);
-            let len = CHUNK.min(self.n_states - j0);
-            out.extend(x[..len].iter().map(|&x| sigma * x as f64));
+        struct Row<'a> {
+            h: &'a Hashed,
+            r: usize,
+            sigma: f64,
+            out: &'a mut Vec<f64>,
         }
+        impl pulp::WithSimd for Row<'_> {
+            type Output = ();
+            #[inline(always)]
+            fn with_simd<S: pulp::Simd>(self, _: S) {
+                let h = self.h;
+                self.out.clear();
+                let keys = h.row_keys(self.r);
+                for j0 in (0..h.n_states).step_by(CHUNK) {
+                    let x = h.chunk(keys, j0);
+                    let len = CHUNK.min(h.n_states - j0);
+                    self.out
+                        .extend(x[..len].iter().map(|&x| self.sigma * x as f64));
+                }
+            }
+        }
+        pulp::Arch::new().dispatch(Row {
+            h: self,
+            r,
+            sigma,
+            out,
+        });
     }
 
     /// The state a landing on row r's noise picks, for a row of largest value `max` and sum
