@@ -30,10 +30,10 @@ use crate::explore::Exploration;
 use crate::noise::Phase;
 use crate::run::{RunResult, TargetCurve};
 
-use super::generator::Xoshiro128pp;
+use super::generator::{Xoshiro128pp, unit_f32};
 use super::policy::{Rule, decide, decide_lanes, top};
 use super::protocol::{Learner, RunSetup, slots_at, test_slots, update};
-use super::sampler::{ACTIONS, Ground, Table};
+use super::sampler::{ACTIONS, Ground, Row4};
 
 /// The streams of L lanes, word i of every lane side by side.
 #[derive(Clone, Copy)]
@@ -217,6 +217,10 @@ struct Lanes<'a, const L: usize> {
     // The current episode's constants.
     mode: [Mode; L],
     ground: [Ground<'a>; L],
+    /// The world's rows, and its rows as [`Row4`] when a step reads them (noise-free
+    /// worlds of 4-slot rows; else empty, and a step is the world's own).
+    row_start: [&'a [u32]; L],
+    rows4: [&'a [Row4]; L],
     qbase: [&'a [u32]; L],
     /// A test's target slots (`None` in training, and in a test that reads the training
     /// states' own slots).
@@ -260,6 +264,8 @@ pub fn run_lanes<'a, const L: usize>(
         trace: std::array::from_fn(|_| no_trace()),
         mode: [Mode::Test; L],
         ground: [first.train; L],
+        row_start: [&[]; L],
+        rows4: [&[]; L],
         qbase: [&[]; L],
         slots: [None; L],
         alpha: [0.0; L],
@@ -390,6 +396,13 @@ impl<'a, const L: usize> Lanes<'a, L> {
                 }
             }
         };
+        let ground = self.ground[l];
+        self.row_start[l] = &ground.table.row_start;
+        self.rows4[l] = if ground.world.noise.is_none() {
+            &ground.table.rows4
+        } else {
+            &[]
+        };
         self.alpha[l] = setup.alpha;
         self.gamma[l] = setup.gamma;
         self.max_steps[l] = setup.max_steps as u64;
@@ -453,16 +466,30 @@ impl<'a, const L: usize> Lanes<'a, L> {
         while self.running.iter().any(|&x| x) {
             let e1 = self.env.next();
             let e2 = self.env.next();
-            // Phase 1, step: the successor of every lane's state and action.
+            // Phase 1, step: the successor of every lane's state and action (noise-free 4-slot
+            // rows read here, as `Table::standard` does, with the successor's legal actions).
             for l in 0..L {
                 if !self.running[l] {
                     continue;
                 }
-                let g = &self.ground[l];
                 let here = self.s[l] as usize;
-                row[l] = g.table.row_start[here] as usize + self.a[l] as usize;
-                let (n, r, d) = g.step(here, row[l], (e1[l], e2[l]));
-                (next[l], reward[l], done[l]) = (n, r, d);
+                row[l] = self.row_start[l][here] as usize + self.a[l] as usize;
+                if let Some(slots) = self.rows4[l].get(row[l]) {
+                    let x = unit_f32(e1[l]);
+                    let k = slots
+                        .bound
+                        .iter()
+                        .map(|&b| (b <= x) as usize)
+                        .sum::<usize>();
+                    let n = slots.next[k];
+                    (next[l], reward[l], done[l]) = (n.state(), slots.reward[k], n.terminal());
+                    legal[l] = n.n_legal();
+                } else {
+                    let g = &self.ground[l];
+                    let (n, r, d) = g.step(here, row[l], (e1[l], e2[l]));
+                    (next[l], reward[l], done[l]) = (n, r, d);
+                    legal[l] = g.table.n_legal[n as usize] as u32;
+                }
             }
             // Phase 2, learn: the trace, Q-learning's update (before the successor's slots
             // are read, so that the next decision sees it), SARSA's update of an episode's
@@ -472,7 +499,6 @@ impl<'a, const L: usize> Lanes<'a, L> {
                     decides[l] = false;
                     continue;
                 }
-                let table: &Table = self.ground[l].table;
                 let nx = next[l] as usize;
                 let r = reward[l];
                 self.ret[l] += r as f64;
@@ -509,7 +535,6 @@ impl<'a, const L: usize> Lanes<'a, L> {
                 for k in 0..ACTIONS {
                     slot[k][l] = values[k];
                 }
-                legal[l] = table.n_legal[nx] as u32;
                 self.s[l] = nx as u32;
             }
             // Phase 3, decide: all lanes at once, from each lane's words (a lane that does

@@ -125,10 +125,7 @@ pub fn decide_lanes<const L: usize>(
             ties[l] += tied[k][l];
         }
     }
-    let mut j = [0u32; L];
-    for l in 0..L {
-        j[l] = below(u2[l], ties[l]);
-    }
+    let j = below_lanes(u2, &ties);
     let mut rank = [0u32; L];
     let mut greedy = [0u32; L];
     for (k, t) in tied.iter().enumerate() {
@@ -137,18 +134,29 @@ pub fn decide_lanes<const L: usize>(
             rank[l] += t[l];
         }
     }
+    let explore = below_lanes(u2, n);
     let mut choice = [0u32; L];
     for l in 0..L {
-        let explore = below(u2[l], n[l]);
-        choice[l] = if boltzmann[l] {
-            picked[l]
-        } else if unit[l] < epsilon[l] {
-            explore
-        } else {
-            greedy[l]
-        };
+        // Selects by masks (which vectorise), not branches.
+        let boltzmann = (boltzmann[l] as u32).wrapping_neg();
+        let explores = ((unit[l] < epsilon[l]) as u32).wrapping_neg();
+        let other = (explore[l] & explores) | (greedy[l] & !explores);
+        choice[l] = (picked[l] & boltzmann) | (other & !boltzmann);
     }
     choice
+}
+
+/// [`below`] for L lanes in 32-bit arithmetic (which vectorises; the 64-bit product does
+/// not): for n < 2¹⁶, ⌊x·n / 2³²⌋ = ⌊(a·n + ⌊b·n / 2¹⁶⌋) / 2¹⁶⌋ with x = a·2¹⁶ + b, exactly.
+#[inline(always)]
+fn below_lanes<const L: usize>(x: &[u32; L], n: &[u32; L]) -> [u32; L] {
+    let mut out = [0u32; L];
+    for l in 0..L {
+        debug_assert!(n[l] <= ACTIONS as u32);
+        let (a, b) = (x[l] >> 16, x[l] & 0xffff);
+        out[l] = (a * n[l] + ((b * n[l]) >> 16)) >> 16;
+    }
+    out
 }
 
 /// The Boltzmann choices of [`decide_lanes`], lane by lane [`decide`]'s.
@@ -229,6 +237,30 @@ mod tests {
                     decide(slots, n[l], rule, (u1[l], u2[l])),
                     "lane {l}"
                 );
+            }
+        }
+    }
+
+    /// The lanes' 32-bit form of [`below`] is the 64-bit one, for every count of actions
+    /// and words at the edges of every interval.
+    #[test]
+    fn the_lanes_pick_below_n_as_the_scalar_rule() {
+        let mut g = super::super::generator::Xoshiro128pp::seeded(3);
+        let mut words: Vec<u32> = (0..100_000).map(|_| g.next_u32()).collect();
+        for n in 1..=4u64 {
+            for k in 0..=n {
+                let edge = ((k << 32) / n) as u32;
+                words.extend([edge.wrapping_sub(1), edge, edge.wrapping_add(1)]);
+            }
+        }
+        words.extend([0, 1, u32::MAX, u32::MAX - 1]);
+        for x in words.chunks_exact(8) {
+            let x: [u32; 8] = x.try_into().unwrap();
+            for n in 0..=4 {
+                let lanes = below_lanes(&x, &[n; 8]);
+                for l in 0..8 {
+                    assert_eq!(lanes[l], below(x[l], n), "x {} n {n}", x[l]);
+                }
             }
         }
     }

@@ -18,6 +18,45 @@ use super::generator::{unit_f32, unit_f64};
 /// The Q slots of a state: the legal actions in the MDP's row order, then −∞.
 pub const ACTIONS: usize = 4;
 
+/// A row of 4 successor slots in one piece, for the lanes' noise-free step: the bounds, and
+/// per slot the successor with what the step after it needs (its legal actions, whether it
+/// is terminal) packed into its word ([`Packed`]), and the reward. One line of the cache a
+/// step, where the separate arrays are four loads, two of them waiting on the successor.
+#[derive(Debug, Clone, Copy)]
+pub struct Row4 {
+    pub bound: [f32; 4],
+    pub next: [Packed; 4],
+    pub reward: [f32; 4],
+}
+
+/// A successor state (below 2²⁸), its number of legal actions (bits 28–30) and whether it
+/// is terminal (bit 31).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Packed(u32);
+
+impl Packed {
+    const STATE_BITS: u32 = 28;
+
+    fn new(state: u32, n_legal: u8, terminal: bool) -> Packed {
+        Packed(state | (n_legal as u32) << Packed::STATE_BITS | (terminal as u32) << 31)
+    }
+
+    #[inline(always)]
+    pub fn state(self) -> u32 {
+        self.0 & ((1 << Packed::STATE_BITS) - 1)
+    }
+
+    #[inline(always)]
+    pub fn n_legal(self) -> u32 {
+        (self.0 >> Packed::STATE_BITS) & 7
+    }
+
+    #[inline(always)]
+    pub fn terminal(self) -> bool {
+        self.0 >> 31 == 1
+    }
+}
+
 /// An MDP laid out for the lockstep engine.
 #[derive(Debug)]
 pub struct Table {
@@ -30,6 +69,9 @@ pub struct Table {
     pub n_legal: Vec<u8>,
     pub row_start: Vec<u32>,
     pub terminal: Vec<bool>,
+    /// The rows as [`Row4`] when they have 4 slots and the states fit a [`Packed`] word
+    /// (every game but the teleporting ghost); else empty.
+    pub rows4: Vec<Row4>,
 }
 
 /// Why an MDP cannot be laid out so (its runs go to today's engine).
@@ -85,6 +127,23 @@ impl Table {
                 reward[r * width + k] = reward[r * width + last];
             }
         }
+        let terminal: Vec<bool> = mdp.kind.iter().map(|k| k.is_terminal()).collect();
+        let rows4 = if width == 4 && mdp.n_states() < 1 << Packed::STATE_BITS {
+            (0..rows)
+                .map(|r| {
+                    let slots = r * 4..r * 4 + 4;
+                    let next: [u32; 4] = next[slots.clone()].try_into().expect("4 slots");
+                    Row4 {
+                        bound: bound[slots.clone()].try_into().expect("4 slots"),
+                        next: next
+                            .map(|s| Packed::new(s, n_legal[s as usize], terminal[s as usize])),
+                        reward: reward[slots].try_into().expect("4 slots"),
+                    }
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         Ok(Table {
             width,
             bound,
@@ -92,7 +151,8 @@ impl Table {
             reward,
             n_legal,
             row_start: mdp.row_start.clone(),
-            terminal: mdp.kind.iter().map(|k| k.is_terminal()).collect(),
+            terminal,
+            rows4,
         })
     }
 
