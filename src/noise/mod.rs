@@ -294,8 +294,22 @@ impl DeltaEnv {
     /// [`DeltaEnv::land`] for the uniform `x` in [0, 1) the step draws (its only draw).
     #[inline(always)]
     fn land_at(&self, mdp: &Mdp, r: usize, x: f64) -> Landing {
+        self.land_scaled(mdp, r, self.scaled_uniform(r, x))
+    }
+
+    /// u = x·(n + Σ_j |δ(r, j)|): where the uniform `x` of a step from row `r` falls on the
+    /// row's whole mass (below n on a standard successor, above it on the noise). The
+    /// lockstep lanes compute it for all lanes before [`World::play_scaled`], so that the
+    /// rows' sums are loaded together rather than one after another's branch.
+    #[inline(always)]
+    pub fn scaled_uniform(&self, r: usize, x: f64) -> f64 {
+        x * (self.unit.source.n_states() as f64 + self.row_noise(r))
+    }
+
+    /// [`DeltaEnv::land_at`] from u = [`DeltaEnv::scaled_uniform`].
+    #[inline(always)]
+    fn land_scaled(&self, mdp: &Mdp, r: usize, u: f64) -> Landing {
         let n = self.unit.source.n_states() as f64;
-        let u = x * (n + self.row_noise(r));
         if u < n {
             return Landing::Entry(standard_entry(mdp, r, u / n));
         }
@@ -550,7 +564,7 @@ pub struct World<'a> {
     pub noise: Option<Noise<'a>>,
 }
 
-impl World<'_> {
+impl<'a> World<'a> {
     /// One step from row `r` of state `s`: (next state, reward, whether the episode ends).
     /// The episode ends when the next state is terminal, except under `jump`, where a jump
     /// can end it in a state the table has as live (SPEC 8.1, [`PacmanJump::play`]).
@@ -576,6 +590,26 @@ impl World<'_> {
             Some(noise) => return self.play_variant(noise, s, r, x),
         };
         self.arrive(s, landing)
+    }
+
+    /// The δ draw of a world whose steps are that draw's (one draw for every episode, no
+    /// jump): what [`World::play_scaled`] plays.
+    #[inline(always)]
+    pub fn fixed_draw(&self) -> Option<&'a DeltaEnv> {
+        match self.noise {
+            Some(Noise {
+                draw: Draw::Fixed(env),
+                jump: None,
+            }) => Some(env),
+            _ => None,
+        }
+    }
+
+    /// [`World::play_at`] of a world with the fixed draw `env` ([`World::fixed_draw`]), for
+    /// u = `env.scaled_uniform(r, x)`: the same step, in two halves.
+    #[inline(always)]
+    pub fn play_scaled(&self, env: &DeltaEnv, s: usize, r: usize, u: f64) -> (usize, f64, bool) {
+        self.arrive(s, env.land_scaled(self.mdp, r, u))
     }
 
     /// (next state, reward, whether it is terminal) of a step from `s` that landed so; a

@@ -27,10 +27,10 @@
 
 use crate::agents::{BitSet, Trace};
 use crate::explore::Exploration;
-use crate::noise::Phase;
+use crate::noise::{DeltaEnv, Phase};
 use crate::run::{RunResult, TargetCurve};
 
-use super::generator::{Xoshiro128pp, unit_f32};
+use super::generator::{Xoshiro128pp, unit_f32, unit_f64};
 use super::policy::{Rule, decide, decide_lanes, top};
 use super::protocol::{Learner, RunSetup, slots_at, test_slots, update};
 use super::sampler::{ACTIONS, Ground, Row4};
@@ -193,6 +193,17 @@ impl RunState {
     }
 }
 
+/// Where state s's Q slots start: 4·s for a dense layout (no load on the step's chain of
+/// dependent loads), else `qbase[s]`.
+#[inline(always)]
+fn base(dense: bool, qbase: &[u32], s: usize) -> usize {
+    if dense {
+        ACTIONS * s
+    } else {
+        qbase[s] as usize
+    }
+}
+
 fn no_trace() -> Trace {
     Trace {
         visited_states: BitSet::new(0),
@@ -221,7 +232,11 @@ struct Lanes<'a, const L: usize> {
     /// worlds of 4-slot rows; else empty, and a step is the world's own).
     row_start: [&'a [u32]; L],
     rows4: [&'a [Row4]; L],
+    /// The world's δ draw when its steps are that draw's ([`crate::noise::World::fixed_draw`]).
+    draw: [Option<&'a DeltaEnv>; L],
     qbase: [&'a [u32]; L],
+    /// Whether the lane's `qbase` is 4·s ([`RunSetup::qbase_is_dense`]).
+    dense: [bool; L],
     /// A test's target slots (`None` in training, and in a test that reads the training
     /// states' own slots).
     slots: [Option<&'a [[u32; ACTIONS]]>; L],
@@ -266,7 +281,9 @@ pub fn run_lanes<'a, const L: usize>(
         ground: [first.train; L],
         row_start: [&[]; L],
         rows4: [&[]; L],
+        draw: [None; L],
         qbase: [&[]; L],
+        dense: [false; L],
         slots: [None; L],
         alpha: [0.0; L],
         gamma: [0.0; L],
@@ -369,6 +386,7 @@ impl<'a, const L: usize> Lanes<'a, L> {
                 self.mode[l] = Mode::Train(setup.learner);
                 self.ground[l] = setup.train;
                 self.qbase[l] = &setup.qbase;
+                self.dense[l] = setup.qbase_is_dense;
                 self.slots[l] = None;
                 (setup.train_rule(index), 0)
             }
@@ -386,11 +404,13 @@ impl<'a, const L: usize> Lanes<'a, L> {
                     None => {
                         self.mode[l] = Mode::Test;
                         self.qbase[l] = &setup.qbase;
+                        self.dense[l] = setup.qbase_is_dense;
                         (Rule::GREEDY, 1 + t)
                     }
                     Some(bases) => {
                         self.mode[l] = Mode::TestLearn(setup.learner);
                         self.qbase[l] = bases;
+                        self.dense[l] = false;
                         (setup.test_learning_rule(block), 1 + t)
                     }
                 }
@@ -398,6 +418,7 @@ impl<'a, const L: usize> Lanes<'a, L> {
         };
         let ground = self.ground[l];
         self.row_start[l] = &ground.table.row_start;
+        self.draw[l] = ground.world.fixed_draw();
         self.rows4[l] = if ground.world.noise.is_none() {
             &ground.table.rows4
         } else {
@@ -467,7 +488,10 @@ impl<'a, const L: usize> Lanes<'a, L> {
             let e1 = self.env.next();
             let e2 = self.env.next();
             // Phase 1, step: the successor of every lane's state and action (noise-free 4-slot
-            // rows read here, as `Table::standard` does, with the successor's legal actions).
+            // rows read here, as `Table::standard` does, with the successor's legal actions;
+            // on a fixed δ draw, first where every lane's uniform falls on its row's mass,
+            // then the rest of the step).
+            let mut scaled = [0.0f64; L];
             for l in 0..L {
                 if !self.running[l] {
                     continue;
@@ -484,11 +508,23 @@ impl<'a, const L: usize> Lanes<'a, L> {
                     let n = slots.next[k];
                     (next[l], reward[l], done[l]) = (n.state(), slots.reward[k], n.terminal());
                     legal[l] = n.n_legal();
+                } else if let Some(draw) = self.draw[l] {
+                    scaled[l] = draw.scaled_uniform(row[l], unit_f64(e1[l], e2[l]));
                 } else {
                     let g = &self.ground[l];
                     let (n, r, d) = g.step(here, row[l], (e1[l], e2[l]));
                     (next[l], reward[l], done[l]) = (n, r, d);
                     legal[l] = g.table.n_legal[n as usize] as u32;
+                }
+            }
+            for l in 0..L {
+                if let (true, Some(draw)) = (self.running[l], self.draw[l]) {
+                    let g = &self.ground[l];
+                    let (n, r, d) =
+                        g.world
+                            .play_scaled(draw, self.s[l] as usize, row[l], scaled[l]);
+                    (next[l], reward[l], done[l]) = (n as u32, r as f32, d);
+                    legal[l] = g.table.n_legal[n] as u32;
                 }
             }
             // Phase 2, learn: the trace, Q-learning's update (before the successor's slots
@@ -508,7 +544,10 @@ impl<'a, const L: usize> Lanes<'a, L> {
                 let values = match self.mode[l] {
                     Mode::Test => {
                         decides[l] = !done[l] && !capped;
-                        test_slots(q, self.slots[l], self.qbase[l], nx)
+                        match self.slots[l] {
+                            None => slots_at(q, base(self.dense[l], self.qbase[l], nx)),
+                            slots => test_slots(q, slots, self.qbase[l], nx),
+                        }
                     }
                     mode @ (Mode::Train(learner) | Mode::TestLearn(learner)) => {
                         if let Mode::Train(_) = mode {
@@ -516,7 +555,7 @@ impl<'a, const L: usize> Lanes<'a, L> {
                             trace.taken_rows.insert(row[l]);
                             trace.visited_states.insert(nx);
                         }
-                        let b2 = self.qbase[l][nx] as usize;
+                        let b2 = base(self.dense[l], self.qbase[l], nx);
                         let qa = self.qa[l] as usize;
                         if learner == Learner::QLearning {
                             let bootstrap = if done[l] { 0.0 } else { top(slots_at(q, b2)) };
@@ -609,7 +648,8 @@ impl<'a, const L: usize> Lanes<'a, L> {
                         remembered
                     }
                 };
-                self.qa[l] = self.qbase[l][self.s[l] as usize] + remembered;
+                self.qa[l] =
+                    base(self.dense[l], self.qbase[l], self.s[l] as usize) as u32 + remembered;
             }
             // The ends of episodes.
             for (l, &done) in done.iter().enumerate() {

@@ -117,6 +117,9 @@ pub struct RunSetup<'a> {
     pub train_mdp: &'a Mdp,
     /// Per training state, the start of its Q slots.
     pub qbase: Vec<u32>,
+    /// Whether `qbase[s]` is 4·s (every run but an aliased one's): the lanes then compute
+    /// it instead of loading it.
+    pub qbase_is_dense: bool,
     /// The slot that holds 0 (a target state the training MDP lacks).
     zero: u32,
     /// The table's length: the training states' slots, the 0 and −∞ slots, then the
@@ -252,6 +255,7 @@ impl<'a> RunSetup<'a> {
             train,
             train_noise: noise.0.as_ref(),
             train_mdp: mdp,
+            qbase_is_dense: !aliased,
             qbase,
             zero,
             q_len,
