@@ -239,6 +239,14 @@ impl DeltaEnv {
         self.unit.seed
     }
 
+    /// The states of the MDP the draw is of: a step's uniform x lands on a standard
+    /// successor when [`DeltaEnv::scaled_uniform`] is below this many, and then on the entry
+    /// that [`sample_standard`] picks for x = u / n.
+    #[inline(always)]
+    pub fn n_states(&self) -> usize {
+        self.unit.source.n_states()
+    }
+
     pub fn generator(&self) -> Generator {
         self.unit.generator()
     }

@@ -33,7 +33,7 @@ use crate::run::{RunResult, TargetCurve};
 use super::generator::{Xoshiro128pp, unit_f32, unit_f64};
 use super::policy::{Rule, decide, decide_lanes, top};
 use super::protocol::{Learner, RunSetup, slots_at, test_slots, update};
-use super::sampler::{ACTIONS, Ground, Row4};
+use super::sampler::{ACTIONS, EntryRow, Ground, Row4};
 
 /// The streams of L lanes, word i of every lane side by side.
 #[derive(Clone, Copy)]
@@ -234,6 +234,8 @@ struct Lanes<'a, const L: usize> {
     rows4: [&'a [Row4]; L],
     /// The world's δ draw when its steps are that draw's ([`crate::noise::World::fixed_draw`]).
     draw: [Option<&'a DeltaEnv>; L],
+    /// With a fixed δ draw, the world's rows as [`EntryRow`] (empty if it has none).
+    entry_rows: [&'a [EntryRow]; L],
     qbase: [&'a [u32]; L],
     /// Whether the lane's `qbase` is 4·s ([`RunSetup::qbase_is_dense`]).
     dense: [bool; L],
@@ -282,6 +284,7 @@ pub fn run_lanes<'a, const L: usize>(
         row_start: [&[]; L],
         rows4: [&[]; L],
         draw: [None; L],
+        entry_rows: [&[]; L],
         qbase: [&[]; L],
         dense: [false; L],
         slots: [None; L],
@@ -419,6 +422,11 @@ impl<'a, const L: usize> Lanes<'a, L> {
         let ground = self.ground[l];
         self.row_start[l] = &ground.table.row_start;
         self.draw[l] = ground.world.fixed_draw();
+        self.entry_rows[l] = if self.draw[l].is_some() {
+            &ground.table.entry_rows
+        } else {
+            &[]
+        };
         self.rows4[l] = if ground.world.noise.is_none() {
             &ground.table.rows4
         } else {
@@ -519,6 +527,17 @@ impl<'a, const L: usize> Lanes<'a, L> {
             }
             for l in 0..L {
                 if let (true, Some(draw)) = (self.running[l], self.draw[l]) {
+                    // On a standard successor (the walk over the row's probabilities by
+                    // its thresholds), or on the noise.
+                    let (u, n) = (scaled[l], draw.n_states() as f64);
+                    if let (true, Some(entries)) = (u < n, self.entry_rows[l].get(row[l])) {
+                        let k = entries.pick(u / n);
+                        let p = entries.next[k];
+                        (next[l], reward[l], done[l]) =
+                            (p.state(), entries.reward[k], p.terminal());
+                        legal[l] = p.n_legal();
+                        continue;
+                    }
                     let g = &self.ground[l];
                     let (n, r, d) =
                         g.world

@@ -57,6 +57,83 @@ impl Packed {
     }
 }
 
+/// A row of 4 entries in one piece for a noisy step that lands on a standard successor:
+/// the f64 thresholds at which [`crate::noise::sample_standard`]'s walk over the row's
+/// probabilities passes each entry (+∞ from the last real one on), and per slot the
+/// successor ([`Packed`]) and reward. For x in [0, 1), the entry the walk picks is the
+/// number of thresholds ≤ x, exactly: each step of the walk (x − p, rounded) is a
+/// non-decreasing function of x, so the x that pass an entry are all those from some
+/// double on, which [`EntryRow::threshold`] finds by bisection over the doubles' bits.
+#[derive(Debug, Clone, Copy)]
+pub struct EntryRow {
+    pub threshold: [f64; 4],
+    pub next: [Packed; 4],
+    pub reward: [f32; 4],
+}
+
+impl EntryRow {
+    fn new(mdp: &Mdp, r: usize, n_legal: &[u8], terminal: &[bool]) -> EntryRow {
+        let entries = mdp.entries(r);
+        let probs = &mdp.prob[entries.clone()];
+        let last = probs.len() - 1;
+        let mut row = EntryRow {
+            threshold: [f64::INFINITY; 4],
+            next: [Packed(0); 4],
+            reward: [0.0; 4],
+        };
+        for k in 0..4 {
+            let e = entries.start + k.min(last);
+            let s = mdp.next[e];
+            row.next[k] = Packed::new(s, n_legal[s as usize], terminal[s as usize]);
+            row.reward[k] = mdp.reward[e] as f32;
+            if k < last {
+                row.threshold[k] = EntryRow::threshold(probs, k);
+            }
+        }
+        row
+    }
+
+    /// Whether the walk from x passes entry k (does not stop at entries 0 ..= k).
+    fn passes(probs: &[f64], k: usize, mut x: f64) -> bool {
+        for &p in &probs[..=k] {
+            if x < p {
+                return false;
+            }
+            x -= p;
+        }
+        true
+    }
+
+    /// The least x in [0, 1) whose walk passes entry k (+∞ if none does).
+    fn threshold(probs: &[f64], k: usize) -> f64 {
+        // Non-negative doubles are ordered as their bits.
+        let (mut lo, mut hi) = (0u64, (1.0f64).to_bits());
+        if EntryRow::passes(probs, k, 0.0) {
+            return 0.0;
+        }
+        if !EntryRow::passes(probs, k, f64::from_bits(hi - 1)) {
+            return f64::INFINITY;
+        }
+        // passes(lo) is false, passes(hi - 1) true: narrow to neighbours.
+        hi -= 1;
+        while hi - lo > 1 {
+            let mid = lo + (hi - lo) / 2;
+            if EntryRow::passes(probs, k, f64::from_bits(mid)) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        f64::from_bits(hi)
+    }
+
+    /// The slot the walk picks for x in [0, 1).
+    #[inline(always)]
+    pub fn pick(&self, x: f64) -> usize {
+        self.threshold.iter().map(|&t| (t <= x) as usize).sum()
+    }
+}
+
 /// An MDP laid out for the lockstep engine.
 #[derive(Debug)]
 pub struct Table {
@@ -72,6 +149,8 @@ pub struct Table {
     /// The rows as [`Row4`] when they have 4 slots and the states fit a [`Packed`] word
     /// (every game but the teleporting ghost); else empty.
     pub rows4: Vec<Row4>,
+    /// The rows as [`EntryRow`] under the same condition; else empty.
+    pub entry_rows: Vec<EntryRow>,
 }
 
 /// Why an MDP cannot be laid out so (its runs go to today's engine).
@@ -144,6 +223,13 @@ impl Table {
         } else {
             Vec::new()
         };
+        let entry_rows = if rows4.is_empty() {
+            Vec::new()
+        } else {
+            (0..rows)
+                .map(|r| EntryRow::new(mdp, r, &n_legal, &terminal))
+                .collect()
+        };
         Ok(Table {
             width,
             bound,
@@ -153,6 +239,7 @@ impl Table {
             row_start: mdp.row_start.clone(),
             terminal,
             rows4,
+            entry_rows,
         })
     }
 
@@ -208,6 +295,52 @@ mod tests {
     use crate::layout::{Layout, builtin};
     use crate::sigma::Sigma;
     use crate::world::WorldSpec;
+
+    /// A noisy step's walk over a row's probabilities ([`crate::noise::sample_standard`])
+    /// and the thresholds of [`EntryRow`] pick the same entry for every x: at each
+    /// threshold and the double below it, and at random x, on rows of 1 to 4 entries whose
+    /// probabilities are thirds, fifths and the following ghost's.
+    #[test]
+    fn entry_rows_pick_as_the_walk_over_the_probabilities() {
+        let mut g = super::super::generator::Xoshiro128pp::seeded(11);
+        let (mut checked, mut thresholds) = (0, 0);
+        for (layout, dynamics) in [
+            ("v2", "random"),
+            ("v3", "directional:0.3"),
+            ("p1", "following:0.6"),
+            ("b1", "default"),
+        ] {
+            let l = Layout::parse(layout, builtin(layout).unwrap()).unwrap();
+            let w =
+                WorldSpec::build(&Arc::new(l), Some(dynamics), Sigma::new(0.0).unwrap()).unwrap();
+            let mdp = w.build_mdp(Fidelity::EXACT).unwrap();
+            let t = Table::new(&mdp).unwrap();
+            assert_eq!(t.entry_rows.len(), mdp.n_rows(), "{layout}");
+            for (r, row) in t.entry_rows.iter().enumerate() {
+                let mut xs: Vec<f64> = (0..16)
+                    .map(|_| unit_f64(g.next_u32(), g.next_u32()))
+                    .collect();
+                for &th in row.threshold.iter().filter(|t| t.is_finite()) {
+                    xs.extend([th, f64::from_bits(th.to_bits().saturating_sub(1))]);
+                    thresholds += 1;
+                }
+                xs.push(f64::from_bits((1.0f64).to_bits() - 1));
+                for x in xs {
+                    let k = row.pick(x);
+                    assert_eq!(
+                        row.next[k].state(),
+                        crate::noise::sample_standard(&mdp, r, x) as u32,
+                        "{layout} {dynamics} row {r} x {x}"
+                    );
+                    checked += 1;
+                }
+            }
+        }
+        assert!(
+            checked > 100_000 && thresholds > 10_000,
+            "{checked} {thresholds}"
+        );
+    }
 
     /// The padded rows pick each successor with its probability (to the f32 bound), never a
     /// zero-weight slot, and the last real successor for u at the top of [0, 1).
