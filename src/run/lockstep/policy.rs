@@ -114,6 +114,10 @@ pub fn decide_lanes<const L: usize>(
     let mut picked = [0u32; L];
     if boltzmann.contains(&true) {
         picked = boltzmann_lanes(q, n, &best, inv_temperature, &unit);
+        if !boltzmann.contains(&false) {
+            // Every lane explores by Boltzmann (the lanes' training half of a job).
+            return picked;
+        }
     }
     // Greedy: the j-th of the slots equal to the largest, j uniform among them; the rank
     // of a tied slot is the number of tied slots before it.
