@@ -9,6 +9,11 @@
 //! ([`World::play_at`]) of the engine's own δ draws ([`super::GENERATOR`]: hashed values,
 //! landings by rejection) fed with the lane's 53-bit uniform: the noise of a row is the same
 //! function of (draw seed, row) in every lane and in the scalar reference.
+//!
+//! The lanes read the same rows in one piece where they can: [`Row4`] for a noise-free
+//! step, [`EntryRow`] for a noisy step that lands on a standard successor (the f64 sampler's
+//! pick, by exact thresholds); each successor's word carries what the next step needs
+//! ([`Packed`]). The same steps, fewer dependent loads.
 
 use crate::mdp::Mdp;
 use crate::noise::World;
@@ -20,7 +25,7 @@ pub const ACTIONS: usize = 4;
 
 /// A row of 4 successor slots in one piece, for the lanes' noise-free step: the bounds, and
 /// per slot the successor with what the step after it needs (its legal actions, whether it
-/// is terminal) packed into its word ([`Packed`]), and the reward. One line of the cache a
+/// is terminal) packed into its word ([`Packed`]), and the reward: 48 contiguous bytes a
 /// step, where the separate arrays are four loads, two of them waiting on the successor.
 #[derive(Debug, Clone, Copy)]
 pub struct Row4 {
@@ -64,7 +69,9 @@ impl Packed {
 /// number of thresholds ≤ x, exactly: each step of the walk (x − p, rounded) is a
 /// non-decreasing function of x, so the x that pass an entry are all those from some
 /// double on, which [`EntryRow::threshold`] finds by bisection over the doubles' bits.
+/// 64 bytes, aligned: one line of the cache.
 #[derive(Debug, Clone, Copy)]
+#[repr(C, align(64))]
 pub struct EntryRow {
     pub threshold: [f64; 4],
     pub next: [Packed; 4],
