@@ -3,11 +3,11 @@
 //! vectorise, and their last bit is the library's business): the lockstep engine's softmax
 //! and the hashed δ generator ([`crate::noise`]) use them.
 //!
-//! [`exp_nonpositive`]: e^x for x ≤ 0. x is clamped to [−87, 0]; x = n·ln 2 + r with n = round(x·log₂e) (rounded by the
-//! 1.5·2²³ shift, which is exact and needs no rounding instruction) and |r| ≤ ln 2 / 2 by a
-//! two-part ln 2; e^r by its degree-6 Taylor polynomial (truncation ≤ 1.2e-7 relative);
-//! then 2ⁿ put in the exponent bits. Separate multiplies and adds, no fused multiply-add,
-//! so every CPU gives the same bits. Accuracy (the test measures it): relative error below
+//! [`exp_nonpositive`]: e^x for x ≤ 0. x is clamped to [−87, 0]; x = n·ln 2 + r with
+//! n = round(x·log₂e) (rounded by the 1.5·2²³ shift, which is exact and needs no rounding
+//! instruction) and |r| ≤ ln 2 / 2 by a two-part ln 2; e^r by its degree-6 Taylor
+//! polynomial (truncation ≤ 1.2e-7 relative); then 2ⁿ put in the exponent bits. Separate
+//! multiplies and adds, no fused multiply-add, so every CPU gives the same bits. Accuracy (the test measures it): relative error below
 //! 4e-7 (about 3 ulp) on [−87, 0]; e^0 = 1 exactly; below −87 the value is e^−87 ≈ 1.6e-38,
 //! which beside the softmax's largest weight (1) is nothing.
 

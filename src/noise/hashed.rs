@@ -724,11 +724,16 @@ mod tests {
         // P(|z| > r) = 2.6e-4: about 26 values of the tail.
         let beyond = values.iter().filter(|&&x| x > R as f64).count();
         assert!((8..60).contains(&beyond), "{beyond} beyond r");
-        let (abs, clipped) = (
-            values_of([7; 1], keys, Sign::Abs)[0],
-            values_of([7; 1], keys, Sign::Clipped)[0],
-        );
-        assert!(clipped == 0.0 || clipped == abs);
+        let mut signs = [0; 2];
+        for j in 0..64 {
+            let negative = (word(j, keys) >> 8) & 1 == 1;
+            let abs = values_of([j; 1], keys, Sign::Abs)[0];
+            let clipped = values_of([j; 1], keys, Sign::Clipped)[0];
+            assert_eq!(clipped, if negative { 0.0 } else { abs }, "state {j}");
+            assert!(abs > 0.0);
+            signs[negative as usize] += 1;
+        }
+        assert!(signs[0] > 10 && signs[1] > 10, "{signs:?}");
     }
 
     /// Over a draw's values: the half-normal's mean √(2/π) and second moment 1, rows that

@@ -239,14 +239,6 @@ impl DeltaEnv {
         self.unit.seed
     }
 
-    /// The states of the MDP the draw is of: a step's uniform x lands on a standard
-    /// successor when [`DeltaEnv::scaled_uniform`] is below this many, and then on the entry
-    /// that [`sample_standard`] picks for x = u / n.
-    #[inline(always)]
-    pub fn n_states(&self) -> usize {
-        self.unit.source.n_states()
-    }
-
     pub fn generator(&self) -> Generator {
         self.unit.generator()
     }
@@ -314,13 +306,22 @@ impl DeltaEnv {
         x * (self.unit.source.n_states() as f64 + self.row_noise(r))
     }
 
+    /// For u = [`DeltaEnv::scaled_uniform`]: when u falls on a standard successor (u < n),
+    /// the uniform x = u / n in [0, 1) by which [`sample_standard`] picks it; `None` when
+    /// it falls on the noise.
+    #[inline(always)]
+    pub fn standard_uniform(&self, u: f64) -> Option<f64> {
+        let n = self.unit.source.n_states() as f64;
+        if u < n { Some(u / n) } else { None }
+    }
+
     /// [`DeltaEnv::land_at`] from u = [`DeltaEnv::scaled_uniform`].
     #[inline(always)]
     fn land_scaled(&self, mdp: &Mdp, r: usize, u: f64) -> Landing {
-        let n = self.unit.source.n_states() as f64;
-        if u < n {
-            return Landing::Entry(standard_entry(mdp, r, u / n));
+        if let Some(x) = self.standard_uniform(u) {
+            return Landing::Entry(standard_entry(mdp, r, x));
         }
+        let n = self.unit.source.n_states() as f64;
         Landing::Noise(
             self.unit
                 .locate(r, ((u - n) / self.sigma.get()).min(self.unit.row_sum[r])),

@@ -32,7 +32,7 @@ use crate::run::{RunResult, TargetCurve};
 
 use super::generator::{Xoshiro128pp, unit_f32, unit_f64};
 use super::policy::{Rule, decide, decide_lanes, top};
-use super::protocol::{Learner, RunSetup, slots_at, test_slots, update};
+use super::protocol::{Learner, RunSetup, slots_at, slots_of, test_slots, update};
 use super::sampler::{ACTIONS, EntryRow, Ground, Row4};
 
 /// The streams of L lanes, word i of every lane side by side.
@@ -529,9 +529,9 @@ impl<'a, const L: usize> Lanes<'a, L> {
                 if let (true, Some(draw)) = (self.running[l], self.draw[l]) {
                     // On a standard successor (the walk over the row's probabilities by
                     // its thresholds), or on the noise.
-                    let (u, n) = (scaled[l], draw.n_states() as f64);
-                    if let (true, Some(entries)) = (u < n, self.entry_rows[l].get(row[l])) {
-                        let k = entries.pick(u / n);
+                    let standard = draw.standard_uniform(scaled[l]);
+                    if let (Some(x), Some(entries)) = (standard, self.entry_rows[l].get(row[l])) {
+                        let k = entries.pick(x);
                         let p = entries.next[k];
                         (next[l], reward[l], done[l]) =
                             (p.state(), entries.reward[k], p.terminal());
@@ -565,7 +565,7 @@ impl<'a, const L: usize> Lanes<'a, L> {
                         decides[l] = !done[l] && !capped;
                         match self.slots[l] {
                             None => slots_at(q, base(self.dense[l], self.qbase[l], nx)),
-                            slots => test_slots(q, slots, self.qbase[l], nx),
+                            Some(slots) => slots_of(q, &slots[nx]),
                         }
                     }
                     mode @ (Mode::Train(learner) | Mode::TestLearn(learner)) => {

@@ -189,7 +189,7 @@ impl<'a> RunSetup<'a> {
                         .ok_or_else(|| RunError::NotPrepared(t.name()))?,
                 )
             };
-            let slots = row_map.is_some().then(|| {
+            let slots = row_map.map(|map| {
                 (0..tm.n_states())
                     .map(|s| {
                         let rows = tm.rows(s);
@@ -197,13 +197,10 @@ impl<'a> RunSetup<'a> {
                             if k >= rows.len() {
                                 return neg;
                             }
-                            match row_map {
-                                None => qbase[s] + k as u32,
-                                Some(map) => map[rows.start + k].map_or(zero, |tr| {
-                                    let ts = mdp.row_state(tr as usize);
-                                    qbase[ts] + (tr - mdp.row_start[ts])
-                                }),
-                            }
+                            map[rows.start + k].map_or(zero, |tr| {
+                                let ts = mdp.row_state(tr as usize);
+                                qbase[ts] + (tr - mdp.row_start[ts])
+                            })
                         })
                     })
                     .collect()
